@@ -1,0 +1,53 @@
+# bdq-control. The two commands a new user needs: `make demo` and `make test`.
+# Everything runs inside a local virtual environment made here (.venv).
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+BDQ := $(VENV)/bin/bdq
+CONFIG ?= configs/paper.toml
+STAMP := $(VENV)/.installed
+
+.PHONY: all venv codegen codegen-check build test demo bench firmware wcet clean
+
+all: build
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# Regenerate generated/ from the config (CasADi + Jinja). Byte-reproducible.
+codegen: $(STAMP)
+	$(BDQ) codegen --config $(CONFIG) --out generated
+
+# Regenerate into a temporary folder and fail on any byte of difference from generated/.
+codegen-check: $(STAMP)
+	@tmp=$$(mktemp -d); trap 'rm -rf $$tmp' EXIT; \
+	$(BDQ) codegen --config $(CONFIG) --out $$tmp >/dev/null && \
+	diff -r generated $$tmp && echo "codegen-check: generated/ is up to date"
+
+# The cffi extension over generated/ (the simulation and tests call this C).
+build: $(STAMP)
+	$(PY) -m sim.build_ffi
+
+test: build
+	$(PY) -m pytest -q
+
+demo: build
+	$(BDQ) demo --out out/demo
+
+bench: build
+	$(BDQ) bench
+
+firmware: $(STAMP)
+	$(PY) -m firmware_shim.build firmware
+
+wcet: build
+	$(PY) -m firmware_shim.build wcet
+
+clean:
+	rm -rf build out sim/_bdq_ffi*

@@ -1,0 +1,429 @@
+"""Vehicle and controller configuration: TOML -> frozen, validated dataclasses.
+
+Every field is declared once below with its type, shape and allowed range; a missing,
+mistyped or out-of-range field raises ConfigError naming `section.field` and the range.
+Units are in the field names (SI throughout).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.toml"
+
+
+class ConfigError(ValueError):
+    """A configuration field is missing, of the wrong type or out of range."""
+
+
+# ----------------------------------------------------------------------------- field readers
+def _get(tbl: dict, section: str, key: str) -> Any:
+    if key not in tbl:
+        raise ConfigError(f"{section}.{key}: missing")
+    return tbl[key]
+
+
+def _num(tbl: dict, section: str, key: str, lo: float, hi: float, *, lo_open=False) -> float:
+    v = _get(tbl, section, key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{section}.{key}: expected a number, got {v!r}")
+    v = float(v)
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        lb = "(" if lo_open else "["
+        raise ConfigError(f"{section}.{key}: {v!r} outside allowed range {lb}{lo}, {hi}]")
+    return v
+
+
+def _int(tbl: dict, section: str, key: str, lo: int, hi: int) -> int:
+    v = _get(tbl, section, key)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{section}.{key}: expected an integer, got {v!r}")
+    if not lo <= v <= hi:
+        raise ConfigError(f"{section}.{key}: {v} outside allowed range [{lo}, {hi}]")
+    return v
+
+
+def _bool(tbl: dict, section: str, key: str) -> bool:
+    v = _get(tbl, section, key)
+    if not isinstance(v, bool):
+        raise ConfigError(f"{section}.{key}: expected true or false, got {v!r}")
+    return v
+
+
+def _vec(tbl: dict, section: str, key: str, n: int, lo: float, hi: float, *, lo_open=False) -> tuple:
+    v = _get(tbl, section, key)
+    if not isinstance(v, list) or len(v) != n:
+        raise ConfigError(f"{section}.{key}: expected a list of {n} numbers, got {v!r}")
+    out = [_elem(x, section, f"{key}[{i}]", lo, hi, lo_open) for i, x in enumerate(v)]
+    return tuple(out)
+
+
+def _elem(x: Any, section: str, name: str, lo: float, hi: float, lo_open: bool) -> float:
+    return _num({name: x}, section, name, lo, hi, lo_open=lo_open)
+
+
+def _mat(tbl: dict, section: str, key: str, rows: int, cols: int, lo: float, hi: float) -> tuple:
+    v = _get(tbl, section, key)
+    if not isinstance(v, list) or len(v) != rows or any(not isinstance(r, list) or len(r) != cols for r in v):
+        raise ConfigError(f"{section}.{key}: expected a {rows}x{cols} list of lists, got {v!r}")
+    return tuple(tuple(_elem(x, section, f"{key}[{i}][{j}]", lo, hi, False) for j, x in enumerate(r))
+                 for i, r in enumerate(v))
+
+
+def _section(doc: dict, name: str) -> dict:
+    if name not in doc or not isinstance(doc[name], dict):
+        raise ConfigError(f"{name}: missing section [{name}]")
+    return doc[name]
+
+
+def _no_extra(tbl: dict, section: str, known: set[str]) -> None:
+    extra = sorted(set(tbl) - known)
+    if extra:
+        raise ConfigError(f"{section}.{extra[0]}: unknown field (known: {', '.join(sorted(known))})")
+
+
+# ----------------------------------------------------------------------------- the specs
+@dataclass(frozen=True)
+class VehicleSpec:
+    mass_kg: float
+    inertia_kg_m2: tuple  # 3x3, symmetric positive definite
+    motor_positions_m: tuple  # 4 x (x, y, z) in FLU
+    motor_spin: tuple  # 4 x "ccw" | "cw" (seen from above, positive speed)
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return np.array(self.inertia_kg_m2, dtype=float)
+
+    @property
+    def spin_sign(self) -> np.ndarray:
+        """+1 for a CCW propeller (its drag torque on the body is -z for positive speed)."""
+        return np.array([1.0 if s == "ccw" else -1.0 for s in self.motor_spin])
+
+
+@dataclass(frozen=True)
+class RotorSpec:
+    thrust_coeff_pos_N_s2: float
+    thrust_coeff_neg_N_s2: float
+    yaw_moment_per_thrust_m: float
+    max_speed_rad_s: float
+    reversible: bool
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    attitude_rate_hz: float
+    position_every_n_ticks: int
+    dt_min_s: float
+    dt_max_s: float
+    gyro_timeout_s: float
+    pose_timeout_s: float
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.attitude_rate_hz
+
+
+@dataclass(frozen=True)
+class EsoSpec:
+    bandwidth_rad_s: float
+
+
+@dataclass(frozen=True)
+class LktSpec:
+    r_rad_s2: float
+    h0_s: float
+    step_s: float
+    capacity: int
+
+
+@dataclass(frozen=True)
+class AttitudeMpcSpec:
+    horizon: int
+    dt_s: float
+    q_b3: tuple
+    q_omega: tuple
+    r_torque: tuple
+    p_b3: tuple
+    p_omega: tuple
+    torque_max_N_m: tuple
+    max_iterations: int
+
+
+@dataclass(frozen=True)
+class PositionMpcSpec:
+    horizon: int
+    dt_s: float
+    q_pos: tuple
+    q_vel: tuple
+    r_force: tuple
+    p_pos: tuple
+    p_vel: tuple
+    accel_min_body_m_s2: tuple
+    accel_max_body_m_s2: tuple
+    max_iterations: int
+
+
+@dataclass(frozen=True)
+class YawSpec:
+    kp_1_s2: float
+    kd_1_s: float
+    torque_max_N_m: float
+
+
+@dataclass(frozen=True)
+class SwitchingSpec:
+    eso_threshold_rad_s2: float
+    motor_speed_fraction: float
+    lockout_s: float
+    enabled: bool
+
+
+@dataclass(frozen=True)
+class FailsafeSpec:
+    hold_s: float
+    thrust_fraction_of_weight: float
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    vehicle: VehicleSpec
+    rotor: RotorSpec
+    control: ControlSpec
+    eso: EsoSpec
+    lkt: LktSpec
+    attitude_mpc: AttitudeMpcSpec
+    position_mpc: PositionMpcSpec
+    yaw: YawSpec
+    switching: SwitchingSpec
+    failsafe: FailsafeSpec
+    source: str = ""  # path it was read from (not part of the hash)
+
+    # --- derived quantities used by several modules (computed, never configured twice)
+    @property
+    def gravity_m_s2(self) -> float:
+        return GRAVITY_M_S2
+
+    def allocation_matrix(self) -> np.ndarray:
+        """M of eq. (6): u_flat = [tau_x, tau_y, tau_z, T] = M h, h the signed rotor thrusts [N].
+
+        Torque of rotor i is d_i x (h_i e_z) (the paper's eq. (2) writes f x d, the opposite
+        sign; geometry wins) plus the drag reaction -spin_i * kappa * h_i about e_z.
+        """
+        d = np.array(self.vehicle.motor_positions_m)
+        kappa = self.rotor.yaw_moment_per_thrust_m
+        M = np.zeros((4, 4))
+        for i in range(4):
+            M[0, i] = d[i, 1]
+            M[1, i] = -d[i, 0]
+            M[2, i] = -self.vehicle.spin_sign[i] * kappa
+            M[3, i] = 1.0
+        return M
+
+    def max_thrust_pos_N(self) -> float:
+        return self.rotor.thrust_coeff_pos_N_s2 * self.rotor.max_speed_rad_s ** 2
+
+    def max_thrust_neg_N(self) -> float:
+        """Largest magnitude of negative rotor thrust (0 for one-way rotors)."""
+        if not self.rotor.reversible:
+            return 0.0
+        return self.rotor.thrust_coeff_neg_N_s2 * self.rotor.max_speed_rad_s ** 2
+
+    def codegen_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("source", None)
+        return d
+
+    def hash(self) -> str:
+        """sha256 of the canonical JSON of every codegen-relevant field."""
+        blob = json.dumps(self.codegen_dict(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+    def replace(self, section: str, **fields) -> "ControllerConfig":
+        """A copy with fields of one section changed, validated like a file."""
+        doc = self.codegen_dict()
+        doc[section].update(fields)
+        return from_dict(_to_toml_like(doc), source=self.source)
+
+
+GRAVITY_M_S2 = 9.81
+
+SECTIONS = ("vehicle", "rotor", "control", "eso", "lkt", "attitude_mpc", "position_mpc",
+            "yaw", "switching", "failsafe")
+
+
+def _to_toml_like(doc: dict) -> dict:
+    def conv(v):
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return v
+    return conv(doc)
+
+
+def _read_vehicle(t: dict) -> VehicleSpec:
+    s = "vehicle"
+    _no_extra(t, s, {"mass_kg", "inertia_kg_m2", "motor_positions_m", "motor_spin"})
+    mass = _num(t, s, "mass_kg", 0.0, 1000.0, lo_open=True)
+    inertia = _mat(t, s, "inertia_kg_m2", 3, 3, -1000.0, 1000.0)
+    J = np.array(inertia)
+    if not np.allclose(J, J.T, rtol=0, atol=1e-12):
+        raise ConfigError(f"{s}.inertia_kg_m2: must be symmetric")
+    if np.min(np.linalg.eigvalsh(J)) <= 0:
+        raise ConfigError(f"{s}.inertia_kg_m2: must be positive definite")
+    pos = _mat(t, s, "motor_positions_m", 4, 3, -10.0, 10.0)
+    spin = _get(t, s, "motor_spin")
+    if not isinstance(spin, list) or len(spin) != 4 or any(x not in ("ccw", "cw") for x in spin):
+        raise ConfigError(f"{s}.motor_spin: expected 4 entries of \"ccw\" or \"cw\", got {spin!r}")
+    return VehicleSpec(mass, inertia, pos, tuple(spin))
+
+
+def _read(doc: dict) -> dict:
+    out = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
+
+    s = "rotor"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(RotorSpec)})
+    out[s] = RotorSpec(
+        _num(t, s, "thrust_coeff_pos_N_s2", 0.0, 1.0, lo_open=True),
+        _num(t, s, "thrust_coeff_neg_N_s2", 0.0, 1.0, lo_open=True),
+        _num(t, s, "yaw_moment_per_thrust_m", 0.0, 1.0, lo_open=True),
+        _num(t, s, "max_speed_rad_s", 1.0, 1e5),
+        _bool(t, s, "reversible"))
+
+    s = "control"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(ControlSpec)})
+    out[s] = ControlSpec(
+        _num(t, s, "attitude_rate_hz", 50.0, 4000.0),
+        _int(t, s, "position_every_n_ticks", 1, 1000),
+        _num(t, s, "dt_min_s", 0.0, 1.0, lo_open=True),
+        _num(t, s, "dt_max_s", 0.0, 1.0, lo_open=True),
+        _num(t, s, "gyro_timeout_s", 0.0, 10.0, lo_open=True),
+        _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True))
+
+    s = "eso"; t = _section(doc, s)
+    _no_extra(t, s, {"bandwidth_rad_s"})
+    out[s] = EsoSpec(_num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True))
+
+    s = "lkt"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(LktSpec)})
+    out[s] = LktSpec(
+        _num(t, s, "r_rad_s2", 0.1, 10000.0),
+        _num(t, s, "h0_s", 1e-5, 1.0),
+        _num(t, s, "step_s", 1e-5, 1.0),
+        _int(t, s, "capacity", 16, 65536))
+
+    s = "attitude_mpc"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(AttitudeMpcSpec)})
+    out[s] = AttitudeMpcSpec(
+        _int(t, s, "horizon", 1, 200),
+        _num(t, s, "dt_s", 1e-5, 1.0),
+        _vec(t, s, "q_b3", 3, 0.0, 1e9), _vec(t, s, "q_omega", 2, 0.0, 1e9),
+        _vec(t, s, "r_torque", 2, 0.0, 1e9, lo_open=True),
+        _vec(t, s, "p_b3", 3, 0.0, 1e9), _vec(t, s, "p_omega", 2, 0.0, 1e9),
+        _vec(t, s, "torque_max_N_m", 2, 0.0, 1e4, lo_open=True),
+        _int(t, s, "max_iterations", 1, 10000))
+
+    s = "position_mpc"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(PositionMpcSpec)})
+    out[s] = PositionMpcSpec(
+        _int(t, s, "horizon", 1, 200),
+        _num(t, s, "dt_s", 1e-4, 10.0),
+        _vec(t, s, "q_pos", 3, 0.0, 1e9), _vec(t, s, "q_vel", 3, 0.0, 1e9),
+        _vec(t, s, "r_force", 3, 0.0, 1e9, lo_open=True),
+        _vec(t, s, "p_pos", 3, 0.0, 1e9), _vec(t, s, "p_vel", 3, 0.0, 1e9),
+        _vec(t, s, "accel_min_body_m_s2", 3, -1000.0, 1000.0),
+        _vec(t, s, "accel_max_body_m_s2", 3, -1000.0, 1000.0),
+        _int(t, s, "max_iterations", 1, 10000))
+
+    s = "yaw"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(YawSpec)})
+    out[s] = YawSpec(_num(t, s, "kp_1_s2", 0.0, 1e6), _num(t, s, "kd_1_s", 0.0, 1e6),
+                     _num(t, s, "torque_max_N_m", 0.0, 1e4))
+
+    s = "switching"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(SwitchingSpec)})
+    out[s] = SwitchingSpec(
+        _num(t, s, "eso_threshold_rad_s2", 0.0, 1e6, lo_open=True),
+        _num(t, s, "motor_speed_fraction", 0.0, 1.0, lo_open=True),
+        _num(t, s, "lockout_s", 0.0, 100.0),
+        _bool(t, s, "enabled"))
+
+    s = "failsafe"; t = _section(doc, s)
+    _no_extra(t, s, {f.name for f in dataclasses.fields(FailsafeSpec)})
+    out[s] = FailsafeSpec(_num(t, s, "hold_s", 0.0, 10.0),
+                          _num(t, s, "thrust_fraction_of_weight", 0.0, 1.0))
+    return out
+
+
+def _cross_checks(c: ControllerConfig) -> None:
+    """Relations between fields that a single range cannot express."""
+    ctl, att, pos, lkt = c.control, c.attitude_mpc, c.position_mpc, c.lkt
+    if ctl.dt_min_s >= ctl.dt_max_s:
+        raise ConfigError(f"control.dt_min_s: must be below control.dt_max_s ({ctl.dt_max_s})")
+    if not ctl.dt_min_s <= ctl.dt_s <= ctl.dt_max_s:
+        raise ConfigError(f"control.attitude_rate_hz: its period {ctl.dt_s} s must lie in "
+                          f"[control.dt_min_s, control.dt_max_s] = [{ctl.dt_min_s}, {ctl.dt_max_s}]")
+    ratio = att.dt_s / lkt.step_s
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(f"attitude_mpc.dt_s: {att.dt_s} must be a whole multiple (>= 1) of "
+                          f"lkt.step_s = {lkt.step_s}")
+    pos_period = ctl.position_every_n_ticks * ctl.dt_s
+    if abs(pos.dt_s - pos_period) > 1e-12 * max(1.0, pos_period):
+        raise ConfigError(f"position_mpc.dt_s: {pos.dt_s} must equal control.position_every_n_ticks / "
+                          f"control.attitude_rate_hz = {pos_period}")
+    for i in range(3):
+        if pos.accel_min_body_m_s2[i] >= pos.accel_max_body_m_s2[i]:
+            raise ConfigError(f"position_mpc.accel_min_body_m_s2: entry {i} must be below "
+                              f"accel_max_body_m_s2[{i}]")
+    if lkt.h0_s < lkt.step_s * (1.0 - 1e-12):
+        raise ConfigError(f"lkt.h0_s: {lkt.h0_s} must be >= lkt.step_s ({lkt.step_s}) for fhan to settle")
+    M = c.allocation_matrix()
+    if abs(np.linalg.det(M)) < 1e-9:
+        raise ConfigError("vehicle.motor_positions_m: allocation matrix M of eq. (6) is singular "
+                          "(check positions and vehicle.motor_spin)")
+    if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
+        raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
+    if pos.accel_min_body_m_s2[2] < 0 and not c.rotor.reversible:
+        raise ConfigError("position_mpc.accel_min_body_m_s2: body-z entry must be >= 0 when "
+                          "rotor.reversible is false")
+    # the LKT must reach the end of a full flip within its capacity
+    from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
+    n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
+    if n is None:
+        raise ConfigError(f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
+                          f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}")
+
+
+def from_dict(doc: dict, source: str = "") -> ControllerConfig:
+    unknown = sorted(k for k in doc if k not in SECTIONS and k != "sim")
+    if unknown:
+        raise ConfigError(f"{unknown[0]}: unknown section (known: {', '.join(SECTIONS)}, sim)")
+    cfg = ControllerConfig(**_read(doc), source=source)
+    _cross_checks(cfg)
+    return cfg
+
+
+def load(path: str | Path | None = None) -> ControllerConfig:
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        doc = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    return from_dict(doc, source=str(p))
+
+
+def load_document(path: str | Path | None = None) -> dict:
+    """The raw TOML document (the simulation reads its [sim] section from here)."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    return tomllib.loads(p.read_text())

@@ -1,0 +1,211 @@
+"""The two optimal control problems, formulated symbolically in CasADi.
+
+Both are linear time-varying OCPs with box bounds on the inputs only:
+
+    x_{k+1} = A_k x_k + B_k u_k + c_k,        lb <= u_k <= ub,
+    J = sum_{k<N} L_k(x_k, u_k) + L_N(x_N),   L quadratic, no x-u cross term.
+
+CasADi derives the per-stage matrices (A, B, c, Hessians and gradients of L) from the model
+equations; codegen/sxc.py prints them as C, and a templated loop condenses them into the box
+QP  min 1/2 z'Hz + g'z, lb <= z <= ub  over z = (u_0, ..., u_{N-1}).
+
+Attitude (eqs. 13-15), body-frame reduced attitude (DESIGN.md §3.2-3.3):
+    x = (s, Omega_xy), s = R^T R_d e_z the desired thrust axis seen from the body, u = tau_xy.
+    s_{k+1}      = s_k + dt * (s_ref,k x Omega_k),          Omega_k = (Omega_xy,k, Omega_z)
+    Omega_xy,k+1 = Omega_xy,k + dt * [I^-1 (tau_k - Omega_lin x I Omega_k + tau_hat)]_xy
+  with tau_k = (u_k, tau_z) and per-solve parameters Omega_z, tau_z (from the yaw law),
+  Omega_lin (the rate the gyroscopic term is frozen at) and tau_hat (ESO).
+    L_k = |s_ref,k - s_k|^2_Qb3 + |Omega_ref,k - Omega_xy,k|^2_QOmega + |u_k - u_ff|^2_Ru
+  u_ff = (Omega_lin x I Omega_lin - tau_hat)_xy is the torque that cancels the estimated
+  disturbance (ADRC compensation): weighting u - u_ff instead of the paper's bare u leaves no
+  steady tilt offset under a sustained disturbance (a captured ball).
+
+Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
+    x = (p, v), u = f_b = R0^T u_tran (force in the body frame at the solve time),
+    a = (R0 f_b + f_xi)/m + g,  p+ = p + dt v + dt^2/2 a,  v+ = v + dt a,
+    m a_min <= f_b <= m a_max                                   (eq. 10, exactly)
+    L_k = |p_ref - p|^2_Qp + |v_ref - v|^2_Qv + |R0 f_b - u_ff|^2_Qut,  u_ff = m g e_z - f_xi
+  (weighting the deviation from the hover force removes the offset the bare |u_tran|^2 gives).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from codegen.config import GRAVITY_M_S2, ControllerConfig
+
+
+@dataclass(frozen=True)
+class LtvOcp:
+    name: str                 # "att" | "pos": C symbol stem
+    nx: int
+    nu: int
+    horizon: int
+    n_stage_param: int        # theta_k: the per-stage reference
+    n_solve_param: int        # P: constant over the horizon
+    dt_s: float
+    u_lb: tuple
+    u_ub: tuple
+    dynamics: ca.Function     # (x, u, theta_k, P) -> x_next
+    stage_cost: ca.Function   # (x, u, theta_k, P) -> L_k
+    terminal_cost: ca.Function  # (x, theta_N, P) -> L_N
+    max_iterations: int
+
+    @property
+    def nz(self) -> int:
+        return self.nu * self.horizon
+
+    # ---------------------------------------------------------------- per-stage matrices
+    def stage_matrices(self) -> ca.Function:
+        """(theta_k, P) -> (A, B, c, Q, R, q, r), dense; L = 1/2 x'Qx + q'x + 1/2 u'Ru + r'u + const."""
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        th = ca.SX.sym("theta", self.n_stage_param)
+        P = ca.SX.sym("P", self.n_solve_param)
+        f = self.dynamics(x, u, th, P)
+        L = self.stage_cost(x, u, th, P)
+        zero_x, zero_u = np.zeros(self.nx), np.zeros(self.nu)
+        A = ca.jacobian(f, x)
+        B = ca.jacobian(f, u)
+        c = ca.substitute(ca.substitute(f, x, zero_x), u, zero_u)
+        Q, gx = ca.hessian(L, x)
+        R, gu = ca.hessian(L, u)
+        cross = ca.Function("cross", [th, P], [ca.densify(ca.jacobian(gx, u))])
+        probe = np.random.default_rng(0).standard_normal(self.n_stage_param + self.n_solve_param)
+        if np.any(np.array(cross(probe[:self.n_stage_param], probe[self.n_stage_param:])) != 0):
+            raise ValueError(f"{self.name}: stage cost has an x-u cross term; the condensing assumes none")
+        for mat, nm in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")):
+            if ca.depends_on(mat, ca.vertcat(x, u)):
+                raise ValueError(f"{self.name}: {nm} depends on x or u: the model is not LTV-LQ")
+        q = ca.substitute(ca.substitute(gx, x, zero_x), u, zero_u)
+        r = ca.substitute(ca.substitute(gu, x, zero_x), u, zero_u)
+        return ca.Function(f"bdq_{self.name}_stage", [th, P],
+                           [ca.densify(m) for m in (A, B, c, Q, R, q, r)],
+                           ["theta", "P"], ["A", "B", "c", "Q", "R", "q", "r"])
+
+    def terminal_matrices(self) -> ca.Function:
+        """(theta_N, P) -> (Q_N, q_N), dense."""
+        x = ca.SX.sym("x", self.nx)
+        th = ca.SX.sym("theta", self.n_stage_param)
+        P = ca.SX.sym("P", self.n_solve_param)
+        L = self.terminal_cost(x, th, P)
+        Q, gx = ca.hessian(L, x)
+        q = ca.substitute(gx, x, np.zeros(self.nx))
+        return ca.Function(f"bdq_{self.name}_terminal", [th, P], [ca.densify(Q), ca.densify(q)],
+                           ["theta", "P"], ["Q", "q"])
+
+    # ---------------------------------------------------------------- references for tests
+    def condensed_qp(self) -> ca.Function:
+        """(x0, Theta (n_stage_param x N+1), P) -> (H, g) by CasADi on the single-shooting
+        expression: an independent derivation of what the generated C condensing computes."""
+        x0 = ca.SX.sym("x0", self.nx)
+        Th = ca.SX.sym("Theta", self.n_stage_param, self.horizon + 1)
+        P = ca.SX.sym("P", self.n_solve_param)
+        z = ca.SX.sym("z", self.nz)
+        x, J = x0, 0
+        for k in range(self.horizon):
+            uk = z[k * self.nu:(k + 1) * self.nu]
+            J = J + self.stage_cost(x, uk, Th[:, k], P)
+            x = self.dynamics(x, uk, Th[:, k], P)
+        J = J + self.terminal_cost(x, Th[:, self.horizon], P)
+        H, g = ca.hessian(J, z)
+        g0 = ca.substitute(g, z, np.zeros(self.nz))
+        return ca.Function(f"{self.name}_condensed_ref", [x0, Th, P], [H, g0])
+
+    def qrqp_solver(self) -> tuple[ca.Function, callable]:
+        """CasADi's qrqp on the multiple-shooting OCP (states and inputs as variables,
+        dynamics as equality constraints). Returns (solver, solve(x0, Theta, P) -> u (nu x N))."""
+        X = ca.SX.sym("X", self.nx, self.horizon + 1)
+        U = ca.SX.sym("U", self.nu, self.horizon)
+        x0 = ca.SX.sym("x0", self.nx)
+        Th = ca.SX.sym("Theta", self.n_stage_param, self.horizon + 1)
+        P = ca.SX.sym("P", self.n_solve_param)
+        J, g = 0, [X[:, 0] - x0]
+        for k in range(self.horizon):
+            J = J + self.stage_cost(X[:, k], U[:, k], Th[:, k], P)
+            g.append(X[:, k + 1] - self.dynamics(X[:, k], U[:, k], Th[:, k], P))
+        J = J + self.terminal_cost(X[:, self.horizon], Th[:, self.horizon], P)
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        p = ca.vertcat(x0, ca.vec(Th), P)
+        solver = ca.qpsol(f"{self.name}_qrqp", "qrqp", {"x": w, "f": J, "g": ca.vertcat(*g), "p": p},
+                          {"print_iter": False, "print_header": False, "print_info": False,
+                           "error_on_fail": True, "constr_viol_tol": 1e-12, "dual_inf_tol": 1e-12,
+                           "max_iter": 5000})
+        nxv = self.nx * (self.horizon + 1)
+        lbw = np.concatenate([np.full(nxv, -np.inf), np.tile(self.u_lb, self.horizon)])
+        ubw = np.concatenate([np.full(nxv, np.inf), np.tile(self.u_ub, self.horizon)])
+
+        def solve(x0v, Theta, Pv):
+            pv = np.concatenate([np.asarray(x0v, float), np.asarray(Theta, float).ravel(order="F"),
+                                 np.asarray(Pv, float)])
+            sol = solver(x0=np.zeros(w.shape[0]), p=pv, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
+            return np.array(sol["x"][nxv:]).reshape(self.horizon, self.nu).T
+        return solver, solve
+
+
+def _weights(v) -> ca.DM:
+    return ca.DM(np.diag(np.asarray(v, dtype=float)))
+
+
+def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
+    a = cfg.attitude_mpc
+    dt = a.dt_s
+    I = ca.DM(cfg.vehicle.inertia)
+    Iinv = ca.DM(np.linalg.inv(cfg.vehicle.inertia))
+    Qb, Qw, Ru = _weights(a.q_b3), _weights(a.q_omega), _weights(a.r_torque)
+    Pb, Pw = _weights(a.p_b3), _weights(a.p_omega)
+
+    x = ca.SX.sym("x", 5); u = ca.SX.sym("u", 2)
+    th = ca.SX.sym("theta", 5); P = ca.SX.sym("P", 8)
+    s, w = x[0:3], x[3:5]
+    s_ref, w_ref = th[0:3], th[3:5]
+    omega_z, tau_z, omega_lin, tau_hat = P[0], P[1], P[2:5], P[5:8]
+    omega = ca.vertcat(w, omega_z)
+    tau = ca.vertcat(u, tau_z)
+    omega_dot = Iinv @ (tau - ca.cross(omega_lin, I @ omega) + tau_hat)
+    x_next = ca.vertcat(s + dt * ca.cross(s_ref, omega), w + dt * omega_dot[0:2])
+    u_ff = (ca.cross(omega_lin, I @ omega_lin) - tau_hat)[0:2]
+    es, ew, eu = s_ref - s, w_ref - w, u - u_ff
+    L = ca.bilin(Qb, es, es) + ca.bilin(Qw, ew, ew) + ca.bilin(Ru, eu, eu)
+    LN = ca.bilin(Pb, es, es) + ca.bilin(Pw, ew, ew)
+    args = [x, u, th, P]
+    return LtvOcp(
+        name="att", nx=5, nu=2, horizon=a.horizon, n_stage_param=5, n_solve_param=8, dt_s=dt,
+        u_lb=tuple(-t for t in a.torque_max_N_m), u_ub=tuple(a.torque_max_N_m),
+        dynamics=ca.Function("att_f", args, [x_next]),
+        stage_cost=ca.Function("att_L", args, [L]),
+        terminal_cost=ca.Function("att_LN", [x, th, P], [LN]),
+        max_iterations=a.max_iterations)
+
+
+def position_ocp(cfg: ControllerConfig) -> LtvOcp:
+    c = cfg.position_mpc
+    dt = c.dt_s
+    m = cfg.vehicle.mass_kg
+    g = ca.DM([0.0, 0.0, -GRAVITY_M_S2])
+    Qp, Qv, Qu = _weights(c.q_pos), _weights(c.q_vel), _weights(c.r_force)
+    Pp, Pv = _weights(c.p_pos), _weights(c.p_vel)
+
+    x = ca.SX.sym("x", 6); u = ca.SX.sym("u", 3)
+    th = ca.SX.sym("theta", 6); P = ca.SX.sym("P", 12)
+    p, v = x[0:3], x[3:6]
+    p_ref, v_ref = th[0:3], th[3:6]
+    R0 = ca.reshape(P[0:9], 3, 3).T  # P[0:9] is R0 row-major
+    f_xi = P[9:12]
+    u_tran = R0 @ u
+    acc = (u_tran + f_xi) / m + g
+    x_next = ca.vertcat(p + dt * v + 0.5 * dt * dt * acc, v + dt * acc)
+    u_ff = m * GRAVITY_M_S2 * ca.DM([0.0, 0.0, 1.0]) - f_xi
+    ep, ev, eu = p_ref - p, v_ref - v, u_tran - u_ff
+    L = ca.bilin(Qp, ep, ep) + ca.bilin(Qv, ev, ev) + ca.bilin(Qu, eu, eu)
+    LN = ca.bilin(Pp, ep, ep) + ca.bilin(Pv, ev, ev)
+    args = [x, u, th, P]
+    return LtvOcp(
+        name="pos", nx=6, nu=3, horizon=c.horizon, n_stage_param=6, n_solve_param=12, dt_s=dt,
+        u_lb=tuple(m * a for a in c.accel_min_body_m_s2), u_ub=tuple(m * a for a in c.accel_max_body_m_s2),
+        dynamics=ca.Function("pos_f", args, [x_next]),
+        stage_cost=ca.Function("pos_L", args, [L]),
+        terminal_cost=ca.Function("pos_LN", [x, th, P], [LN]),
+        max_iterations=c.max_iterations)

@@ -1,0 +1,206 @@
+"""Render generated/ from a config: CasADi model code + Jinja templates, byte-reproducibly.
+
+Each template makes one file. Output depends only on the config, the precision and the
+versions recorded in manifest.json: no timestamps, sorted iteration, floats printed exactly.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from codegen import lkt as lkt_mod
+from codegen import ocp as ocp_mod
+from codegen.config import GRAVITY_M_S2, ControllerConfig
+from codegen.sxc import c_literal, emit_function, prototype
+
+TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+PRECISIONS = ("double", "float")
+# The QP's primal-dual phase: iterations before the primal active-set fallback.
+PDAS_MAX_ITERATIONS = 12
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        autoescape=False,
+    )
+    env.filters["c"] = c_literal
+    return env
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """What the templates need of one OCP."""
+    name: str
+    NAME: str
+    title: str
+    nx: int
+    nu: int
+    horizon: int
+    nz: int
+    n_stage_param: int
+    n_solve_param: int
+    dt_s: float
+    theta_doc: str
+    P_doc: str
+    stage_code: str
+    terminal_code: str
+    stage_proto: str
+    terminal_proto: str
+
+
+def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Problem:
+    st = o.stage_matrices()
+    te = o.terminal_matrices()
+    return _Problem(
+        name=o.name, NAME=o.name.upper(), title=title, nx=o.nx, nu=o.nu, horizon=o.horizon, nz=o.nz,
+        n_stage_param=o.n_stage_param, n_solve_param=o.n_solve_param, dt_s=o.dt_s,
+        theta_doc=theta_doc, P_doc=P_doc,
+        stage_code=emit_function(st, f"bdq_{o.name}_stage", public=True),
+        terminal_code=emit_function(te, f"bdq_{o.name}_terminal", public=True),
+        stage_proto=prototype(st, f"bdq_{o.name}_stage"),
+        terminal_proto=prototype(te, f"bdq_{o.name}_terminal"))
+
+
+def _lits(values) -> list[str]:
+    return [c_literal(v) for v in np.asarray(values, dtype=float).ravel()]
+
+
+def context(cfg: ControllerConfig, precision: str) -> dict:
+    att, pos = ocp_mod.attitude_ocp(cfg), ocp_mod.position_ocp(cfg)
+    table = lkt_mod.generate(cfg.lkt.r_rad_s2, cfg.lkt.h0_s, cfg.lkt.step_s, cfg.lkt.capacity)
+    assert table is not None  # the config's cross checks guarantee it
+    pad = cfg.lkt.capacity - table.n
+    tilt = np.concatenate([table.tilt_rad, np.zeros(pad)])
+    rate = np.concatenate([table.rate_rad_s, np.zeros(pad)])
+    sin = np.concatenate([np.sin(table.tilt_rad), np.zeros(pad)])
+    cos = np.concatenate([np.cos(table.tilt_rad), np.ones(pad)])
+    M = cfg.allocation_matrix()
+    Minv = np.linalg.inv(M)
+    if np.any(Minv[:, 3] <= 0):
+        raise ValueError("vehicle.motor_positions_m: collective thrust must load every rotor "
+                         "positively (M^-1[:, 3] > 0)")
+    problems = [
+        _problem(att, "attitude MPC (eqs. 13-15)",
+                 "s_ref[3], omega_ref_xy[2]", "omega_z, tau_z, omega_lin[3], tau_hat[3]"),
+        _problem(pos, "position MPC (eqs. 9-11)",
+                 "p_ref[3], v_ref[3]", "R0[9] row-major, f_xi[3]"),
+    ]
+    size_hint = 8 * (att.nz * att.nz * 2 + pos.nz * pos.nz * 2 + 4 * cfg.lkt.capacity) // 1024
+    spin_name = {"ccw": "CCW", "cw": "CW"}
+    return {
+        "precision": precision,
+        "config_hash": cfg.hash(),
+        "source_name": Path(cfg.source).name if cfg.source else "(in memory)",
+        "vehicle": cfg.vehicle, "rotor": cfg.rotor, "control": cfg.control, "eso": cfg.eso,
+        "switching": cfg.switching, "yaw": cfg.yaw, "failsafe": cfg.failsafe,
+        "gravity": GRAVITY_M_S2,
+        "inertia": _lits(cfg.vehicle.inertia),
+        "inertia_inv": _lits(np.linalg.inv(cfg.vehicle.inertia)),
+        "problems": problems,
+        "qps": [{"name": p.name, "n": p.nz, "title": p.title} for p in problems],
+        "pdas_max": PDAS_MAX_ITERATIONS,
+        "capacity": cfg.lkt.capacity, "n": table.n, "step_s": cfg.lkt.step_s,
+        "r_rad_s2": cfg.lkt.r_rad_s2, "h0_s": cfg.lkt.h0_s,
+        "torsion_min": math.sin(math.radians(2.0)),
+        "settle_angle": repr(lkt_mod.SETTLE_ANGLE_RAD), "settle_rate": repr(lkt_mod.SETTLE_RATE_RAD_S),
+        "tilt": tilt, "rate": rate, "sin": sin, "cos": cos,
+        "M": _lits(M), "Minv": _lits(Minv),
+        "motors": [{"x": f"{p[0]:.4f}", "y": f"{p[1]:.4f}", "spin": spin_name[s]}
+                   for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin)],
+        "torque_max": list(cfg.attitude_mpc.torque_max_N_m),
+        "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),
+        "max_iterations": None,  # set per template below
+        "a_min": list(cfg.position_mpc.accel_min_body_m_s2),
+        "a_max": list(cfg.position_mpc.accel_max_body_m_s2),
+        "f_min": [cfg.vehicle.mass_kg * a for a in cfg.position_mpc.accel_min_body_m_s2],
+        "f_max": [cfg.vehicle.mass_kg * a for a in cfg.position_mpc.accel_max_body_m_s2],
+        "size_hint_kb": size_hint,
+    }
+
+
+# template -> output file, and per-template context overrides
+OUTPUTS = (
+    ("bdq_common.h.j2", "bdq_common.h"),
+    ("bdq_models.h.j2", "bdq_models.h"),
+    ("bdq_models.c.j2", "bdq_models.c"),
+    ("bdq_condense.h.j2", "bdq_condense.h"),
+    ("bdq_condense.c.j2", "bdq_condense.c"),
+    ("bdq_qp.h.j2", "bdq_qp.h"),
+    ("bdq_qp.c.j2", "bdq_qp.c"),
+    ("bdq_eso.h.j2", "bdq_eso.h"),
+    ("bdq_eso.c.j2", "bdq_eso.c"),
+    ("bdq_lkt.h.j2", "bdq_lkt.h"),
+    ("bdq_lkt.c.j2", "bdq_lkt.c"),
+    ("bdq_alloc.h.j2", "bdq_alloc.h"),
+    ("bdq_alloc.c.j2", "bdq_alloc.c"),
+    ("bdq_att_mpc.h.j2", "bdq_att_mpc.h"),
+    ("bdq_att_mpc.c.j2", "bdq_att_mpc.c"),
+    ("bdq_pos_mpc.h.j2", "bdq_pos_mpc.h"),
+    ("bdq_pos_mpc.c.j2", "bdq_pos_mpc.c"),
+    ("bdq_yaw.h.j2", "bdq_yaw.h"),
+    ("bdq_yaw.c.j2", "bdq_yaw.c"),
+    ("bdq_switch.h.j2", "bdq_switch.h"),
+    ("bdq_switch.c.j2", "bdq_switch.c"),
+    ("bdq_controller.h.j2", "bdq_controller.h"),
+    ("bdq_controller.c.j2", "bdq_controller.c"),
+)
+
+
+def _versions() -> dict:
+    out = {}
+    for pkg in ("casadi", "jinja2", "numpy"):
+        out[pkg] = metadata.version(pkg)
+    return out
+
+
+def render(cfg: ControllerConfig, precision: str = "double") -> dict[str, str]:
+    """All generated files as {name: text}, manifest.json included."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
+    env = environment()
+    ctx = context(cfg, precision)
+    files: dict[str, str] = {}
+    for tpl, name in OUTPUTS:
+        local = dict(ctx)
+        if name.startswith("bdq_att_mpc"):
+            local["max_iterations"] = cfg.attitude_mpc.max_iterations
+        elif name.startswith("bdq_pos_mpc"):
+            local["max_iterations"] = cfg.position_mpc.max_iterations
+        files[name] = env.get_template(tpl).render(**local)
+    manifest = {
+        "config_sha256": cfg.hash(),
+        "config_source": ctx["source_name"],
+        "precision_default": precision,
+        "tool_versions": _versions(),
+        "files": {n: hashlib.sha256(files[n].encode()).hexdigest() for n in sorted(files)},
+    }
+    files["manifest.json"] = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    return files
+
+
+def write(files: dict[str, str], out_dir: Path) -> list[Path]:
+    """Write atomically per file; remove stale bdq_* files the config no longer makes."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in sorted(files):
+        p = out_dir / name
+        tmp = p.with_suffix(p.suffix + ".tmp")
+        tmp.write_text(files[name])
+        tmp.replace(p)
+        written.append(p)
+    for stale in sorted(out_dir.glob("bdq_*")):
+        if stale.name not in files:
+            stale.unlink()
+    return written
