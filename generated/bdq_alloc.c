@@ -48,7 +48,7 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw)
 {
     bdq_real u[4], a[4], v[4], y[4], h[4];
-    bdq_real lo, hi, alpha = BDQ_R(1.0), beta = BDQ_R(1.0), t_lo = -BDQ_R(1e30), t_hi = BDQ_R(1e30), T;
+    bdq_real lo, hi, alpha = BDQ_R(1.0), beta = BDQ_R(1.0), t_lo = BDQ_R(1e30), t_hi = -BDQ_R(1e30), T;
     bdq_status st = BDQ_OK;
     int i, j;
 
@@ -80,15 +80,52 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
     if (alpha < BDQ_R(0.0)) {
         alpha = BDQ_R(0.0);
     }
-    /* 2. collective: clamp T into what the scaled tilt leaves */
-    for (i = 0; i < 4; ++i) {
-        const bdq_real l = (lo - alpha * a[i]) / v[i];
-        const bdq_real h_ = (hi - alpha * a[i]) / v[i];
-        if (l > t_lo) {
-            t_lo = l;
+    /* 2. collective: the T closest to the request for which some yaw scale beta in [0, 1]
+     *    fits with the scaled tilt: T range = projection of the polygon
+     *    {(T, beta): lo <= alpha a_i + T v_i + beta y_i <= hi, 0 <= beta <= 1} on T,
+     *    found at its vertices (pairs of the 10 edge lines). */
+    {
+        bdq_real cT[10], cB[10], d[10];
+        int k, l;
+        for (i = 0; i < 4; ++i) {
+            cT[i] = v[i];      cB[i] = y[i];      d[i] = hi - alpha * a[i];
+            cT[4 + i] = -v[i]; cB[4 + i] = -y[i]; d[4 + i] = alpha * a[i] - lo;
         }
-        if (h_ < t_hi) {
-            t_hi = h_;
+        cT[8] = BDQ_R(0.0); cB[8] = BDQ_R(1.0);  d[8] = BDQ_R(1.0);
+        cT[9] = BDQ_R(0.0); cB[9] = -BDQ_R(1.0); d[9] = BDQ_R(0.0);
+        for (k = 0; k < 10; ++k) {
+            for (l = k + 1; l < 10; ++l) {
+                const bdq_real det = cT[k] * cB[l] - cT[l] * cB[k];
+                bdq_real Tv, Bv, tol;
+                int m, ok = 1;
+                if (bdq_fabs(det) < BDQ_R(1e-12)) {
+                    continue;
+                }
+                Tv = (d[k] * cB[l] - d[l] * cB[k]) / det;
+                Bv = (cT[k] * d[l] - cT[l] * d[k]) / det;
+                tol = BDQ_R(1e-9) * (BDQ_R(1.0) + hi - lo);
+                for (m = 0; m < 10 && ok; ++m) {
+                    ok = cT[m] * Tv + cB[m] * Bv <= d[m] + tol;
+                }
+                if (ok) {
+                    if (Tv < t_lo) {
+                        t_lo = Tv;
+                    }
+                    if (Tv > t_hi) {
+                        t_hi = Tv;
+                    }
+                }
+            }
+        }
+        if (t_lo > t_hi) {   /* numerically empty (cannot happen: beta = 0 fits): tilt-only range */
+            t_lo = -BDQ_R(1e30);
+            t_hi = BDQ_R(1e30);
+            for (i = 0; i < 4; ++i) {
+                const bdq_real l_ = (lo - alpha * a[i]) / v[i];
+                const bdq_real h_ = (hi - alpha * a[i]) / v[i];
+                t_lo = l_ > t_lo ? l_ : t_lo;
+                t_hi = h_ < t_hi ? h_ : t_hi;
+            }
         }
     }
     T = bdq_clamp(u[3], t_lo, t_hi);

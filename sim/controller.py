@@ -80,9 +80,10 @@ class Components(_C):
 
     def _lkt_dict(self, t) -> dict:
         n = t.n
-        return {"n": n, "step_s": float(t.step_s), "tilt": np.array(t.tilt_rad[0:n]),
-                "rate": np.array(t.rate_rad_s[0:n]), "sin": np.array(t.sin_tilt[0:n]),
-                "cos": np.array(t.cos_tilt[0:n])}
+        u = self.ffi.unpack
+        return {"n": n, "step_s": float(t.step_s), "tilt": np.array(u(t.tilt_rad, n)),
+                "rate": np.array(u(t.rate_rad_s, n)), "sin": np.array(u(t.sin_tilt, n)),
+                "cos": np.array(u(t.cos_tilt, n))}
 
     def lkt_generate(self, r: float, h0: float, step: float):
         t = self.ffi.new("bdq_lkt *")

@@ -1,0 +1,92 @@
+"""generated/ is reproducible from the config and compiles warning-free on its own."""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from codegen import render
+
+ROOT = Path(__file__).resolve().parent.parent
+GEN = ROOT / "generated"
+FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
+         "-Wshadow", "-Wfloat-equal", "-Wconversion", "-Wno-sign-conversion"]
+ARM = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"]
+
+
+def test_codegen_check_byte_identical(tmp_path):
+    """What `make codegen-check` does: regenerate into a fresh folder, compare every byte."""
+    out = tmp_path / "gen"
+    subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT,
+                   capture_output=True)
+    ours = sorted(p.name for p in GEN.iterdir())
+    fresh = sorted(p.name for p in out.iterdir())
+    assert ours == fresh
+    for name in ours:
+        assert (GEN / name).read_bytes() == (out / name).read_bytes(), f"generated/{name} differs from codegen"
+
+
+def test_render_is_deterministic(cfg):
+    assert render.render(cfg) == render.render(cfg)
+
+
+def test_manifest_hashes(cfg):
+    man = json.loads((GEN / "manifest.json").read_text())
+    assert man["config_sha256"] == cfg.hash()
+    for name, digest in man["files"].items():
+        assert hashlib.sha256((GEN / name).read_bytes()).hexdigest() == digest
+    assert set(man["files"]) == {p.name for p in GEN.glob("bdq_*")}
+
+
+def _compile(cc, flags, src_dir, tmp_path):
+    objs = []
+    for c in sorted(src_dir.glob("*.c")):
+        o = tmp_path / (c.stem + ".o")
+        r = subprocess.run([cc, *flags, "-I", str(src_dir), "-c", str(c), "-o", str(o)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, f"{cc} {c.name}:\n{r.stderr}"
+        assert r.stderr == "", r.stderr
+        objs.append(o)
+    return objs
+
+
+@pytest.mark.parametrize("is_float", [0, 1])
+def test_generated_compiles_gcc(tmp_path, is_float):
+    _compile("gcc", FLAGS + [f"-DBDQ_REAL_IS_FLOAT={is_float}"], GEN, tmp_path)
+
+
+@pytest.mark.parametrize("is_float", [0, 1])
+def test_generated_compiles_arm(tmp_path, is_float):
+    cc = shutil.which("arm-none-eabi-gcc")
+    if cc is None:
+        pytest.skip("arm-none-eabi-gcc not installed (.ci/run installs it)")
+    _compile(cc, FLAGS + ARM + [f"-DBDQ_REAL_IS_FLOAT={is_float}"], GEN, tmp_path)
+
+
+def test_float_codegen_compiles_and_links_without_python(tmp_path):
+    """--precision float output, compiled and linked by a plain C program (no Python involved)."""
+    out = tmp_path / "genf"
+    subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--precision", "float", "--out", str(out)],
+                   check=True, cwd=ROOT, capture_output=True)
+    assert "#define BDQ_REAL_IS_FLOAT 1" in (out / "bdq_common.h").read_text()
+    main = tmp_path / "main.c"
+    main.write_text(
+        '#include "bdq_controller.h"\n#include <stdio.h>\n'
+        'static bdq_controller c;\n'
+        'int main(void) {\n'
+        '  bdq_input in = {0}; bdq_setpoint sp = {0}; bdq_output o; int k;\n'
+        '  bdq_controller_init(&c); in.dt_s = BDQ_ATT_DT_S; in.q_wxyz[0] = 1.0f; sp.pos_m[2] = 1.0f;\n'
+        '  in.pos_m[2] = 1.0f; sp.mode_request = -1;\n'
+        '  for (k = 0; k < 100; ++k) { if (bdq_controller_step(&c, &in, &sp, &o) != BDQ_OK) return 1; }\n'
+        '  printf("%d\\n", (int)(o.motor_cmd_rad_s[0]));\n'
+        '  return (o.motor_cmd_rad_s[0] > 1000.0f && o.motor_cmd_rad_s[0] < 1400.0f) ? 0 : 2;\n}\n')
+    exe = tmp_path / "a.out"
+    srcs = sorted(str(p) for p in out.glob("*.c"))
+    subprocess.run(["gcc", *FLAGS, "-I", str(out), str(main), *srcs, "-lm", "-o", str(exe)], check=True)
+    r = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout

@@ -1,0 +1,79 @@
+"""A bad config fails codegen with a message naming the field and the allowed range."""
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from codegen import config
+
+ROOT = Path(__file__).resolve().parent.parent
+DOC = tomllib.loads((ROOT / "configs" / "paper.toml").read_text())
+
+
+def _with(section, key, value):
+    d = copy.deepcopy(DOC)
+    if value is None:
+        del d[section][key]
+    else:
+        d[section][key] = value
+    return d
+
+
+@pytest.mark.parametrize("section,key,value,expect", [
+    ("vehicle", "mass_kg", -1.0, "vehicle.mass_kg: -1.0 outside allowed range (0.0, 1000.0]"),
+    ("vehicle", "mass_kg", None, "vehicle.mass_kg: missing"),
+    ("vehicle", "mass_kg", "heavy", "vehicle.mass_kg: expected a number"),
+    ("rotor", "max_speed_rad_s", 0.5, "rotor.max_speed_rad_s"),
+    ("eso", "bandwidth_rad_s", 0.0, "eso.bandwidth_rad_s"),
+    ("attitude_mpc", "horizon", 0, "attitude_mpc.horizon: 0 outside allowed range [1, 200]"),
+    ("attitude_mpc", "horizon", 2.5, "attitude_mpc.horizon: expected an integer"),
+    ("attitude_mpc", "q_b3", [1.0, 2.0], "attitude_mpc.q_b3: expected a list of 3 numbers"),
+    ("attitude_mpc", "r_torque", [0.0, 1.0], "attitude_mpc.r_torque[0]"),
+    ("attitude_mpc", "dt_s", 0.003, "attitude_mpc.dt_s: 0.003 must be a whole multiple"),
+    ("position_mpc", "dt_s", 0.01, "position_mpc.dt_s: 0.01 must equal"),
+    ("position_mpc", "accel_min_body_m_s2", [-6.0, -6.0, 30.0], "position_mpc.accel_min_body_m_s2"),
+    ("vehicle", "motor_spin", ["ccw", "ccw", "cw", "up"], "vehicle.motor_spin"),
+    ("vehicle", "inertia_kg_m2", [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+     "vehicle.inertia_kg_m2: must be symmetric"),
+    ("lkt", "capacity", 100, "lkt.capacity: 100 entries do not reach the end"),
+    ("switching", "motor_speed_fraction", 1.5, "switching.motor_speed_fraction"),
+    ("rotor", "reversible", "yes", "rotor.reversible: expected true or false"),
+    ("control", "colour", "red", "control.colour: unknown field"),
+])
+def test_bad_field_is_named(section, key, value, expect):
+    with pytest.raises(config.ConfigError) as e:
+        config.from_dict(_with(section, key, value))
+    assert expect in str(e.value)
+
+
+def test_one_way_rotors_reject_negative_body_z_bound():
+    d = _with("rotor", "reversible", False)
+    with pytest.raises(config.ConfigError, match="position_mpc.accel_min_body_m_s2"):
+        config.from_dict(d)
+
+
+def test_paper_config_values(cfg):
+    # DESIGN.md §5: 2.3 kg, diag(0.083, 0.083, 0.1), 0.42 m diagonal, 1750 rad/s
+    assert cfg.vehicle.mass_kg == 2.3
+    d = [((x ** 2 + y ** 2) ** 0.5) for x, y, _ in cfg.vehicle.motor_positions_m]
+    assert all(abs(2 * v - 0.42) < 1e-12 for v in d)
+    # thrust-to-weight 2 (assumed): hover at ~71 % of w_max
+    hover = (cfg.vehicle.mass_kg * 9.81 / 4 / cfg.rotor.thrust_coeff_pos_N_s2) ** 0.5
+    assert 0.70 < hover / cfg.rotor.max_speed_rad_s < 0.72
+
+
+def test_cli_bad_config_exit_code(tmp_path):
+    bad = (ROOT / "configs" / "paper.toml").read_text().replace("bandwidth_rad_s = 25.0", "bandwidth_rad_s = -3")
+    p = tmp_path / "bad.toml"
+    p.write_text(bad)
+    out = tmp_path / "gen"
+    r = subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--config", str(p), "--out", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2
+    assert "eso.bandwidth_rad_s" in r.stderr
+    assert not out.exists()  # nothing written, nothing lost

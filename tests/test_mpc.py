@@ -1,0 +1,122 @@
+"""Both MPCs, as generated C, vs CasADi's qrqp on the multiple-shooting OCP and vs DAQP on the
+condensed QP, on random parameter sets with many active bounds; condensing vs CasADi."""
+from __future__ import annotations
+
+import daqp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+N_SETS = 200
+TOL_DOUBLE = 1e-7
+# float: the QP is solved in single precision; u0 agrees with the double reference to this
+# fraction of the torque / force bound (observed ~1e-4 on these sets).
+TOL_FLOAT_REL = 5e-3
+
+
+def _att_params(C, rng):
+    nx, nu, N, nz, nth, nP = C.dims["att"]
+    s = rng.standard_normal(3)
+    s /= np.linalg.norm(s)
+    if rng.random() < 0.3:          # near the antipode: flips
+        s = np.array([*rng.normal(0, 0.05, 2), -1.0]); s /= np.linalg.norm(s)
+    _, rs, rw, _ = C.lkt_segment(s, [0.0, 1.0], N + 1, C.lib.BDQ_ATT_LKT_STRIDE)
+    theta = np.hstack([rs, rw])                               # (N+1) x nth
+    x0 = np.concatenate([s, rng.normal(0, 4, 2)])
+    P = np.concatenate([[rng.normal(0, 2), rng.normal(0, 0.3)], rng.normal(0, 3, 3), rng.normal(0, 3, 3)])
+    return x0, theta, P
+
+
+def _pos_params(C, rng, k):
+    nx, nu, N, nz, nth, nP = C.dims["pos"]
+    R0 = Rotation.random(random_state=1000 + k).as_matrix()
+    if rng.random() < 0.5:
+        R0 = Rotation.from_rotvec(rng.normal(0, 0.3, 3)).as_matrix()
+    x0 = np.concatenate([rng.normal(0, 2, 3), rng.normal(0, 2, 3)])
+    ref = np.concatenate([rng.normal(0, 1, 3), np.zeros(3)])
+    theta = np.tile(ref, (N + 1, 1))
+    P = np.concatenate([R0.ravel(), rng.normal(0, 2, 3)])
+    return x0, theta, P
+
+
+@pytest.fixture(scope="module")
+def sets(C, att_ocp, pos_ocp):
+    rng = np.random.default_rng(2024)
+    return {"att": [_att_params(C, rng) for _ in range(N_SETS)],
+            "pos": [_pos_params(C, rng, k) for k in range(N_SETS)]}
+
+
+@pytest.mark.parametrize("problem", ["att", "pos"])
+def test_condensing_matches_casadi(C, att_ocp, pos_ocp, sets, problem):
+    o = att_ocp if problem == "att" else pos_ocp
+    ref = o.condensed_qp()
+    for x0, theta, P in sets[problem][:50]:
+        st, H, g = C.condense(problem, x0, theta, P)
+        Hr, gr = (np.array(v) for v in ref(x0, theta.T, P))
+        assert st == 0
+        assert np.max(np.abs(H - Hr)) <= 1e-12 * np.max(np.abs(Hr))
+        assert np.max(np.abs(g - gr.ravel())) <= 1e-12 * max(1.0, np.max(np.abs(gr)))
+        assert np.array_equal(H, H.T)
+
+
+@pytest.mark.parametrize("problem", ["att", "pos"])
+def test_mpc_vs_qrqp_and_daqp(C, att_ocp, pos_ocp, sets, problem):
+    o = att_ocp if problem == "att" else pos_ocp
+    _, qrqp = o.qrqp_solver()
+    nz = o.nz
+    lb, ub = np.tile(o.u_lb, o.horizon), np.tile(o.u_ub, o.horizon)
+    worst_qrqp = worst_daqp = 0.0
+    with_active, iters = 0, []
+    for x0, theta, P in sets[problem]:
+        _, H, g = C.condense(problem, x0, theta, P)
+        st, z, W, it = C.qp_solve(problem, H, g, lb, ub)
+        assert st == 0, f"status {st}"
+        iters.append(it)
+        with_active += int(np.any(W != 0))
+        u_ref = qrqp(x0, theta.T, P).T.ravel()
+        z_daqp, _, flag, _ = daqp.solve(H, g, np.zeros((0, nz)), ub, lb, primal_tol=1e-12)
+        assert flag == 1
+        worst_qrqp = max(worst_qrqp, np.max(np.abs(z[:o.nu] - u_ref[:o.nu])))
+        worst_daqp = max(worst_daqp, np.max(np.abs(z - z_daqp)))
+    assert worst_qrqp <= TOL_DOUBLE, worst_qrqp
+    assert worst_daqp <= TOL_DOUBLE, worst_daqp
+    assert with_active >= 0.5 * N_SETS        # many sets with active bounds
+    assert max(iters) <= o.max_iterations     # the cap was never the answer
+
+
+@pytest.mark.parametrize("problem", ["att", "pos"])
+def test_float_build_agrees(C, Cf, att_ocp, pos_ocp, sets, problem):
+    o = att_ocp if problem == "att" else pos_ocp
+    lb, ub = np.tile(o.u_lb, o.horizon), np.tile(o.u_ub, o.horizon)
+    scale = np.max(np.abs(o.u_ub))
+    worst = 0.0
+    for x0, theta, P in sets[problem][:100]:
+        _, H, g = C.condense(problem, x0, theta, P)
+        _, z, _, _ = C.qp_solve(problem, H, g, lb, ub)
+        _, Hf, gf = Cf.condense(problem, x0, theta, P)
+        stf, zf, _, _ = Cf.qp_solve(problem, Hf, gf, lb, ub)
+        assert stf in (0, 1)
+        worst = max(worst, np.max(np.abs(zf[:o.nu] - z[:o.nu])) / scale)
+    assert worst <= TOL_FLOAT_REL, worst
+
+
+def test_attitude_mpc_glue_matches_components(C, cfg):
+    """bdq_att_mpc_solve = segment + condense + QP with the documented parameter vector."""
+    m = C.ffi.new("bdq_att_mpc *")
+    C.lib.bdq_att_mpc_init(m)
+    rng = np.random.default_rng(5)
+    nz = C.dims["att"][3]
+    lim = np.array(cfg.attitude_mpc.torque_max_N_m)
+    for _ in range(20):
+        s = rng.standard_normal(3); s /= np.linalg.norm(s)
+        om = rng.normal(0, 3, 3); tau_z = 0.1; tau_hat = rng.normal(0, 1, 3)
+        C.lib.bdq_att_mpc_init(m)
+        C.lib.bdq_att_mpc_reference(m, C.ffi.addressof(C.lib.bdq_lkt_default), C.buf(s, 3))
+        out = C.out(2)
+        C.lib.bdq_att_mpc_solve(m, C.buf(s, 3), C.buf(om, 3), tau_z, C.buf(tau_hat, 3), out)
+        _, rs, rw, _ = C.lkt_segment(s, [0, 1], C.dims["att"][2] + 1, C.lib.BDQ_ATT_LKT_STRIDE)
+        x0 = np.concatenate([s, om[:2]])
+        P = np.concatenate([[om[2], tau_z], om, tau_hat])
+        _, H, g = C.condense("att", x0, np.hstack([rs, rw]), P)
+        _, z, _, _ = C.qp_solve("att", H, g, np.tile(-lim, nz // 2), np.tile(lim, nz // 2))
+        assert np.allclose(C.arr(out, 2), z[:2], atol=1e-10)
