@@ -116,6 +116,7 @@ class RotorSpec:
     yaw_moment_per_thrust_m: float
     max_speed_rad_s: float
     reversible: bool
+    time_constant_s: float  # first-order motor (torque) lag the attitude MPC models
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,7 @@ class ControlSpec:
     dt_max_s: float
     gyro_timeout_s: float
     pose_timeout_s: float
+    thrust_tilt_compensation_max_deg: float  # 0: T = u.b3 exactly (eq. 12)
 
     @property
     def dt_s(self) -> float:
@@ -169,6 +171,7 @@ class PositionMpcSpec:
     p_vel: tuple
     accel_min_body_m_s2: tuple
     accel_max_body_m_s2: tuple
+    bound_frame_max_tilt_deg: float  # above this tilt error, (10) uses R_d instead of R
     max_iterations: int
 
 
@@ -297,7 +300,8 @@ def _read(doc: dict) -> dict:
         _num(t, s, "thrust_coeff_neg_N_s2", 0.0, 1.0, lo_open=True),
         _num(t, s, "yaw_moment_per_thrust_m", 0.0, 1.0, lo_open=True),
         _num(t, s, "max_speed_rad_s", 1.0, 1e5),
-        _bool(t, s, "reversible"))
+        _bool(t, s, "reversible"),
+        _num(t, s, "time_constant_s", 0.0, 1.0))
 
     s = "control"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(ControlSpec)})
@@ -307,7 +311,8 @@ def _read(doc: dict) -> dict:
         _num(t, s, "dt_min_s", 0.0, 1.0, lo_open=True),
         _num(t, s, "dt_max_s", 0.0, 1.0, lo_open=True),
         _num(t, s, "gyro_timeout_s", 0.0, 10.0, lo_open=True),
-        _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True))
+        _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True),
+        _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0))
 
     s = "eso"; t = _section(doc, s)
     _no_extra(t, s, {"bandwidth_rad_s"})
@@ -342,6 +347,7 @@ def _read(doc: dict) -> dict:
         _vec(t, s, "p_pos", 3, 0.0, 1e9), _vec(t, s, "p_vel", 3, 0.0, 1e9),
         _vec(t, s, "accel_min_body_m_s2", 3, -1000.0, 1000.0),
         _vec(t, s, "accel_max_body_m_s2", 3, -1000.0, 1000.0),
+        _num(t, s, "bound_frame_max_tilt_deg", 0.0, 180.0),
         _int(t, s, "max_iterations", 1, 10000))
 
     s = "yaw"; t = _section(doc, s)

@@ -10,15 +10,19 @@ equations; codegen/sxc.py prints them as C, and a templated loop condenses them 
 QP  min 1/2 z'Hz + g'z, lb <= z <= ub  over z = (u_0, ..., u_{N-1}).
 
 Attitude (eqs. 13-15), body-frame reduced attitude (DESIGN.md §3.2-3.3):
-    x = (s, Omega_xy), s = R^T R_d e_z the desired thrust axis seen from the body, u = tau_xy.
+    x = (s, Omega_xy, tau_act), s = R^T R_d e_z the desired thrust axis seen from the body,
+    tau_act the tilt torque the rotors give now, u = tau_xy the torque commanded.
     s_{k+1}      = s_k + dt * (s_ref,k x Omega_k),          Omega_k = (Omega_xy,k, Omega_z)
     Omega_xy,k+1 = Omega_xy,k + dt * [I^-1 (tau_k - Omega_lin x I Omega_k + tau_hat)]_xy
-  with tau_k = (u_k, tau_z) and per-solve parameters Omega_z, tau_z (from the yaw law),
+    tau_act,k+1  = a tau_act,k + (1 - a) u_k,                a = exp(-dt / rotor.time_constant_s)
+  with tau_k = (tau_act,k, tau_z) and per-solve parameters Omega_z, tau_z (from the yaw law),
   Omega_lin (the rate the gyroscopic term is frozen at) and tau_hat (ESO).
     L_k = |s_ref,k - s_k|^2_Qb3 + |Omega_ref,k - Omega_xy,k|^2_QOmega + |u_k - u_ff|^2_Ru
   u_ff = (Omega_lin x I Omega_lin - tau_hat)_xy is the torque that cancels the estimated
   disturbance (ADRC compensation): weighting u - u_ff instead of the paper's bare u leaves no
   steady tilt offset under a sustained disturbance (a captured ball).
+  The motor-lag states are not in eq. (13): without them the MPC (2 ms stages) limit-cycles
+  against 30 ms motors (measured: +-10 deg at 2 Hz, then a crash, on the paper's vehicle).
 
 Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
     x = (p, v), u = f_b = R0^T u_tran (force in the body frame at the solve time),
@@ -156,23 +160,26 @@ def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
     Iinv = ca.DM(np.linalg.inv(cfg.vehicle.inertia))
     Qb, Qw, Ru = _weights(a.q_b3), _weights(a.q_omega), _weights(a.r_torque)
     Pb, Pw = _weights(a.p_b3), _weights(a.p_omega)
+    # motor lag: the torque acting follows the command through exp(-dt / T_m) per stage
+    lag = float(np.exp(-dt / cfg.rotor.time_constant_s)) if cfg.rotor.time_constant_s > 0 else 0.0
 
-    x = ca.SX.sym("x", 5); u = ca.SX.sym("u", 2)
+    x = ca.SX.sym("x", 7); u = ca.SX.sym("u", 2)
     th = ca.SX.sym("theta", 5); P = ca.SX.sym("P", 8)
-    s, w = x[0:3], x[3:5]
+    s, w, tau_act = x[0:3], x[3:5], x[5:7]
     s_ref, w_ref = th[0:3], th[3:5]
     omega_z, tau_z, omega_lin, tau_hat = P[0], P[1], P[2:5], P[5:8]
     omega = ca.vertcat(w, omega_z)
-    tau = ca.vertcat(u, tau_z)
+    tau = ca.vertcat(tau_act, tau_z)
     omega_dot = Iinv @ (tau - ca.cross(omega_lin, I @ omega) + tau_hat)
-    x_next = ca.vertcat(s + dt * ca.cross(s_ref, omega), w + dt * omega_dot[0:2])
+    x_next = ca.vertcat(s + dt * ca.cross(s_ref, omega), w + dt * omega_dot[0:2],
+                        lag * tau_act + (1.0 - lag) * u)
     u_ff = (ca.cross(omega_lin, I @ omega_lin) - tau_hat)[0:2]
     es, ew, eu = s_ref - s, w_ref - w, u - u_ff
     L = ca.bilin(Qb, es, es) + ca.bilin(Qw, ew, ew) + ca.bilin(Ru, eu, eu)
     LN = ca.bilin(Pb, es, es) + ca.bilin(Pw, ew, ew)
     args = [x, u, th, P]
     return LtvOcp(
-        name="att", nx=5, nu=2, horizon=a.horizon, n_stage_param=5, n_solve_param=8, dt_s=dt,
+        name="att", nx=7, nu=2, horizon=a.horizon, n_stage_param=5, n_solve_param=8, dt_s=dt,
         u_lb=tuple(-t for t in a.torque_max_N_m), u_ub=tuple(a.torque_max_N_m),
         dynamics=ca.Function("att_f", args, [x_next]),
         stage_cost=ca.Function("att_L", args, [L]),

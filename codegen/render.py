@@ -120,6 +120,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "motors": [{"x": f"{p[0]:.4f}", "y": f"{p[1]:.4f}", "spin": spin_name[s]}
                    for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin)],
         "torque_max": list(cfg.attitude_mpc.torque_max_N_m),
+        "time_constant_s": cfg.rotor.time_constant_s,
         "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),
         "max_iterations": None,  # set per template below
         "a_min": list(cfg.position_mpc.accel_min_body_m_s2),
@@ -127,6 +128,8 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "f_min": [cfg.vehicle.mass_kg * a for a in cfg.position_mpc.accel_min_body_m_s2],
         "f_max": [cfg.vehicle.mass_kg * a for a in cfg.position_mpc.accel_max_body_m_s2],
         "size_hint_kb": size_hint,
+        "thrust_comp_cos2": math.cos(math.radians(cfg.control.thrust_tilt_compensation_max_deg)) ** 2,
+        "bound_frame_max_tilt_rad": math.radians(cfg.position_mpc.bound_frame_max_tilt_deg),
     }
 
 

@@ -36,8 +36,8 @@ void bdq_att_mpc_reference(bdq_att_mpc *m, const bdq_lkt *lkt, const bdq_real s[
 }
 
 bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_real omega_rad_s[3],
-                                bdq_real tau_z_N_m, const bdq_real tau_hat_N_m[3],
-                                bdq_real tau_xy_N_m[2])
+                                const bdq_real tau_act_xy_N_m[2], bdq_real tau_z_N_m,
+                                const bdq_real tau_hat_N_m[3], bdq_real tau_xy_N_m[2])
 {
     bdq_real x0[BDQ_ATT_NX], P[BDQ_ATT_NP];
     bdq_qp_status st;
@@ -53,6 +53,7 @@ bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_r
     }
     x0[0] = s[0]; x0[1] = s[1]; x0[2] = s[2];
     x0[3] = omega_rad_s[0]; x0[4] = omega_rad_s[1];
+    x0[5] = tau_act_xy_N_m[0]; x0[6] = tau_act_xy_N_m[1];
     P[0] = omega_rad_s[2];
     P[1] = tau_z_N_m;
     P[2] = omega_rad_s[0]; P[3] = omega_rad_s[1]; P[4] = omega_rad_s[2];

@@ -5,24 +5,24 @@
 bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
                                 bdq_att_condense_work *w, bdq_real *H, bdq_real *g)
 {
-    bdq_real S[25], T[25], lam[5], tmp[5];
-    bdq_real D[10], E[10], E2[10];
+    bdq_real S[49], T[49], lam[7], tmp[7];
+    bdq_real D[14], E[14], E2[14];
     int i, j, a, b, k;
 
     if (!x0 || !theta || !P || !w || !H || !g) {
         return BDQ_ERR_ARG;
     }
     /* forward: stage data and the free response xbar */
-    for (a = 0; a < 5; ++a) {
+    for (a = 0; a < 7; ++a) {
         w->xbar[0][a] = x0[a];
     }
     for (k = 0; k < BDQ_ATT_N; ++k) {
         bdq_att_stage(theta + k * BDQ_ATT_NTHETA, P, w->A[k], w->B[k], w->c[k],
                       w->Q[k], w->R[k], w->q[k], w->r[k]);
-        for (a = 0; a < 5; ++a) {
+        for (a = 0; a < 7; ++a) {
             bdq_real s = w->c[k][a];
-            for (b = 0; b < 5; ++b) {
-                s += w->A[k][a * 5 + b] * w->xbar[k][b];
+            for (b = 0; b < 7; ++b) {
+                s += w->A[k][a * 7 + b] * w->xbar[k][b];
             }
             w->xbar[k + 1][a] = s;
         }
@@ -30,13 +30,13 @@ bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq
     bdq_att_terminal(theta + BDQ_ATT_N * BDQ_ATT_NTHETA, P, w->Q[BDQ_ATT_N], w->q[BDQ_ATT_N]);
 
     /* backward: S = Q_N, lam = Q_N xbar_N + q_N */
-    for (a = 0; a < 25; ++a) {
+    for (a = 0; a < 49; ++a) {
         S[a] = w->Q[BDQ_ATT_N][a];
     }
-    for (a = 0; a < 5; ++a) {
+    for (a = 0; a < 7; ++a) {
         bdq_real s = w->q[BDQ_ATT_N][a];
-        for (b = 0; b < 5; ++b) {
-            s += w->Q[BDQ_ATT_N][a * 5 + b] * w->xbar[BDQ_ATT_N][b];
+        for (b = 0; b < 7; ++b) {
+            s += w->Q[BDQ_ATT_N][a * 7 + b] * w->xbar[BDQ_ATT_N][b];
         }
         lam[a] = s;
     }
@@ -44,18 +44,18 @@ bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq
         const bdq_real *Bi = w->B[i];
         /* D = B_i' S_{i+1}  (nu x nx) */
         for (a = 0; a < 2; ++a) {
-            for (b = 0; b < 5; ++b) {
+            for (b = 0; b < 7; ++b) {
                 bdq_real s = BDQ_R(0.0);
-                for (k = 0; k < 5; ++k) {
-                    s += Bi[k * 2 + a] * S[k * 5 + b];
+                for (k = 0; k < 7; ++k) {
+                    s += Bi[k * 2 + a] * S[k * 7 + b];
                 }
-                D[a * 5 + b] = s;
+                D[a * 7 + b] = s;
             }
         }
         /* g_i = r_i + B_i' lam_{i+1} */
         for (a = 0; a < 2; ++a) {
             bdq_real s = w->r[i][a];
-            for (k = 0; k < 5; ++k) {
+            for (k = 0; k < 7; ++k) {
                 s += Bi[k * 2 + a] * lam[k];
             }
             g[i * 2 + a] = s;
@@ -64,9 +64,9 @@ bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq
         for (a = 0; a < 2; ++a) {
             for (b = 0; b <= a; ++b) {
                 bdq_real s1 = BDQ_R(0.0), s2 = BDQ_R(0.0), h;
-                for (k = 0; k < 5; ++k) {
-                    s1 += D[a * 5 + k] * Bi[k * 2 + b];
-                    s2 += D[b * 5 + k] * Bi[k * 2 + a];
+                for (k = 0; k < 7; ++k) {
+                    s1 += D[a * 7 + k] * Bi[k * 2 + b];
+                    s2 += D[b * 7 + k] * Bi[k * 2 + a];
                 }
                 h = BDQ_R(0.5) * (w->R[i][a * 2 + b] + w->R[i][b * 2 + a] + s1 + s2);
                 H[(i * 2 + a) * BDQ_ATT_NZ + i * 2 + b] = h;
@@ -74,29 +74,29 @@ bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq
             }
         }
         /* H_ij = D A_i A_{i-1} ... A_{j+1} B_j, j < i */
-        for (a = 0; a < 10; ++a) {
+        for (a = 0; a < 14; ++a) {
             E[a] = D[a];
         }
         for (j = i - 1; j >= 0; --j) {
             const bdq_real *Aj1 = w->A[j + 1];
             const bdq_real *Bj = w->B[j];
             for (a = 0; a < 2; ++a) {
-                for (b = 0; b < 5; ++b) {
+                for (b = 0; b < 7; ++b) {
                     bdq_real s = BDQ_R(0.0);
-                    for (k = 0; k < 5; ++k) {
-                        s += E[a * 5 + k] * Aj1[k * 5 + b];
+                    for (k = 0; k < 7; ++k) {
+                        s += E[a * 7 + k] * Aj1[k * 7 + b];
                     }
-                    E2[a * 5 + b] = s;
+                    E2[a * 7 + b] = s;
                 }
             }
-            for (a = 0; a < 10; ++a) {
+            for (a = 0; a < 14; ++a) {
                 E[a] = E2[a];
             }
             for (a = 0; a < 2; ++a) {
                 for (b = 0; b < 2; ++b) {
                     bdq_real s = BDQ_R(0.0);
-                    for (k = 0; k < 5; ++k) {
-                        s += E[a * 5 + k] * Bj[k * 2 + b];
+                    for (k = 0; k < 7; ++k) {
+                        s += E[a * 7 + k] * Bj[k * 2 + b];
                     }
                     H[(i * 2 + a) * BDQ_ATT_NZ + j * 2 + b] = s;
                     H[(j * 2 + b) * BDQ_ATT_NZ + i * 2 + a] = s;
@@ -109,35 +109,35 @@ bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq
         /* S_i = Q_i + A_i' S_{i+1} A_i ; lam_i = Q_i xbar_i + q_i + A_i' lam_{i+1} */
         {
             const bdq_real *Ai = w->A[i];
-            for (a = 0; a < 5; ++a) {          /* T = S A_i */
-                for (b = 0; b < 5; ++b) {
+            for (a = 0; a < 7; ++a) {          /* T = S A_i */
+                for (b = 0; b < 7; ++b) {
                     bdq_real s = BDQ_R(0.0);
-                    for (k = 0; k < 5; ++k) {
-                        s += S[a * 5 + k] * Ai[k * 5 + b];
+                    for (k = 0; k < 7; ++k) {
+                        s += S[a * 7 + k] * Ai[k * 7 + b];
                     }
-                    T[a * 5 + b] = s;
+                    T[a * 7 + b] = s;
                 }
             }
-            for (a = 0; a < 5; ++a) {
+            for (a = 0; a < 7; ++a) {
                 bdq_real s = w->q[i][a];
-                for (k = 0; k < 5; ++k) {
-                    s += Ai[k * 5 + a] * lam[k] + w->Q[i][a * 5 + k] * w->xbar[i][k];
+                for (k = 0; k < 7; ++k) {
+                    s += Ai[k * 7 + a] * lam[k] + w->Q[i][a * 7 + k] * w->xbar[i][k];
                 }
                 tmp[a] = s;
             }
-            for (a = 0; a < 5; ++a) {
+            for (a = 0; a < 7; ++a) {
                 lam[a] = tmp[a];
             }
-            for (a = 0; a < 5; ++a) {          /* S = Q_i + A_i' T, symmetrised */
+            for (a = 0; a < 7; ++a) {          /* S = Q_i + A_i' T, symmetrised */
                 for (b = 0; b <= a; ++b) {
                     bdq_real s1 = BDQ_R(0.0), s2 = BDQ_R(0.0), h;
-                    for (k = 0; k < 5; ++k) {
-                        s1 += Ai[k * 5 + a] * T[k * 5 + b];
-                        s2 += Ai[k * 5 + b] * T[k * 5 + a];
+                    for (k = 0; k < 7; ++k) {
+                        s1 += Ai[k * 7 + a] * T[k * 7 + b];
+                        s2 += Ai[k * 7 + b] * T[k * 7 + a];
                     }
-                    h = BDQ_R(0.5) * (w->Q[i][a * 5 + b] + w->Q[i][b * 5 + a] + s1 + s2);
-                    S[a * 5 + b] = h;
-                    S[b * 5 + a] = h;
+                    h = BDQ_R(0.5) * (w->Q[i][a * 7 + b] + w->Q[i][b * 7 + a] + s1 + s2);
+                    S[a * 7 + b] = h;
+                    S[b * 7 + a] = h;
                 }
             }
         }

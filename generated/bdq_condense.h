@@ -9,14 +9,14 @@
 #include "bdq_models.h"
 
 typedef struct {
-    bdq_real A[BDQ_ATT_N][25];
-    bdq_real B[BDQ_ATT_N][10];
-    bdq_real c[BDQ_ATT_N][5];
-    bdq_real Q[BDQ_ATT_N + 1][25];
-    bdq_real q[BDQ_ATT_N + 1][5];
+    bdq_real A[BDQ_ATT_N][49];
+    bdq_real B[BDQ_ATT_N][14];
+    bdq_real c[BDQ_ATT_N][7];
+    bdq_real Q[BDQ_ATT_N + 1][49];
+    bdq_real q[BDQ_ATT_N + 1][7];
     bdq_real R[BDQ_ATT_N][4];
     bdq_real r[BDQ_ATT_N][2];
-    bdq_real xbar[BDQ_ATT_N + 1][5];
+    bdq_real xbar[BDQ_ATT_N + 1][7];
 } bdq_att_condense_work;
 
 /* x0[nx]; theta[(N+1) * NTHETA] (stage k at theta + k*NTHETA); P[NP];

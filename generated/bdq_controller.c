@@ -80,7 +80,11 @@ bdq_status bdq_controller_init(bdq_controller *c)
         c->u_applied[i] = BDQ_R(0.0);
         c->motor_cmd_rad_s[i] = BDQ_R(0.0);
     }
+    for (i = 0; i < 3; ++i) {
+        c->tau_act_N_m[i] = BDQ_R(0.0);
+    }
     c->unusable_s = BDQ_R(0.0);
+    c->tilt_error_rad = BDQ_R(0.0);
     c->tick = 0u;
     c->eso_started = 0;
     return BDQ_OK;
@@ -160,7 +164,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     dt = in->dt_s;
     if (!bdq_isfinite(dt) || dt < BDQ_DT_MIN_S || dt > BDQ_DT_MAX_S) {
         out->bad_input |= BDQ_BAD_DT;
-        dt = bdq_isfinite(dt) ? bdq_clamp(dt, BDQ_DT_MIN_S, BDQ_DT_MAX_S) : BDQ_ATT_DT_S;
+        dt = bdq_isfinite(dt) ? bdq_clamp(dt, BDQ_DT_MIN_S, BDQ_DT_MAX_S) : BDQ_TICK_DT_S;
     }
     if (bdq_all_finite(sp->pos_m, 3) && bdq_all_finite(sp->vel_m_s, 3) && bdq_isfinite(sp->yaw_rad) &&
         bdq_all_finite(sp->flip_axis, 2) && sp->mode_request >= -1 && sp->mode_request <= 1) {
@@ -222,14 +226,22 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     bdq_quat_to_rot(q, R);
 
-    /* ---- 1. ESO on the torque the motors were commanded to give (or measured) ---- */
+    /* ---- 1. ESO on the torque acting: measured, or the commanded (saturated) torque through
+     *         the motor lag; never the MPC's unsaturated request ---- */
     BDQ_PROBE_BEGIN(BDQ_PROBE_ESO);
     if (speed_ok) {
         bdq_real u_meas[4];
         bdq_alloc_wrench(in->motor_speed_rad_s, u_meas);
-        torque_in[0] = u_meas[0]; torque_in[1] = u_meas[1]; torque_in[2] = u_meas[2];
+        c->tau_act_N_m[0] = u_meas[0]; c->tau_act_N_m[1] = u_meas[1]; c->tau_act_N_m[2] = u_meas[2];
     } else {
-        torque_in[0] = c->u_applied[0]; torque_in[1] = c->u_applied[1]; torque_in[2] = c->u_applied[2];
+        /* backward-Euler step of the first-order lag: stable for any dt */
+        const bdq_real k = dt / (BDQ_MOTOR_TIME_CONSTANT_S + dt);
+        for (i = 0; i < 3; ++i) {
+            c->tau_act_N_m[i] += k * (c->u_applied[i] - c->tau_act_N_m[i]);
+        }
+    }
+    for (i = 0; i < 3; ++i) {
+        torque_in[i] = c->tau_act_N_m[i];
     }
     if (!c->eso_started) {
         bdq_eso_init(&c->eso, omega);
@@ -262,13 +274,24 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     out->flip = flip;
     out->mode = c->sw.mode;
 
-    /* ---- 3. position MPC every BDQ_POS_EVERY_N_TICKS ticks ---- */
+    /* ---- 3. position MPC every BDQ_POS_EVERY_N_TICKS ticks. The bounds (10) are taken in the
+     *         measured frame R0 = R, except while the tilt error is large (a flip): the body
+     *         frame is then transient and would drag b3_d along with it; R_d is where it goes. */
     if (c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
         if (pose_ok) {
             static const bdq_real f_xi[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
+            const int use_rd = flip != BDQ_FLIP_NONE || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD;
+            bdq_real R0[9];
+            if (use_rd) {   /* R_d of this mode from the force held since the last solve */
+                bdq_yaw_desired_rotation(c->u_tran_N, c->sp.yaw_rad, c->sw.mode == BDQ_MODE_REVERSED, R0);
+            } else {
+                for (i = 0; i < 9; ++i) {
+                    R0[i] = R[i];
+                }
+            }
             BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
-            out->pos_qp_status = (int)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R, c->sp.pos_m,
-                                                        c->sp.vel_m_s, f_xi, c->u_tran_N);
+            out->pos_qp_status = (int)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0,
+                                                        c->sp.pos_m, c->sp.vel_m_s, f_xi, c->u_tran_N);
             BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
             out->pos_qp_iterations = c->pos.iterations;
             out->pos_solved = 1;
@@ -297,6 +320,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         out->s[i] = s[i];
     }
     out->tilt_error_rad = bdq_atan2(bdq_sqrt(s[0] * s[0] + s[1] * s[1]), s[2]);
+    c->tilt_error_rad = out->tilt_error_rad;
 
     /* ---- 5. yaw about b3, then the LKT segment and the attitude MPC ---- */
     tau_z = bdq_yaw_torque(R, Rd, omega, tau_hat[2], c->params.yaw_kp_1_s2, c->params.yaw_kd_1_s);
@@ -304,15 +328,20 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     bdq_att_mpc_reference(&c->att, c->lkt, s);
     BDQ_PROBE_END(BDQ_PROBE_LKT);
     BDQ_PROBE_BEGIN(BDQ_PROBE_ATT_MPC);
-    out->att_qp_status = (int)bdq_att_mpc_solve(&c->att, s, omega, tau_z, tau_hat, tau_xy);
+    out->att_qp_status = (int)bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, tau_hat, tau_xy);
     BDQ_PROBE_END(BDQ_PROBE_ATT_MPC);
     out->att_qp_iterations = c->att.iterations;
 
-    /* ---- 6. collective T_d = u_tran . b3 (eq. 12) and allocation ---- */
+    /* ---- 6. collective T_d = u_tran . b3 (eq. 12), tilt-compensated, and allocation ---- */
     u_req[0] = tau_xy[0];
     u_req[1] = tau_xy[1];
     u_req[2] = tau_z;
-    u_req[3] = c->u_tran_N[0] * R[2] + c->u_tran_N[1] * R[5] + c->u_tran_N[2] * R[8];
+    {
+        const bdq_real proj = c->u_tran_N[0] * R[2] + c->u_tran_N[1] * R[5] + c->u_tran_N[2] * R[8];
+        const bdq_real uu = bdq_dot3(c->u_tran_N, c->u_tran_N);
+        const bdq_real den = proj * proj > uu * BDQ_THRUST_COMP_COS2 ? proj * proj : uu * BDQ_THRUST_COMP_COS2;
+        u_req[3] = den > BDQ_R(0.0) ? uu * proj / den : BDQ_R(0.0);
+    }
     if (!bdq_all_finite(u_req, 4)) {
         /* defensive: a non-finite solver output must not reach the motors */
         u_req[0] = u_req[1] = u_req[2] = BDQ_R(0.0);

@@ -88,9 +88,11 @@ typedef struct {
     bdq_switch sw;
     bdq_setpoint sp;               /* last valid setpoint */
     bdq_real u_tran_N[3];          /* held between position ticks */
-    bdq_real u_applied[4];         /* last allocated wrench: the ESO's input torque */
+    bdq_real u_applied[4];         /* last allocated wrench */
+    bdq_real tau_act_N_m[3];       /* torque acting now: measured, or u_applied through the motor lag */
     bdq_real motor_cmd_rad_s[4];   /* last command */
     bdq_real unusable_s;           /* time the rate/attitude has been unusable */
+    bdq_real tilt_error_rad;       /* last tilt error */
     uint32_t tick;
     int eso_started;
 } bdq_controller;

@@ -6,17 +6,17 @@
 
 #include "bdq_common.h"
 
-/* attitude MPC (eqs. 13-15): nx = 5, nu = 2, theta = 5 (s_ref[3], omega_ref_xy[2]),
+/* attitude MPC (eqs. 13-15): nx = 7, nu = 2, theta = 5 (s_ref[3], omega_ref_xy[2]),
  * P = 8 (omega_z, tau_z, omega_lin[3], tau_hat[3]). */
-#define BDQ_ATT_NX 5
+#define BDQ_ATT_NX 7
 #define BDQ_ATT_NU 2
 #define BDQ_ATT_N 20
 #define BDQ_ATT_NZ 40
 #define BDQ_ATT_NTHETA 5
 #define BDQ_ATT_NP 8
 #define BDQ_ATT_DT_S BDQ_R(0.002)
-void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[25], bdq_real B[10], bdq_real c[5], bdq_real Q[25], bdq_real R[4], bdq_real q[5], bdq_real r[2]);
-void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[25], bdq_real q[5]);
+void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
+void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[49], bdq_real q[7]);
 
 /* position MPC (eqs. 9-11): nx = 6, nu = 3, theta = 6 (p_ref[3], v_ref[3]),
  * P = 12 (R0[9] row-major, f_xi[3]). */

@@ -70,8 +70,8 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw);
 
 /* models, condensing, QP */
-void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[25], bdq_real B[10],
-                   bdq_real c[5], bdq_real Q[25], bdq_real R[4], bdq_real q[5], bdq_real r[2]);
+void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14],
+                   bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
 void bdq_pos_stage(const bdq_real theta[6], const bdq_real P[12], bdq_real A[36], bdq_real B[18],
                    bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
 typedef struct {{ ...; }} bdq_att_condense_work;
@@ -112,7 +112,8 @@ typedef struct {{ bdq_real H[...]; bdq_real g[...]; bdq_real lb[...]; bdq_real u
 void bdq_att_mpc_init(bdq_att_mpc *m);
 void bdq_att_mpc_reference(bdq_att_mpc *m, const bdq_lkt *lkt, const bdq_real s[3]);
 bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_real omega_rad_s[3],
-                                bdq_real tau_z_N_m, const bdq_real tau_hat_N_m[3], bdq_real tau_xy_N_m[2]);
+                                const bdq_real tau_act_xy_N_m[2], bdq_real tau_z_N_m,
+                                const bdq_real tau_hat_N_m[3], bdq_real tau_xy_N_m[2]);
 void bdq_pos_mpc_init(bdq_pos_mpc *m);
 bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq_real v_m_s[3],
                                 const bdq_real R0[9], const bdq_real p_ref_m[3], const bdq_real v_ref_m_s[3],

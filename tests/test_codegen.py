@@ -80,7 +80,7 @@ def test_float_codegen_compiles_and_links_without_python(tmp_path):
         'static bdq_controller c;\n'
         'int main(void) {\n'
         '  bdq_input in = {0}; bdq_setpoint sp = {0}; bdq_output o; int k;\n'
-        '  bdq_controller_init(&c); in.dt_s = BDQ_ATT_DT_S; in.q_wxyz[0] = 1.0f; sp.pos_m[2] = 1.0f;\n'
+        '  bdq_controller_init(&c); in.dt_s = BDQ_TICK_DT_S; in.q_wxyz[0] = 1.0f; sp.pos_m[2] = 1.0f;\n'
         '  in.pos_m[2] = 1.0f; sp.mode_request = -1;\n'
         '  for (k = 0; k < 100; ++k) { if (bdq_controller_step(&c, &in, &sp, &o) != BDQ_OK) return 1; }\n'
         '  printf("%d\\n", (int)(o.motor_cmd_rad_s[0]));\n'

@@ -23,19 +23,20 @@ def test_fhan_is_bounded_by_r(C):
             assert abs(C.fhan(x1, x2, 30.0, 0.002)) <= 30.0 + 1e-9
 
 
-def test_td_pi_step_paper_numbers(C, cfg):
+def test_td_pi_step_paper_numbers(C):
     """h = h0 = 2 ms, r = 30 rad/s^2: 90 % of a pi step in 0.50 +- 0.02 s, no overshoot (paper: 510 ms)."""
-    t = C.lkt_default()
+    r = 30.0
+    _, t, _ = C.lkt_generate(r, 0.002, 0.002)
     theta = math.pi - t["tilt"]
     k90 = int(np.argmax(theta >= 0.9 * math.pi))
     assert 0.48 <= k90 * t["step_s"] <= 0.52
     assert theta.max() <= math.pi + 1e-12
     # time-optimal with |accel| <= r: a rest-to-rest pi move takes 2 sqrt(pi / r) (bang-bang)
     settle = (t["n"] - 1) * t["step_s"]
-    assert settle == pytest.approx(2 * math.sqrt(math.pi / cfg.lkt.r_rad_s2), abs=0.01)
+    assert settle == pytest.approx(2 * math.sqrt(math.pi / r), abs=0.01)
     # acceleration never exceeds r (finite differences of the stored rate)
     acc = np.diff(t["rate"]) / t["step_s"]
-    assert np.max(np.abs(acc)) <= cfg.lkt.r_rad_s2 * (1 + 1e-9)
+    assert np.max(np.abs(acc)) <= r * (1 + 1e-9)
 
 
 def test_default_table_matches_runtime_generation(C, cfg):

@@ -22,7 +22,7 @@ def _att_params(C, rng):
         s = np.array([*rng.normal(0, 0.05, 2), -1.0]); s /= np.linalg.norm(s)
     _, rs, rw, _ = C.lkt_segment(s, [0.0, 1.0], N + 1, C.lib.BDQ_ATT_LKT_STRIDE)
     theta = np.hstack([rs, rw])                               # (N+1) x nth
-    x0 = np.concatenate([s, rng.normal(0, 4, 2)])
+    x0 = np.concatenate([s, rng.normal(0, 4, 2), rng.normal(0, 2, 2)])
     P = np.concatenate([[rng.normal(0, 2), rng.normal(0, 0.3)], rng.normal(0, 3, 3), rng.normal(0, 3, 3)])
     return x0, theta, P
 
@@ -113,9 +113,10 @@ def test_attitude_mpc_glue_matches_components(C, cfg):
         C.lib.bdq_att_mpc_init(m)
         C.lib.bdq_att_mpc_reference(m, C.ffi.addressof(C.lib.bdq_lkt_default), C.buf(s, 3))
         out = C.out(2)
-        C.lib.bdq_att_mpc_solve(m, C.buf(s, 3), C.buf(om, 3), tau_z, C.buf(tau_hat, 3), out)
+        tau_act = rng.normal(0, 1, 2)
+        C.lib.bdq_att_mpc_solve(m, C.buf(s, 3), C.buf(om, 3), C.buf(tau_act, 2), tau_z, C.buf(tau_hat, 3), out)
         _, rs, rw, _ = C.lkt_segment(s, [0, 1], C.dims["att"][2] + 1, C.lib.BDQ_ATT_LKT_STRIDE)
-        x0 = np.concatenate([s, om[:2]])
+        x0 = np.concatenate([s, om[:2], tau_act])
         P = np.concatenate([[om[2], tau_z], om, tau_hat])
         _, H, g = C.condense("att", x0, np.hstack([rs, rw]), P)
         _, z, _, _ = C.qp_solve("att", H, g, np.tile(-lim, nz // 2), np.tile(lim, nz // 2))

@@ -1,0 +1,139 @@
+"""What the controller measures: an IMU gyro and motion capture, with noise and latency.
+
+Timing. Each sensor samples on its own grid k / rate_hz. `Sensors.read(t_s, state)` is called by
+the simulation loop at every controller tick (or more often); at a call at or after a grid point
+not yet taken, the sensor samples the plant truth of that moment, stamps it with t_s, and puts it
+into its delay line (several missed grid points give one sample: there is one truth per call).
+A sample is delivered once t_s >= stamp + latency. `read` returns the newest delivered sample of
+each sensor together with its age (t_s - stamp) so the controller can detect stale data.
+
+Gyro (body rates, at the attitude rate by default):
+    omega_meas = omega + b + n,   n ~ N(0, (density * sqrt(rate))^2) per axis,
+    b(0) ~ N(0, gyro_bias_std^2), then b += N(0, (random_walk)^2 / rate) per sample.
+Motion capture (pose of the body origin O):
+    p_meas = p + N(0, sigma_p^2 I),   q_meas = q (x) exp(dtheta / 2), dtheta ~ N(0, sigma_a^2 I)
+    (a small rotation in the body frame);
+    v_meas = finite difference of the last two p_meas over their stamps (a mocap system gives
+    no velocity); the first sample takes the true velocity.
+All randomness comes from the one `numpy.random.Generator` given, in a fixed order, so a run is
+reproducible from its seed.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.frames import quat_mul
+from sim.plant import PlantState
+from sim.sim_config import SensorParams
+
+_EPS_S = 1e-9  # time comparisons tolerate float round-off of accumulated time
+
+
+@dataclass(frozen=True)
+class GyroSample:
+    stamp_s: float          # when the plant was sampled
+    age_s: float            # read time - stamp_s
+    omega_rad_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    stamp_s: float
+    age_s: float
+    p_m: np.ndarray
+    q_wxyz: np.ndarray
+    v_m_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class SensorReadout:
+    """Newest delivered sample of each sensor; None until its first one arrives."""
+    gyro: GyroSample | None
+    pose: PoseSample | None
+
+
+class _DelayLine:
+    """Samples (stamp, payload) delivered latency_s after their stamp; keeps the newest delivered."""
+
+    def __init__(self, rate_hz: float, latency_s: float):
+        self._period = 1.0 / rate_hz
+        self._latency = latency_s
+        self._next_due = 0.0
+        self._pending: deque = deque()
+        self.newest: tuple | None = None
+
+    def due(self, t_s: float) -> bool:
+        return t_s >= self._next_due - _EPS_S
+
+    def push(self, t_s: float, payload: tuple) -> None:
+        self._pending.append((t_s, payload))
+        self._next_due = (math.floor(t_s / self._period + _EPS_S) + 1) * self._period
+
+    def deliver(self, t_s: float) -> None:
+        while self._pending and t_s >= self._pending[0][0] + self._latency - _EPS_S:
+            self.newest = self._pending.popleft()
+
+
+class Sensors:
+    """Gyro + motion capture of one run."""
+
+    def __init__(self, params: SensorParams, rng: np.random.Generator):
+        self.params = params
+        self._rng = rng
+        self._gyro = _DelayLine(params.gyro_rate_hz, params.gyro_latency_s)
+        self._mocap = _DelayLine(params.mocap_rate_hz, params.mocap_latency_s)
+        self._gyro_sigma = params.gyro_noise_density_rad_s_sqrt_hz * math.sqrt(params.gyro_rate_hz)
+        self._bias_step_sigma = params.gyro_bias_random_walk_rad_s2_sqrt_hz / math.sqrt(params.gyro_rate_hz)
+        #: the current gyro bias [rad/s] (truth, for logs and tests)
+        self.gyro_bias_rad_s = rng.normal(0.0, params.gyro_bias_std_rad_s, 3) if params.gyro_bias_std_rad_s > 0 \
+            else np.zeros(3)
+        self._last_p: tuple[float, np.ndarray] | None = None
+
+    def read(self, t_s: float, state: PlantState) -> SensorReadout:
+        """Sample whatever is due at t_s from the truth `state`, return the newest delivered data."""
+        if self._gyro.due(t_s):
+            self._gyro.push(t_s, (self._measure_gyro(state.omega_rad_s),))
+        if self._mocap.due(t_s):
+            self._mocap.push(t_s, self._measure_pose(t_s, state))
+        self._gyro.deliver(t_s)
+        self._mocap.deliver(t_s)
+        gyro = pose = None
+        if self._gyro.newest is not None:
+            stamp, (omega,) = self._gyro.newest
+            gyro = GyroSample(stamp, t_s - stamp, omega)
+        if self._mocap.newest is not None:
+            stamp, (p, q, v) = self._mocap.newest
+            pose = PoseSample(stamp, t_s - stamp, p, q, v)
+        return SensorReadout(gyro, pose)
+
+    def _measure_gyro(self, omega: np.ndarray) -> np.ndarray:
+        if self._bias_step_sigma > 0.0:
+            self.gyro_bias_rad_s = self.gyro_bias_rad_s + self._rng.normal(0.0, self._bias_step_sigma, 3)
+        noise = self._rng.normal(0.0, self._gyro_sigma, 3) if self._gyro_sigma > 0.0 else 0.0
+        return np.asarray(omega, float) + self.gyro_bias_rad_s + noise
+
+    def _measure_pose(self, t_s: float, state: PlantState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sp, sa = self.params.mocap_position_noise_m, self.params.mocap_attitude_noise_rad
+        p = state.p_m + (self._rng.normal(0.0, sp, 3) if sp > 0.0 else 0.0)
+        q = np.asarray(state.q_wxyz, float)
+        if sa > 0.0:
+            q = quat_mul(q, _quat_exp(self._rng.normal(0.0, sa, 3)))
+        if self._last_p is None:
+            v = np.asarray(state.v_m_s, float).copy()
+        else:
+            v = (p - self._last_p[1]) / (t_s - self._last_p[0])
+        self._last_p = (t_s, p)
+        return p, q, v
+
+
+def _quat_exp(dtheta: np.ndarray) -> np.ndarray:
+    """Unit quaternion of the rotation vector dtheta."""
+    a = float(np.linalg.norm(dtheta))
+    if a == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate(([math.cos(a / 2.0)], math.sin(a / 2.0) / a * dtheta))
+

@@ -1,0 +1,238 @@
+"""Sphere impacts (momentum through contact, magnitudes against hand formulas), wind, combined
+loads, and the simulation parameters (loading, --set overrides, mismatch)."""
+import math
+
+import numpy as np
+import pytest
+
+from codegen.config import GRAVITY_M_S2, load, load_document
+from sim.disturbances import Ball, Combined, SphereImpact, Wind, resolve_contact
+from sim.plant import ExternalWrench, Plant, PlantState
+from sim.sim_config import (ImpactParams, WindParams, apply_overrides, load_sim_params,
+                            plant_params_from_config)
+
+CFG = load()
+PP = plant_params_from_config(CFG)
+I0 = PP.inertia
+
+
+def rotmat(q):
+    w, x, y, z = q
+    return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+
+
+def moving_plant():
+    q = np.array([0.97, 0.1, -0.2, 0.1])
+    q /= np.linalg.norm(q)
+    s = PlantState(0.0, np.array([0.3, -0.2, 2.0]), np.array([0.4, -0.1, 0.2]), q,
+                   np.array([1.5, -2.0, 0.7]), np.zeros(4))
+    return Plant(PP, s)
+
+
+def ball_touching(plant, point_body, speed, radius=0.05, mass=1.0):
+    """A sphere whose centre is just inside contact range above a body point, coming down."""
+    R = plant.rotation()
+    x = plant.to_world(np.asarray(point_body) + [0.0, 0.0, 0.99 * radius])
+    v = R @ np.array([0.3, -0.2, -speed]) + plant.v
+    return Ball(mass, radius, x, v)
+
+
+def momenta_bare(plant, ball):
+    """Linear momentum and angular momentum about the world origin, bare vehicle + free ball."""
+    m, mb = PP.mass_kg, ball.mass_kg
+    P = m * plant.v + mb * ball.v_m_s
+    L = np.cross(plant.p, m * plant.v) + rotmat(plant.q) @ I0 @ plant.omega + np.cross(ball.x_m, mb * ball.v_m_s)
+    return P, L, 0.5 * m * plant.v @ plant.v + 0.5 * plant.omega @ I0 @ plant.omega + 0.5 * mb * ball.v_m_s @ ball.v_m_s
+
+
+# ----------------------------------------------------------------------------- contact law
+@pytest.mark.parametrize("restitution", [0.0, 0.5, 1.0])
+def test_bounce_conserves_linear_and_angular_momentum(restitution):
+    plant = moving_plant()
+    ball = ball_touching(plant, (0.12, -0.1, 0.0), 4.0)
+    P0, L0, E0 = momenta_bare(plant, ball)
+    event = resolve_contact(plant, ball, PP.disc_radius_m, restitution, capture=False)
+    assert event is not None and np.linalg.norm(event.impulse_on_vehicle_N_s) > 1.0
+    P1, L1, E1 = momenta_bare(plant, ball)
+    np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.linalg.norm(P0))
+    np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-12 * np.linalg.norm(L0))
+    if restitution == 1.0:
+        assert E1 == pytest.approx(E0, rel=1e-12)
+    else:
+        assert E1 < E0
+    # Newton's law along the normal (level-ish disc, normal = b3 here)
+    n = plant.rotation()[:, 2]
+    v_after = (ball.v_m_s - plant.point_velocity(event.point_world_m)) @ n
+    assert v_after > 0.0 or restitution == 0.0
+
+
+def test_capture_conserves_momentum_and_the_sphere_moves_with_the_body():
+    plant = moving_plant()
+    ball = ball_touching(plant, (0.14, 0.14, 0.0), 5.0)
+    P0, L0, _ = momenta_bare(plant, ball)
+    event = resolve_contact(plant, ball, PP.disc_radius_m, 0.0, capture=True)
+    assert event is not None and event.captured
+    r = plant.to_body(event.point_world_m)
+    R = rotmat(plant.q)
+    v_ball = plant.v + R @ np.cross(plant.omega, r)
+    np.testing.assert_allclose(ball.v_m_s, v_ball, atol=1e-12)
+    m, mb = PP.mass_kg, 1.0
+    P1 = m * plant.v + mb * v_ball
+    L1 = np.cross(plant.p, m * plant.v) + R @ I0 @ plant.omega + np.cross(plant.p + R @ r, mb * v_ball)
+    np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.linalg.norm(P0))
+    np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-12 * np.linalg.norm(L0))
+    assert plant.mass_kg == pytest.approx(m + mb)
+    np.testing.assert_allclose(plant.com_body_m, mb * r / (m + mb), atol=1e-15)
+
+
+def test_no_contact_when_apart_or_separating():
+    plant = moving_plant()
+    far = ball_touching(plant, (0.0, 0.0, 0.2), 4.0)
+    assert resolve_contact(plant, far, PP.disc_radius_m, 0.5, False) is None
+    leaving = ball_touching(plant, (0.1, 0.0, 0.0), -4.0)
+    assert resolve_contact(plant, leaving, PP.disc_radius_m, 0.5, False) is None
+
+
+# ----------------------------------------------------------------------------- whole impacts
+def hover_and_hit(impact: ImpactParams, t_end=1.2):
+    s0 = PlantState.hover(PP, (0.0, 0.0, 2.0))
+    plant = Plant(PP, s0)
+    hit = SphereImpact(impact, PP)
+    jump = None
+    while plant.t_s < t_end - 1e-9:
+        om, v = plant.omega, plant.v
+        plant.step(s0.motor_speed_rad_s, 0.002, hit)
+        if hit.contacts and jump is None:
+            jump = (plant.omega - om, plant.v - v)
+    return plant, hit, jump
+
+
+def test_dropped_sphere_bounces_as_the_hand_formula_says():
+    e, h, rb, mb = 0.5, 1.0, 0.05, 1.0
+    plant, hit, (d_omega, d_v) = hover_and_hit(ImpactParams(mass_kg=mb, radius_m=rb, height_m=h,
+                                                            restitution=e, capture=False))
+    assert len(hit.contacts) == 1
+    assert hit.contacts[0].t_s == pytest.approx(1.0 - rb / math.sqrt(2 * GRAVITY_M_S2 * h), abs=0.001)
+    # vertical hit at arm r of a level body at rest: 1/m_eff = 1/m_b + 1/m + r^2 / I_perp
+    d1 = np.array(PP.motor_positions_m[0])
+    r = math.hypot(d1[0], d1[1])
+    speed = math.sqrt(2 * GRAVITY_M_S2 * (h - rb))  # the sphere centre is rb above the disc at contact
+    j = (1 + e) * speed / (1 / mb + 1 / PP.mass_kg + r * r / 0.083)
+    expected = j * np.array([-d1[1], d1[0], 0.0]) / 0.083  # d x (-j e_z) / I
+    np.testing.assert_allclose(d_omega, expected, rtol=5e-3)
+    assert d_v[2] == pytest.approx(-j / PP.mass_kg, rel=5e-3)
+    assert hit.ball is not None and not hit.captured  # it bounced off and flies on
+
+
+def test_captured_sphere_from_1m_and_2m_gives_several_rad_s():
+    _, hit1, (dw1, _) = hover_and_hit(ImpactParams(height_m=1.0))
+    plant2, hit2, (dw2, _) = hover_and_hit(ImpactParams(height_m=2.0))
+    assert hit1.captured and hit2.captured
+    assert 4.0 < np.linalg.norm(dw1) < 7.0          # DESIGN.md §5: a jump of several rad/s
+    assert np.linalg.norm(dw2) / np.linalg.norm(dw1) == pytest.approx(math.sqrt(2), rel=0.05)
+    assert plant2.mass_kg == pytest.approx(PP.mass_kg + 1.0)
+    # the attached sphere rides on the body at its hit point
+    np.testing.assert_allclose(hit2.position_m(plant2), plant2.to_world(hit2.attached_point_body_m))
+
+
+def test_thrown_ball_on_the_rim_pushes_the_vehicle_sideways():
+    e, mb, rb, u = 0.6, 0.6, 0.12, 3.0
+    imp = ImpactParams(mass_kg=mb, radius_m=rb, restitution=e, capture=False, azimuth_deg=0.0,
+                       velocity_m_s=(-u, 0.0, 0.0))
+    _, hit, (d_omega, d_v) = hover_and_hit(imp)
+    assert len(hit.contacts) == 1
+    J = hit.contacts[0].impulse_on_vehicle_N_s
+    assert J[0] < 0.0 and abs(J[1]) < 1e-9 and abs(J[2]) < 0.1 * abs(J[0])
+    j = (1 + e) * u / (1 / mb + 1 / PP.mass_kg)  # radial hit: no lever arm
+    assert d_v[0] == pytest.approx(-j / PP.mass_kg, rel=0.02)
+    assert np.linalg.norm(d_omega) < 0.1 * j * 0.21 / 0.083
+
+
+# ----------------------------------------------------------------------------- wind and combination
+def test_wind_drag_force():
+    wind = Wind(WindParams(speed_m_s=4.0, direction_deg=90.0, gust_amplitude_m_s=1.0,
+                           gust_frequency_hz=2.0, drag_coeff_N_s2_m2=0.05))
+    plant = Plant(PP, PlantState.hover(PP))
+    plant.t_s = 0.125  # quarter gust period: u = 5 m/s towards +y
+    np.testing.assert_allclose(wind.air_velocity_m_s(plant.t_s), [0.0, 5.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(wind.wrench(plant).force_world_N, [0.0, 0.05 * 25.0, 0.0], atol=1e-12)
+    still = Wind(WindParams(speed_m_s=3.0, drag_coeff_N_s2_m2=0.05))
+    hover = PlantState.hover(PP)
+    plant = Plant(PP, hover)
+    plant.step(hover.motor_speed_rad_s, 0.01, still)
+    assert plant.v[0] == pytest.approx(0.05 * 9.0 / PP.mass_kg * 0.01, rel=1e-3)
+
+
+class _PointLoad:
+    def __init__(self, w):
+        self.w = w
+
+    def wrench(self, plant):
+        return self.w
+
+    def after_substep(self, plant):
+        return None
+
+
+def test_combined_point_loads_equal_the_direct_load():
+    load_ = ExternalWrench(force_world_N=(0.1, 0, 0), torque_body_N_m=(0, 0.01, 0),
+                           point_force_world_N=(0.0, 0.5, 2.0), point_body_m=(0.2, 0.1, 0.0))
+    a, b = moving_plant(), moving_plant()
+    both = Combined(_PointLoad(load_), Wind(WindParams(speed_m_s=0.0, drag_coeff_N_s2_m2=0.0)))
+    for _ in range(100):
+        a.step([0.0] * 4, 0.002, load_)
+        b.step([0.0] * 4, 0.002, both)
+    np.testing.assert_allclose(b.omega, a.omega, atol=1e-12)
+    np.testing.assert_allclose(b.v, a.v, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- parameters
+def test_load_sim_params_copies_the_vehicle_and_reads_the_sim_tables():
+    sp = load_sim_params(CFG, load_document())
+    assert sp.plant.mass_kg == CFG.vehicle.mass_kg
+    assert sp.plant.inertia_kg_m2 == CFG.vehicle.inertia_kg_m2
+    assert sp.sensors.gyro_rate_hz == CFG.control.attitude_rate_hz
+    doc = {"sim": {"seed": 4, "plant": {"mass_kg": 2.5}, "impact": {"height_m": 2.0},
+                   "scenarios": {"anything": 1}}}
+    sp = load_sim_params(CFG, doc)
+    assert (sp.seed, sp.plant.mass_kg, sp.impact.height_m) == (4, 2.5, 2.0)
+    with pytest.raises(ValueError, match=r"plant\.mass_kgg"):
+        load_sim_params(CFG, {"sim": {"plant": {"mass_kgg": 2.5}}})
+    with pytest.raises(ValueError, match=r"wind\.speed_m_s.*number"):
+        load_sim_params(CFG, {"sim": {"wind": {"speed_m_s": "fast"}}})
+
+
+def test_apply_overrides_converts_types():
+    sp = load_sim_params(CFG, load_document())
+    out = apply_overrides(sp, {"impact.mass_kg": "2", "plant.mass_kg": "2.5", "wind.speed_m_s": "3",
+                               "impact.capture": "false", "impact.velocity_m_s": "[1, 0, -3]",
+                               "impact.offset_m": "0.1", "sensors.mocap_latency_s": "0.02",
+                               "plant.inertia_kg_m2": "[[0.1,0,0],[0,0.1,0],[0,0,0.2]]", "seed": "9"})
+    assert out.impact.mass_kg == 2.0 and out.impact.capture is False
+    assert out.impact.velocity_m_s == (1.0, 0.0, -3.0) and out.impact.offset_m == 0.1
+    assert out.plant.mass_kg == 2.5 and out.plant.inertia_kg_m2[2][2] == 0.2
+    assert out.wind.speed_m_s == 3.0 and out.sensors.mocap_latency_s == 0.02 and out.seed == 9
+    assert CFG.vehicle.mass_kg == 2.3  # mismatch: the controller's model is untouched
+    assert apply_overrides(out, {"impact.offset_m": "none"}).impact.offset_m is None
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("impact.masss_kg", "2", r"impact\.masss_kg: unknown field"),
+    ("foo.bar", "1", r"foo\.bar: unknown key"),
+    ("impact", "1", r"impact: unknown key"),
+    ("plant.mass_kg", "heavy", r"plant\.mass_kg: cannot read 'heavy' as a number"),
+    ("plant.mass_kg", "-1", r"plant\.mass_kg: -1\.0 outside allowed range"),
+    ("impact.capture", "maybe", r"impact\.capture: cannot read 'maybe' as true or false"),
+    ("plant.inertia_kg_m2", "[[1,0],[0,1]]", r"plant\.inertia_kg_m2"),
+    ("plant.inertia_kg_m2", "[[1,0,0],[0,-1,0],[0,0,1]]", r"plant\.inertia_kg_m2: must be positive definite"),
+    ("impact.restitution", "0.5", r"impact\.restitution: must be 0 when impact\.capture"),
+    ("impact.height_m", "20", r"impact\.t_s"),
+    ("plant.max_substep_s", "0.001", r"plant\.max_substep_s"),
+    ("seed", "x", r"seed: cannot read 'x' as an integer"),
+])
+def test_apply_overrides_rejects_bad_keys_and_values(key, value, message):
+    sp = load_sim_params(CFG, load_document())
+    with pytest.raises(ValueError, match=message):
+        apply_overrides(sp, {key: value})
