@@ -1,0 +1,329 @@
+"""Scenarios of the paper (Fig. 4-6) flown in closed loop: plant + sensors + disturbances +
+a controller (the generated C, a baseline, or the PX4 module in the loop).
+
+    bdq sim impact --set impact.height_m=2 --out out/impact2
+
+One tick = one attitude period: the controller sees the state estimate made from the sensors'
+newest samples (sim/estimator.py: gyro-propagated, delay-compensated motion capture, as PX4's
+EKF2 output; with the data ages), its command is held over the tick while the plant integrates
+(RK4 substeps), and one log row is recorded. A crash is a result (crashed: true), not an error.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from codegen import config as config_mod
+from sim import sim_config
+from sim.disturbances import Combined, SphereImpact, Wind
+from sim.flightlog import FlightLog, FlightLogRecorder
+from sim.plant import Plant, PlantState
+from sim.estimator import Estimator
+from sim.sensors import Sensors
+
+SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
+CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
+HOVER_ALTITUDE_M = 3.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What a scenario flies: duration, commanded mode changes and disturbances."""
+    name: str
+    duration_s: float
+    mode_requests: tuple = ()          # ((t_s, mode), ...) edge commands
+    impact: bool = False
+    basketball: bool = False
+    description: str = ""
+
+
+def scenario(name: str, params: sim_config.SimParams) -> Scenario:
+    if name == "hover":
+        return Scenario(name, 5.0, description="hover at 3 m")
+    if name == "flip":
+        return Scenario(name, 5.0, ((1.0, 1), (3.0, 0)),
+                        description="step +pi/2 -> -pi/2 -> +pi/2 (Fig. 4a)")
+    if name == "flips":
+        times = tuple((1.0 + 2.0 * k, (k + 1) % 2) for k in range(8))
+        return Scenario(name, 18.0, times, description="continuous flips every 2 s (Fig. 4b-c)")
+    if name == "impact":
+        return Scenario(name, params.impact.t_s + 3.0, impact=True,
+                        description=f"{params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m "
+                                    f"on the edge (Fig. 4d-g)")
+    if name == "basketball":
+        return Scenario(name, params.impact.t_s + 3.0, impact=True, basketball=True,
+                        description="600 g basketball thrown at the edge (Fig. 6)")
+    raise ValueError(f"scenario: {name!r} is not one of {', '.join(SCENARIOS)}")
+
+
+def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParams:
+    """The paper's real-flight test: a 600 g ball (radius 0.12 m) thrown at the edge, bouncing.
+    Speed assumed 6 m/s, 20 deg downward, from the side (not given in the paper)."""
+    v, a = 6.0, math.radians(20.0)
+    return replace(impact, mass_kg=0.6, radius_m=0.12, capture=False, restitution=0.6,
+                   velocity_m_s=(0.0, -v * math.cos(a), -v * math.sin(a)), azimuth_deg=90.0,
+                   offset_m=None if impact.offset_m is None else impact.offset_m)
+
+
+def make_controller(name: str, cfg):
+    """The controller under test (lazy imports: baselines and the module are optional)."""
+    from sim.controller import Controller
+    if name == "proposed":
+        return Controller()
+    if name == "no-eso":
+        return Controller(eso=False)
+    if name == "no-flip":
+        return Controller(flip=False)
+    if name == "one-way":
+        return Controller(reversible=False)
+    if name in ("lee", "px4"):
+        from sim import baselines
+        return baselines.make_controller(name, cfg)
+    if name == "px4-module":
+        from firmware_shim.host.sitl import Px4ModuleInLoop
+        return Px4ModuleInLoop()
+    raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+
+
+@dataclass
+class RunResult:
+    log: FlightLog
+    metrics: dict
+    inputs: dict = field(default_factory=dict)     # recorded controller inputs (for the M7 harness)
+    step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _InputRecorder:
+    """Every controller input of a run, as arrays (replayed bit-exactly on the emulated M7)."""
+    KEYS = (("dt_s", 1), ("q_wxyz", 4), ("omega_rad_s", 3), ("pos_m", 3), ("vel_m_s", 3),
+            ("gyro_age_s", 1), ("pose_age_s", 1), ("pos_sp_m", 3), ("vel_sp_m_s", 3), ("yaw_sp_rad", 1),
+            ("mode_request", 1), ("flip_axis", 2))
+
+    def __init__(self):
+        self.rows: dict[str, list] = {k: [] for k, _ in self.KEYS}
+
+    def add(self, kw: dict) -> None:
+        for k, _ in self.KEYS:
+            self.rows[k].append(np.atleast_1d(np.asarray(kw[k], dtype=float)))
+
+    def arrays(self) -> dict:
+        return {k: np.array(v) for k, v in self.rows.items()}
+
+
+def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
+        seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
+        record_inputs: bool = False, progress: bool = False) -> RunResult:
+    cfg = config_mod.load(config_path)
+    doc = config_mod.load_document(config_path)
+    params = sim_config.load_sim_params(cfg, doc)
+    if overrides:
+        params = sim_config.apply_overrides(params, overrides)
+    if seed is not None:
+        params = replace(params, seed=seed)
+    sc = scenario(scenario_name, params)
+    duration = sc.duration_s if duration_s is None else duration_s
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
+
+    dt = cfg.control.dt_s
+    rng = np.random.default_rng(params.seed)
+    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, HOVER_ALTITUDE_M)))
+    sensors = Sensors(params.sensors, rng)
+    parts = []
+    impact = None
+    if sc.impact:
+        ip = basketball_params(params.impact) if sc.basketball else params.impact
+        impact = SphereImpact(ip, params.plant)
+        parts.append(impact)
+    if params.wind.speed_m_s > 0 or params.wind.gust_amplitude_m_s > 0:
+        parts.append(Wind(params.wind))
+    ext = Combined(*parts) if parts else None
+    ctl = make_controller(controller, cfg)
+
+    w_max = params.plant.max_speed_rad_s
+    rec = FlightLogRecorder(capacity=int(duration / dt) + 8, w_max_rad_s=w_max,
+                            meta={"scenario": scenario_name, "controller": controller, "seed": params.seed})
+    inputs = _InputRecorder() if record_inputs else None
+    streamer = None
+    if mavlink:
+        from sim.mavlink_io import MavlinkStreamer
+        streamer = MavlinkStreamer(mavlink, realtime=True)
+    n = int(round(duration / dt))
+    bar = None
+    if progress and duration > 3.0:
+        from tqdm import tqdm
+        bar = tqdm(total=n, desc=f"{scenario_name}/{controller}", unit="tick", leave=False, file=sys.stderr)
+    requests = sorted(sc.mode_requests)
+    req_idx, mode_request = 0, -1
+    step_us = np.zeros(n)
+    onset_set = False
+    mode = 0
+    wall0 = time.perf_counter()
+    estimator = Estimator()
+    for k in range(n):
+        t = k * dt
+        while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
+            mode_request = requests[req_idx][1]
+            req_idx += 1
+        read = sensors.read(t, plant.state)
+        est = estimator.update(t, dt, read.gyro, read.pose)
+        kw = dict(dt_s=dt, **est,
+                  pos_sp_m=(0.0, 0.0, HOVER_ALTITUDE_M), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad=0.0,
+                  mode_request=mode_request, flip_axis=(1.0, 0.0))
+        if inputs is not None:
+            inputs.add(kw)
+        t0 = time.perf_counter_ns()
+        out = ctl.step(**kw)
+        step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
+        if out.flip:
+            rec.add_flip(t, "command" if out.flip == 1 else "disturbance")
+        mode = out.mode
+        plant.step(out.motor_cmd_rad_s, dt, ext)
+        if impact is not None and not onset_set and impact.contacts:
+            rec.set_disturbance_onset(impact.contacts[0].t_s if hasattr(impact.contacts[0], "t_s") else t)
+            onset_set = True
+        rec.append(t + dt, plant.p, plant.v, plant.q, plant.omega, plant.motor_speeds, out.motor_cmd_rad_s,
+                   mode, out.eso_accel_rad_s2)
+        if streamer is not None:
+            streamer.tick(t + dt, plant.p, plant.v, plant.q, plant.omega, plant.motor_speeds,
+                          out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
+        if bar is not None and k % 250 == 0:
+            bar.update(min(250, n - bar.n))
+        if plant.crashed:
+            step_us = step_us[:k + 1]
+            break
+    wall = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
+    if streamer is not None:
+        streamer.close()
+    log = rec.finish()
+    from sim.metrics import compute_metrics
+    m = compute_metrics(log, ground_z_m=params.plant.ground_z_m + 0.02)
+    m["crashed"] = bool(m.get("crashed") or plant.crashed)
+    if plant.crashed:
+        m["crash_reason"] = plant.crash_reason
+    sim_t = len(log) * dt
+    m.update({
+        "scenario": scenario_name, "controller": controller, "seed": params.seed,
+        "description": sc.description,
+        "realtime_factor": sim_t / wall if wall > 0 else None,
+        "controller_step_us": {"median": float(np.median(step_us)), "p99": float(np.percentile(step_us, 99)),
+                               "max": float(np.max(step_us))} if len(step_us) else None,
+    })
+    if impact is not None:
+        m["impact"] = {"mass_kg": impact.params.mass_kg, "height_m": impact.params.height_m,
+                       "captured": impact.captured, "contacts": len(impact.contacts)}
+    return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us)
+
+
+def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_threshold: float,
+                  motor_fraction: float, plots: bool = True) -> list[Path]:
+    from sim.flightlog import write_csv
+    from sim.mavlink_io import write_tlog
+    from sim.ulog_writer import write_ulog
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / "metrics.json"]
+    paths[0].write_text(json.dumps(_jsonable(res.metrics), indent=2, sort_keys=True) + "\n")
+    paths.append(write_csv(res.log, out_dir / "log.csv"))
+    write_ulog(res.log, out_dir / "log.ulg", w_max_rad_s=w_max_rad_s)
+    write_tlog(res.log, out_dir / "log.tlog")
+    paths += [out_dir / "log.ulg", out_dir / "log.tlog"]
+    if res.inputs:
+        np.savez_compressed(out_dir / "inputs.npz", **res.inputs)
+        paths.append(out_dir / "inputs.npz")
+    if plots:
+        from sim.plots import plot_run
+        paths += plot_run(res.log, res.metrics, out_dir, w_max_rad_s=w_max_rad_s,
+                          eso_threshold_rad_s2=eso_threshold, motor_speed_fraction=motor_fraction,
+                          prefix=res.metrics["scenario"])
+    return paths
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if hasattr(v, "to_dict"):
+        return v.to_dict()
+    return v
+
+
+def summary(m: dict) -> str:
+    def f(x, spec=".3g"):
+        return "-" if x is None else (format(x, spec) if isinstance(x, (int, float)) else str(x))
+    lines = [f"{m['scenario']} / {m['controller']} (seed {m['seed']}): {m.get('description', '')}",
+             f"  crashed {m['crashed']}   recovered {f(m.get('recovered'))}   recovery {f(m.get('recovery_time_s'))} s"
+             f"   final mode {m.get('final_mode')}",
+             f"  max tilt error {f(m.get('max_tilt_error_deg'))} deg   altitude loss {f(m.get('altitude_loss_m'))} m"
+             f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
+             f"  flips {[(round(e['t_s'], 3), e['cause']) for e in m.get('flips', [])]}"
+             f"   motor reversals {m.get('motor_reversals')}"
+             f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, {f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s"]
+    if m.get("flip_rise_90_s"):
+        lines.append(f"  flip rise 90 % {[round(x, 3) for x in m['flip_rise_90_s']]} s   overshoot "
+                     f"{[round(x, 2) for x in m['flip_overshoot_pct']]} %   altitude drop "
+                     f"{[round(x, 3) for x in m['altitude_drop_per_flip_m']]} m")
+    st = m.get("controller_step_us") or {}
+    lines.append(f"  realtime x{f(m.get('realtime_factor'), '.1f')}   controller step median {f(st.get('median'), '.1f')} us"
+                 f"  p99 {f(st.get('p99'), '.1f')} us")
+    return "\n".join(lines)
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"--set: {it!r} is not KEY=VALUE")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    try:
+        overrides = _parse_sets(args.set or [])
+        res = run(args.scenario, args.controller, config_path=args.config, overrides=overrides, seed=args.seed,
+                  duration_s=args.duration, mavlink=args.mavlink, record_inputs=args.record_inputs,
+                  progress=not args.no_progress)
+    except ValueError as e:
+        print(f"bdq sim: {e}", file=sys.stderr)
+        return 2
+    cfg = config_mod.load(args.config)
+    out = Path(args.out or f"out/{args.scenario}-{args.controller}")
+    write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
+                  eso_threshold=cfg.switching.eso_threshold_rad_s2,
+                  motor_fraction=cfg.switching.motor_speed_fraction)
+    print(summary(res.metrics))
+    print(f"  outputs in {out}/")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sim", help="fly a scenario in closed loop (the generated C in the loop)")
+    p.add_argument("scenario", choices=SCENARIOS)
+    p.add_argument("--controller", default="proposed", choices=CONTROLLERS)
+    p.add_argument("--config", default=None)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override impact.*, plant.*, wind.*, sensors.* (repeatable)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    p.add_argument("--out", default=None, help="output folder (default out/SCENARIO-CONTROLLER)")
+    p.add_argument("--mavlink", default=None, help="stream live, e.g. udp:127.0.0.1:14550")
+    p.add_argument("--record-inputs", action="store_true", help="also write inputs.npz (M7 replay)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_sim)
