@@ -137,6 +137,8 @@ class ControlSpec:
 @dataclass(frozen=True)
 class EsoSpec:
     bandwidth_rad_s: float
+    force_bandwidth_rad_s: float  # translational ESO for f_xi of eq. (9); 0: f_xi = 0 (paper)
+    force_max_tilt_deg: float     # the force ESO holds its estimate above this tilt error
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,8 @@ class AttitudeMpcSpec:
     p_b3: tuple
     p_omega: tuple
     torque_max_N_m: tuple
+    torque_floor_fraction: float  # eq. (14) per tick: the rotor envelope at T_d, at least this x max
+    envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (not in flips)
     max_iterations: int
 
 
@@ -315,8 +319,10 @@ def _read(doc: dict) -> dict:
         _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0))
 
     s = "eso"; t = _section(doc, s)
-    _no_extra(t, s, {"bandwidth_rad_s"})
-    out[s] = EsoSpec(_num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True))
+    _no_extra(t, s, {"bandwidth_rad_s", "force_bandwidth_rad_s", "force_max_tilt_deg"})
+    out[s] = EsoSpec(_num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True),
+                     _num(t, s, "force_bandwidth_rad_s", 0.0, 200.0),
+                     _num(t, s, "force_max_tilt_deg", 0.0, 180.0))
 
     s = "lkt"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(LktSpec)})
@@ -335,6 +341,8 @@ def _read(doc: dict) -> dict:
         _vec(t, s, "r_torque", 2, 0.0, 1e9, lo_open=True),
         _vec(t, s, "p_b3", 3, 0.0, 1e9), _vec(t, s, "p_omega", 2, 0.0, 1e9),
         _vec(t, s, "torque_max_N_m", 2, 0.0, 1e4, lo_open=True),
+        _num(t, s, "torque_floor_fraction", 0.0, 1.0),
+        _num(t, s, "envelope_below_tilt_deg", 0.0, 180.0),
         _int(t, s, "max_iterations", 1, 10000))
 
     s = "position_mpc"; t = _section(doc, s)

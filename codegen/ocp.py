@@ -62,6 +62,47 @@ class LtvOcp:
         return self.nu * self.horizon
 
     # ---------------------------------------------------------------- per-stage matrices
+    def sparsity_AB(self) -> tuple[ca.Sparsity, ca.Sparsity]:
+        """Structural patterns of A_k and B_k (the same for every stage and parameter)."""
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        th = ca.SX.sym("theta", self.n_stage_param)
+        P = ca.SX.sym("P", self.n_solve_param)
+        f = self.dynamics(x, u, th, P)
+        return ca.jacobian(f, x).sparsity(), ca.jacobian(f, u).sparsity()
+
+    def condensing_kernels(self) -> list[ca.Function]:
+        """The stage data with A, B as their structural nonzeros, and the products the condensing
+        needs, each exploiting that sparsity (CasADi drops every product with a structural zero).
+        Names are the C function names; matrix arguments are row-major dense unless *_nz."""
+        spA, spB = self.sparsity_AB()
+        nx, nu = self.nx, self.nu
+        Anz = ca.SX.sym("Anz", spA.nnz())
+        Bnz = ca.SX.sym("Bnz", spB.nnz())
+        A = ca.SX(spA, Anz)
+        B = ca.SX(spB, Bnz)
+        E = ca.SX.sym("E", nu, nx)
+        S = ca.SX.sym("S", nx, nx)
+        v = ca.SX.sym("v", nx)
+        dense = self.stage_matrices()
+        th = ca.SX.sym("theta", self.n_stage_param)
+        P = ca.SX.sym("P", self.n_solve_param)
+        Ad, Bd, c, Q, R, q, r = dense(th, P)
+        nzA = [ca.SX(Ad)[i, j] for i, j in zip(*spA.get_triplet())]
+        nzB = [ca.SX(Bd)[i, j] for i, j in zip(*spB.get_triplet())]
+        n = f"bdq_{self.name}"
+        return [
+            ca.Function(f"{n}_stage_nz", [th, P], [ca.vertcat(*nzA), ca.vertcat(*nzB), c, Q, R, q, r],
+                        ["theta", "P"], ["Anz", "Bnz", "c", "Q", "R", "q", "r"]),
+            ca.Function(f"{n}_EA", [E, Anz], [ca.densify(E @ A)], ["E", "Anz"], ["EA"]),
+            ca.Function(f"{n}_EB", [E, Bnz], [ca.densify(E @ B)], ["E", "Bnz"], ["EB"]),
+            ca.Function(f"{n}_BtS", [Bnz, S], [ca.densify(B.T @ S)], ["Bnz", "S"], ["BtS"]),
+            ca.Function(f"{n}_AtSA", [Anz, S], [ca.densify(A.T @ S @ A)], ["Anz", "S"], ["AtSA"]),
+            ca.Function(f"{n}_Av", [Anz, v], [ca.densify(A @ v)], ["Anz", "v"], ["Av"]),
+            ca.Function(f"{n}_Atv", [Anz, v], [ca.densify(A.T @ v)], ["Anz", "v"], ["Atv"]),
+            ca.Function(f"{n}_Btv", [Bnz, v], [ca.densify(B.T @ v)], ["Bnz", "v"], ["Btv"]),
+        ]
+
     def stage_matrices(self) -> ca.Function:
         """(theta_k, P) -> (A, B, c, Q, R, q, r), dense; L = 1/2 x'Qx + q'x + 1/2 u'Ru + r'u + const."""
         x = ca.SX.sym("x", self.nx)

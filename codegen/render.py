@@ -58,11 +58,17 @@ class _Problem:
     terminal_code: str
     stage_proto: str
     terminal_proto: str
+    nnz_A: int
+    nnz_B: int
+    kernel_codes: tuple
+    kernel_protos: tuple
 
 
 def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Problem:
     st = o.stage_matrices()
     te = o.terminal_matrices()
+    kernels = o.condensing_kernels()
+    spA, spB = o.sparsity_AB()
     return _Problem(
         name=o.name, NAME=o.name.upper(), title=title, nx=o.nx, nu=o.nu, horizon=o.horizon, nz=o.nz,
         n_stage_param=o.n_stage_param, n_solve_param=o.n_solve_param, dt_s=o.dt_s,
@@ -70,7 +76,10 @@ def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Prob
         stage_code=emit_function(st, f"bdq_{o.name}_stage", public=True),
         terminal_code=emit_function(te, f"bdq_{o.name}_terminal", public=True),
         stage_proto=prototype(st, f"bdq_{o.name}_stage"),
-        terminal_proto=prototype(te, f"bdq_{o.name}_terminal"))
+        terminal_proto=prototype(te, f"bdq_{o.name}_terminal"),
+        nnz_A=spA.nnz(), nnz_B=spB.nnz(),
+        kernel_codes=tuple(emit_function(f, f.name(), public=True) for f in kernels),
+        kernel_protos=tuple(prototype(f, f.name()) for f in kernels))
 
 
 def _lits(values) -> list[str]:
@@ -121,6 +130,11 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
                    for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin)],
         "torque_max": list(cfg.attitude_mpc.torque_max_N_m),
         "time_constant_s": cfg.rotor.time_constant_s,
+        "torque_floor": cfg.attitude_mpc.torque_floor_fraction,
+        "force_eso_tilt_rad": math.radians(cfg.eso.force_max_tilt_deg),
+        "envelope_tilt_rad": math.radians(cfg.attitude_mpc.envelope_below_tilt_deg),
+        "f_max_z": cfg.vehicle.mass_kg * max(abs(cfg.position_mpc.accel_min_body_m_s2[2]),
+                                             abs(cfg.position_mpc.accel_max_body_m_s2[2])),
         "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),
         "max_iterations": None,  # set per template below
         "a_min": list(cfg.position_mpc.accel_min_body_m_s2),

@@ -44,6 +44,35 @@ void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N)
     *h_lo_N = reversible ? -BDQ_CT_NEG_N_S2 * BDQ_MAX_SPEED_RAD_S * BDQ_MAX_SPEED_RAD_S : BDQ_R(0.0);
 }
 
+void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2])
+{
+    bdq_real lo, hi, t_lo = -BDQ_R(1e30), t_hi = BDQ_R(1e30), T;
+    int i, ax;
+    bdq_alloc_limits(reversible, &lo, &hi);
+    for (i = 0; i < 4; ++i) {          /* the collective the rotors can give at all */
+        const bdq_real v = bdq_alloc_Minv[i * 4 + 3];
+        t_lo = lo / v > t_lo ? lo / v : t_lo;
+        t_hi = hi / v < t_hi ? hi / v : t_hi;
+    }
+    T = bdq_clamp(bdq_isfinite(T_N) ? T_N : BDQ_R(0.0), t_lo, t_hi);
+    for (ax = 0; ax < 2; ++ax) {
+        bdq_real a_lo = -BDQ_R(1e30), a_hi = BDQ_R(1e30);
+        for (i = 0; i < 4; ++i) {
+            const bdq_real a = bdq_alloc_Minv[i * 4 + ax];
+            const bdq_real base = T * bdq_alloc_Minv[i * 4 + 3];
+            if (a > BDQ_R(0.0)) {
+                a_hi = (hi - base) / a < a_hi ? (hi - base) / a : a_hi;
+                a_lo = (lo - base) / a > a_lo ? (lo - base) / a : a_lo;
+            } else if (a < BDQ_R(0.0)) {
+                a_hi = (lo - base) / a < a_hi ? (lo - base) / a : a_hi;
+                a_lo = (hi - base) / a > a_lo ? (hi - base) / a : a_lo;
+            }
+        }
+        lo_N_m[ax] = a_lo < BDQ_R(0.0) ? a_lo : BDQ_R(0.0);
+        hi_N_m[ax] = a_hi > BDQ_R(0.0) ? a_hi : BDQ_R(0.0);
+    }
+}
+
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw)
 {

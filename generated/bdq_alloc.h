@@ -20,6 +20,9 @@ bdq_real bdq_alloc_speed(bdq_real h_N);
 void bdq_alloc_wrench(const bdq_real w_rad_s[4], bdq_real u_flat[4]);
 /* Rotor thrust limits [N]: h in [h_lo, h_hi]; h_lo = 0 for one-way rotors. */
 void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
+/* Tilt torque each axis can get alone at collective T (clamped to what the rotors can give),
+ * yaw zero: tau_x in [lo[0], hi[0]], tau_y in [lo[1], hi[1]] (lo <= 0 <= hi). */
+void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
 /* Allocate u_req with the saturation priority. Writes the motor speeds, the u_flat they give
  * (u_applied = M h) and the scales kept (alpha tilt, beta yaw; 1 = unsaturated). Non-finite
  * request entries count as 0. Returns BDQ_DEGRADED if any request entry was non-finite. */

@@ -12,16 +12,22 @@ void bdq_att_mpc_reset_warm_start(bdq_att_mpc *m)
     }
 }
 
-void bdq_att_mpc_init(bdq_att_mpc *m)
+void bdq_att_mpc_set_bounds(bdq_att_mpc *m, const bdq_real lo_N_m[2], const bdq_real hi_N_m[2])
 {
     int k, i;
-    bdq_att_mpc_reset_warm_start(m);
     for (k = 0; k < BDQ_ATT_N; ++k) {
         for (i = 0; i < BDQ_ATT_NU; ++i) {
-            m->lb[k * BDQ_ATT_NU + i] = -bdq_att_u_max[i];
-            m->ub[k * BDQ_ATT_NU + i] = bdq_att_u_max[i];
+            m->lb[k * BDQ_ATT_NU + i] = lo_N_m[i];
+            m->ub[k * BDQ_ATT_NU + i] = hi_N_m[i];
         }
     }
+}
+
+void bdq_att_mpc_init(bdq_att_mpc *m)
+{
+    const bdq_real lo[2] = { -bdq_att_u_max[0], -bdq_att_u_max[1] };
+    bdq_att_mpc_reset_warm_start(m);
+    bdq_att_mpc_set_bounds(m, lo, bdq_att_u_max);
     m->torsion[0] = BDQ_R(0.0);
     m->torsion[1] = BDQ_R(1.0);
     m->lkt_index = 0;

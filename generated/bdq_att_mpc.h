@@ -10,7 +10,7 @@
 #include "bdq_lkt.h"
 #include "bdq_qp.h"
 
-#define BDQ_ATT_LKT_STRIDE 1   /* LKT entries per MPC stage */
+#define BDQ_ATT_LKT_STRIDE 2   /* LKT entries per MPC stage */
 #define BDQ_ATT_MAX_ITER 60
 
 typedef struct {
@@ -34,6 +34,8 @@ typedef struct {
 void bdq_att_mpc_init(bdq_att_mpc *m);
 /* Forget the warm start (after a flip the reference changes completely). */
 void bdq_att_mpc_reset_warm_start(bdq_att_mpc *m);
+/* The torque box (14) for every stage: lo[i] <= tau_i <= hi[i], lo <= 0 <= hi. */
+void bdq_att_mpc_set_bounds(bdq_att_mpc *m, const bdq_real lo_N_m[2], const bdq_real hi_N_m[2]);
 /* Segment of the LKT from s (Algorithm 1) into m->ref_s / m->ref_omega. */
 void bdq_att_mpc_reference(bdq_att_mpc *m, const bdq_lkt *lkt, const bdq_real s[3]);
 /* Solve from state (s, omega_xy, tau_act_xy) with parameters omega_z, tau_z (yaw law), omega_lin

@@ -12,6 +12,7 @@ void bdq_params_default(bdq_params *p)
     p->switching.motor_speed_fraction = BDQ_SWITCH_MOTOR_FRACTION;
     p->switching.lockout_s = BDQ_SWITCH_LOCKOUT_S;
     p->eso_bandwidth_rad_s = BDQ_ESO_BANDWIDTH_RAD_S;
+    p->force_eso_bandwidth_rad_s = BDQ_ESO_FORCE_BANDWIDTH_RAD_S;
     p->yaw_kp_1_s2 = BDQ_YAW_KP_1_S2;
     p->yaw_kd_1_s = BDQ_YAW_KD_1_S;
 }
@@ -64,6 +65,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     bdq_params_default(&c->params);
     c->lkt = &bdq_lkt_default;
     bdq_eso_init(&c->eso, zero3);
+    bdq_eso_force_init(&c->force_eso, zero3);
     bdq_att_mpc_init(&c->att);
     bdq_pos_mpc_init(&c->pos);
     bdq_switch_init(&c->sw);
@@ -82,7 +84,10 @@ bdq_status bdq_controller_init(bdq_controller *c)
     }
     for (i = 0; i < 3; ++i) {
         c->tau_act_N_m[i] = BDQ_R(0.0);
+        c->f_xi_N[i] = BDQ_R(0.0);
     }
+    c->thrust_act_N = BDQ_R(0.0);
+    c->since_pos_s = BDQ_R(0.0);
     c->unusable_s = BDQ_R(0.0);
     c->tilt_error_rad = BDQ_R(0.0);
     c->tick = 0u;
@@ -111,6 +116,10 @@ static void bdq_output_clear(bdq_output *out)
         out->eso_accel_rad_s2[i] = BDQ_R(0.0);
         out->s[i] = BDQ_R(0.0);
         out->u_tran_N[i] = BDQ_R(0.0);
+        out->f_xi_N[i] = BDQ_R(0.0);
+    }
+    for (i = 0; i < 4; ++i) {
+        out->torque_box_N_m[i] = BDQ_R(0.0);
     }
     out->s[2] = BDQ_R(1.0);
     out->tilt_error_rad = BDQ_R(0.0);
@@ -233,12 +242,14 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         bdq_real u_meas[4];
         bdq_alloc_wrench(in->motor_speed_rad_s, u_meas);
         c->tau_act_N_m[0] = u_meas[0]; c->tau_act_N_m[1] = u_meas[1]; c->tau_act_N_m[2] = u_meas[2];
+        c->thrust_act_N = u_meas[3];
     } else {
         /* backward-Euler step of the first-order lag: stable for any dt */
         const bdq_real k = dt / (BDQ_MOTOR_TIME_CONSTANT_S + dt);
         for (i = 0; i < 3; ++i) {
             c->tau_act_N_m[i] += k * (c->u_applied[i] - c->tau_act_N_m[i]);
         }
+        c->thrust_act_N += k * (c->u_applied[3] - c->thrust_act_N);
     }
     for (i = 0; i < 3; ++i) {
         torque_in[i] = c->tau_act_N_m[i];
@@ -277,9 +288,31 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     /* ---- 3. position MPC every BDQ_POS_EVERY_N_TICKS ticks. The bounds (10) are taken in the
      *         measured frame R0 = R, except while the tilt error is large (a flip): the body
      *         frame is then transient and would drag b3_d along with it; R_d is where it goes. */
+    c->since_pos_s += dt;
     if (c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
         if (pose_ok) {
-            static const bdq_real f_xi[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
+            /* f_xi of eq. (9): the translational ESO on the rotor force acting (world). Frozen
+             * while the tilt error is large (flips): the rotors then pass through zero and the
+             * ESC reversal holds make the modelled force wrong; v_hat restarts from v after. */
+            if (c->params.eso_enabled && c->params.force_eso_bandwidth_rad_s > BDQ_R(0.0)) {
+                const bdq_real F[3] = { R[2] * c->thrust_act_N, R[5] * c->thrust_act_N, R[8] * c->thrust_act_N };
+                const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
+                if (c->tick == 0u || flip != BDQ_FLIP_NONE || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD) {
+                    bdq_eso_force_init(&c->force_eso, in->vel_m_s);
+                    for (i = 0; i < 3; ++i) {
+                        c->force_eso.f_hat_N[i] = f_keep[i];
+                    }
+                } else {
+                    bdq_eso_force_update(&c->force_eso, in->vel_m_s, F, c->since_pos_s,
+                                         c->params.force_eso_bandwidth_rad_s);
+                }
+                for (i = 0; i < 3; ++i) {
+                    c->f_xi_N[i] = c->force_eso.f_hat_N[i];
+                }
+            } else {
+                c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
+            }
+            {
             const int use_rd = flip != BDQ_FLIP_NONE || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD;
             bdq_real R0[9];
             if (use_rd) {   /* R_d of this mode from the force held since the last solve */
@@ -291,13 +324,18 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             }
             BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
             out->pos_qp_status = (int)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0,
-                                                        c->sp.pos_m, c->sp.vel_m_s, f_xi, c->u_tran_N);
+                                                        c->sp.pos_m, c->sp.vel_m_s, c->f_xi_N, c->u_tran_N);
+            }
             BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
             out->pos_qp_iterations = c->pos.iterations;
             out->pos_solved = 1;
         } else {
             bdq_hover_force(c->sw.mode, c->u_tran_N);
         }
+        c->since_pos_s = BDQ_R(0.0);
+    }
+    for (i = 0; i < 3; ++i) {
+        out->f_xi_N[i] = c->f_xi_N[i];
     }
     for (i = 0; i < 3; ++i) {
         out->u_tran_N[i] = c->u_tran_N[i];
@@ -322,7 +360,35 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     out->tilt_error_rad = bdq_atan2(bdq_sqrt(s[0] * s[0] + s[1] * s[1]), s[2]);
     c->tilt_error_rad = out->tilt_error_rad;
 
-    /* ---- 5. yaw about b3, then the LKT segment and the attitude MPC ---- */
+    /* ---- 5. collective T_d = u_tran . b3 (eq. 12), tilt-compensated ---- */
+    {
+        const bdq_real proj = c->u_tran_N[0] * R[2] + c->u_tran_N[1] * R[5] + c->u_tran_N[2] * R[8];
+        const bdq_real uu = bdq_dot3(c->u_tran_N, c->u_tran_N);
+        const bdq_real den = proj * proj > uu * BDQ_THRUST_COMP_COS2 ? proj * proj : uu * BDQ_THRUST_COMP_COS2;
+        /* never more than the position MPC's body-z bound: that margin is the tilt headroom */
+        u_req[3] = bdq_clamp(den > BDQ_R(0.0) ? uu * proj / den : BDQ_R(0.0),
+                             -BDQ_POS_FORCE_MAX_Z_N, BDQ_POS_FORCE_MAX_Z_N);
+    }
+    /* ---- 6. the torque box (14): near level flight, what the rotors give at T_d (at least
+     *         the floor); in flips and large errors the full box ---- */
+    {
+        static const bdq_real tmax[2] = { BDQ_ATT_TORQUE_MAX_X_N_M, BDQ_ATT_TORQUE_MAX_Y_N_M };
+        bdq_real lo[2], hi[2];
+        /* weight 1 below half the threshold, 0 above it, linear between: no switching edge */
+        const bdq_real wgt = bdq_clamp(BDQ_R(2.0) - BDQ_R(2.0) * out->tilt_error_rad / BDQ_ATT_ENVELOPE_BELOW_TILT_RAD,
+                                       BDQ_R(0.0), BDQ_R(1.0));
+        bdq_alloc_tilt_limits(u_req[3], c->params.reversible, lo, hi);
+        for (i = 0; i < 2; ++i) {
+            const bdq_real floor_ = BDQ_ATT_TORQUE_FLOOR_FRACTION * tmax[i];
+            lo[i] = wgt * bdq_clamp(lo[i], -tmax[i], -floor_) - (BDQ_R(1.0) - wgt) * tmax[i];
+            hi[i] = wgt * bdq_clamp(hi[i], floor_, tmax[i]) + (BDQ_R(1.0) - wgt) * tmax[i];
+            out->torque_box_N_m[2 * i] = lo[i];
+            out->torque_box_N_m[2 * i + 1] = hi[i];
+        }
+        bdq_att_mpc_set_bounds(&c->att, lo, hi);
+    }
+
+    /* ---- 7. yaw about b3, then the LKT segment and the attitude MPC ---- */
     tau_z = bdq_yaw_torque(R, Rd, omega, tau_hat[2], c->params.yaw_kp_1_s2, c->params.yaw_kd_1_s);
     BDQ_PROBE_BEGIN(BDQ_PROBE_LKT);
     bdq_att_mpc_reference(&c->att, c->lkt, s);
@@ -332,16 +398,10 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     BDQ_PROBE_END(BDQ_PROBE_ATT_MPC);
     out->att_qp_iterations = c->att.iterations;
 
-    /* ---- 6. collective T_d = u_tran . b3 (eq. 12), tilt-compensated, and allocation ---- */
+    /* ---- 8. allocation ---- */
     u_req[0] = tau_xy[0];
     u_req[1] = tau_xy[1];
     u_req[2] = tau_z;
-    {
-        const bdq_real proj = c->u_tran_N[0] * R[2] + c->u_tran_N[1] * R[5] + c->u_tran_N[2] * R[8];
-        const bdq_real uu = bdq_dot3(c->u_tran_N, c->u_tran_N);
-        const bdq_real den = proj * proj > uu * BDQ_THRUST_COMP_COS2 ? proj * proj : uu * BDQ_THRUST_COMP_COS2;
-        u_req[3] = den > BDQ_R(0.0) ? uu * proj / den : BDQ_R(0.0);
-    }
     if (!bdq_all_finite(u_req, 4)) {
         /* defensive: a non-finite solver output must not reach the motors */
         u_req[0] = u_req[1] = u_req[2] = BDQ_R(0.0);

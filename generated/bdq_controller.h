@@ -3,7 +3,7 @@
  * MPC every BDQ_POS_EVERY_N_TICKS ticks. Frames: world ENU, body FLU; quaternions w-first,
  * body->world. All state is in the caller-owned bdq_controller; no allocation, no globals.
  *
- *   bdq_controller c;             // static or on a big-enough stack: sizeof is ~113 KB
+ *   bdq_controller c;             // static or on a big-enough stack: sizeof is ~94 KB
  *   bdq_controller_init(&c);
  *   every tick: fill bdq_input / bdq_setpoint, call bdq_controller_step(&c, &in, &sp, &out),
  *   send out.motor_cmd_rad_s (signed) to the ESCs.
@@ -39,6 +39,7 @@ typedef struct {
     int reversible;               /* 0: ablation "one-way thrust" (w >= 0) */
     bdq_switch_params switching;  /* enabled = 0: ablation "no flip" */
     bdq_real eso_bandwidth_rad_s;
+    bdq_real force_eso_bandwidth_rad_s;   /* 0: f_xi = 0 in the position MPC (the paper) */
     bdq_real yaw_kp_1_s2;
     bdq_real yaw_kd_1_s;
 } bdq_params;
@@ -71,6 +72,8 @@ typedef struct {
     bdq_real s[3];                 /* desired axis seen from the body (reduced attitude) */
     bdq_real tilt_error_rad;       /* angle between body z and the desired axis */
     bdq_real u_tran_N[3];          /* position MPC force (world) */
+    bdq_real f_xi_N[3];            /* external force estimate (world) */
+    bdq_real torque_box_N_m[4];    /* eq. (14) box this tick: lo_x, hi_x, lo_y, hi_y */
     int mode;                      /* bdq_mode */
     int flip;                      /* bdq_flip_cause of this step */
     int att_qp_status, att_qp_iterations;
@@ -83,6 +86,7 @@ typedef struct {
     bdq_params params;
     const bdq_lkt *lkt;
     bdq_eso eso;
+    bdq_eso_force force_eso;
     bdq_att_mpc att;
     bdq_pos_mpc pos;
     bdq_switch sw;
@@ -90,6 +94,9 @@ typedef struct {
     bdq_real u_tran_N[3];          /* held between position ticks */
     bdq_real u_applied[4];         /* last allocated wrench */
     bdq_real tau_act_N_m[3];       /* torque acting now: measured, or u_applied through the motor lag */
+    bdq_real thrust_act_N;         /* collective acting now, likewise */
+    bdq_real f_xi_N[3];            /* external force estimate used by the position MPC (world) */
+    bdq_real since_pos_s;          /* time since the last position tick */
     bdq_real motor_cmd_rad_s[4];   /* last command */
     bdq_real unusable_s;           /* time the rate/attitude has been unusable */
     bdq_real tilt_error_rad;       /* last tilt error */

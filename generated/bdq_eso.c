@@ -37,3 +37,25 @@ void bdq_eso_accel(const bdq_eso *e, bdq_real accel_rad_s2[3])
 {
     bdq_mat3_vec(bdq_eso_inertia_inv, e->tau_hat_N_m, accel_rad_s2);
 }
+
+void bdq_eso_force_init(bdq_eso_force *e, const bdq_real v_m_s[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        e->v_hat_m_s[i] = v_m_s ? v_m_s[i] : BDQ_R(0.0);
+        e->f_hat_N[i] = BDQ_R(0.0);
+    }
+}
+
+void bdq_eso_force_update(bdq_eso_force *e, const bdq_real v_m_s[3], const bdq_real force_N[3],
+                          bdq_real dt_s, bdq_real bandwidth_rad_s)
+{
+    const bdq_real l = bandwidth_rad_s;
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const bdq_real err = v_m_s[i] - e->v_hat_m_s[i];
+        const bdq_real g = i == 2 ? -BDQ_GRAVITY_M_S2 : BDQ_R(0.0);
+        e->v_hat_m_s[i] += dt_s * ((force_N[i] + e->f_hat_N[i]) / BDQ_MASS_KG + g + BDQ_R(2.0) * l * err);
+        e->f_hat_N[i] += dt_s * (BDQ_MASS_KG * l * l) * err;
+    }
+}

@@ -23,4 +23,16 @@ void bdq_eso_update(bdq_eso *e, const bdq_real omega_rad_s[3], const bdq_real to
 /* The disturbance as angular acceleration I^-1 tau_hat [rad/s^2]. */
 void bdq_eso_accel(const bdq_eso *e, bdq_real accel_rad_s2[3]);
 
+/* Translational ESO of the same form for f_xi of eq. (9) (the paper takes f_xi = 0):
+ *     dv_hat/dt  = (F + f_hat)/m + g + 2 l (v - v_hat),   df_hat/dt = m l^2 (v - v_hat)
+ * F the rotor force acting (world), v measured (world ENU). Forward Euler. */
+typedef struct {
+    bdq_real v_hat_m_s[3];
+    bdq_real f_hat_N[3];
+} bdq_eso_force;
+
+void bdq_eso_force_init(bdq_eso_force *e, const bdq_real v_m_s[3]);
+void bdq_eso_force_update(bdq_eso_force *e, const bdq_real v_m_s[3], const bdq_real force_N[3],
+                          bdq_real dt_s, bdq_real bandwidth_rad_s);
+
 #endif /* BDQ_ESO_H */

@@ -10,13 +10,25 @@
  * P = 8 (omega_z, tau_z, omega_lin[3], tau_hat[3]). */
 #define BDQ_ATT_NX 7
 #define BDQ_ATT_NU 2
-#define BDQ_ATT_N 20
-#define BDQ_ATT_NZ 40
+#define BDQ_ATT_N 10
+#define BDQ_ATT_NZ 20
 #define BDQ_ATT_NTHETA 5
 #define BDQ_ATT_NP 8
-#define BDQ_ATT_DT_S BDQ_R(0.002)
+#define BDQ_ATT_DT_S BDQ_R(0.004)
+#define BDQ_ATT_NNZ_A 15
+#define BDQ_ATT_NNZ_B 2
+/* dense stage data (tests and analysis) */
 void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
 void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[49], bdq_real q[7]);
+/* sparse stage data and the products the condensing uses (A, B as structural nonzeros) */
+void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz[15], bdq_real Bnz[2], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
+void bdq_att_EA(const bdq_real E[14], const bdq_real Anz[15], bdq_real EA[14]);
+void bdq_att_EB(const bdq_real E[14], const bdq_real Bnz[2], bdq_real EB[4]);
+void bdq_att_BtS(const bdq_real Bnz[2], const bdq_real S[49], bdq_real BtS[14]);
+void bdq_att_AtSA(const bdq_real Anz[15], const bdq_real S[49], bdq_real AtSA[49]);
+void bdq_att_Av(const bdq_real Anz[15], const bdq_real v[7], bdq_real Av[7]);
+void bdq_att_Atv(const bdq_real Anz[15], const bdq_real v[7], bdq_real Atv[7]);
+void bdq_att_Btv(const bdq_real Bnz[2], const bdq_real v[7], bdq_real Btv[2]);
 
 /* position MPC (eqs. 9-11): nx = 6, nu = 3, theta = 6 (p_ref[3], v_ref[3]),
  * P = 12 (R0[9] row-major, f_xi[3]). */
@@ -27,7 +39,19 @@ void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[4
 #define BDQ_POS_NTHETA 6
 #define BDQ_POS_NP 12
 #define BDQ_POS_DT_S BDQ_R(0.02)
+#define BDQ_POS_NNZ_A 9
+#define BDQ_POS_NNZ_B 18
+/* dense stage data (tests and analysis) */
 void bdq_pos_stage(const bdq_real theta[6], const bdq_real P[12], bdq_real A[36], bdq_real B[18], bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
 void bdq_pos_terminal(const bdq_real theta[6], const bdq_real P[12], bdq_real Q[36], bdq_real q[6]);
+/* sparse stage data and the products the condensing uses (A, B as structural nonzeros) */
+void bdq_pos_stage_nz(const bdq_real theta[6], const bdq_real P[12], bdq_real Anz[9], bdq_real Bnz[18], bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
+void bdq_pos_EA(const bdq_real E[18], const bdq_real Anz[9], bdq_real EA[18]);
+void bdq_pos_EB(const bdq_real E[18], const bdq_real Bnz[18], bdq_real EB[9]);
+void bdq_pos_BtS(const bdq_real Bnz[18], const bdq_real S[36], bdq_real BtS[18]);
+void bdq_pos_AtSA(const bdq_real Anz[9], const bdq_real S[36], bdq_real AtSA[36]);
+void bdq_pos_Av(const bdq_real Anz[9], const bdq_real v[6], bdq_real Av[6]);
+void bdq_pos_Atv(const bdq_real Anz[9], const bdq_real v[6], bdq_real Atv[6]);
+void bdq_pos_Btv(const bdq_real Bnz[18], const bdq_real v[6], bdq_real Btv[3]);
 
 #endif /* BDQ_MODELS_H */

@@ -7,31 +7,52 @@
 #define BDQ_QP_DUAL_TOL BDQ_R(1e-11)
 #endif
 
-/* ======================= n = 40 (attitude MPC (eqs. 13-15)) ======================= */
-
-/* Cholesky of H restricted to the free indices (lower triangle, stride n). 0 ok, -1 not PD. */
-static int bdq_qp_att_factor(const bdq_real *H, bdq_qp_att_work *w, int nf)
+/* Dot product with four partial sums: breaks the add latency chain (host and Cortex-M7);
+ * the summation order is fixed, so results are deterministic. */
+static bdq_real bdq_qp_dot(const bdq_real *a, const bdq_real *b, int n)
 {
-    int i, j, k;
-    for (j = 0; j < nf; ++j) {
-        const int fj = w->free_idx[j];
-        bdq_real *Lj = &w->L[j * 40];
-        bdq_real s = H[fj * 40 + fj], inv;
-        for (k = 0; k < j; ++k) {
-            s -= Lj[k] * Lj[k];
+    bdq_real s0 = BDQ_R(0.0), s1 = BDQ_R(0.0), s2 = BDQ_R(0.0), s3 = BDQ_R(0.0);
+    int k = 0;
+    for (; k + 4 <= n; k += 4) {
+        s0 += a[k] * b[k];
+        s1 += a[k + 1] * b[k + 1];
+        s2 += a[k + 2] * b[k + 2];
+        s3 += a[k + 3] * b[k + 3];
+    }
+    for (; k < n; ++k) {
+        s0 += a[k] * b[k];
+    }
+    return (s0 + s1) + (s2 + s3);
+}
+
+/* ======================= n = 20 (attitude MPC (eqs. 13-15)) ======================= */
+
+/* Cholesky of H restricted to the free indices (lower triangle, stride n), from row `start`
+ * on: rows before it depend only on the free indices before it, which the caller checked are
+ * unchanged since the last factorisation of this H. 0 ok, -1 not PD. */
+static int bdq_qp_att_factor(const bdq_real *H, bdq_qp_att_work *w, int nf, int start)
+{
+    int i, j;
+    for (j = 0; j < start; ++j) {       /* finish the kept columns for the new rows */
+        const bdq_real inv = BDQ_R(1.0) / w->L[j * 20 + j];
+        for (i = start; i < nf; ++i) {
+            bdq_real *Li = &w->L[i * 20];
+            Li[j] = (H[w->free_idx[i] * 20 + w->free_idx[j]] - bdq_qp_dot(Li, &w->L[j * 20], j)) * inv;
         }
+    }
+    for (j = start; j < nf; ++j) {
+        const int fj = w->free_idx[j];
+        bdq_real *Lj = &w->L[j * 20];
+        const bdq_real s = H[fj * 20 + fj] - bdq_qp_dot(Lj, Lj, j);
+        bdq_real inv;
         if (!(s > BDQ_R(0.0))) {
             return -1;
         }
         Lj[j] = bdq_sqrt(s);
         inv = BDQ_R(1.0) / Lj[j];
         for (i = j + 1; i < nf; ++i) {
-            bdq_real *Li = &w->L[i * 40];
-            bdq_real t = H[w->free_idx[i] * 40 + fj];
-            for (k = 0; k < j; ++k) {
-                t -= Li[k] * Lj[k];
-            }
-            Li[j] = t * inv;
+            bdq_real *Li = &w->L[i * 20];
+            Li[j] = (H[w->free_idx[i] * 20 + fj] - bdq_qp_dot(Li, Lj, j)) * inv;
         }
     }
     return 0;
@@ -41,44 +62,54 @@ static int bdq_qp_att_factor(const bdq_real *H, bdq_qp_att_work *w, int nf)
 static void bdq_qp_att_backsolve(const bdq_qp_att_work *w, int nf, bdq_real *b)
 {
     int i, k;
-    for (i = 0; i < nf; ++i) {
-        const bdq_real *Li = &w->L[i * 40];
-        bdq_real s = b[i];
-        for (k = 0; k < i; ++k) {
-            s -= Li[k] * b[k];
-        }
-        b[i] = s / Li[i];
+    for (i = 0; i < nf; ++i) {            /* L y = b: rows of L */
+        const bdq_real *Li = &w->L[i * 20];
+        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) / Li[i];
     }
-    for (i = nf - 1; i >= 0; --i) {
-        bdq_real s = b[i];
-        for (k = i + 1; k < nf; ++k) {
-            s -= w->L[k * 40 + i] * b[k];
+    for (i = nf - 1; i >= 0; --i) {       /* L' x = y: columns of L' = rows of L */
+        const bdq_real *Li = &w->L[i * 20];
+        const bdq_real xi = b[i] / Li[i];
+        b[i] = xi;
+        for (k = 0; k < i; ++k) {
+            b[k] -= Li[k] * xi;
         }
-        b[i] = s / w->L[i * 40 + i];
     }
 }
 
 /* grad = H z + g */
 static void bdq_qp_att_gradient(const bdq_real *H, const bdq_real *g, const bdq_real *z, bdq_real *grad)
 {
-    int i, k;
-    for (i = 0; i < 40; ++i) {
-        const bdq_real *Hi = &H[i * 40];
-        bdq_real s = g[i];
-        for (k = 0; k < 40; ++k) {
-            s += Hi[k] * z[k];
-        }
-        grad[i] = s;
+    int i;
+    for (i = 0; i < 20; ++i) {
+        grad[i] = g[i] + bdq_qp_dot(&H[i * 20], z, 20);
     }
 }
 
-static int bdq_qp_att_free_list(bdq_qp_att_work *w, const signed char *W)
+/* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
+ * unchanged from the previous list (the factor rows that can be kept for the same H). */
+static int bdq_qp_att_free_list(bdq_qp_att_work *w, const signed char *W, int *same_prefix)
 {
-    int i, nf = 0;
-    for (i = 0; i < 40; ++i) {
+    int i, nf = 0, na = 0, same = -1;
+    for (i = 0; i < 20; ++i) {
         if (W[i] == 0) {
+            if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
+                same = nf;
+            }
             w->free_idx[nf++] = i;
+        } else {
+            w->active_idx[na++] = i;
         }
+    }
+    if (same < 0) {   /* every free index unchanged: all of the shorter list is kept */
+        same = nf < w->nf ? nf : w->nf;
+    }
+    if (same < 0) {   /* no factorisation to keep */
+        same = 0;
+    }
+    w->nf = nf;
+    w->na = na;
+    if (same_prefix) {
+        *same_prefix = same;
     }
     return nf;
 }
@@ -96,9 +127,9 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     if (!H || !g || !lb || !ub || !z || !W || !w) {
         return BDQ_QP_BAD_INPUT;
     }
-    for (i = 0; i < 40; ++i) {
+    for (i = 0; i < 20; ++i) {
         if (!bdq_isfinite(g[i]) || !bdq_isfinite(lb[i]) || !bdq_isfinite(ub[i]) || lb[i] > ub[i]) {
-            for (k = 0; k < 40; ++k) {
+            for (k = 0; k < 20; ++k) {
                 z[k] = (bdq_isfinite(lb[k]) && bdq_isfinite(ub[k]) && lb[k] <= ub[k])
                            ? bdq_clamp(BDQ_R(0.0), lb[k], ub[k]) : BDQ_R(0.0);
                 W[k] = 0;
@@ -114,9 +145,9 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             W[i] = 0;
         }
     }
-    for (i = 0; i < 1600; ++i) {
+    for (i = 0; i < 400; ++i) {
         if (!bdq_isfinite(H[i])) {
-            for (k = 0; k < 40; ++k) {
+            for (k = 0; k < 20; ++k) {
                 z[k] = bdq_clamp(BDQ_R(0.0), lb[k], ub[k]);
                 W[k] = 0;
             }
@@ -124,30 +155,33 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         }
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
+    w->nf = -1;   /* no factorisation of this H yet */
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
         int changed = 0;
         ++it;
-        for (i = 0; i < 40; ++i) {
+        for (i = 0; i < 20; ++i) {
             if (W[i] < 0) {
                 z[i] = lb[i];
             } else if (W[i] > 0) {
                 z[i] = ub[i];
             }
         }
-        nf = bdq_qp_att_free_list(w, W);
-        if (bdq_qp_att_factor(H, w, nf) != 0) {
-            break;   /* cannot happen for SPD H; the primal phase reports it */
+        {
+            int keep;
+            nf = bdq_qp_att_free_list(w, W, &keep);
+            if (bdq_qp_att_factor(H, w, nf, keep) != 0) {
+                w->nf = -1;
+                break;   /* cannot happen for SPD H; the primal phase reports it */
+            }
         }
         for (k = 0; k < nf; ++k) {           /* rhs = -(g_F + H_FA z_A) */
             const int fi = w->free_idx[k];
-            const bdq_real *Hi = &H[fi * 40];
+            const bdq_real *Hi = &H[fi * 20];
             bdq_real s = g[fi];
-            for (i = 0; i < 40; ++i) {
-                if (W[i] != 0) {
-                    s += Hi[i] * z[i];
-                }
+            for (i = 0; i < w->na; ++i) {
+                s += Hi[w->active_idx[i]] * z[w->active_idx[i]];
             }
             w->p[k] = -s;
         }
@@ -156,7 +190,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             z[w->free_idx[k]] = w->p[k];
         }
         bdq_qp_att_gradient(H, g, z, w->grad);
-        for (i = 0; i < 40; ++i) {
+        for (i = 0; i < 20; ++i) {
             signed char Wn = W[i];
             if (!(lb[i] < ub[i])) {
                 continue;
@@ -188,7 +222,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     }
 
     /* ---- phase 2: primal active set from the projection of the last iterate ---- */
-    for (i = 0; i < 40; ++i) {
+    for (i = 0; i < 20; ++i) {
         if (!bdq_isfinite(z[i])) {
             z[i] = BDQ_R(0.0);
         }
@@ -214,7 +248,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 /* release the bound whose multiplier is most wrong */
                 int rel = -1;
                 bdq_real worst = tol;
-                for (i = 0; i < 40; ++i) {
+                for (i = 0; i < 20; ++i) {
                     bdq_real v = BDQ_R(0.0);
                     if (!(lb[i] < ub[i])) {
                         continue;
@@ -238,12 +272,16 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 W[rel] = 0;
                 at_face_minimum = 0;
             }
-            nf = bdq_qp_att_free_list(w, W);
-            if (bdq_qp_att_factor(H, w, nf) != 0) {
-                if (iterations) {
-                    *iterations = it;
+            {
+                int keep;
+                nf = bdq_qp_att_free_list(w, W, &keep);
+                if (bdq_qp_att_factor(H, w, nf, keep) != 0) {
+                    w->nf = -1;
+                    if (iterations) {
+                        *iterations = it;
+                    }
+                    return BDQ_QP_NOT_CONVEX;
                 }
-                return BDQ_QP_NOT_CONVEX;
             }
             for (k = 0; k < nf; ++k) {
                 w->p[k] = -w->grad[w->free_idx[k]];
@@ -291,17 +329,24 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
 
-/* Cholesky of H restricted to the free indices (lower triangle, stride n). 0 ok, -1 not PD. */
-static int bdq_qp_pos_factor(const bdq_real *H, bdq_qp_pos_work *w, int nf)
+/* Cholesky of H restricted to the free indices (lower triangle, stride n), from row `start`
+ * on: rows before it depend only on the free indices before it, which the caller checked are
+ * unchanged since the last factorisation of this H. 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor(const bdq_real *H, bdq_qp_pos_work *w, int nf, int start)
 {
-    int i, j, k;
-    for (j = 0; j < nf; ++j) {
+    int i, j;
+    for (j = 0; j < start; ++j) {       /* finish the kept columns for the new rows */
+        const bdq_real inv = BDQ_R(1.0) / w->L[j * 60 + j];
+        for (i = start; i < nf; ++i) {
+            bdq_real *Li = &w->L[i * 60];
+            Li[j] = (H[w->free_idx[i] * 60 + w->free_idx[j]] - bdq_qp_dot(Li, &w->L[j * 60], j)) * inv;
+        }
+    }
+    for (j = start; j < nf; ++j) {
         const int fj = w->free_idx[j];
         bdq_real *Lj = &w->L[j * 60];
-        bdq_real s = H[fj * 60 + fj], inv;
-        for (k = 0; k < j; ++k) {
-            s -= Lj[k] * Lj[k];
-        }
+        const bdq_real s = H[fj * 60 + fj] - bdq_qp_dot(Lj, Lj, j);
+        bdq_real inv;
         if (!(s > BDQ_R(0.0))) {
             return -1;
         }
@@ -309,11 +354,7 @@ static int bdq_qp_pos_factor(const bdq_real *H, bdq_qp_pos_work *w, int nf)
         inv = BDQ_R(1.0) / Lj[j];
         for (i = j + 1; i < nf; ++i) {
             bdq_real *Li = &w->L[i * 60];
-            bdq_real t = H[w->free_idx[i] * 60 + fj];
-            for (k = 0; k < j; ++k) {
-                t -= Li[k] * Lj[k];
-            }
-            Li[j] = t * inv;
+            Li[j] = (H[w->free_idx[i] * 60 + fj] - bdq_qp_dot(Li, Lj, j)) * inv;
         }
     }
     return 0;
@@ -323,44 +364,54 @@ static int bdq_qp_pos_factor(const bdq_real *H, bdq_qp_pos_work *w, int nf)
 static void bdq_qp_pos_backsolve(const bdq_qp_pos_work *w, int nf, bdq_real *b)
 {
     int i, k;
-    for (i = 0; i < nf; ++i) {
+    for (i = 0; i < nf; ++i) {            /* L y = b: rows of L */
         const bdq_real *Li = &w->L[i * 60];
-        bdq_real s = b[i];
-        for (k = 0; k < i; ++k) {
-            s -= Li[k] * b[k];
-        }
-        b[i] = s / Li[i];
+        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) / Li[i];
     }
-    for (i = nf - 1; i >= 0; --i) {
-        bdq_real s = b[i];
-        for (k = i + 1; k < nf; ++k) {
-            s -= w->L[k * 60 + i] * b[k];
+    for (i = nf - 1; i >= 0; --i) {       /* L' x = y: columns of L' = rows of L */
+        const bdq_real *Li = &w->L[i * 60];
+        const bdq_real xi = b[i] / Li[i];
+        b[i] = xi;
+        for (k = 0; k < i; ++k) {
+            b[k] -= Li[k] * xi;
         }
-        b[i] = s / w->L[i * 60 + i];
     }
 }
 
 /* grad = H z + g */
 static void bdq_qp_pos_gradient(const bdq_real *H, const bdq_real *g, const bdq_real *z, bdq_real *grad)
 {
-    int i, k;
+    int i;
     for (i = 0; i < 60; ++i) {
-        const bdq_real *Hi = &H[i * 60];
-        bdq_real s = g[i];
-        for (k = 0; k < 60; ++k) {
-            s += Hi[k] * z[k];
-        }
-        grad[i] = s;
+        grad[i] = g[i] + bdq_qp_dot(&H[i * 60], z, 60);
     }
 }
 
-static int bdq_qp_pos_free_list(bdq_qp_pos_work *w, const signed char *W)
+/* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
+ * unchanged from the previous list (the factor rows that can be kept for the same H). */
+static int bdq_qp_pos_free_list(bdq_qp_pos_work *w, const signed char *W, int *same_prefix)
 {
-    int i, nf = 0;
+    int i, nf = 0, na = 0, same = -1;
     for (i = 0; i < 60; ++i) {
         if (W[i] == 0) {
+            if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
+                same = nf;
+            }
             w->free_idx[nf++] = i;
+        } else {
+            w->active_idx[na++] = i;
         }
+    }
+    if (same < 0) {   /* every free index unchanged: all of the shorter list is kept */
+        same = nf < w->nf ? nf : w->nf;
+    }
+    if (same < 0) {   /* no factorisation to keep */
+        same = 0;
+    }
+    w->nf = nf;
+    w->na = na;
+    if (same_prefix) {
+        *same_prefix = same;
     }
     return nf;
 }
@@ -406,6 +457,7 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         }
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
+    w->nf = -1;   /* no factorisation of this H yet */
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
@@ -418,18 +470,20 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 z[i] = ub[i];
             }
         }
-        nf = bdq_qp_pos_free_list(w, W);
-        if (bdq_qp_pos_factor(H, w, nf) != 0) {
-            break;   /* cannot happen for SPD H; the primal phase reports it */
+        {
+            int keep;
+            nf = bdq_qp_pos_free_list(w, W, &keep);
+            if (bdq_qp_pos_factor(H, w, nf, keep) != 0) {
+                w->nf = -1;
+                break;   /* cannot happen for SPD H; the primal phase reports it */
+            }
         }
         for (k = 0; k < nf; ++k) {           /* rhs = -(g_F + H_FA z_A) */
             const int fi = w->free_idx[k];
             const bdq_real *Hi = &H[fi * 60];
             bdq_real s = g[fi];
-            for (i = 0; i < 60; ++i) {
-                if (W[i] != 0) {
-                    s += Hi[i] * z[i];
-                }
+            for (i = 0; i < w->na; ++i) {
+                s += Hi[w->active_idx[i]] * z[w->active_idx[i]];
             }
             w->p[k] = -s;
         }
@@ -520,12 +574,16 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 W[rel] = 0;
                 at_face_minimum = 0;
             }
-            nf = bdq_qp_pos_free_list(w, W);
-            if (bdq_qp_pos_factor(H, w, nf) != 0) {
-                if (iterations) {
-                    *iterations = it;
+            {
+                int keep;
+                nf = bdq_qp_pos_free_list(w, W, &keep);
+                if (bdq_qp_pos_factor(H, w, nf, keep) != 0) {
+                    w->nf = -1;
+                    if (iterations) {
+                        *iterations = it;
+                    }
+                    return BDQ_QP_NOT_CONVEX;
                 }
-                return BDQ_QP_NOT_CONVEX;
             }
             for (k = 0; k < nf; ++k) {
                 w->p[k] = -w->grad[w->free_idx[k]];

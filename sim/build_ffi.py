@@ -66,6 +66,7 @@ bdq_real bdq_alloc_thrust(bdq_real w_rad_s);
 bdq_real bdq_alloc_speed(bdq_real h_N);
 void bdq_alloc_wrench(const bdq_real w_rad_s[4], bdq_real u_flat[4]);
 void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
+void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw);
 
@@ -110,6 +111,7 @@ typedef struct {{ bdq_real H[...]; bdq_real g[...]; bdq_real lb[...]; bdq_real u
                  bdq_real z[...]; signed char W[...]; bdq_real theta[...]; int status;
                  int iterations; ...; }} bdq_pos_mpc;
 void bdq_att_mpc_init(bdq_att_mpc *m);
+void bdq_att_mpc_set_bounds(bdq_att_mpc *m, const bdq_real lo_N_m[2], const bdq_real hi_N_m[2]);
 void bdq_att_mpc_reference(bdq_att_mpc *m, const bdq_lkt *lkt, const bdq_real s[3]);
 bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_real omega_rad_s[3],
                                 const bdq_real tau_act_xy_N_m[2], bdq_real tau_z_N_m,
@@ -121,7 +123,8 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
 
 /* controller */
 typedef struct {{ int eso_enabled; int reversible; bdq_switch_params switching;
-                 bdq_real eso_bandwidth_rad_s; bdq_real yaw_kp_1_s2; bdq_real yaw_kd_1_s; }} bdq_params;
+                 bdq_real eso_bandwidth_rad_s; bdq_real force_eso_bandwidth_rad_s; bdq_real yaw_kp_1_s2;
+                 bdq_real yaw_kd_1_s; }} bdq_params;
 typedef struct {{ bdq_real dt_s; bdq_real q_wxyz[4]; bdq_real omega_rad_s[3]; bdq_real pos_m[3];
                  bdq_real vel_m_s[3]; bdq_real gyro_age_s; bdq_real pose_age_s;
                  bdq_real motor_speed_rad_s[4]; int motor_speed_valid; }} bdq_input;
@@ -129,7 +132,7 @@ typedef struct {{ bdq_real pos_m[3]; bdq_real vel_m_s[3]; bdq_real yaw_rad; int 
                  bdq_real flip_axis[2]; }} bdq_setpoint;
 typedef struct {{ bdq_real motor_cmd_rad_s[4]; bdq_real u_request[4]; bdq_real u_applied[4];
                  bdq_real eso_accel_rad_s2[3]; bdq_real s[3]; bdq_real tilt_error_rad;
-                 bdq_real u_tran_N[3]; int mode; int flip; int att_qp_status; int att_qp_iterations;
+                 bdq_real u_tran_N[3]; bdq_real f_xi_N[3]; bdq_real torque_box_N_m[4]; int mode; int flip; int att_qp_status; int att_qp_iterations;
                  int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input; }} bdq_output;
 typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_att_mpc att; bdq_pos_mpc pos;
                  bdq_switch sw; ...; }} bdq_controller;

@@ -174,6 +174,8 @@ class StepOutput:
     s: np.ndarray
     tilt_error_rad: float
     u_tran_N: np.ndarray
+    f_xi_N: np.ndarray
+    torque_box_N_m: np.ndarray
     mode: int
     flip: int
     att_qp_status: int
@@ -221,31 +223,30 @@ class Controller(_C):
              motor_speed_rad_s=None) -> StepOutput:
         i, sp, o = self._in, self._sp, self._out
         i.dt_s = dt_s
-        for k in range(4):
-            i.q_wxyz[k] = q_wxyz[k]
-        for k in range(3):
-            i.omega_rad_s[k] = omega_rad_s[k]
-            i.pos_m[k] = pos_m[k]
-            i.vel_m_s[k] = vel_m_s[k]
-            sp.pos_m[k] = pos_sp_m[k]
-            sp.vel_m_s[k] = vel_sp_m_s[k]
+        i.q_wxyz = list(q_wxyz)
+        i.omega_rad_s = list(omega_rad_s)
+        i.pos_m = list(pos_m)
+        i.vel_m_s = list(vel_m_s)
+        sp.pos_m = list(pos_sp_m)
+        sp.vel_m_s = list(vel_sp_m_s)
         i.gyro_age_s = gyro_age_s
         i.pose_age_s = pose_age_s
         if motor_speed_rad_s is None:
             i.motor_speed_valid = 0
         else:
             i.motor_speed_valid = 1
-            for k in range(4):
-                i.motor_speed_rad_s[k] = motor_speed_rad_s[k]
+            i.motor_speed_rad_s = list(motor_speed_rad_s)
         sp.yaw_rad = yaw_sp_rad
         sp.mode_request = mode_request
         sp.flip_axis[0], sp.flip_axis[1] = flip_axis
         st = self.lib.bdq_controller_step(self.c, i, sp, o)
+        u = self.ffi.unpack
         return StepOutput(
-            status=int(st), motor_cmd_rad_s=np.array(list(o.motor_cmd_rad_s)),
-            u_request=np.array(list(o.u_request)), u_applied=np.array(list(o.u_applied)),
-            eso_accel_rad_s2=np.array(list(o.eso_accel_rad_s2)), s=np.array(list(o.s)),
-            tilt_error_rad=float(o.tilt_error_rad), u_tran_N=np.array(list(o.u_tran_N)), mode=int(o.mode),
-            flip=int(o.flip), att_qp_status=int(o.att_qp_status), att_qp_iterations=int(o.att_qp_iterations),
-            pos_qp_status=int(o.pos_qp_status), pos_qp_iterations=int(o.pos_qp_iterations),
-            pos_solved=bool(o.pos_solved), bad_input=int(o.bad_input))
+            status=int(st), motor_cmd_rad_s=np.array(u(o.motor_cmd_rad_s, 4)),
+            u_request=np.array(u(o.u_request, 4)), u_applied=np.array(u(o.u_applied, 4)),
+            eso_accel_rad_s2=np.array(u(o.eso_accel_rad_s2, 3)), s=np.array(u(o.s, 3)),
+            tilt_error_rad=o.tilt_error_rad, u_tran_N=np.array(u(o.u_tran_N, 3)),
+            f_xi_N=np.array(u(o.f_xi_N, 3)), torque_box_N_m=np.array(u(o.torque_box_N_m, 4)), mode=o.mode,
+            flip=o.flip, att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
+            pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
+            pos_solved=bool(o.pos_solved), bad_input=o.bad_input)

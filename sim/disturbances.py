@@ -112,6 +112,9 @@ class SphereImpact:
         self._released = False
         #: body point of the captured sphere's centre
         self.attached_point_body_m: np.ndarray | None = None
+        #: time the captured sphere let go (the frame tilted past release_tilt_deg), else None
+        self.released_s: float | None = None
+        self._cos_release = math.cos(math.radians(params.release_tilt_deg))
         self.contacts: list[ContactEvent] = []
 
     @property
@@ -134,6 +137,14 @@ class SphereImpact:
             if t >= self._t_release - 1e-12:
                 self._release(plant, t)
             return
+        if self.attached_point_body_m is not None:
+            if plant.rotation()[2, 2] < self._cos_release:   # body z tilted past the release angle
+                m, x, v = plant.detach_point_mass()
+                self.ball = Ball(m, self.params.radius_m, x, v)
+                self.attached_point_body_m = None
+                self.released_s = t
+                self._t_ball = t
+            return
         ball = self.ball
         if ball is None:
             return
@@ -145,7 +156,7 @@ class SphereImpact:
             self.ball = None
             return
         d = ball.x_m - plant.com_position
-        if d @ d > self._near2:  # cheap reject: far beyond the disc
+        if self.released_s is not None or d @ d > self._near2:  # let go, or far beyond the disc
             return
         event = resolve_contact(plant, ball, self._disc_r, self.params.restitution, self.params.capture)
         if event is None:

@@ -18,24 +18,34 @@ from collections import deque
 
 import numpy as np
 
-from sim.frames import quat_mul
 
-
-def _exp(omega: np.ndarray, dt: float) -> np.ndarray:
-    th = float(np.linalg.norm(omega)) * dt
+def _propagate(q: tuple, w: tuple, dt: float) -> tuple:
+    """q (x) exp(w dt / 2), normalised; plain floats (this runs every tick)."""
+    wx, wy, wz = w
+    n = math.sqrt(wx * wx + wy * wy + wz * wz)
+    th = n * dt
     if th < 1e-12:
-        return np.array([1.0, *(0.5 * dt * omega)])
-    ax = omega / np.linalg.norm(omega)
-    return np.array([math.cos(th / 2), *(math.sin(th / 2) * ax)])
+        c, k = 1.0, 0.5 * dt
+    else:
+        c, k = math.cos(0.5 * th), math.sin(0.5 * th) / n
+    bw, bx, by, bz = c, k * wx, k * wy, k * wz
+    aw, ax, ay, az = q
+    rw = aw * bw - ax * bx - ay * by - az * bz
+    rx = aw * bx + ax * bw + ay * bz - az * by
+    ry = aw * by - ax * bz + ay * bw + az * bx
+    rz = aw * bz + ax * by - ay * bx + az * bw
+    m = 1.0 / math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    return (rw * m, rx * m, ry * m, rz * m)
 
 
-def _slerp_to(q0: np.ndarray, q1: np.ndarray, gain: float) -> np.ndarray:
+def _slerp_to(q0: tuple, q1: tuple, gain: float) -> tuple:
     if gain >= 1.0:
         return q1
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    q = (1 - gain) * q0 + gain * q1
-    return q / np.linalg.norm(q)
+    if sum(a * b for a, b in zip(q0, q1)) < 0:
+        q1 = tuple(-b for b in q1)
+    q = [(1 - gain) * a + gain * b for a, b in zip(q0, q1)]
+    m = 1.0 / math.sqrt(sum(x * x for x in q))
+    return tuple(x * m for x in q)
 
 
 class Estimator:
@@ -51,20 +61,18 @@ class Estimator:
 
     def update(self, t_s: float, dt_s: float, gyro, pose) -> dict:
         """gyro, pose: the sensors' newest samples (or None). Returns the controller's inputs."""
-        omega = np.asarray(gyro.omega_rad_s, float) if gyro is not None else np.zeros(3)
+        omega = tuple(float(x) for x in gyro.omega_rad_s) if gyro is not None else (0.0, 0.0, 0.0)
         if self.q is not None:
-            self.q = quat_mul(self.q, _exp(omega, dt_s))
-            self.q /= np.linalg.norm(self.q)
+            self.q = _propagate(self.q, omega, dt_s)
         self._gyro_hist.append((t_s, omega, dt_s))
         while self._gyro_hist and self._gyro_hist[0][0] < t_s - self._history_s:
             self._gyro_hist.popleft()
         if pose is not None and pose.stamp_s > self._last_pose_stamp:
             self._last_pose_stamp = pose.stamp_s
-            q = np.asarray(pose.q_wxyz, float).copy()
+            q = tuple(float(x) for x in pose.q_wxyz)
             for (tg, w, dg) in self._gyro_hist:          # replay the gyro since the sample
                 if tg > pose.stamp_s:
-                    q = quat_mul(q, _exp(w, dg))
-            q /= np.linalg.norm(q)
+                    q = _propagate(q, w, dg)
             self.q = q if self.q is None else _slerp_to(self.q, q, self.gain)
             self.v = np.asarray(pose.v_m_s, float)
             self.p = np.asarray(pose.p_m, float) + self.v * (t_s - pose.stamp_s)
@@ -72,8 +80,8 @@ class Estimator:
         elif np.all(np.isfinite(self.p)):
             self.p = self.p + self.v * dt_s
         return {
-            "q_wxyz": self.q if self.q is not None else np.array([math.nan] * 4),
-            "omega_rad_s": omega if gyro is not None else np.array([math.nan] * 3),
+            "q_wxyz": self.q if self.q is not None else (math.nan,) * 4,
+            "omega_rad_s": omega if gyro is not None else (math.nan,) * 3,
             "pos_m": self.p, "vel_m_s": self.v,
             "gyro_age_s": (t_s - gyro.stamp_s) if gyro is not None else math.inf,
             "pose_age_s": (t_s - self._last_pose_stamp) if math.isfinite(self._last_pose_stamp) else math.inf,

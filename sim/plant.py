@@ -206,6 +206,19 @@ class Plant:
         self._set_mass_properties()
         self._place_origin(p_o, v_o)
 
+    def detach_point_mass(self, index: int = -1) -> tuple[float, np.ndarray, np.ndarray]:
+        """Let an attached point mass go with no impulse: it leaves with its point's velocity, the
+        body keeps the motion of O and Omega (linear and angular momentum are conserved).
+        Returns (mass, world position, world velocity) of the point mass."""
+        m, r = self._payload[index]
+        x = self.to_world(r)
+        v = self.point_velocity(x)
+        p_o, v_o = self.p, self.v
+        del self._payload[index]
+        self._set_mass_properties()
+        self._place_origin(p_o, v_o)
+        return m, x, v
+
     @property
     def mass_kg(self) -> float:
         """Total mass including attached point masses."""

@@ -54,7 +54,7 @@ def scenario(name: str, params: sim_config.SimParams) -> Scenario:
         times = tuple((1.0 + 2.0 * k, (k + 1) % 2) for k in range(8))
         return Scenario(name, 18.0, times, description="continuous flips every 2 s (Fig. 4b-c)")
     if name == "impact":
-        return Scenario(name, params.impact.t_s + 3.0, impact=True,
+        return Scenario(name, params.impact.t_s + 5.0, impact=True,
                         description=f"{params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m "
                                     f"on the edge (Fig. 4d-g)")
     if name == "basketball":

@@ -187,7 +187,9 @@ class ImpactParams:
     hit point at t_s - sqrt(2 height_m / g). A thrown ball is created THROW_LEAD_S before t_s
     on the ballistic arc that reaches the hit point with that velocity.
     capture: after the first contact the sphere stays attached (perfectly plastic contact,
-    restitution must then be 0); otherwise it bounces with `restitution`.
+    restitution must then be 0); otherwise it bounces with `restitution`. A captured sphere
+    rests on the frame, held by its weight: it lets go (no impulse) once the frame tilts more
+    than release_tilt_deg from upright, e.g. in a compliant flip (180: never).
     """
     SECTION: typing.ClassVar[str] = "impact"
 
@@ -200,6 +202,7 @@ class ImpactParams:
     capture: bool = True
     t_s: float = 1.0
     velocity_m_s: tuple[float, float, float] | None = None
+    release_tilt_deg: float = 90.0
 
     def __post_init__(self) -> None:
         s = self.SECTION
@@ -213,6 +216,7 @@ class ImpactParams:
         _set(self, "restitution", _num(s, "restitution", self.restitution, 0.0, 1.0))
         _set(self, "capture", _bool(s, "capture", self.capture))
         _set(self, "t_s", _num(s, "t_s", self.t_s, 0.0, 1e6))
+        _set(self, "release_tilt_deg", _num(s, "release_tilt_deg", self.release_tilt_deg, 0.0, 180.0))
         if self.velocity_m_s is not None:
             v = _vec(s, "velocity_m_s", self.velocity_m_s, 3)
             if math.hypot(*v) == 0.0:

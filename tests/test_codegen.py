@@ -84,7 +84,7 @@ def test_float_codegen_compiles_and_links_without_python(tmp_path):
         '  in.pos_m[2] = 1.0f; sp.mode_request = -1;\n'
         '  for (k = 0; k < 100; ++k) { if (bdq_controller_step(&c, &in, &sp, &o) != BDQ_OK) return 1; }\n'
         '  printf("%d\\n", (int)(o.motor_cmd_rad_s[0]));\n'
-        '  return (o.motor_cmd_rad_s[0] > 1000.0f && o.motor_cmd_rad_s[0] < 1400.0f) ? 0 : 2;\n}\n')
+        '  return (o.motor_cmd_rad_s[0] > 900.0f && o.motor_cmd_rad_s[0] < 1300.0f) ? 0 : 2;\n}\n')
     exe = tmp_path / "a.out"
     srcs = sorted(str(p) for p in out.glob("*.c"))
     subprocess.run(["gcc", *FLAGS, "-I", str(out), str(main), *srcs, "-lm", "-o", str(exe)], check=True)

@@ -62,9 +62,10 @@ def test_paper_config_values(cfg):
     assert cfg.vehicle.mass_kg == 2.3
     d = [((x ** 2 + y ** 2) ** 0.5) for x, y, _ in cfg.vehicle.motor_positions_m]
     assert all(abs(2 * v - 0.42) < 1e-12 for v in d)
-    # thrust-to-weight 2 (assumed): hover at ~71 % of w_max
+    # thrust-to-weight 2.5 (assumed, README "Vehicle assumptions"): hover at ~63 % of w_max
     hover = (cfg.vehicle.mass_kg * 9.81 / 4 / cfg.rotor.thrust_coeff_pos_N_s2) ** 0.5
-    assert 0.70 < hover / cfg.rotor.max_speed_rad_s < 0.72
+    assert 0.62 < hover / cfg.rotor.max_speed_rad_s < 0.64
+    assert 4 * cfg.max_thrust_pos_N() / (cfg.vehicle.mass_kg * 9.81) == pytest.approx(2.5, rel=0.01)
 
 
 def test_cli_bad_config_exit_code(tmp_path):

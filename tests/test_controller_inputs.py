@@ -28,10 +28,13 @@ def _assert_safe(out):
 
 def test_nominal_hover_is_ok():
     c = Controller()
-    out = _warm(c)
+    # the inputs here are frozen (no plant closes the loop): the force ESO would read the
+    # start-up thrust transient as an external force forever, so it is off for this check
+    c.params.force_eso_bandwidth_rad_s = 0.0
+    out = _warm(c, 200)
     assert out.status == 0 and out.bad_input == 0
     # hover: every motor at sqrt(m g / 4 / c_t)
-    assert np.allclose(out.motor_cmd_rad_s, math.sqrt(2.3 * 9.81 / 4 / 3.68e-6), rtol=1e-3)
+    assert np.allclose(out.motor_cmd_rad_s, math.sqrt(2.3 * 9.81 / 4 / 4.6e-6), rtol=1e-3)
 
 
 FIELDS = {

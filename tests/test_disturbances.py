@@ -121,14 +121,15 @@ def test_dropped_sphere_bounces_as_the_hand_formula_says():
     speed = math.sqrt(2 * GRAVITY_M_S2 * (h - rb))  # the sphere centre is rb above the disc at contact
     j = (1 + e) * speed / (1 / mb + 1 / PP.mass_kg + r * r / 0.083)
     expected = j * np.array([-d1[1], d1[0], 0.0]) / 0.083  # d x (-j e_z) / I
-    np.testing.assert_allclose(d_omega, expected, rtol=5e-3)
+    np.testing.assert_allclose(d_omega, expected, rtol=5e-3, atol=1e-12)
     assert d_v[2] == pytest.approx(-j / PP.mass_kg, rel=5e-3)
     assert hit.ball is not None and not hit.captured  # it bounced off and flies on
 
 
 def test_captured_sphere_from_1m_and_2m_gives_several_rad_s():
-    _, hit1, (dw1, _) = hover_and_hit(ImpactParams(height_m=1.0))
-    plant2, hit2, (dw2, _) = hover_and_hit(ImpactParams(height_m=2.0))
+    # release_tilt_deg=180: the uncontrolled body tumbles; keep the sphere on for these checks
+    _, hit1, (dw1, _) = hover_and_hit(ImpactParams(height_m=1.0, release_tilt_deg=180.0))
+    plant2, hit2, (dw2, _) = hover_and_hit(ImpactParams(height_m=2.0, release_tilt_deg=180.0))
     assert hit1.captured and hit2.captured
     assert 4.0 < np.linalg.norm(dw1) < 7.0          # DESIGN.md §5: a jump of several rad/s
     assert np.linalg.norm(dw2) / np.linalg.norm(dw1) == pytest.approx(math.sqrt(2), rel=0.05)
@@ -236,3 +237,21 @@ def test_apply_overrides_rejects_bad_keys_and_values(key, value, message):
     sp = load_sim_params(CFG, load_document())
     with pytest.raises(ValueError, match=message):
         apply_overrides(sp, {key: value})
+
+
+def test_captured_sphere_lets_go_past_release_tilt_conserving_momentum():
+    """A captured sphere rests on the frame: past release_tilt_deg it leaves with its point's
+    velocity and no impulse, so linear and angular momentum of body + sphere are conserved."""
+    plant, hit, _ = hover_and_hit(ImpactParams(height_m=1.0, release_tilt_deg=180.0))
+    assert hit.captured
+    m_b = 1.0
+    p_before = plant.mass_kg * plant.com_velocity
+    L_before = plant.rotation() @ plant.inertia_com_kg_m2 @ plant.omega + plant.mass_kg * np.cross(
+        plant.com_position, plant.com_velocity)
+    m, x, v = plant.detach_point_mass()
+    assert m == m_b and plant.mass_kg == pytest.approx(PP.mass_kg)
+    p_after = plant.mass_kg * plant.com_velocity + m * v
+    L_after = plant.rotation() @ plant.inertia_com_kg_m2 @ plant.omega + plant.mass_kg * np.cross(
+        plant.com_position, plant.com_velocity) + m * np.cross(x, v)
+    np.testing.assert_allclose(p_after, p_before, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(L_after, L_before, rtol=1e-12, atol=1e-12)

@@ -95,3 +95,18 @@ def test_fixed_variables(C):
     assert st == 0 and z[5] == 0.25
     zr, _, _, _ = daqp.solve(H, g, np.zeros((0, n)), ub, lb, primal_tol=1e-12)
     assert np.allclose(z, zr, atol=1e-9)
+
+
+def test_all_bounds_active_then_free(C):
+    """Working sets that empty the free set, then refill it, in one H (factor-row reuse paths)."""
+    n = C.dims["pos"][3]
+    rng = np.random.default_rng(21)
+    H, g, lb, ub = _random_qp(rng, n)
+    g = 1e6 * np.sign(rng.standard_normal(n))         # drives every variable to a bound
+    st, z, W, _ = C.qp_solve("pos", H, g, lb, ub)
+    assert st == 0 and np.all(W != 0)
+    zr, _, _, _ = daqp.solve(H, g, np.zeros((0, n)), ub, lb, primal_tol=1e-12)
+    assert np.allclose(z, zr, atol=1e-9)
+    g2 = -H @ np.zeros(n)                              # now the optimum is interior (z = 0)
+    st, z, W, _ = C.qp_solve("pos", H, g2, lb, ub, z0=z, W0=W)
+    assert st == 0 and np.all(W == 0) and np.allclose(z, 0, atol=1e-12)

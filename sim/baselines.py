@@ -1,0 +1,905 @@
+"""Baseline controllers flown on the same plant and the same generated allocator as the proposed one.
+
+Both baselines have the step(...) signature of `sim.controller.Controller` and return its
+`StepOutput` (eso_accel_rad_s2 = 0, mode = 0, flip = 0, no QPs), so the scenario runner swaps
+them in (`make_controller`). They compute u_flat = [tau_x, tau_y, tau_z, T] in Python and hand it
+to the generated allocator `bdq_alloc` (eqs. 3-7, tilt > thrust > yaw), exactly like the
+proposed controller: same plant, same allocator, same saturation priority. PX4's own mixer
+(control_allocator + its desaturation) is deliberately NOT reproduced.
+
+Frames as everywhere in sim/: world ENU z-up, body FLU, q w-first Hamilton body->world.
+
+LeeController -- Lee, Leok, McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3)",
+CDC 2010, eqs. (15)-(16), written for z up:
+    e_x = x - x_d, e_v = v - v_d
+    F   = -k_x e_x - k_v e_v + m g e3 + m a_d                 (a_d = 0: no acceleration setpoint)
+    b3_d = F / |F|,  b1_c = (cos psi_d, sin psi_d, 0),  b2_d = b3_d x b1_c / |.|,  b1_d = b2_d x b3_d
+    e_R = 1/2 vee(R_d^T R - R^T R_d),  e_Omega = Omega - R^T R_d Omega_d
+    M   = -k_R e_R - k_Omega e_Omega + Omega x J Omega - J (Omega^ R^T R_d Omega_d - R^T R_d Omega_d')
+    f   = F . R e3    (may be < 0 on a bidirectional vehicle when reversible; else clamped at 0)
+  Omega_d = vee(R_d^T R_d') is computed analytically from F' = -k_x e_v - k_v a, with the
+  acceleration a = f R e3 / m - g e3 of the model and the last allocated thrust (a step set point
+  has no derivative; a numerical derivative of R_d would spike); Omega_d' is taken as 0.
+  Omega_d matters: without it (feedforward=False) the paper's gains limit-cycle here (the
+  attitude loop's slow pole, 4 rad/s at k_R = 8.81, k_Omega = 2.54, sits on the position
+  bandwidth); with it a 30 deg tilt or a 1 m step settle.
+  Gains: the paper's numerical example (Sec. V) was for J = diag(0.0820, 0.0845, 0.1377) kg m^2,
+  practically this vehicle's diag(0.083, 0.083, 0.1):
+  k_x = 16 m, k_v = 5.6 m (per kg: omega_n 4 rad/s, zeta 0.7), k_R = 8.81, k_Omega = 2.54 --
+  used as they are (k_x = 36.8 N/m, k_v = 12.88 N s/m for m = 2.3 kg). The paper has no
+  saturation; here the allocator saturates (tilt first).
+
+Px4CascadeController -- PX4's multicopter cascade (PX4-Autopilot, read from its source):
+  mc_pos_control/PositionControl/PositionControl.cpp (P position -> velocity set point, PID on
+  velocity -> acceleration, _accelerationControl: tilt limit ControlMath::limitTilt, hover-thrust
+  scaling, MPC_THR_MIN, vertical-priority thrust limiting with MPC_THR_XY_MARG, vertical
+  anti-windup, horizontal tracking anti-windup (Rundqwist), |vel_int_z| <= g),
+  ControlMath::bodyzToAttitude, mc_att_control/AttitudeControl/AttitudeControl.cpp (the
+  quaternion P controller with the reduced attitude (tilt priority) and MC_YAW_WEIGHT; the
+  reference-model feed-forward of newer versions is off, MC_REF_FF = 0 == the classic law),
+  lib/rate_control/rate_control.cpp (== mc_rate_control/RateControl/RateControl.cpp: PID + FF,
+  D on the measured angular acceleration, integrator frozen in the direction of allocator
+  saturation, i_factor = max(0, 1 - (e / 400 deg/s)^2), |int| <= MC_*R_INT_LIM), the
+  VehicleAngularVelocity filters (IMU_GYRO_CUTOFF 40 Hz, IMU_DGYRO_CUTOFF 20 Hz, both
+  math::LowPassFilter2p), the yaw-torque low pass MC_YAW_TQ_CUTOFF (2 Hz) and the velocity
+  derivative of mc_pos_control (BlockDerivative, MPC_VELD_LP 5 Hz).
+  Position control runs in NED exactly as PX4 writes it (converted at its edges); attitude and
+  rate control run in ENU/FLU -- the quaternion law is frame-covariant (the FLU body is the FRD
+  body turned 180 deg about x, ENU is NED turned 180 deg about (1,1,0)/sqrt 2), and the rate PID
+  is per axis with equal roll/pitch gains and odd in the error, so nothing changes but signs.
+
+  Normalised outputs -> SI. PX4's allocator normalises the mix (ControlAllocationPseudoInverse::
+  updateControlAllocationMatrixScale, normalize_rpy): for a quad X a roll (pitch) command of 1
+  moves every motor by +-1/sqrt 2 of its range, a yaw command of 1 by +-1, a thrust of 1 puts all
+  motors at full. For this vehicle (h_max = c_t+ w_max^2 per rotor, arm L = 0.21 m, kappa):
+      tau_rp = 2 L h_max per unit,  tau_z = 4 kappa h_max,  T = 4 h_max
+  (c_t+ = 3.68e-6, DESIGN.md section 5: h_max = 11.27 N -> 4.733 N m, 0.721 N m, 45.08 N;
+   c_t+ = 4.6e-6: 14.09 N -> 5.917 N m, 0.902 N m, 56.35 N). Everything is computed from cfg.
+  Gains. Attitude/position gains are in 1/s and m/s^2 per (m/s): PX4 defaults unchanged
+  (MC_ROLL_P = MC_PITCH_P = 6.5, MC_YAW_P = 2.8, MC_YAW_WEIGHT = 0.4, rate limits 220/220/200
+  deg/s; MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P/I/D_ACC 1.8/0.4/0.2, MPC_Z_VEL_P/I/D_ACC
+  4/2/0, MPC_TILTMAX_AIR 45 deg, MPC_THR_MIN 0.12, MPC_THR_MAX 1, MPC_THR_XY_MARG 0.3,
+  MPC_XY_VEL_MAX 12, MPC_Z_VEL_MAX_UP 3, MPC_Z_VEL_MAX_DN 1.5 m/s, MPC_VELD_LP 5 Hz; hover
+  thrust = the true m g / (4 h_max), as PX4's hover-thrust estimator converges to).
+  The rate gains are normalised torque per rad/s, so they are scaled to keep the angular
+  acceleration per unit rate error of PX4's defaults on PX4's reference quad, the SIH quad X
+  (simulator_sih: J_xx = 0.025, J_zz = 0.03 kg m^2, T_MAX = 5 N/rotor, L_ROLL = 0.2 m,
+  Q_MAX = 0.1 N m; torque per unit command 4 L T_MAX / sqrt 2 = 2.83 N m, yaw 4 Q_MAX = 0.4 N m):
+      roll/pitch x (2.83 / 0.025) / (tau_rp / J_xx),  yaw x (0.4 / 0.03) / (tau_z / J_zz)
+  applied to MC_*RATE_P/I/D/FF and MC_*R_INT_LIM (PX4: 0.15/0.2/0.003, lim 0.3 roll/pitch;
+  0.2/0.1/0, lim 0.3 yaw; `Px4Gains.scaled_to`). c_t+ = 3.68e-6: x 1.984 / x 1.848 ->
+  0.298/0.397/0.00595, lim 0.595 and 0.370/0.185/0, lim 0.554; c_t+ = 4.6e-6: x 1.587 / x 1.479
+  -> 0.238/0.317/0.00476, lim 0.476 and 0.296/0.148/0, lim 0.444.
+  Saturation feedback for the rate integrator: the allocator's unallocated torque
+  (u_request - u_applied), one tick late, as control_allocator_status reaches mc_rate_control.
+
+Bad input is handled like the generated step (bdq_controller.c): same bad_input bits and status
+codes; no usable gyro/attitude: hold the last command for failsafe.hold_s, then level, zero
+torque, failsafe.thrust_fraction_of_weight of m g; bad position: the last position-loop output;
+bad set point: the last good one; bad dt: clamped. No NaN ever reaches the motors.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from codegen.config import GRAVITY_M_S2
+from sim.controller import BAD_INPUT_BITS, Components, StepOutput
+
+FLT_EPSILON = 1.1920929e-07
+QUAT_NORM_TOL = 0.05            # as BDQ_QUAT_NORM_TOL in the generated step
+_E3 = np.array([0.0, 0.0, 1.0])
+
+
+# ------------------------------------------------------------------------------ small math
+def hat(v) -> np.ndarray:
+    """The skew matrix: hat(a) b = a x b."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def vee(S) -> np.ndarray:
+    """Inverse of hat for a skew matrix."""
+    return np.array([S[2, 1], S[0, 2], S[1, 0]])
+
+
+def quat_to_rotmat(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def rotmat_to_quat(R) -> np.ndarray:
+    """Unit quaternion (w-first) of a rotation matrix (Shepperd; as matrix::Quaternion(Dcm))."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        t = math.sqrt(1.0 + tr)
+        q = [0.5 * t, (R[2, 1] - R[1, 2]) * 0.5 / t, (R[0, 2] - R[2, 0]) * 0.5 / t, (R[1, 0] - R[0, 1]) * 0.5 / t]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        t = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) * 0.5 / t, 0.5 * t, (R[0, 1] + R[1, 0]) * 0.5 / t, (R[2, 0] + R[0, 2]) * 0.5 / t]
+    elif R[1, 1] > R[2, 2]:
+        t = math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) * 0.5 / t, (R[0, 1] + R[1, 0]) * 0.5 / t, 0.5 * t, (R[1, 2] + R[2, 1]) * 0.5 / t]
+    else:
+        t = math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q = [(R[1, 0] - R[0, 1]) * 0.5 / t, (R[0, 2] + R[2, 0]) * 0.5 / t, (R[1, 2] + R[2, 1]) * 0.5 / t, 0.5 * t]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def qmul(a, b) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def qinv(q) -> np.ndarray:
+    """Inverse of a unit quaternion (its conjugate)."""
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def qcanonical(q) -> np.ndarray:
+    """matrix::Quaternion::canonical(): the sign making the first non-zero element positive."""
+    for x in q:
+        if abs(x) > FLT_EPSILON:
+            return q if x > 0 else -q
+    return q
+
+
+def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
+    """matrix::Quaternion(src, dst): the shortest rotation taking src to dst (180 deg handled)."""
+    src = np.asarray(src, float)
+    dst = np.asarray(dst, float)
+    cr = np.cross(src, dst)
+    dt = float(src @ dst)
+    if np.linalg.norm(cr) < eps and dt < 0:
+        a = np.abs(src)
+        if a[0] < a[1]:
+            axis = np.array([1.0, 0, 0]) if a[0] < a[2] else np.array([0, 0, 1.0])
+        else:
+            axis = np.array([0, 1.0, 0]) if a[1] < a[2] else np.array([0, 0, 1.0])
+        w = 0.0
+        cr = np.cross(src, axis)
+    else:
+        w = dt + math.sqrt(float(src @ src) * float(dst @ dst))
+    q = np.array([w, cr[0], cr[1], cr[2]])
+    return q / np.linalg.norm(q)
+
+
+def enu_to_ned(v) -> np.ndarray:
+    return np.array([v[1], v[0], -v[2]])
+
+
+ned_to_enu = enu_to_ned     # the map is its own inverse
+
+
+def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
+    """ControlMath::bodyzToAttitude in ENU/FLU: b3 along b3_d, b1 orthogonal to the horizontal
+    lateral axis (-sin yaw, cos yaw, 0); b1 flipped when b3_d points down (nose kept forward
+    inverted); the degenerate horizontal-b3 case as PX4 (b1 = e3)."""
+    b3 = np.asarray(b3_d, float)
+    n = np.linalg.norm(b3)
+    b3 = _E3.copy() if n * n < FLT_EPSILON else b3 / n
+    y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
+    b1 = np.cross(y_c, b3)
+    if b3[2] < 0.0:
+        b1 = -b1
+    if abs(b3[2]) < 1e-6:
+        b1 = _E3.copy()
+    b1 = b1 / np.linalg.norm(b1)
+    b2 = np.cross(b3, b1)
+    return np.column_stack([b1, b2, b3])
+
+
+# ------------------------------------------------------------------------------ the vehicle
+@dataclass(frozen=True)
+class VehicleModel:
+    """What a baseline knows of the vehicle (from the controller config, like codegen)."""
+    mass_kg: float
+    inertia: np.ndarray
+    max_rotor_thrust_N: float          # h_max = c_t+ w_max^2
+    arm_m: float                       # largest horizontal motor distance
+    yaw_moment_per_thrust_m: float
+    reversible: bool
+    dt_s: float
+    dt_min_s: float
+    dt_max_s: float
+    gyro_timeout_s: float
+    pose_timeout_s: float
+    position_every_n_ticks: int
+    failsafe_hold_s: float
+    failsafe_thrust_fraction: float
+
+    @staticmethod
+    def from_config(cfg, reversible: bool | None = None) -> "VehicleModel":
+        d = np.array(cfg.vehicle.motor_positions_m)
+        return VehicleModel(
+            mass_kg=cfg.vehicle.mass_kg, inertia=cfg.vehicle.inertia,
+            max_rotor_thrust_N=cfg.max_thrust_pos_N(),
+            arm_m=float(np.max(np.hypot(d[:, 0], d[:, 1]))),
+            yaw_moment_per_thrust_m=cfg.rotor.yaw_moment_per_thrust_m,
+            reversible=cfg.rotor.reversible if reversible is None else bool(reversible),
+            dt_s=cfg.control.dt_s, dt_min_s=cfg.control.dt_min_s, dt_max_s=cfg.control.dt_max_s,
+            gyro_timeout_s=cfg.control.gyro_timeout_s, pose_timeout_s=cfg.control.pose_timeout_s,
+            position_every_n_ticks=cfg.control.position_every_n_ticks,
+            failsafe_hold_s=cfg.failsafe.hold_s,
+            failsafe_thrust_fraction=cfg.failsafe.thrust_fraction_of_weight)
+
+    @property
+    def weight_N(self) -> float:
+        return self.mass_kg * GRAVITY_M_S2
+
+
+def _finite(x, n: int) -> bool:
+    try:
+        a = np.asarray(x, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return False
+    return a.size == n and bool(np.all(np.isfinite(a)))
+
+
+def _age_ok(age, timeout: float) -> bool:
+    return age is not None and math.isfinite(age) and 0.0 <= age <= timeout
+
+
+class _Baseline:
+    """Input checks, failsafe, allocation and the StepOutput, shared by the baselines.
+
+    step(...) takes the arguments of sim.controller.Controller.step; mode_request and flip_axis
+    are accepted and ignored (no flips), motor_speed_rad_s is checked but not used."""
+
+    def __init__(self, vehicle: VehicleModel, precision: str = "double"):
+        self.vehicle = vehicle
+        self.reversible = vehicle.reversible
+        self.alloc = Components(precision)
+        self._tick = 0
+        self._unusable_s = 0.0
+        self._sp = (np.zeros(3), np.zeros(3), 0.0)
+        self._have_sp = False
+        self.motor_cmd_rad_s = np.zeros(4)
+        self.u_applied = np.zeros(4)
+        self.u_request = np.zeros(4)
+        self.alloc_alpha = 1.0
+        self.alloc_beta = 1.0
+
+    # --- to implement
+    def _control(self, dt, q, R, omega, pos, vel, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick):
+        """-> (u_flat_request, b3_d, u_tran_N, pos_solved)"""
+        raise NotImplementedError
+
+    def _after_alloc(self, u_req: np.ndarray, u_app: np.ndarray) -> None:
+        """Saturation feedback hook."""
+
+    # --- the step
+    def _command(self, u_req) -> None:
+        u_req = np.asarray(u_req, float)
+        st, w, ua, al, be = self.alloc.alloc(u_req, self.reversible)
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(ua))):
+            w, ua = self.motor_cmd_rad_s.copy(), self.u_applied.copy()     # never send NaN
+        self.motor_cmd_rad_s, self.u_applied, self.u_request = w, ua, u_req.copy()
+        self.alloc_alpha, self.alloc_beta = al, be
+
+    def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
+             vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
+             flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
+             motor_speed_rad_s=None) -> StepOutput:
+        veh = self.vehicle
+        bad = 0
+        try:
+            dt = float(dt_s)
+        except (TypeError, ValueError):
+            dt = math.nan
+        if not (math.isfinite(dt) and veh.dt_min_s <= dt <= veh.dt_max_s):
+            bad |= BAD_INPUT_BITS["dt"]
+            dt = min(max(dt, veh.dt_min_s), veh.dt_max_s) if math.isfinite(dt) else veh.dt_s
+        if _finite(pos_sp_m, 3) and _finite(vel_sp_m_s, 3) and _finite([yaw_sp_rad], 1):
+            self._sp = (np.asarray(pos_sp_m, float).copy(), np.asarray(vel_sp_m_s, float).copy(), float(yaw_sp_rad))
+            self._have_sp = True
+        else:
+            bad |= BAD_INPUT_BITS["setpoint"]
+        rate_ok = _finite(omega_rad_s, 3) and _age_ok(gyro_age_s, veh.gyro_timeout_s)
+        att_ok = _finite(q_wxyz, 4) and _age_ok(pose_age_s, veh.pose_timeout_s)
+        qn = float(np.linalg.norm(np.asarray(q_wxyz, float))) if att_ok else 0.0
+        att_ok = att_ok and abs(qn - 1.0) < QUAT_NORM_TOL
+        pos_ok = att_ok and _finite(pos_m, 3) and _finite(vel_m_s, 3)
+        if not rate_ok:
+            bad |= BAD_INPUT_BITS["gyro"]
+        if not att_ok:
+            bad |= BAD_INPUT_BITS["attitude"]
+        if not pos_ok:
+            bad |= BAD_INPUT_BITS["position"]
+        if motor_speed_rad_s is not None and not _finite(motor_speed_rad_s, 4):
+            bad |= BAD_INPUT_BITS["motor_speed"]
+
+        if not (rate_ok and att_ok):
+            self._unusable_s += dt
+            if self._unusable_s > veh.failsafe_hold_s:
+                self._command([0.0, 0.0, 0.0, veh.failsafe_thrust_fraction * veh.weight_N])
+            self._tick += 1
+            return self._output(2, bad, np.zeros(3), 0.0, np.zeros(3), False)
+        self._unusable_s = 0.0
+        status = 1 if bad else 0
+        q = np.asarray(q_wxyz, float) / qn
+        R = quat_to_rotmat(q)
+        omega = np.asarray(omega_rad_s, float)
+        pos_sp, vel_sp, yaw_sp = self._sp if self._have_sp else (np.asarray(pos_m, float), np.zeros(3), 0.0)
+        position_tick = self._tick % max(1, self.position_every_n_ticks) == 0
+        u_req, b3_d, u_tran, solved = self._control(
+            dt, q, R, omega, np.asarray(pos_m, float) if pos_ok else None,
+            np.asarray(vel_m_s, float) if pos_ok else None, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick)
+        u_req = np.where(np.isfinite(u_req), u_req, 0.0)
+        self._command(u_req)
+        self._after_alloc(self.u_request, self.u_applied)
+        self._tick += 1
+        s = self.R_d.T @ R[:, 2]
+        tilt = math.atan2(math.hypot(s[0], s[1]), s[2])
+        return self._output(status, bad, s, tilt, u_tran, solved)
+
+    def _output(self, status, bad, s, tilt, u_tran, solved) -> StepOutput:
+        return make_step_output(
+            status=int(status), motor_cmd_rad_s=self.motor_cmd_rad_s.copy(), u_request=self.u_request.copy(),
+            u_applied=self.u_applied.copy(), eso_accel_rad_s2=np.zeros(3), s=np.asarray(s, float),
+            tilt_error_rad=float(tilt), u_tran_N=np.asarray(u_tran, float), mode=0, flip=0,
+            att_qp_status=0, att_qp_iterations=0, pos_qp_status=0, pos_qp_iterations=0,
+            pos_solved=bool(solved), bad_input=int(bad))
+
+
+# sizes of StepOutput's array fields a baseline has no value for (filled with zeros)
+_ZERO_FIELD_SIZES = {"f_xi_N": 3, "torque_box_N_m": 4}
+
+
+def make_step_output(**values) -> StepOutput:
+    """A sim.controller.StepOutput from the fields given; any other field of StepOutput (the
+    generated controller's internals a baseline does not have) is 0 / False / zeros."""
+    kw = {}
+    for f in dataclasses.fields(StepOutput):
+        if f.name in values:
+            kw[f.name] = values[f.name]
+            continue
+        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        if "ndarray" in t:
+            kw[f.name] = np.zeros(_ZERO_FIELD_SIZES.get(f.name, 3))
+        elif "bool" in t:
+            kw[f.name] = False
+        elif "float" in t:
+            kw[f.name] = 0.0
+        else:
+            kw[f.name] = 0
+    return StepOutput(**kw)
+
+
+# ------------------------------------------------------------------------------ Lee 2010
+@dataclass(frozen=True)
+class LeeGains:
+    """Lee, Leok, McClamroch 2010, Sec. V: k_x = 16 m, k_v = 5.6 m, k_R = 8.81, k_Omega = 2.54."""
+    k_x_per_kg: float = 16.0          # k_x = 16 m  [N/m]
+    k_v_per_kg: float = 5.6           # k_v = 5.6 m [N s/m]
+    k_R: float = 8.81                 # [N m / rad]
+    k_Omega: float = 2.54             # [N m s / rad]
+
+
+def lee_attitude_error(R, R_d) -> np.ndarray:
+    """e_R = 1/2 vee(R_d^T R - R^T R_d) (Lee et al. 2010, eq. 10)."""
+    R = np.asarray(R, float)
+    R_d = np.asarray(R_d, float)
+    return 0.5 * vee(R_d.T @ R - R.T @ R_d)
+
+
+def lee_desired_rotation(b3_d, yaw_rad: float, b1_prev=None) -> np.ndarray:
+    """R_d = [b2_d x b3_d, b2_d, b3_d], b2_d = b3_d x b1_c / |b3_d x b1_c| (Lee et al. 2010).
+    b1_c parallel to b3_d (tilt of 90 deg towards the heading) has no b2_d: keep the previous b1."""
+    b3 = np.asarray(b3_d, float)
+    b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
+    c = np.cross(b3, b1c)
+    n = np.linalg.norm(c)
+    if n < 1e-6:
+        b1c = np.asarray(b1_prev, float) if b1_prev is not None else np.array([0.0, 0.0, -1.0])
+        c = np.cross(b3, b1c)
+        n = np.linalg.norm(c)
+        if n < 1e-6:
+            c = np.cross(b3, [0.0, 1.0, 0.0] if abs(b3[1]) < 0.9 else [1.0, 0.0, 0.0])
+            n = np.linalg.norm(c)
+    b2 = c / n
+    b1 = np.cross(b2, b3)
+    return np.column_stack([b1, b2, b3])
+
+
+class LeeController(_Baseline):
+    """Geometric SE(3) tracking control (Lee, Leok, McClamroch 2010) + the generated allocator."""
+
+    def __init__(self, vehicle: VehicleModel, gains: LeeGains = LeeGains(), *,
+                 position_every_n_ticks: int | None = None, feedforward: bool = True,
+                 precision: str = "double"):
+        super().__init__(vehicle, precision)
+        self.gains = gains
+        m = vehicle.mass_kg
+        self.k_x = gains.k_x_per_kg * m
+        self.k_v = gains.k_v_per_kg * m
+        self.J = np.array(vehicle.inertia, float)
+        self.feedforward = feedforward
+        self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
+                                       else int(position_every_n_ticks))
+        self.F_des = np.array([0.0, 0.0, vehicle.weight_N])
+        self.F_des_dot = np.zeros(3)
+        self.R_d = np.eye(3)
+        self.Omega_d = np.zeros(3)
+
+    def _control(self, dt, q, R, omega, pos, vel, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick):
+        solved = False
+        m = self.vehicle.mass_kg
+        if position_tick and pos_ok:
+            e_x = pos - pos_sp
+            e_v = vel - vel_sp
+            self.F_des = -self.k_x * e_x - self.k_v * e_v + self.vehicle.weight_N * _E3
+            # dF/dt along the model: e_x' = e_v, e_v' = a = f R e3 / m - g e3 (f: last allocated thrust)
+            a = self.u_applied[3] * R[:, 2] / m - GRAVITY_M_S2 * _E3
+            self.F_des_dot = -self.k_x * e_v - self.k_v * a
+            solved = True
+        n = np.linalg.norm(self.F_des)
+        b3_d = self.F_des / n if n > 1e-9 else _E3.copy()
+        self.R_d = lee_desired_rotation(b3_d, yaw_sp, self.R_d[:, 0])
+        if self.feedforward and n > 1e-9:
+            self.Omega_d = lee_desired_rate(self.R_d, self.F_des_dot / n, yaw_sp)
+        else:
+            self.Omega_d = np.zeros(3)
+        e_R = lee_attitude_error(R, self.R_d)
+        RtRd = R.T @ self.R_d
+        Wd_b = RtRd @ self.Omega_d                       # Omega_d in the body frame
+        e_W = omega - Wd_b
+        M = -self.gains.k_R * e_R - self.gains.k_Omega * e_W + np.cross(omega, self.J @ omega) \
+            - self.J @ np.cross(omega, Wd_b)            # Omega_d' = 0
+        f = float(self.F_des @ R[:, 2])
+        if not self.reversible:
+            f = max(f, 0.0)
+        return np.array([M[0], M[1], M[2], f]), b3_d, self.F_des.copy(), solved
+
+
+def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
+    """Omega_d = vee(R_d^T R_d') for R_d = lee_desired_rotation(F / |F|, yaw) with F' given
+    (as F' / |F|) and a constant heading: b3' = (I - b3 b3^T) F' / |F|, b2 = c / |c| with
+    c = b3 x b1_c, b1 = b2 x b3."""
+    b2, b3 = R_d[:, 1], R_d[:, 2]
+    b3_dot = F_dot_over_norm - b3 * float(b3 @ F_dot_over_norm)
+    b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
+    c = np.cross(b3, b1c)
+    nc = np.linalg.norm(c)
+    if nc < 1e-6:
+        return np.zeros(3)
+    c_dot = np.cross(b3_dot, b1c)
+    b2_dot = (c_dot - b2 * float(b2 @ c_dot)) / nc
+    b1_dot = np.cross(b2_dot, b3) + np.cross(b2, b3_dot)
+    A = R_d.T @ np.column_stack([b1_dot, b2_dot, b3_dot])
+    return 0.5 * vee(A - A.T)
+
+
+# ------------------------------------------------------------------------------ PX4 pieces
+class LowPassFilter2p:
+    """math::LowPassFilter2p (2nd-order Butterworth, direct form II), vector-valued."""
+
+    def __init__(self, sample_freq_hz: float, cutoff_freq_hz: float, n: int = 3):
+        self.enabled = cutoff_freq_hz > 0.0 and sample_freq_hz > 0.0 and cutoff_freq_hz < 0.5 * sample_freq_hz
+        self.d1 = np.zeros(n)
+        self.d2 = np.zeros(n)
+        if self.enabled:
+            fr = sample_freq_hz / cutoff_freq_hz
+            ohm = math.tan(math.pi / fr)
+            c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+            self.b0 = ohm * ohm / c
+            self.b1 = 2.0 * self.b0
+            self.b2 = self.b0
+            self.a1 = 2.0 * (ohm * ohm - 1.0) / c
+            self.a2 = (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+
+    def apply(self, x) -> np.ndarray:
+        x = np.asarray(x, float)
+        if not self.enabled:
+            return x.copy()
+        d0 = x - self.d1 * self.a1 - self.d2 * self.a2
+        y = d0 * self.b0 + self.d1 * self.b1 + self.d2 * self.b2
+        self.d2 = self.d1
+        self.d1 = d0
+        return y
+
+    def reset(self, x) -> np.ndarray:
+        x = np.where(np.isfinite(x), np.asarray(x, float), 0.0)
+        if self.enabled and abs(1.0 + self.a1 + self.a2) > FLT_EPSILON:
+            self.d1 = x / (1.0 + self.a1 + self.a2)
+            self.d2 = self.d1.copy()
+        return x.copy()
+
+
+class Px4RateControl:
+    """lib/rate_control/rate_control.cpp (RateControl), line by line, vector form.
+
+    torque = P (sp - rate) + int - D angular_accel + FF sp; then (not landed) per axis: the error
+    clipped to <= 0 (>= 0) when the allocator saturates positive (negative), i_factor =
+    max(0, 1 - (e / radians(400))^2), int += i_factor I e dt, kept only if finite, clamped to +-lim."""
+
+    def __init__(self, P, I, D, FF=(0.0, 0.0, 0.0), lim_int=(0.3, 0.3, 0.3)):
+        self.gain_p = np.array(P, float)
+        self.gain_i = np.array(I, float)
+        self.gain_d = np.array(D, float)
+        self.gain_ff = np.array(FF, float)
+        self.lim_int = np.array(lim_int, float)
+        self.rate_int = np.zeros(3)
+        self.sat_pos = np.zeros(3, bool)
+        self.sat_neg = np.zeros(3, bool)
+
+    def set_saturation_status(self, positive, negative) -> None:
+        self.sat_pos = np.array(positive, bool)
+        self.sat_neg = np.array(negative, bool)
+
+    def reset_integral(self) -> None:
+        self.rate_int = np.zeros(3)
+
+    def update(self, rate, rate_sp, angular_accel, dt: float, landed: bool = False) -> np.ndarray:
+        rate = np.asarray(rate, float)
+        rate_sp = np.asarray(rate_sp, float)
+        rate_error = rate_sp - rate
+        torque = self.gain_p * rate_error + self.rate_int - self.gain_d * np.asarray(angular_accel, float) \
+            + self.gain_ff * rate_sp
+        if not landed:
+            self._update_integral(rate_error.copy(), dt)
+        return torque
+
+    def _update_integral(self, rate_error: np.ndarray, dt: float) -> None:
+        for i in range(3):
+            if self.sat_pos[i]:
+                rate_error[i] = min(rate_error[i], 0.0)
+            if self.sat_neg[i]:
+                rate_error[i] = max(rate_error[i], 0.0)
+            i_factor = rate_error[i] / math.radians(400.0)
+            i_factor = max(0.0, 1.0 - i_factor * i_factor)
+            rate_i = self.rate_int[i] + i_factor * self.gain_i[i] * rate_error[i] * dt
+            if math.isfinite(rate_i):
+                self.rate_int[i] = min(max(rate_i, -self.lim_int[i]), self.lim_int[i])
+
+
+class Px4AttitudeControl:
+    """mc_att_control/AttitudeControl/AttitudeControl.cpp, update() without the reference model
+    (MC_REF_FF = 0): reduced attitude first (tilt priority), the yaw part scaled by yaw_weight."""
+
+    def __init__(self, proportional_gain=(6.5, 6.5, 2.8), yaw_weight: float = 0.4,
+                 rate_limit=(math.radians(220.0), math.radians(220.0), math.radians(200.0))):
+        self.set_proportional_gain(proportional_gain, yaw_weight)
+        self.rate_limit = np.array(rate_limit, float)
+
+    def set_proportional_gain(self, proportional_gain, yaw_weight: float) -> None:
+        self.gain = np.array(proportional_gain, float)
+        self.yaw_w = min(max(yaw_weight, 0.0), 1.0)
+        if self.yaw_w > 1e-4:
+            self.gain[2] /= self.yaw_w        # compensate the yaw-weight rescaling of the output
+
+    def update(self, q, qd, yawspeed_sp: float = 0.0) -> np.ndarray:
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float) / np.linalg.norm(qd)
+        e_z = quat_to_rotmat(q)[:, 2]
+        e_z_d = quat_to_rotmat(qd)[:, 2]
+        qd_red = quat_from_two_vectors(e_z, e_z_d)
+        if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
+            qd_red = qd                       # opposite thrust directions: full attitude
+        else:
+            qd_red = qmul(qd_red, q)          # world-frame tilt error applied to q
+        qd_dyaw = qcanonical(qmul(qinv(qd_red), qd))
+        c = min(max(qd_dyaw[0], -1.0), 1.0)
+        s = min(max(qd_dyaw[3], -1.0), 1.0)
+        qd = qmul(qd_red, np.array([math.cos(self.yaw_w * math.acos(c)), 0.0, 0.0,
+                                    math.sin(self.yaw_w * math.asin(s))]))
+        qe = qmul(qinv(q), qd)
+        eq = 2.0 * qcanonical(qe)[1:]
+        rate_sp = eq * self.gain
+        rate_sp = rate_sp + quat_to_rotmat(q)[2, :] * yawspeed_sp     # q^-1 dcm_z * yawspeed
+        return np.clip(rate_sp, -self.rate_limit, self.rate_limit)
+
+
+def constrain_xy(v0, v1, vmax: float) -> np.ndarray:
+    """ControlMath::constrainXY: |v0 + v1| <= max, v0 has priority."""
+    v0 = np.asarray(v0, float)
+    v1 = np.asarray(v1, float)
+    if np.linalg.norm(v0 + v1) <= vmax:
+        return v0 + v1
+    if np.linalg.norm(v0) >= vmax:
+        return v0 / np.linalg.norm(v0) * vmax
+    if abs(np.linalg.norm(v1 - v0)) < 0.001:
+        return v0 / np.linalg.norm(v0) * vmax
+    if np.linalg.norm(v0) < 0.001:
+        return v1 / np.linalg.norm(v1) * vmax
+    u1 = v1 / np.linalg.norm(v1)
+    m = float(u1 @ v0)
+    c = float(v0 @ v0) - vmax * vmax
+    s = -m + math.sqrt(m * m - c)
+    return v0 + u1 * s
+
+
+def limit_tilt(body_unit, world_unit, max_angle: float) -> np.ndarray:
+    """ControlMath::limitTilt."""
+    body_unit = np.asarray(body_unit, float)
+    world_unit = np.asarray(world_unit, float)
+    dot = float(body_unit @ world_unit)
+    angle = min(math.acos(min(max(dot, -1.0), 1.0)), max_angle)
+    rejection = body_unit - dot * world_unit
+    if float(rejection @ rejection) < FLT_EPSILON:
+        rejection = rejection.copy()
+        rejection[0] = 1.0
+    return math.cos(angle) * world_unit + math.sin(angle) * rejection / np.linalg.norm(rejection)
+
+
+@dataclass(frozen=True)
+class Px4PositionGains:
+    """PX4 defaults (multicopter_position_control_{gain,limits}_params.c)."""
+    pos_p: tuple = (0.95, 0.95, 1.0)             # MPC_XY_P, MPC_Z_P
+    vel_p: tuple = (1.8, 1.8, 4.0)               # MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC
+    vel_i: tuple = (0.4, 0.4, 2.0)               # MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC
+    vel_d: tuple = (0.2, 0.2, 0.0)               # MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC
+    vel_max_xy_m_s: float = 12.0                 # MPC_XY_VEL_MAX
+    vel_max_up_m_s: float = 3.0                  # MPC_Z_VEL_MAX_UP
+    vel_max_down_m_s: float = 1.5                # MPC_Z_VEL_MAX_DN
+    tilt_max_deg: float = 45.0                   # MPC_TILTMAX_AIR
+    thrust_min: float = 0.12                     # MPC_THR_MIN
+    thrust_max: float = 1.0                      # MPC_THR_MAX
+    thrust_xy_margin: float = 0.3                # MPC_THR_XY_MARG
+    vel_deriv_lp_hz: float = 5.0                 # MPC_VELD_LP
+
+
+class Px4PositionControl:
+    """mc_pos_control/PositionControl/PositionControl.cpp, in NED, thrust normalised (hover = Th)."""
+
+    def __init__(self, gains: Px4PositionGains, hover_thrust: float):
+        self.g = gains
+        self.kp_pos = np.array(gains.pos_p, float)
+        self.kp_vel = np.array(gains.vel_p, float)
+        self.ki_vel = np.array(gains.vel_i, float)
+        self.kd_vel = np.array(gains.vel_d, float)
+        self.lim_thr_min = max(gains.thrust_min, 10e-4)
+        self.lim_thr_max = gains.thrust_max
+        self.lim_tilt = math.radians(gains.tilt_max_deg)
+        self.hover_thrust = hover_thrust
+        self.vel_int = np.zeros(3)
+        self.thr_sp = np.array([0.0, 0.0, -hover_thrust])
+        self.acc_sp = np.zeros(3)
+        self.vel_sp = np.zeros(3)
+
+    def update(self, dt: float, pos, vel, vel_dot, pos_sp, vel_sp_ff, acc_sp_ff=(0.0, 0.0, 0.0)) -> np.ndarray:
+        g = GRAVITY_M_S2
+        # _positionControl
+        vel_sp_position = (np.asarray(pos_sp, float) - pos) * self.kp_pos
+        vel_sp = np.asarray(vel_sp_ff, float) + vel_sp_position
+        vel_sp[:2] = constrain_xy(vel_sp_position[:2], (vel_sp - vel_sp_position)[:2], self.g.vel_max_xy_m_s)
+        vel_sp[2] = min(max(vel_sp[2], -self.g.vel_max_up_m_s), self.g.vel_max_down_m_s)
+        self.vel_sp = vel_sp
+        # _velocityControl
+        vel_error = vel_sp - vel
+        acc_sp_velocity = vel_error * self.kp_vel + self.vel_int - np.asarray(vel_dot, float) * self.kd_vel
+        self.acc_sp = np.asarray(acc_sp_ff, float) + acc_sp_velocity
+        self._acceleration_control()
+        thr = self.thr_sp
+        if (thr[2] >= -self.lim_thr_min and vel_error[2] >= 0.0) or \
+                (thr[2] <= -self.lim_thr_max and vel_error[2] <= 0.0):
+            vel_error[2] = 0.0
+        thr_xy = thr[:2].copy()
+        thr_xy_norm = float(np.linalg.norm(thr_xy))
+        thrust_max_sq = self.lim_thr_max ** 2
+        allocated_horizontal = min(thr_xy_norm, self.g.thrust_xy_margin)
+        thrust_z_max_sq = thrust_max_sq - allocated_horizontal ** 2
+        thr[2] = max(thr[2], -math.sqrt(thrust_z_max_sq))
+        thrust_max_xy_sq = thrust_max_sq - thr[2] ** 2
+        thrust_max_xy = math.sqrt(thrust_max_xy_sq) if thrust_max_xy_sq > 0 else 0.0
+        if thr_xy_norm > thrust_max_xy:
+            thr[:2] = thr_xy / thr_xy_norm * thrust_max_xy
+        # tracking anti-windup, horizontal (Rundqwist 1990)
+        acc_sp_xy_produced = thr[:2] * (g / self.hover_thrust)
+        arw_gain = 2.0 / self.kp_vel[0]
+        acc_sp_xy = self.acc_sp[:2]
+        acc_limited_xy = acc_sp_xy_produced if float(acc_sp_xy @ acc_sp_xy) > float(
+            acc_sp_xy_produced @ acc_sp_xy_produced) else acc_sp_xy
+        vel_error[:2] = vel_error[:2] - arw_gain * (acc_sp_xy - acc_limited_xy)
+        vel_error = np.where(np.isfinite(vel_error), vel_error, 0.0)
+        self.vel_int = self.vel_int + vel_error * self.ki_vel * dt
+        self.vel_int[2] = min(abs(self.vel_int[2]), g) * math.copysign(1.0, self.vel_int[2])
+        self.thr_sp = thr
+        return thr.copy()
+
+    def _acceleration_control(self) -> None:
+        g = GRAVITY_M_S2
+        body_z = np.array([-self.acc_sp[0], -self.acc_sp[1], g])
+        body_z = body_z / np.linalg.norm(body_z)
+        body_z = limit_tilt(body_z, np.array([0.0, 0.0, 1.0]), self.lim_tilt)
+        collective = self.acc_sp[2] * (self.hover_thrust / g) - self.hover_thrust
+        collective /= body_z[2]
+        collective = min(collective, -self.lim_thr_min)
+        self.thr_sp = body_z * collective
+
+
+class _BlockDerivative:
+    """PX4 controllib BlockDerivative: (u - u_prev) / dt through BlockLowPass(f_cut)."""
+
+    def __init__(self, f_cut_hz: float, n: int = 3):
+        self.f_cut = f_cut_hz
+        self.u = np.zeros(n)
+        self.state = np.full(n, math.nan)
+        self.initialized = False
+
+    def _lowpass(self, x, dt):
+        self.state = np.where(np.isfinite(self.state), self.state, x)
+        b = 2.0 * math.pi * self.f_cut * dt
+        a = b / (1.0 + b)
+        self.state = a * x + (1.0 - a) * self.state
+        return self.state.copy()
+
+    def update(self, x, dt: float) -> np.ndarray:
+        x = np.asarray(x, float)
+        if self.initialized:
+            out = self._lowpass((x - self.u) / dt, dt)
+        else:
+            self._lowpass(np.zeros_like(x), dt)
+            out = np.zeros_like(x)
+            self.initialized = True
+        self.u = x.copy()
+        return out
+
+
+# reference airframe for the rate-gain scaling: PX4's SIH quad X (simulator_sih/sih_params.c)
+SIH_QUADX = dict(inertia_xx=0.025, inertia_zz=0.030, t_max_N=5.0, l_roll_m=0.2, q_max_N_m=0.1)
+
+
+@dataclass(frozen=True)
+class Px4Gains:
+    """PX4 default rate/attitude parameters (mc_rate_control_params.c, mc_att_control_params.c).
+    Rate gains here are PX4's normalised values; `scaled_to` converts them for a vehicle."""
+    rate_p: tuple = (0.15, 0.15, 0.2)             # MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P
+    rate_i: tuple = (0.2, 0.2, 0.1)               # MC_*RATE_I
+    rate_d: tuple = (0.003, 0.003, 0.0)           # MC_*RATE_D
+    rate_ff: tuple = (0.0, 0.0, 0.0)              # MC_*RATE_FF
+    rate_k: tuple = (1.0, 1.0, 1.0)               # MC_*RATE_K
+    rate_int_lim: tuple = (0.3, 0.3, 0.3)         # MC_RR/PR/YR_INT_LIM
+    att_p: tuple = (6.5, 6.5, 2.8)                # MC_ROLL_P, MC_PITCH_P, MC_YAW_P
+    yaw_weight: float = 0.4                       # MC_YAW_WEIGHT
+    rate_max_deg_s: tuple = (220.0, 220.0, 200.0)  # MC_ROLLRATE_MAX, MC_PITCHRATE_MAX, MC_YAWRATE_MAX
+    gyro_cutoff_hz: float = 40.0                  # IMU_GYRO_CUTOFF
+    dgyro_cutoff_hz: float = 20.0                 # IMU_DGYRO_CUTOFF
+    yaw_torque_cutoff_hz: float = 2.0             # MC_YAW_TQ_CUTOFF
+    scale: tuple = (1.0, 1.0, 1.0)                # applied to rate P/I/D/FF and the integrator limit
+
+    @staticmethod
+    def torque_per_unit(vehicle: VehicleModel) -> np.ndarray:
+        """N m per unit of PX4's normalised torque on this vehicle (quad X, normalize_rpy)."""
+        h = vehicle.max_rotor_thrust_N
+        rp = 2.0 * vehicle.arm_m * h           # 4 motors x (+-1/sqrt 2) x h x (L / sqrt 2)
+        return np.array([rp, rp, 4.0 * vehicle.yaw_moment_per_thrust_m * h])
+
+    @classmethod
+    def scaled_to(cls, vehicle: VehicleModel, reference: dict = SIH_QUADX, **kw) -> "Px4Gains":
+        """PX4 defaults with the rate loop giving the same angular acceleration per rad/s of rate
+        error on `vehicle` as PX4's defaults give on the reference airframe."""
+        r = reference
+        ref_rp = 4.0 * r["l_roll_m"] * r["t_max_N"] / math.sqrt(2.0) / r["inertia_xx"]
+        ref_y = 4.0 * r["q_max_N_m"] / r["inertia_zz"]
+        k = cls.torque_per_unit(vehicle)
+        J = np.diag(np.asarray(vehicle.inertia, float))
+        own = k / J
+        return cls(scale=(ref_rp / own[0], ref_rp / own[1], ref_y / own[2]), **kw)
+
+    def rate_gains(self) -> dict:
+        s = np.array(self.scale)
+        k = np.array(self.rate_k)
+        return dict(P=k * np.array(self.rate_p) * s, I=k * np.array(self.rate_i) * s,
+                    D=k * np.array(self.rate_d) * s, FF=np.array(self.rate_ff) * s,
+                    lim_int=np.array(self.rate_int_lim) * s)
+
+
+class Px4CascadeController(_Baseline):
+    """PX4's P position / PID velocity / P attitude (tilt priority) / PID rate cascade,
+    normalised outputs mapped to SI u_flat, then the generated allocator."""
+
+    def __init__(self, vehicle: VehicleModel, gains: Px4Gains | None = None,
+                 position_gains: Px4PositionGains = Px4PositionGains(), *,
+                 position_every_n_ticks: int | None = None, precision: str = "double"):
+        super().__init__(vehicle, precision)
+        self.gains = Px4Gains.scaled_to(vehicle) if gains is None else gains
+        self.position_gains = position_gains
+        self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
+                                       else int(position_every_n_ticks))
+        self.torque_per_unit = Px4Gains.torque_per_unit(vehicle)
+        self.thrust_per_unit = 4.0 * vehicle.max_rotor_thrust_N
+        self.hover_thrust = vehicle.weight_N / self.thrust_per_unit
+        self.rate_control = Px4RateControl(**self.gains.rate_gains())
+        self.att_control = Px4AttitudeControl(self.gains.att_p, self.gains.yaw_weight,
+                                              np.radians(self.gains.rate_max_deg_s))
+        self.pos_control = Px4PositionControl(position_gains, self.hover_thrust)
+        fs = 1.0 / vehicle.dt_s
+        self.gyro_lpf = LowPassFilter2p(fs, self.gains.gyro_cutoff_hz)
+        self.dgyro_lpf = LowPassFilter2p(fs, self.gains.dgyro_cutoff_hz)
+        self.vel_deriv = _BlockDerivative(position_gains.vel_deriv_lp_hz)
+        self._gyro_prev = None
+        self._yaw_tq = 0.0
+        self.R_d = np.eye(3)
+        self.q_d = np.array([1.0, 0.0, 0.0, 0.0])
+        self.thrust_norm = self.hover_thrust
+        self.thr_sp_ned = np.array([0.0, 0.0, -self.hover_thrust])
+        self.rate_sp = np.zeros(3)
+        self.torque_norm = np.zeros(3)
+
+    def _control(self, dt, q, R, omega, pos, vel, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick):
+        solved = False
+        if position_tick and pos_ok:
+            dt_pos = dt * self.position_every_n_ticks
+            vel_ned = enu_to_ned(vel)
+            vel_dot = self.vel_deriv.update(vel_ned, dt_pos)
+            self.thr_sp_ned = self.pos_control.update(dt_pos, enu_to_ned(pos), vel_ned, vel_dot,
+                                                      enu_to_ned(pos_sp), enu_to_ned(vel_sp))
+            thr_enu = ned_to_enu(self.thr_sp_ned)
+            self.thrust_norm = float(np.linalg.norm(thr_enu))
+            self.R_d = desired_rotation_px4(thr_enu, yaw_sp)
+            self.q_d = rotmat_to_quat(self.R_d)
+            solved = True
+        # VehicleAngularVelocity: filtered rate, filtered derivative of the rate
+        if self._gyro_prev is None:
+            self.gyro_lpf.reset(omega)
+            self._gyro_prev = omega.copy()
+        accel_raw = (omega - self._gyro_prev) / dt
+        self._gyro_prev = omega.copy()
+        rate = self.gyro_lpf.apply(omega)
+        ang_accel = self.dgyro_lpf.apply(accel_raw)
+        # attitude P, rate PID
+        self.rate_sp = self.att_control.update(q, self.q_d)
+        torque = self.rate_control.update(rate, self.rate_sp, ang_accel, dt, landed=False)
+        fc = self.gains.yaw_torque_cutoff_hz
+        if fc > 0.0:
+            alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc))        # AlphaFilter::setCutoffFreq
+            self._yaw_tq += alpha * (torque[2] - self._yaw_tq)
+            torque[2] = self._yaw_tq
+        self.torque_norm = torque
+        tau = torque * self.torque_per_unit
+        T = self.thrust_norm * self.thrust_per_unit
+        return np.array([tau[0], tau[1], tau[2], T]), self.R_d[:, 2].copy(), \
+            ned_to_enu(self.thr_sp_ned) * self.thrust_per_unit, solved
+
+    def _after_alloc(self, u_req, u_app) -> None:
+        """control_allocator_status.unallocated_torque -> the rate integrator's saturation flags."""
+        un = (u_req[:3] - u_app[:3]) / self.torque_per_unit
+        self.rate_control.set_saturation_status(un > FLT_EPSILON, un < -FLT_EPSILON)
+
+
+# ------------------------------------------------------------------------------ the factory
+CONTROLLER_NAMES = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way")
+_ONE_WAY_BASES = ("proposed", "lee", "px4")
+
+
+def make_controller(name: str, cfg, *, one_way: bool = False, one_way_base: str = "proposed",
+                    precision: str = "double"):
+    """The controller called `name` for the vehicle config `cfg`.
+
+    "proposed", "no-eso", "no-flip", "one-way": the generated controller (sim.controller.Controller)
+    with those flags; "lee", "px4": the baselines, whose allocator is reversible as
+    cfg.rotor.reversible says. One-way thrust for a baseline: `one_way=True` (with any name:
+    "lee", "px4", or the ablations, which then also lose reversal), or name "one-way" with
+    `one_way_base="lee"` / `"px4"` ("one-way" alone is the proposed controller, one-way)."""
+    if not isinstance(name, str) or name not in CONTROLLER_NAMES:
+        raise ValueError(f"controller: {name!r} is not one of {', '.join(CONTROLLER_NAMES)}")
+    if one_way_base not in _ONE_WAY_BASES:
+        raise ValueError(f"one_way_base: {one_way_base!r} is not one of {', '.join(_ONE_WAY_BASES)}")
+    if name == "one-way":
+        name, one_way = one_way_base, True
+    if name in ("lee", "px4"):
+        vehicle = VehicleModel.from_config(cfg, reversible=False if one_way else None)
+        if name == "lee":
+            return LeeController(vehicle, precision=precision)
+        return Px4CascadeController(vehicle, precision=precision)
+    from sim.controller import Controller
+    return Controller(precision, eso=name != "no-eso", flip=name != "no-flip",
+                      reversible=False if one_way else None)
+
+
+__all__ = ["LeeController", "LeeGains", "Px4CascadeController", "Px4Gains", "Px4PositionGains",
+           "Px4RateControl", "Px4AttitudeControl", "Px4PositionControl", "LowPassFilter2p", "VehicleModel",
+           "lee_attitude_error", "lee_desired_rotation", "desired_rotation_px4", "make_controller",
+           "CONTROLLER_NAMES"]
