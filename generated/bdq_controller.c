@@ -13,6 +13,7 @@ void bdq_params_default(bdq_params *p)
     p->switching.lockout_s = BDQ_SWITCH_LOCKOUT_S;
     p->eso_bandwidth_rad_s = BDQ_ESO_BANDWIDTH_RAD_S;
     p->force_eso_bandwidth_rad_s = BDQ_ESO_FORCE_BANDWIDTH_RAD_S;
+    p->position_external = 0;
     p->yaw_kp_1_s2 = BDQ_YAW_KP_1_S2;
     p->yaw_kd_1_s = BDQ_YAW_KD_1_S;
 }
@@ -47,9 +48,8 @@ static int bdq_age_ok(bdq_real age_s, bdq_real timeout_s)
     return bdq_isfinite(age_s) && age_s >= BDQ_R(0.0) && age_s <= timeout_s;
 }
 
-static void bdq_hover_force(int mode, bdq_real u[3])
+static void bdq_hover_force(bdq_real u[3])
 {
-    (void)mode;
     u[0] = BDQ_R(0.0);
     u[1] = BDQ_R(0.0);
     u[2] = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
@@ -77,7 +77,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->sp.mode_request = -1;
     c->sp.flip_axis[0] = BDQ_R(1.0);
     c->sp.flip_axis[1] = BDQ_R(0.0);
-    bdq_hover_force(BDQ_MODE_NORMAL, c->u_tran_N);
+    bdq_hover_force(c->u_tran_N);
     for (i = 0; i < 4; ++i) {
         c->u_applied[i] = BDQ_R(0.0);
         c->motor_cmd_rad_s[i] = BDQ_R(0.0);
@@ -88,6 +88,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     }
     c->thrust_act_N = BDQ_R(0.0);
     c->since_pos_s = BDQ_R(0.0);
+    c->force_eso_started = 0;
     c->unusable_s = BDQ_R(0.0);
     c->tilt_error_rad = BDQ_R(0.0);
     c->tick = 0u;
@@ -153,6 +154,69 @@ static void bdq_command(bdq_controller *c, const bdq_real u_req[4], bdq_output *
         c->motor_cmd_rad_s[i] = out->motor_cmd_rad_s[i];
         c->u_applied[i] = out->u_applied[i];
     }
+}
+
+/* The position tick: eqs. (9)-(12) with the force ESO for f_xi. The bounds (10) are taken in
+ * the measured frame R0 = R, except while the tilt error is large (a flip) or on a flip tick:
+ * the body frame is then transient and would drag b3_d along with it; R_d is where it goes. */
+bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in)
+{
+    bdq_real q[4], qn, R[9], R0[9];
+    int i;
+    if (!c || !in) {
+        return BDQ_ERR_ARG;
+    }
+    qn = bdq_all_finite(in->q_wxyz, 4)
+             ? bdq_sqrt(in->q_wxyz[0] * in->q_wxyz[0] + in->q_wxyz[1] * in->q_wxyz[1] +
+                        in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3])
+             : BDQ_R(0.0);
+    if (!(bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL) || !bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S) ||
+        !bdq_all_finite(in->pos_m, 3) || !bdq_all_finite(in->vel_m_s, 3)) {
+        bdq_hover_force(c->u_tran_N);
+        c->since_pos_s = BDQ_R(0.0);
+        return BDQ_DEGRADED;
+    }
+    for (i = 0; i < 4; ++i) {
+        q[i] = in->q_wxyz[i] / qn;
+    }
+    bdq_quat_to_rot(q, R);
+    {
+        const int flipping = c->sw.since_flip_s <= BDQ_R(0.0);
+        /* f_xi of eq. (9): the translational ESO on the rotor force acting (world). Held while the
+         * tilt error is large (flips): the rotors then pass through zero and the ESC reversal
+         * holds make the modelled force wrong; v_hat restarts from v after. */
+        if (c->params.eso_enabled && c->params.force_eso_bandwidth_rad_s > BDQ_R(0.0)) {
+            const bdq_real F[3] = { R[2] * c->thrust_act_N, R[5] * c->thrust_act_N, R[8] * c->thrust_act_N };
+            if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD) {
+                const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
+                bdq_eso_force_init(&c->force_eso, in->vel_m_s);
+                for (i = 0; i < 3; ++i) {
+                    c->force_eso.f_hat_N[i] = f_keep[i];
+                }
+                c->force_eso_started = 1;
+            } else {
+                bdq_eso_force_update(&c->force_eso, in->vel_m_s, F, c->since_pos_s,
+                                     c->params.force_eso_bandwidth_rad_s);
+            }
+            for (i = 0; i < 3; ++i) {
+                c->f_xi_N[i] = c->force_eso.f_hat_N[i];
+            }
+        } else {
+            c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
+        }
+        if (flipping || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD) {
+            /* R_d of this mode from the force held since the last solve */
+            bdq_yaw_desired_rotation(c->u_tran_N, c->sp.yaw_rad, c->sw.mode == BDQ_MODE_REVERSED, R0);
+        } else {
+            for (i = 0; i < 9; ++i) {
+                R0[i] = R[i];
+            }
+        }
+    }
+    (void)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0, c->sp.pos_m, c->sp.vel_m_s,
+                            c->f_xi_N, c->u_tran_N);
+    c->since_pos_s = BDQ_R(0.0);
+    return BDQ_OK;
 }
 
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
@@ -285,55 +349,17 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     out->flip = flip;
     out->mode = c->sw.mode;
 
-    /* ---- 3. position MPC every BDQ_POS_EVERY_N_TICKS ticks. The bounds (10) are taken in the
-     *         measured frame R0 = R, except while the tilt error is large (a flip): the body
-     *         frame is then transient and would drag b3_d along with it; R_d is where it goes. */
+    /* ---- 3. position MPC every BDQ_POS_EVERY_N_TICKS ticks (unless the caller runs
+     *         bdq_controller_position_update from its own lower-rate task) ---- */
     c->since_pos_s += dt;
-    if (c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
-        if (pose_ok) {
-            /* f_xi of eq. (9): the translational ESO on the rotor force acting (world). Frozen
-             * while the tilt error is large (flips): the rotors then pass through zero and the
-             * ESC reversal holds make the modelled force wrong; v_hat restarts from v after. */
-            if (c->params.eso_enabled && c->params.force_eso_bandwidth_rad_s > BDQ_R(0.0)) {
-                const bdq_real F[3] = { R[2] * c->thrust_act_N, R[5] * c->thrust_act_N, R[8] * c->thrust_act_N };
-                const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
-                if (c->tick == 0u || flip != BDQ_FLIP_NONE || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD) {
-                    bdq_eso_force_init(&c->force_eso, in->vel_m_s);
-                    for (i = 0; i < 3; ++i) {
-                        c->force_eso.f_hat_N[i] = f_keep[i];
-                    }
-                } else {
-                    bdq_eso_force_update(&c->force_eso, in->vel_m_s, F, c->since_pos_s,
-                                         c->params.force_eso_bandwidth_rad_s);
-                }
-                for (i = 0; i < 3; ++i) {
-                    c->f_xi_N[i] = c->force_eso.f_hat_N[i];
-                }
-            } else {
-                c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
-            }
-            {
-            const int use_rd = flip != BDQ_FLIP_NONE || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD;
-            bdq_real R0[9];
-            if (use_rd) {   /* R_d of this mode from the force held since the last solve */
-                bdq_yaw_desired_rotation(c->u_tran_N, c->sp.yaw_rad, c->sw.mode == BDQ_MODE_REVERSED, R0);
-            } else {
-                for (i = 0; i < 9; ++i) {
-                    R0[i] = R[i];
-                }
-            }
-            BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
-            out->pos_qp_status = (int)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0,
-                                                        c->sp.pos_m, c->sp.vel_m_s, c->f_xi_N, c->u_tran_N);
-            }
-            BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
-            out->pos_qp_iterations = c->pos.iterations;
-            out->pos_solved = 1;
-        } else {
-            bdq_hover_force(c->sw.mode, c->u_tran_N);
-        }
-        c->since_pos_s = BDQ_R(0.0);
+    if (!c->params.position_external && c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
+        BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
+        (void)bdq_controller_position_update(c, in);
+        BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
+        out->pos_solved = 1;
     }
+    out->pos_qp_status = c->pos.status;
+    out->pos_qp_iterations = c->pos.iterations;
     for (i = 0; i < 3; ++i) {
         out->f_xi_N[i] = c->f_xi_N[i];
     }
@@ -379,7 +405,9 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                                        BDQ_R(0.0), BDQ_R(1.0));
         bdq_alloc_tilt_limits(u_req[3], c->params.reversible, lo, hi);
         for (i = 0; i < 2; ++i) {
-            const bdq_real floor_ = BDQ_ATT_TORQUE_FLOOR_FRACTION * tmax[i];
+            /* the floor always admits the torque that cancels the estimated disturbance, plus
+             * the floor fraction as margin: a sustained load (a captured sphere) is held */
+            const bdq_real floor_ = bdq_fabs(tau_hat[i]) + BDQ_ATT_TORQUE_FLOOR_FRACTION * tmax[i];
             lo[i] = wgt * bdq_clamp(lo[i], -tmax[i], -floor_) - (BDQ_R(1.0) - wgt) * tmax[i];
             hi[i] = wgt * bdq_clamp(hi[i], floor_, tmax[i]) + (BDQ_R(1.0) - wgt) * tmax[i];
             out->torque_box_N_m[2 * i] = lo[i];

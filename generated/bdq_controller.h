@@ -6,7 +6,8 @@
  *   bdq_controller c;             // static or on a big-enough stack: sizeof is ~94 KB
  *   bdq_controller_init(&c);
  *   every tick: fill bdq_input / bdq_setpoint, call bdq_controller_step(&c, &in, &sp, &out),
- *   send out.motor_cmd_rad_s (signed) to the ESCs.
+ *   send out.motor_cmd_rad_s (signed) to the ESCs. The step runs the position MPC every
+ *   BDQ_POS_EVERY_N_TICKS ticks itself, unless params.position_external is set (see below).
  *
  * Bad input never reaches the motors as NaN: bdq_output.bad_input says which input was bad
  * (BDQ_BAD_*), the status says what was done:
@@ -40,6 +41,7 @@ typedef struct {
     bdq_switch_params switching;  /* enabled = 0: ablation "no flip" */
     bdq_real eso_bandwidth_rad_s;
     bdq_real force_eso_bandwidth_rad_s;   /* 0: f_xi = 0 in the position MPC (the paper) */
+    int position_external;        /* 1: the caller runs bdq_controller_position_update itself */
     bdq_real yaw_kp_1_s2;
     bdq_real yaw_kd_1_s;
 } bdq_params;
@@ -97,6 +99,7 @@ typedef struct {
     bdq_real thrust_act_N;         /* collective acting now, likewise */
     bdq_real f_xi_N[3];            /* external force estimate used by the position MPC (world) */
     bdq_real since_pos_s;          /* time since the last position tick */
+    int force_eso_started;
     bdq_real motor_cmd_rad_s[4];   /* last command */
     bdq_real unusable_s;           /* time the rate/attitude has been unusable */
     bdq_real tilt_error_rad;       /* last tilt error */
@@ -110,6 +113,11 @@ bdq_status bdq_controller_init(bdq_controller *c);
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
                                bdq_output *out);
+/* The position tick alone (eqs. 9-12): a flight stack runs it from its own lower-priority task
+ * at 1 / (BDQ_POS_EVERY_N_TICKS * BDQ_TICK_DT_S) Hz with params.position_external = 1, so the
+ * rate loop's worst tick stays small; the step then uses the latest u_tran. It reads the
+ * setpoint the last step accepted. BDQ_DEGRADED (hover force held) on a bad or stale pose. */
+bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in);
 /* Rotation matrix (row-major, body->world) of a unit quaternion w-first. */
 void bdq_quat_to_rot(const bdq_real q_wxyz[4], bdq_real R[9]);
 

@@ -123,7 +123,7 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
 
 /* controller */
 typedef struct {{ int eso_enabled; int reversible; bdq_switch_params switching;
-                 bdq_real eso_bandwidth_rad_s; bdq_real force_eso_bandwidth_rad_s; bdq_real yaw_kp_1_s2;
+                 bdq_real eso_bandwidth_rad_s; bdq_real force_eso_bandwidth_rad_s; int position_external; bdq_real yaw_kp_1_s2;
                  bdq_real yaw_kd_1_s; }} bdq_params;
 typedef struct {{ bdq_real dt_s; bdq_real q_wxyz[4]; bdq_real omega_rad_s[3]; bdq_real pos_m[3];
                  bdq_real vel_m_s[3]; bdq_real gyro_age_s; bdq_real pose_age_s;
@@ -142,6 +142,7 @@ bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
                                bdq_output *out);
 void bdq_quat_to_rot(const bdq_real q_wxyz[4], bdq_real R[9]);
+bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in);
 """
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}

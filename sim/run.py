@@ -30,7 +30,7 @@ from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
 CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
-HOVER_ALTITUDE_M = 3.0
+DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class Scenario:
 
 def scenario(name: str, params: sim_config.SimParams) -> Scenario:
     if name == "hover":
-        return Scenario(name, 5.0, description="hover at 3 m")
+        return Scenario(name, 5.0, description="hover")
     if name == "flip":
         return Scenario(name, 5.0, ((1.0, 1), (3.0, 0)),
                         description="step +pi/2 -> -pi/2 -> +pi/2 (Fig. 4a)")
@@ -65,8 +65,9 @@ def scenario(name: str, params: sim_config.SimParams) -> Scenario:
 
 def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParams:
     """The paper's real-flight test: a 600 g ball (radius 0.12 m) thrown at the edge, bouncing.
-    Speed assumed 6 m/s, 20 deg downward, from the side (not given in the paper)."""
-    v, a = 6.0, math.radians(20.0)
+    Speed and angle are not given: 3.5 m/s, 20 deg downward, from the side, chosen so that the
+    ESO peak matches the paper's reported ~30 rad/s^2 (Fig. 6c)."""
+    v, a = 3.5, math.radians(20.0)
     return replace(impact, mass_kg=0.6, radius_m=0.12, capture=False, restitution=0.6,
                    velocity_m_s=(0.0, -v * math.cos(a), -v * math.sin(a)), azimuth_deg=90.0,
                    offset_m=None if impact.offset_m is None else impact.offset_m)
@@ -122,6 +123,17 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
         record_inputs: bool = False, progress: bool = False) -> RunResult:
     cfg = config_mod.load(config_path)
     doc = config_mod.load_document(config_path)
+    sim_doc = dict(doc.get("sim", {}))
+    altitude = sim_doc.pop("altitude_m", DEFAULT_ALTITUDE_M)
+    if isinstance(altitude, bool) or not isinstance(altitude, (int, float)) or not 0.5 <= altitude <= 1000:
+        raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
+    if overrides and "sim.altitude_m" in overrides:
+        overrides = dict(overrides)
+        try:
+            altitude = float(overrides.pop("sim.altitude_m"))
+        except ValueError:
+            raise ValueError("sim.altitude_m: expected a number") from None
+    doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
     if overrides:
         params = sim_config.apply_overrides(params, overrides)
@@ -134,7 +146,7 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
 
     dt = cfg.control.dt_s
     rng = np.random.default_rng(params.seed)
-    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, HOVER_ALTITUDE_M)))
+    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
@@ -175,7 +187,7 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
         read = sensors.read(t, plant.state)
         est = estimator.update(t, dt, read.gyro, read.pose)
         kw = dict(dt_s=dt, **est,
-                  pos_sp_m=(0.0, 0.0, HOVER_ALTITUDE_M), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad=0.0,
+                  pos_sp_m=(0.0, 0.0, float(altitude)), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad=0.0,
                   mode_request=mode_request, flip_axis=(1.0, 0.0))
         if inputs is not None:
             inputs.add(kw)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import re
 import subprocess
 import sys
 import tomllib
@@ -69,7 +70,9 @@ def test_paper_config_values(cfg):
 
 
 def test_cli_bad_config_exit_code(tmp_path):
-    bad = (ROOT / "configs" / "paper.toml").read_text().replace("bandwidth_rad_s = 25.0", "bandwidth_rad_s = -3")
+    text = (ROOT / "configs" / "paper.toml").read_text()
+    assert "\nbandwidth_rad_s = " in text
+    bad = re.sub(r"(?m)^bandwidth_rad_s = \S+", "bandwidth_rad_s = -3", text)
     p = tmp_path / "bad.toml"
     p.write_text(bad)
     out = tmp_path / "gen"

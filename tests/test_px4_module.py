@@ -666,6 +666,56 @@ def test_messages_and_module_layout():
     assert not re.search(r"\bned\b.*=.*-\s*\w+\.z\b", cpp)
 
 
+ARM = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-O2", "-ffp-contract=off",
+       "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
+PX4_C_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal",
+                  "-Wbad-function-cast", "-Wmissing-prototypes", "-Wstrict-prototypes", "-Wnested-externs"]
+
+
+def test_module_cross_compiles_for_cortex_m7(libs, tmp_path):
+    """The same sources for the Pixhawk 6X core (arm-none-eabi, hard float), with
+    -Wframe-larger-than=2048 as px4_add_module sets on NuttX: no double promotion in the float
+    build, and a tick's frames (Run + controller step chain) well inside rate_ctrl's stack.
+    Skipped without arm-none-eabi-g++ and its libstdc++ headers (Debian:
+    gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib)."""
+    import shutil
+    import subprocess
+    if shutil.which("arm-none-eabi-g++") is None:
+        pytest.skip("arm-none-eabi-g++ not installed")
+    probe = subprocess.run(["arm-none-eabi-g++", "-x", "c++", "-E", "-", "-o", "/dev/null"], input="#include <cmath>\n",
+                           capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip("arm-none-eabi libstdc++ headers missing (libstdc++-arm-none-eabi-newlib)")
+    gen = libs["float"].parent / "gen" / "include"
+    stub = tmp_path / "stub"
+    stub.mkdir()
+    # newlib has no POSIX threads: ModuleBase's host lock only needs the type to compile
+    (stub / "pthread.h").write_text("#pragma once\ntypedef int pthread_mutex_t;\n"
+                                    "static inline int pthread_mutex_lock(pthread_mutex_t *m) { (void)m; return 0; }\n"
+                                    "static inline int pthread_mutex_unlock(pthread_mutex_t *m) { (void)m; return 0; }\n")
+    frames_by_fn = {}
+    for is_float in (1, 0):
+        d = tmp_path / f"f{is_float}"
+        d.mkdir()
+        subprocess.run(["arm-none-eabi-g++", *ARM, *hb.CXX_STRICT, "-Wframe-larger-than=2048",
+                        f"-DBDQ_REAL_IS_FLOAT={is_float}", '-DMODULE_NAME="bdq_control"', "-I", str(stub),
+                        "-I", str(hb.HOST_DIR / "include"), "-I", str(gen), "-I", str(hb.MODULE_DIR),
+                        "-I", str(hb.GENERATED_DIR), "-c", str(hb.MODULE_DIR / "BdqControl.cpp"), "-o", "m.o"],
+                       cwd=d, check=True, capture_output=True, text=True)
+        for src in sorted(hb.GENERATED_DIR.glob("bdq_*.c")):
+            subprocess.run(["arm-none-eabi-gcc", *ARM, "-std=c99", *PX4_C_WARNINGS, "-Wno-bad-function-cast",
+                            f"-DBDQ_REAL_IS_FLOAT={is_float}", "-I", str(hb.GENERATED_DIR), "-c", str(src),
+                            "-o", f"{src.stem}.o"], cwd=d, check=True, capture_output=True, text=True)
+        if is_float:
+            for su in d.glob("*.su"):
+                for line in su.read_text().splitlines():
+                    where, size, _ = line.split("\t")
+                    frames_by_fn[where.rsplit(":", 1)[-1]] = int(size)
+    run = next(v for k, v in frames_by_fn.items() if "BdqControl::Run" in k)
+    chain = run + sum(frames_by_fn[f] for f in ("bdq_controller_step", "bdq_att_mpc_solve", "bdq_att_condense"))
+    assert chain < 3150 // 2, f"tick stack {chain} B: too close to rate_ctrl's 3150 B"
+
+
 def test_build_is_cached(libs):
     again = hb.build_host_module("float")
     assert again == libs["float"]
