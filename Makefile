@@ -34,10 +34,12 @@ codegen-check: $(STAMP)
 build: $(STAMP)
 	$(PY) -m sim.build_ffi
 
-test: build
+# test regenerates into a temporary folder and compares (codegen-check) instead of overwriting
+# generated/, so a stale generated/ fails here rather than being silently refreshed.
+test: codegen-check build
 	$(PY) -m pytest -q
 
-demo: build
+demo: codegen build
 	$(BDQ) demo --out out/demo
 
 bench: build
