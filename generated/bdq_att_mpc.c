@@ -72,7 +72,7 @@ bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_r
         m->W[i] = m->W[i + BDQ_ATT_NU];
     }
     st = bdq_qp_att_solve(m->H, m->g, m->lb, m->ub, m->z, m->W, BDQ_ATT_MAX_ITER, &m->qp, &m->iterations);
-    m->status = (int)st;
+    m->status = st;
     for (i = 0; i < BDQ_ATT_NU; ++i) {
         tau_xy_N_m[i] = bdq_clamp(m->z[i], m->lb[i], m->ub[i]);
     }

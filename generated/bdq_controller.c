@@ -339,7 +339,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     {
         const bdq_real zero3[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
-        flip = (int)bdq_switch_update(&c->sw, &c->params.switching,
+        flip = bdq_switch_update(&c->sw, &c->params.switching,
                                       c->params.eso_enabled ? accel : zero3, max_speed,
                                       c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion);
     }
@@ -422,7 +422,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     bdq_att_mpc_reference(&c->att, c->lkt, s);
     BDQ_PROBE_END(BDQ_PROBE_LKT);
     BDQ_PROBE_BEGIN(BDQ_PROBE_ATT_MPC);
-    out->att_qp_status = (int)bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, tau_hat, tau_xy);
+    out->att_qp_status = bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, tau_hat, tau_xy);
     BDQ_PROBE_END(BDQ_PROBE_ATT_MPC);
     out->att_qp_iterations = c->att.iterations;
 

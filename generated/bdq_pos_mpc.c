@@ -51,7 +51,7 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
         m->W[i] = m->W[i + BDQ_POS_NU];
     }
     st = bdq_qp_pos_solve(m->H, m->g, m->lb, m->ub, m->z, m->W, BDQ_POS_MAX_ITER, &m->qp, &m->iterations);
-    m->status = (int)st;
+    m->status = st;
     for (i = 0; i < 3; ++i) {
         f0[i] = bdq_clamp(m->z[i], m->lb[i], m->ub[i]);
     }

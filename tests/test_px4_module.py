@@ -28,6 +28,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from firmware_shim.host import build as hb  # noqa: E402
+from firmware_shim.host.params_sync import generated_defaults, sync_module_yaml  # noqa: E402
 from firmware_shim.host.sitl import Px4ModuleInLoop  # noqa: E402
 from sim import frames  # noqa: E402
 from sim.controller import Controller  # noqa: E402
@@ -55,17 +56,23 @@ def module(libs, precision="float", **kw) -> Px4ModuleInLoop:
     return Px4ModuleInLoop(precision, lib_path=libs[precision], **kw)
 
 
-def reference(precision: str, **kw) -> Controller:
-    """The direct controller with the module's parameters (PX4 parameters are float32)."""
+def reference(precision: str, m: Px4ModuleInLoop | None = None, **kw) -> Controller:
+    """The direct controller with the module's parameter values (PX4 parameters are float32)."""
     c = Controller(precision, **kw)
     p = c.params
-    p.switching.motor_speed_fraction = float(np.float32(p.switching.motor_speed_fraction))
-    p.switching.eso_threshold_rad_s2 = float(np.float32(p.switching.eso_threshold_rad_s2))
-    p.switching.lockout_s = float(np.float32(p.switching.lockout_s))
-    p.eso_bandwidth_rad_s = float(np.float32(p.eso_bandwidth_rad_s))
-    p.force_eso_bandwidth_rad_s = float(np.float32(p.force_eso_bandwidth_rad_s))
-    p.yaw_kp_1_s2 = float(np.float32(p.yaw_kp_1_s2))
-    p.yaw_kd_1_s = float(np.float32(p.yaw_kd_1_s))
+    if m is not None:
+        f32 = lambda name: float(np.float32(m.get_param(name)))  # noqa: E731
+        p.eso_enabled, p.reversible = m.get_param("BDQ_ESO_EN"), m.get_param("BDQ_REVERSIBLE")
+        p.switching.enabled = m.get_param("BDQ_FLIP_EN")
+        p.eso_bandwidth_rad_s, p.force_eso_bandwidth_rad_s = f32("BDQ_ESO_BW"), f32("BDQ_FESO_BW")
+        p.switching.eso_threshold_rad_s2, p.switching.motor_speed_fraction = f32("BDQ_FLIP_ACC"), f32("BDQ_FLIP_WFRAC")
+        p.switching.lockout_s = f32("BDQ_FLIP_LOCK")
+        p.yaw_kp_1_s2, p.yaw_kd_1_s = f32("BDQ_YAW_KP"), f32("BDQ_YAW_KD")
+    else:  # the config's defaults as float32 parameters
+        for obj, name in ((p, "eso_bandwidth_rad_s"), (p, "force_eso_bandwidth_rad_s"), (p, "yaw_kp_1_s2"),
+                          (p, "yaw_kd_1_s"), (p.switching, "eso_threshold_rad_s2"),
+                          (p.switching, "motor_speed_fraction"), (p.switching, "lockout_s")):
+            setattr(obj, name, float(np.float32(getattr(obj, name))))
     return c
 
 
@@ -206,7 +213,8 @@ def run_pair(m: Px4ModuleInLoop, c: Controller, seq, seen: Seen, ctx: str, exact
 # ------------------------------------------------------------------------------ equivalence
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_hover_matches_direct_controller(libs, precision):
-    m, c = module(libs, precision), reference(precision)
+    m = module(libs, precision)
+    c = reference(precision, m)
     outs = run_pair(m, c, hover_sequence(), Seen(precision), f"hover/{precision}")
     assert sum(a.pos_solved for a, _ in outs) == 25  # the position MPC ran every 10th tick
     assert all(a.status == STEP_OK for a, _ in outs)
@@ -214,7 +222,8 @@ def test_hover_matches_direct_controller(libs, precision):
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_commanded_flip_matches_direct_controller(libs, precision):
-    m, c = module(libs, precision), reference(precision)
+    m = module(libs, precision)
+    c = reference(precision, m)
     outs = run_pair(m, c, flip_sequence(), Seen(precision), f"flip/{precision}")
     flips = [k for k, (a, _) in enumerate(outs) if a.flip]
     assert flips == [50] and outs[50][0].flip == 1  # FLIP_COMMAND on the request's tick
@@ -227,39 +236,55 @@ def test_commanded_flip_matches_direct_controller(libs, precision):
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_random_perturbations_match_direct_controller(libs, precision):
-    m, c = module(libs, precision), reference(precision)
+    m = module(libs, precision)
+    c = reference(precision, m)
     run_pair(m, c, perturbation_sequence(), Seen(precision), f"perturb/{precision}")
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_measured_motor_speeds_from_esc_status(libs, precision):
-    m, c = module(libs, precision), reference(precision)
-    outs = run_pair(m, c, perturbation_sequence(200, seed=9, with_speeds=True), Seen(precision),
-                    f"esc/{precision}")
-    flags = [m_out for m_out in outs]
-    assert flags  # speeds were used on 49 of 50 ticks (every 50th has the ESCs offline)
-    assert m.status().flags & FLAG_ESC
+    m = module(libs, precision)
+    c = reference(precision, m)
+    seq = list(perturbation_sequence(200, seed=9, with_speeds=True))
+    seen = Seen(precision)
+    used = 0
+    for k, kw in enumerate(seq):
+        run_pair(m, c, [kw], seen, f"esc/{precision} step {k}")
+        esc = bool(m.status().flags & FLAG_ESC)
+        assert esc == (kw["motor_speed_rad_s"] is not None), k  # every 50th tick the ESCs are offline
+        used += esc
+    assert used == 196
+    # stale esc_status (older than BDQ_ESC_TMO = 20 ms) is ignored: the lag model again
+    kw = dict(seq[0], motor_speed_rad_s=None)
+    m.publish_motor_speeds([100.0, 100.0, 100.0, 100.0])
+    m.set_time_us(m.t_us + 25000)
+    m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"])
+    m.publish_gyro(kw["omega_rad_s"])
+    m.run()
+    assert not m.status().flags & FLAG_ESC
 
 
 def test_parameters_map_onto_bdq_params(libs):
     """BDQ_ESO_EN / BDQ_FLIP_EN / BDQ_REVERSIBLE: the same as the ablation constructors."""
     for kw in (dict(eso=False), dict(flip=False), dict(reversible=False)):
-        m, c = module(libs, "double", **kw), reference("double", **kw)
+        m = module(libs, "double", **kw)
+        c = reference("double", None, **kw)  # the ablation constructor, not the module's values
         run_pair(m, c, perturbation_sequence(60, seed=2), Seen("double"), f"params {kw}")
     m = module(libs, "double", params={"BDQ_FLIP_ACC": 30.0, "BDQ_FLIP_WFRAC": 0.5, "BDQ_FLIP_LOCK": 0.25,
                                        "BDQ_ESO_BW": 40.0, "BDQ_FESO_BW": 0.0, "BDQ_YAW_KP": 9.0,
                                        "BDQ_YAW_KD": 3.0})
-    c = reference("double")
+    c = reference("double", m)
     p = c.params
-    p.switching.eso_threshold_rad_s2, p.switching.motor_speed_fraction = 30.0, float(np.float32(0.5))
-    p.switching.lockout_s, p.eso_bandwidth_rad_s, p.force_eso_bandwidth_rad_s = 0.25, 40.0, 0.0
-    p.yaw_kp_1_s2, p.yaw_kd_1_s = 9.0, 3.0
+    assert (p.switching.eso_threshold_rad_s2, p.switching.lockout_s, p.eso_bandwidth_rad_s) == (30.0, 0.25, 40.0)
+    assert (p.force_eso_bandwidth_rad_s, p.yaw_kp_1_s2, p.yaw_kd_1_s) == (0.0, 9.0, 3.0)
+    assert p.switching.motor_speed_fraction == float(np.float32(0.5))
     run_pair(m, c, perturbation_sequence(60, seed=3), Seen("double"), "params custom")
 
 
 def test_parameter_update_at_run_time(libs):
     """param set during flight reaches the controller through parameter_update (1 s interval)."""
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     seq = list(perturbation_sequence(700, seed=5))
     run_pair(m, c, seq[:10], seen, "before")
@@ -292,12 +317,12 @@ def test_disarmed_and_lockdown_publish_nan_and_rearm_resets(libs):
     assert not m.status().armed
     # arming starts a fresh controller: the same as a new direct controller from this tick on
     m.set_armed(True)
-    run_pair(m, reference("double"), seq[10:40], Seen("double"), "re-armed")
+    run_pair(m, reference("double", m), seq[10:40], Seen("double"), "re-armed")
     m.set_armed(True, lockdown=True)
     out = m.step(**seq[40])
     assert np.all(np.isnan(out.motor_cmd_rad_s)) and out.status == STEP_NOT_RUN
     m.set_armed(True)
-    run_pair(m, reference("double"), seq[41:], Seen("double"), "re-armed after lockdown")
+    run_pair(m, reference("double", m), seq[41:], Seen("double"), "re-armed after lockdown")
 
 
 # ------------------------------------------------------------------------------ stale / missing
@@ -305,7 +330,8 @@ def test_no_attitude_yet_is_failsafe(libs):
     """Gyro, position and setpoint, but no vehicle_attitude ever: the controller's failsafe
     (hold the last command for 0.1 s, then zero torque and 0.8 of the weight), like the direct
     controller given a NaN attitude."""
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     for k, kw in enumerate(hover_sequence(100)):
         m.set_time_us(m.t_us + 2000)
@@ -327,7 +353,8 @@ def test_no_attitude_yet_is_failsafe(libs):
 def test_gyro_timestamps_not_advancing(libs):
     """The gyro keeps publishing the same sample: dt 0 (BAD_DT, clamped), the gyro ages past
     20 ms (BAD_GYRO, failsafe)."""
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     seq = list(hover_sequence(120, seed=3))
     run_pair(m, c, seq[:20], seen, "before")
@@ -350,7 +377,8 @@ def test_gyro_timestamps_not_advancing(libs):
 
 
 def test_pose_older_than_timeout(libs):
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     seq = list(hover_sequence(80, seed=6))
     run_pair(m, c, seq[:20], seen, "fresh")
@@ -363,7 +391,8 @@ def test_pose_older_than_timeout(libs):
 def test_local_position_stale_or_invalid_degrades_to_hover_force(libs):
     """vehicle_local_position old (attitude fresh) or flagged invalid: passed as NaN, the
     controller flies a level hover force (degraded), like the direct one given NaN pos/vel."""
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     for k, kw in enumerate(hover_sequence(60, seed=12)):
         m.set_time_us(m.t_us + 2000)
@@ -385,7 +414,8 @@ def test_local_position_stale_or_invalid_degrades_to_hover_force(libs):
 
 
 def test_no_trajectory_setpoint_holds_position_at_arming(libs):
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     seq = list(perturbation_sequence(40, seed=13))
     first = seen(seq[0])
@@ -410,7 +440,8 @@ def test_dt_out_of_range(libs, dt_s):
     """dt from the gyro timestamps is clamped to [0.125 ms, 20 ms] as mc_rate_control does;
     outside the controller's own range BAD_DT is reported either way, and the output equals
     the direct controller's (which clamps to its range) for the same dt."""
-    m, c = module(libs, "double"), reference("double")
+    m = module(libs, "double")
+    c = reference("double", m)
     seen = Seen("double")
     seq = list(hover_sequence(40, seed=14))
     run_pair(m, c, seq[:10], seen, "before")
@@ -517,7 +548,8 @@ def test_nan_in_any_field_of_each_input_message(libs, precision):
     cases = _nan_cases() + lpos_cases
     assert len(cases) > 60
     for topic, field, idx, effect in cases:
-        m, c = module(libs, precision), reference(precision)
+        m = module(libs, precision)
+        c = reference(precision, m)
         ctx = f"NaN in {topic}.{field}{'' if idx is None else f'[{idx}]'} ({precision})"
         last_yaw = None
         for k, kw in enumerate(seq):
@@ -612,17 +644,17 @@ def test_module_yaml_follows_px4_schema_and_generated_defaults():
                 assert int(d["default"]) in [int(k) for k in d["values"]], name
     assert {"BDQ_ESO_BW", "BDQ_FLIP_EN", "BDQ_FLIP_ACC", "BDQ_FLIP_WFRAC", "BDQ_FLIP_LOCK", "BDQ_REVERSIBLE",
             "BDQ_ESO_EN"} <= seen
-    # the defaults are the generated config's (bdq_params_default)
-    p = Controller("double").params
-    d = {x.name: x.default for x in hb.module_params()}
-    assert d["BDQ_ESO_EN"] == p.eso_enabled and d["BDQ_REVERSIBLE"] == p.reversible
-    assert d["BDQ_FLIP_EN"] == p.switching.enabled
-    assert d["BDQ_ESO_BW"] == pytest.approx(p.eso_bandwidth_rad_s)
-    assert d["BDQ_FESO_BW"] == pytest.approx(p.force_eso_bandwidth_rad_s)
-    assert d["BDQ_FLIP_ACC"] == pytest.approx(p.switching.eso_threshold_rad_s2)
-    assert d["BDQ_FLIP_WFRAC"] == pytest.approx(p.switching.motor_speed_fraction)
-    assert d["BDQ_FLIP_LOCK"] == pytest.approx(p.switching.lockout_s)
-    assert d["BDQ_YAW_KP"] == pytest.approx(p.yaw_kp_1_s2) and d["BDQ_YAW_KD"] == pytest.approx(p.yaw_kd_1_s)
+    # the defaults are the generated config's: `python -m firmware_shim.host.params_sync` after codegen
+    assert sync_module_yaml(check=True) == [], "run python -m firmware_shim.host.params_sync"
+    p = Controller("double").params  # and the macros are what bdq_params_default uses
+    g = generated_defaults()
+    assert (g["BDQ_ESO_EN"], g["BDQ_REVERSIBLE"], g["BDQ_FLIP_EN"]) == (p.eso_enabled, p.reversible,
+                                                                          p.switching.enabled)
+    for name, v in (("BDQ_ESO_BW", p.eso_bandwidth_rad_s), ("BDQ_FESO_BW", p.force_eso_bandwidth_rad_s),
+                    ("BDQ_FLIP_ACC", p.switching.eso_threshold_rad_s2),
+                    ("BDQ_FLIP_WFRAC", p.switching.motor_speed_fraction), ("BDQ_FLIP_LOCK", p.switching.lockout_s),
+                    ("BDQ_YAW_KP", p.yaw_kp_1_s2), ("BDQ_YAW_KD", p.yaw_kd_1_s)):
+        assert g[name] == pytest.approx(v), name
     # every parameter is read by the module
     src = (hb.MODULE_DIR / "BdqControl.hpp").read_text()
     for name in seen:
@@ -710,7 +742,7 @@ def test_module_cross_compiles_for_cortex_m7(libs, tmp_path):
             for su in d.glob("*.su"):
                 for line in su.read_text().splitlines():
                     where, size, _ = line.split("\t")
-                    frames_by_fn[where.rsplit(":", 1)[-1]] = int(size)
+                    frames_by_fn[re.sub(r"^.*?:\d+:\d+:", "", where)] = int(size)
     run = next(v for k, v in frames_by_fn.items() if "BdqControl::Run" in k)
     chain = run + sum(frames_by_fn[f] for f in ("bdq_controller_step", "bdq_att_mpc_solve", "bdq_att_condense"))
     assert chain < 3150 // 2, f"tick stack {chain} B: too close to rate_ctrl's 3150 B"

@@ -1,0 +1,2 @@
+#pragma once
+#include <lib/perf/perf_counter.h>

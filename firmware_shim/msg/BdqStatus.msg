@@ -1,0 +1,69 @@
+# Status of the bdq_control module (bidirectional-thrust quadrotor controller), one per tick.
+# Vectors are in PX4 frames: body FRD, world NED (the controller itself works in FLU/ENU).
+
+uint64 timestamp                # time since system start (microseconds)
+uint64 timestamp_sample         # timestamp_sample of the vehicle_angular_velocity this tick ran on
+
+uint8 MODE_NORMAL = 0
+uint8 MODE_REVERSED = 1         # flying inverted: collective thrust negative, R_d <- R_d diag(1,-1,-1)
+uint8 mode
+
+uint8 FLIP_NONE = 0
+uint8 FLIP_COMMAND = 1          # a bdq_command mode request changed the mode
+uint8 FLIP_DISTURBANCE = 2      # compliant flip: ESO estimate and motor speed thresholds both crossed
+uint8 flip_cause                # flip started on this tick
+uint16 flip_count               # flips since the controller was last reset (arming)
+
+int8 STEP_OK = 0
+int8 STEP_DEGRADED = 1          # some input was bad and was replaced (see bad_input)
+int8 STEP_FAILSAFE = 2          # rate or attitude unusable: last command held, then descend thrust
+int8 STEP_NOT_RUN = 3           # disarmed: the controller did not run, motors NaN (stopped)
+int8 step_status
+
+bool armed                      # actuator_armed.armed and not lockdown
+
+# bad_input: the controller's BDQ_BAD_* bits (bdq_controller.h) plus BAD_DT when the raw
+# gyro dt was outside the controller's range before the module's PX4-style clamp
+uint32 BAD_DT = 1
+uint32 BAD_GYRO = 2
+uint32 BAD_ATTITUDE = 4
+uint32 BAD_POSITION = 8
+uint32 BAD_SETPOINT = 16
+uint32 BAD_MOTOR_SPEED = 32
+uint32 bad_input
+
+# module-level flags
+uint16 FLAG_NO_GYRO = 1           # no vehicle_angular_velocity ever received
+uint16 FLAG_NO_ATTITUDE = 2       # no vehicle_attitude received yet
+uint16 FLAG_NO_LOCAL_POSITION = 4 # no vehicle_local_position received yet
+uint16 FLAG_LPOS_REJECTED = 8     # local position stale or flagged invalid: passed as NaN
+uint16 FLAG_NO_SETPOINT = 16      # no trajectory_setpoint yet: holding the position at arming
+uint16 FLAG_ESC_FEEDBACK = 32     # measured motor speeds (esc_status) used this tick
+uint16 FLAG_WATCHDOG = 64         # tick run by the watchdog (no new gyro sample)
+uint16 FLAG_OUTPUT_REPLACED = 128 # a non-finite motor command was replaced by 0 (never expected)
+uint16 flags
+
+float32 dt                      # [s] dt passed to the controller (PX4 clamp [0.000125, 0.02])
+float32 gyro_age                # [s] now - vehicle_angular_velocity.timestamp_sample
+float32 pose_age                # [s] now - vehicle_attitude.timestamp
+
+float32[3] eso_accel            # [rad/s^2] ESO disturbance estimate I^-1 tau_hat, body FRD
+float32 tilt_error              # [rad] angle between body z and the desired axis
+float32[3] reduced_attitude     # desired axis seen from the body (s), body FRD
+
+float32[3] torque_request       # [N m] torque asked of the allocator, body FRD
+float32 thrust_request          # [N] collective thrust asked, positive = along body up (-z FRD)
+float32[3] torque_applied       # [N m] torque the commanded motor speeds give, body FRD
+float32 thrust_applied          # [N] collective the commanded speeds give, positive = body up
+float32[3] force_sp             # [N] position MPC force, world NED
+float32[3] force_disturbance    # [N] external force estimate f_xi used by the position MPC, world NED
+float32[4] torque_box           # [N m] attitude MPC torque box, body FRD: lo_x, hi_x, lo_y, hi_y
+float32[4] motor_speed_cmd      # [rad/s] signed motor speeds commanded (PX4 motor order 1..4)
+
+int8 att_qp_status              # bdq_qp_status of the attitude QP (0 optimal, 1 max iterations, ...)
+uint8 att_qp_iterations
+int8 pos_qp_status
+uint8 pos_qp_iterations
+bool pos_solved                 # the position MPC ran on this tick
+
+uint32 tick_cost_us             # [us] hrt time spent in bdq_controller_step on this tick

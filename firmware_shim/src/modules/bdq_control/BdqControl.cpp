@@ -1,0 +1,647 @@
+/**
+ * @file BdqControl.cpp
+ * See BdqControl.hpp and firmware_shim/README.md (input handling, safe outputs, setup).
+ */
+#include "BdqControl.hpp"
+#include "frames.hpp"
+
+#include <string.h>
+
+using namespace bdq_frames;
+
+static_assert(bdq_status_s::BAD_DT == BDQ_BAD_DT, "bdq_status BAD_* bits must match bdq_controller.h");
+static_assert(bdq_status_s::BAD_GYRO == BDQ_BAD_GYRO, "bdq_status BAD_* bits must match bdq_controller.h");
+static_assert(bdq_status_s::BAD_ATTITUDE == BDQ_BAD_ATTITUDE, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::BAD_POSITION == BDQ_BAD_POSITION, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::BAD_SETPOINT == BDQ_BAD_SETPOINT, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::BAD_MOTOR_SPEED == BDQ_BAD_MOTOR_SPEED, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::MODE_REVERSED == BDQ_MODE_REVERSED, "bdq_status MODE_* must match bdq_switch.h");
+static_assert(bdq_status_s::FLIP_DISTURBANCE == BDQ_FLIP_DISTURBANCE, "bdq_status FLIP_* must match bdq_switch.h");
+static_assert(bdq_status_s::STEP_FAILSAFE == BDQ_FAILSAFE, "bdq_status STEP_* must match bdq_status");
+
+namespace
+{
+
+constexpr int NUM_MOTORS = 4;
+constexpr uint16_t REVERSIBLE_FLAGS = (1u << NUM_MOTORS) - 1u; // motors 1..4 are 3D-mode ESCs
+
+/** (later - earlier) in seconds, signed (a timestamp from the future gives a negative age). */
+bdq_real seconds_between(hrt_abstime earlier, hrt_abstime later)
+{
+	const int64_t us = static_cast<int64_t>(later - earlier);
+	return static_cast<bdq_real>(us) / BDQ_R(1e6);
+}
+
+bdq_real nan_real()
+{
+	return static_cast<bdq_real>(NAN);
+}
+
+template<int N>
+void cast_in(const float (&src)[N], bdq_real dst[N])
+{
+	for (int i = 0; i < N; ++i) {
+		dst[i] = static_cast<bdq_real>(src[i]);
+	}
+}
+
+template<int N>
+void cast_out(const bdq_real src[N], float (&dst)[N])
+{
+	for (int i = 0; i < N; ++i) {
+		dst[i] = static_cast<float>(src[i]);
+	}
+}
+
+bool all_finite(const bdq_real *v, int n)
+{
+	for (int i = 0; i < n; ++i) {
+		if (!PX4_ISFINITE(v[i])) {
+			return false;
+		}
+	}
+
+	return true;
+}
+
+} // namespace
+
+BdqControl::BdqControl() :
+	ModuleParams(nullptr),
+	ScheduledWorkItem(MODULE_NAME, px4::wq_configurations::rate_ctrl),
+	_cycle_perf(perf_alloc(PC_ELAPSED, MODULE_NAME": cycle")),
+	_interval_perf(perf_alloc(PC_INTERVAL, MODULE_NAME": interval")),
+	_step_perf(perf_alloc(PC_ELAPSED, MODULE_NAME": controller step"))
+{
+	bdq_params_default(&_params);
+	parameters_updated();
+	reset_controller();
+	_actuator_motors_pub.advertise();
+	_bdq_status_pub.advertise();
+}
+
+BdqControl::~BdqControl()
+{
+	perf_free(_cycle_perf);
+	perf_free(_interval_perf);
+	perf_free(_step_perf);
+}
+
+bool BdqControl::init()
+{
+	if (!_vehicle_angular_velocity_sub.registerCallback()) {
+		PX4_ERR("callback registration failed");
+		return false;
+	}
+
+	ScheduleDelayed(WATCHDOG_TIMEOUT_US);
+	return true;
+}
+
+void BdqControl::parameters_updated()
+{
+	_params.eso_enabled = _param_bdq_eso_en.get() ? 1 : 0;
+	_params.eso_bandwidth_rad_s = static_cast<bdq_real>(_param_bdq_eso_bw.get());
+	_params.force_eso_bandwidth_rad_s = static_cast<bdq_real>(_param_bdq_feso_bw.get());
+	_params.switching.enabled = _param_bdq_flip_en.get() ? 1 : 0;
+	_params.switching.eso_threshold_rad_s2 = static_cast<bdq_real>(_param_bdq_flip_acc.get());
+	_params.switching.motor_speed_fraction = static_cast<bdq_real>(_param_bdq_flip_wfrac.get());
+	_params.switching.lockout_s = static_cast<bdq_real>(_param_bdq_flip_lock.get());
+	_params.reversible = _param_bdq_reversible.get() ? 1 : 0;
+	_params.yaw_kp_1_s2 = static_cast<bdq_real>(_param_bdq_yaw_kp.get());
+	_params.yaw_kd_1_s = static_cast<bdq_real>(_param_bdq_yaw_kd.get());
+	_ctrl.params = _params; // tunables take effect at once; the state is kept
+}
+
+void BdqControl::reset_controller()
+{
+	(void)bdq_controller_init(&_ctrl);
+	_ctrl.params = _params;
+	_hold_valid = false;
+	_last_yaw_sp_valid = false;
+}
+
+bool BdqControl::fill_motor_speeds(hrt_abstime now, bdq_input &in)
+{
+	const int32_t mode = _param_bdq_esc_fb.get();
+
+	if (mode == 0 || _esc_status.timestamp == 0) {
+		return false;
+	}
+
+	const bdq_real age = seconds_between(_esc_status.timestamp, now);
+
+	if (!(age >= BDQ_R(0.0) && age <= static_cast<bdq_real>(_param_bdq_esc_tmo.get()))) {
+		return false;
+	}
+
+	bool found[NUM_MOTORS] {};
+	const int n = math::min(static_cast<int>(_esc_status.esc_count), static_cast<int>(esc_status_s::CONNECTED_ESC_MAX));
+
+	for (int i = 0; i < n; ++i) {
+		const esc_report_s &r = _esc_status.esc[i];
+		int motor = i; // ESC order = motor order unless the driver says which output it is
+
+		if (r.actuator_function >= esc_report_s::ACTUATOR_FUNCTION_MOTOR1) {
+			motor = static_cast<int>(r.actuator_function) - static_cast<int>(esc_report_s::ACTUATOR_FUNCTION_MOTOR1);
+		}
+
+		if (motor < 0 || motor >= NUM_MOTORS || (_esc_status.esc_online_flags & (1u << i)) == 0) {
+			continue;
+		}
+
+		bdq_real w = static_cast<bdq_real>(r.esc_rpm) * (BDQ_R(2.0) * pi<bdq_real>() / BDQ_R(60.0));
+
+		if (mode == 2) { // unsigned report: take the direction from the last command
+			w = _ctrl.motor_cmd_rad_s[motor] < BDQ_R(0.0) ? -bdq_fabs(w) : bdq_fabs(w);
+		}
+
+		in.motor_speed_rad_s[motor] = w;
+		found[motor] = true;
+	}
+
+	for (int m = 0; m < NUM_MOTORS; ++m) {
+		if (!found[m]) {
+			return false;
+		}
+	}
+
+	return true;
+}
+
+void BdqControl::fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint16_t &flags)
+{
+	(void)new_gyro;
+
+	// body rate FRD -> FLU; age from the sample time
+	if (_have_gyro) {
+		bdq_real xyz[3];
+		cast_in(_gyro.xyz, xyz);
+		frd_to_flu(xyz, in.omega_rad_s);
+		in.gyro_age_s = seconds_between(_gyro.timestamp_sample, now);
+
+	} else {
+		in.omega_rad_s[0] = in.omega_rad_s[1] = in.omega_rad_s[2] = nan_real();
+		in.gyro_age_s = nan_real();
+		flags |= bdq_status_s::FLAG_NO_GYRO;
+	}
+
+	// attitude FRD->NED -> FLU->ENU; pose age from the attitude's publication time
+	if (_have_attitude) {
+		bdq_real q[4];
+		cast_in(_attitude.q, q);
+		quat_frd_ned_to_flu_enu(q, in.q_wxyz);
+		in.pose_age_s = seconds_between(_attitude.timestamp, now);
+
+	} else {
+		for (int i = 0; i < 4; ++i) { in.q_wxyz[i] = nan_real(); }
+
+		in.pose_age_s = nan_real();
+		flags |= bdq_status_s::FLAG_NO_ATTITUDE;
+	}
+
+	// local position: NED -> ENU. Stale (age outside [0, BDQ_POSE_TIMEOUT_S]) or flagged
+	// invalid: NaN, which the controller answers with a level hover force (degraded); the
+	// attitude loop keeps running on the attitude alone.
+	bool lpos_ok = false;
+
+	if (_have_local_position) {
+		const bdq_real age = seconds_between(_local_position.timestamp, now);
+		lpos_ok = _local_position.xy_valid && _local_position.z_valid && _local_position.v_xy_valid
+			  && _local_position.v_z_valid && age >= BDQ_R(0.0) && age <= BDQ_POSE_TIMEOUT_S;
+
+	} else {
+		flags |= bdq_status_s::FLAG_NO_LOCAL_POSITION;
+	}
+
+	if (lpos_ok) {
+		const bdq_real p[3] = {static_cast<bdq_real>(_local_position.x), static_cast<bdq_real>(_local_position.y),
+				       static_cast<bdq_real>(_local_position.z)
+				      };
+		const bdq_real v[3] = {static_cast<bdq_real>(_local_position.vx), static_cast<bdq_real>(_local_position.vy),
+				       static_cast<bdq_real>(_local_position.vz)
+				      };
+		ned_to_enu(p, in.pos_m);
+		ned_to_enu(v, in.vel_m_s);
+
+	} else {
+		for (int i = 0; i < 3; ++i) { in.pos_m[i] = in.vel_m_s[i] = nan_real(); }
+
+		if (_have_local_position) {
+			flags |= bdq_status_s::FLAG_LPOS_REJECTED;
+		}
+	}
+
+	in.motor_speed_valid = fill_motor_speeds(now, in) ? 1 : 0;
+
+	if (in.motor_speed_valid) {
+		flags |= bdq_status_s::FLAG_ESC_FEEDBACK;
+	}
+}
+
+void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags)
+{
+	(void)now;
+
+	if (_have_setpoint) {
+		const trajectory_setpoint_s &t = _trajectory_setpoint;
+		const bdq_real p[3] = {static_cast<bdq_real>(t.position[0]), static_cast<bdq_real>(t.position[1]),
+				       static_cast<bdq_real>(t.position[2])
+				      };
+		bdq_real v[3];
+		cast_in(t.velocity, v);
+		// position NaN ("not controlled" in PX4) is passed on: the controller flags BAD_SETPOINT
+		// and holds the last valid setpoint (velocity-only control is not supported)
+		ned_to_enu(p, sp.pos_m);
+
+		if (all_finite(v, 3)) {
+			ned_to_enu(v, sp.vel_m_s);
+
+		} else { // velocity not controlled: no feed-forward
+			sp.vel_m_s[0] = sp.vel_m_s[1] = sp.vel_m_s[2] = BDQ_R(0.0);
+		}
+
+		if (PX4_ISFINITE(t.yaw)) {
+			_last_yaw_sp = yaw_ned_to_enu(static_cast<bdq_real>(t.yaw));
+			_last_yaw_sp_valid = true;
+
+		} else if (!_last_yaw_sp_valid && all_finite(in.q_wxyz, 4)) { // yaw not controlled: keep heading
+			_last_yaw_sp = yaw_of_quat_flu_enu(in.q_wxyz);
+			_last_yaw_sp_valid = true;
+		}
+
+		sp.yaw_rad = _last_yaw_sp_valid ? _last_yaw_sp : BDQ_R(0.0);
+
+	} else {
+		// no trajectory_setpoint yet: hold the position and heading where the vehicle was when
+		// the controller started (armed) with a valid pose
+		flags |= bdq_status_s::FLAG_NO_SETPOINT;
+
+		if (!_hold_valid && all_finite(in.pos_m, 3) && all_finite(in.q_wxyz, 4)) {
+			for (int i = 0; i < 3; ++i) { _hold_pos[i] = in.pos_m[i]; }
+
+			_hold_yaw = yaw_of_quat_flu_enu(in.q_wxyz);
+			_hold_valid = true;
+		}
+
+		for (int i = 0; i < 3; ++i) {
+			sp.pos_m[i] = _hold_valid ? _hold_pos[i] : nan_real(); // NaN: the controller holds its own
+			sp.vel_m_s[i] = BDQ_R(0.0);
+		}
+
+		sp.yaw_rad = _hold_valid ? _hold_yaw : BDQ_R(0.0);
+	}
+
+	sp.mode_request = -1;
+	sp.flip_axis[0] = BDQ_R(1.0);
+	sp.flip_axis[1] = BDQ_R(0.0);
+
+	if (_have_command) {
+		const int r = _bdq_command.mode_request;
+		sp.mode_request = (r >= -1 && r <= 1) ? r : -1;
+		const bdq_real axis_frd[2] = {static_cast<bdq_real>(_bdq_command.flip_axis[0]),
+					      static_cast<bdq_real>(_bdq_command.flip_axis[1])
+					     };
+		body_xy_frd_to_flu(axis_frd, sp.flip_axis);
+	}
+}
+
+void BdqControl::Run()
+{
+	if (should_exit()) {
+		_vehicle_angular_velocity_sub.unregisterCallback();
+		ScheduleClear();
+		exit_and_cleanup();
+		return;
+	}
+
+	perf_begin(_cycle_perf);
+	perf_count(_interval_perf);
+
+	if (_parameter_update_sub.updated()) {
+		parameter_update_s param_update;
+		_parameter_update_sub.copy(&param_update);
+		updateParams();
+		parameters_updated();
+	}
+
+	// run on gyro samples; without one (the watchdog fired) run a tick on the stale data, which
+	// the controller answers with its failsafe (hold, then descend thrust) instead of the motors
+	// freezing at the last command
+	const bool new_gyro = _vehicle_angular_velocity_sub.update(&_gyro);
+	const bool had_gyro = _have_gyro;
+	const hrt_abstime now = hrt_absolute_time();
+	uint16_t flags = 0;
+
+	if (new_gyro) {
+		_have_gyro = true;
+
+	} else {
+		flags |= bdq_status_s::FLAG_WATCHDOG;
+	}
+
+	// dt from the gyro sample times, clamped as mc_rate_control does; the first sample
+	// after start has no predecessor and uses the nominal tick
+	bdq_real dt_raw = BDQ_TICK_DT_S;
+
+	if (new_gyro) {
+		if (had_gyro) {
+			dt_raw = seconds_between(_last_gyro_sample, _gyro.timestamp_sample);
+		}
+
+		_last_gyro_sample = _gyro.timestamp_sample;
+
+	} else if (_last_run != 0) {
+		dt_raw = seconds_between(_last_run, now);
+	}
+
+	const bdq_real dt = math::constrain(dt_raw, BDQ_R(0.000125), BDQ_R(0.02));
+	_last_run = now;
+
+	if (_vehicle_attitude_sub.update(&_attitude)) { _have_attitude = true; }
+
+	if (_vehicle_local_position_sub.update(&_local_position)) { _have_local_position = true; }
+
+	if (_trajectory_setpoint_sub.update(&_trajectory_setpoint)) { _have_setpoint = true; }
+
+	if (_bdq_command_sub.update(&_bdq_command)) { _have_command = true; }
+
+	_esc_status_sub.update(&_esc_status);
+	_actuator_armed_sub.update(&_actuator_armed);
+
+	const bool armed = _actuator_armed.armed && !_actuator_armed.lockdown;
+
+	if (armed && !_armed) {
+		reset_controller(); // every flight starts from a fresh controller state
+	}
+
+	_armed = armed;
+
+	bdq_input in{};
+	bdq_setpoint sp{};
+	in.dt_s = dt;
+	fill_input(now, new_gyro, in, flags);
+
+	int8_t step_status = bdq_status_s::STEP_NOT_RUN;
+	uint32_t cost_us = 0;
+
+	if (armed) {
+		fill_setpoint(now, in, sp, flags);
+		perf_begin(_step_perf);
+		const hrt_abstime t0 = hrt_absolute_time();
+		step_status = static_cast<int8_t>(bdq_controller_step(&_ctrl, &in, &sp, &_out));
+		cost_us = static_cast<uint32_t>(hrt_absolute_time() - t0);
+		perf_end(_step_perf);
+
+	} else {
+		memset(&_out, 0, sizeof(_out));
+		_out.mode = _ctrl.sw.mode;
+	}
+
+	uint32_t bad_input = armed ? _out.bad_input : 0u;
+
+	// The PX4 clamp can bring a dt the controller would reject into its range (a 50 ms gap
+	// becomes 20 ms): report it as the controller would have, BAD_DT and degraded. (The
+	// controller's range lies inside the PX4 one, so the numbers are the same either way.)
+	if (!(dt_raw >= BDQ_DT_MIN_S && dt_raw <= BDQ_DT_MAX_S)) {
+		bad_input |= BDQ_BAD_DT;
+
+		if (armed && step_status == bdq_status_s::STEP_OK) {
+			step_status = bdq_status_s::STEP_DEGRADED;
+		}
+	}
+
+	publish(now, armed, step_status, _out, bad_input, flags, static_cast<float>(dt), in, cost_us);
+
+	ScheduleDelayed(new_gyro ? WATCHDOG_TIMEOUT_US : WATCHDOG_PERIOD_US);
+	perf_end(_cycle_perf);
+}
+
+void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
+			 uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us)
+{
+	actuator_motors_s motors{};
+	motors.timestamp_sample = _gyro.timestamp_sample;
+	motors.reversible_flags = REVERSIBLE_FLAGS;
+
+	for (int i = 0; i < actuator_motors_s::NUM_CONTROLS; ++i) {
+		motors.control[i] = NAN; // NaN = stopped (disarmed), PX4's actuator_motors convention
+	}
+
+	if (armed) {
+		for (int i = 0; i < NUM_MOTORS; ++i) {
+			float u = static_cast<float>(out.motor_cmd_rad_s[i] / BDQ_MAX_SPEED_RAD_S);
+
+			if (!PX4_ISFINITE(u)) { // the controller guarantees finite speeds; never pass a NaN on
+				u = 0.f;
+				flags |= bdq_status_s::FLAG_OUTPUT_REPLACED;
+			}
+
+			motors.control[i] = math::constrain(u, -1.f, 1.f);
+		}
+	}
+
+	motors.timestamp = hrt_absolute_time();
+	_actuator_motors_pub.publish(motors);
+
+	bdq_status_s s{};
+	s.timestamp_sample = _gyro.timestamp_sample;
+	s.mode = static_cast<uint8_t>(out.mode);
+	s.flip_cause = static_cast<uint8_t>(out.flip);
+	s.flip_count = static_cast<uint16_t>(_ctrl.sw.flip_count);
+	s.step_status = step_status;
+	s.armed = armed;
+	s.bad_input = bad_input;
+	s.flags = flags;
+	s.dt = dt;
+	s.gyro_age = static_cast<float>(in.gyro_age_s);
+	s.pose_age = static_cast<float>(in.pose_age_s);
+
+	bdq_real v[3];
+	flu_to_frd(out.eso_accel_rad_s2, v);
+	cast_out<3>(v, s.eso_accel);
+	s.tilt_error = static_cast<float>(out.tilt_error_rad);
+	flu_to_frd(out.s, v);
+	cast_out<3>(v, s.reduced_attitude);
+	flu_to_frd(out.u_request, v);
+	cast_out<3>(v, s.torque_request);
+	s.thrust_request = static_cast<float>(out.u_request[3]);
+	flu_to_frd(out.u_applied, v);
+	cast_out<3>(v, s.torque_applied);
+	s.thrust_applied = static_cast<float>(out.u_applied[3]);
+	enu_to_ned(out.u_tran_N, v);
+	cast_out<3>(v, s.force_sp);
+	enu_to_ned(out.f_xi_N, v);
+	cast_out<3>(v, s.force_disturbance);
+	// eq. (14) box (lo_x, hi_x, lo_y, hi_y) FLU -> FRD: y changes sign, so lo and hi swap
+	s.torque_box[0] = static_cast<float>(out.torque_box_N_m[0]);
+	s.torque_box[1] = static_cast<float>(out.torque_box_N_m[1]);
+	s.torque_box[2] = static_cast<float>(-out.torque_box_N_m[3]);
+	s.torque_box[3] = static_cast<float>(-out.torque_box_N_m[2]);
+	cast_out<4>(out.motor_cmd_rad_s, s.motor_speed_cmd);
+
+	s.att_qp_status = static_cast<int8_t>(out.att_qp_status);
+	s.att_qp_iterations = static_cast<uint8_t>(math::constrain(out.att_qp_iterations, 0, 255));
+	s.pos_qp_status = static_cast<int8_t>(out.pos_qp_status);
+	s.pos_qp_iterations = static_cast<uint8_t>(math::constrain(out.pos_qp_iterations, 0, 255));
+	s.pos_solved = out.pos_solved != 0;
+	s.tick_cost_us = cost_us;
+	s.timestamp = hrt_absolute_time();
+	_bdq_status_pub.publish(s);
+
+	_last_step_status = step_status;
+	_last_bad_input = bad_input;
+	_last_flags = flags;
+	(void)now;
+}
+
+int BdqControl::print_status()
+{
+	PX4_INFO("Running, %s, mode %s, %d flips since reset", _armed ? "armed" : "disarmed",
+		 _ctrl.sw.mode == BDQ_MODE_REVERSED ? "REVERSED" : "normal", _ctrl.sw.flip_count);
+	PX4_INFO("last step status %d, bad_input 0x%02x, flags 0x%04x", static_cast<int>(_last_step_status),
+		 static_cast<unsigned>(_last_bad_input), static_cast<unsigned>(_last_flags));
+	PX4_INFO("ESO %s bw %.1f rad/s, flips %s (%.1f rad/s^2, %.2f w_max, lockout %.2f s), %s thrust, bdq_real %s",
+		 _params.eso_enabled ? "on" : "off", static_cast<double>(_params.eso_bandwidth_rad_s),
+		 _params.switching.enabled ? "on" : "off", static_cast<double>(_params.switching.eso_threshold_rad_s2),
+		 static_cast<double>(_params.switching.motor_speed_fraction), static_cast<double>(_params.switching.lockout_s),
+		 _params.reversible ? "reversible" : "one-way", BDQ_REAL_IS_FLOAT ? "float" : "double");
+	PX4_INFO("controller state %u bytes", static_cast<unsigned>(sizeof(_ctrl)));
+	perf_print_counter(_cycle_perf);
+	perf_print_counter(_interval_perf);
+	perf_print_counter(_step_perf);
+	return 0;
+}
+
+int BdqControl::task_spawn(int argc, char *argv[])
+{
+	(void)argc;
+	(void)argv;
+	BdqControl *instance = new BdqControl();
+
+	if (instance) {
+		_object.store(instance);
+		_task_id = task_id_is_work_queue;
+
+		if (instance->init()) {
+			return PX4_OK;
+		}
+
+	} else {
+		PX4_ERR("alloc failed");
+	}
+
+	delete instance;
+	_object.store(nullptr);
+	_task_id = -1;
+
+	return PX4_ERROR;
+}
+
+int BdqControl::custom_command(int argc, char *argv[])
+{
+	if (argc < 1) {
+		print_usage("missing command");
+		return PX4_ERROR;
+	}
+
+	int request = -1;
+	const char *axis = (argc >= 2) ? argv[1] : "roll";
+
+	if (strcmp(argv[0], "mode") == 0) {
+		if (argc < 2) {
+			print_usage("mode: normal|reversed");
+			return PX4_ERROR;
+		}
+
+		axis = (argc >= 3) ? argv[2] : "roll";
+
+		if (strcmp(argv[1], "normal") == 0) {
+			request = bdq_command_s::REQUEST_NORMAL;
+
+		} else if (strcmp(argv[1], "reversed") == 0) {
+			request = bdq_command_s::REQUEST_REVERSED;
+
+		} else {
+			print_usage("mode: normal|reversed");
+			return PX4_ERROR;
+		}
+
+	} else if (strcmp(argv[0], "flip") == 0) {
+		if (!is_running() || get_instance() == nullptr) {
+			PX4_ERR("not running");
+			return PX4_ERROR;
+		}
+
+		request = get_instance()->_ctrl.sw.mode == BDQ_MODE_REVERSED ? bdq_command_s::REQUEST_NORMAL :
+			  bdq_command_s::REQUEST_REVERSED;
+
+	} else {
+		print_usage("unknown command");
+		return PX4_ERROR;
+	}
+
+	bdq_command_s cmd{};
+	cmd.mode_request = static_cast<int8_t>(request);
+
+	if (strcmp(axis, "roll") == 0) {
+		cmd.flip_axis[0] = 1.f;
+		cmd.flip_axis[1] = 0.f;
+
+	} else if (strcmp(axis, "pitch") == 0) {
+		cmd.flip_axis[0] = 0.f;
+		cmd.flip_axis[1] = 1.f;
+
+	} else {
+		print_usage("flip axis: roll|pitch");
+		return PX4_ERROR;
+	}
+
+	uORB::Publication<bdq_command_s> pub{ORB_ID(bdq_command)};
+	cmd.timestamp = hrt_absolute_time();
+	pub.publish(cmd);
+	PX4_INFO("requested %s mode (flip about body %s)", request == bdq_command_s::REQUEST_REVERSED ? "reversed" : "normal",
+		 axis);
+	return PX4_OK;
+}
+
+int BdqControl::print_usage(const char *reason)
+{
+	if (reason) {
+		PX4_WARN("%s\n", reason);
+	}
+
+	PRINT_MODULE_DESCRIPTION(
+		R"DESCR_STR(
+### Description
+Controller for a quadrotor with bidirectional (3D-mode) motors: extended state observer,
+spherical reference (LKT), attitude and position MPC, compliant 180 degree flips into
+inverted flight and bidirectional allocation, all in the generated C of bdq-control.
+
+It runs on every vehicle_angular_velocity sample (rate_ctrl work queue), reads
+vehicle_attitude, vehicle_local_position, trajectory_setpoint, esc_status (BDQ_ESC_FB),
+actuator_armed and bdq_command, and publishes actuator_motors (signed w/w_max,
+reversible_flags 0xF) and bdq_status. It replaces mc_rate_control, mc_att_control and
+control_allocator, which must be stopped.
+
+Disarmed (or lockdown): all motors NaN (stopped); the controller is reset on arming.
+
+### Examples
+$ bdq_control start
+$ bdq_control mode reversed roll
+$ bdq_control flip pitch
+)DESCR_STR");
+
+	PRINT_MODULE_USAGE_NAME("bdq_control", "controller");
+	PRINT_MODULE_USAGE_COMMAND("start");
+	PRINT_MODULE_USAGE_COMMAND_DESCR("mode", "request a mode: normal|reversed [roll|pitch]");
+	PRINT_MODULE_USAGE_COMMAND_DESCR("flip", "flip into the other mode [roll|pitch]");
+	PRINT_MODULE_USAGE_DEFAULT_COMMANDS();
+
+	return 0;
+}
+
+extern "C" __EXPORT int bdq_control_main(int argc, char *argv[])
+{
+	return BdqControl::main(argc, argv);
+}

@@ -1,0 +1,146 @@
+/**
+ * @file BdqControl.hpp
+ * PX4 module around the generated bidirectional-thrust quadrotor controller (generated/).
+ *
+ * Runs on the rate_ctrl work queue, one controller step per vehicle_angular_velocity sample
+ * (the same trigger and dt handling as mc_rate_control), and publishes actuator_motors
+ * directly (w_i / w_max in [-1, 1], reversible_flags = 0xF) plus bdq_status.
+ * All math is in generated/ (C99); this class only moves data between uORB and the
+ * controller's structs, through frames.hpp for NED/FRD <-> ENU/FLU.
+ *
+ * Targets the PX4 v1.16 API (see firmware_shim/README.md).
+ */
+#pragma once
+
+#include <px4_platform_common/defines.h>
+#include <px4_platform_common/module.h>
+#include <px4_platform_common/module_params.h>
+#include <px4_platform_common/px4_work_queue/ScheduledWorkItem.hpp>
+
+#include <drivers/drv_hrt.h>
+#include <lib/mathlib/mathlib.h>
+#include <lib/perf/perf_counter.h>
+
+#include <uORB/Publication.hpp>
+#include <uORB/Subscription.hpp>
+#include <uORB/SubscriptionCallback.hpp>
+#include <uORB/SubscriptionInterval.hpp>
+#include <uORB/topics/actuator_armed.h>
+#include <uORB/topics/actuator_motors.h>
+#include <uORB/topics/bdq_command.h>
+#include <uORB/topics/bdq_status.h>
+#include <uORB/topics/esc_status.h>
+#include <uORB/topics/parameter_update.h>
+#include <uORB/topics/trajectory_setpoint.h>
+#include <uORB/topics/vehicle_angular_velocity.h>
+#include <uORB/topics/vehicle_attitude.h>
+#include <uORB/topics/vehicle_local_position.h>
+
+extern "C" {
+#include "bdq_controller.h"
+}
+
+using namespace time_literals;
+
+class BdqControl : public ModuleBase<BdqControl>, public ModuleParams, public px4::ScheduledWorkItem
+{
+public:
+	BdqControl();
+	~BdqControl() override;
+
+	/** @see ModuleBase */
+	static int task_spawn(int argc, char *argv[]);
+
+	/** @see ModuleBase */
+	static int custom_command(int argc, char *argv[]);
+
+	/** @see ModuleBase */
+	static int print_usage(const char *reason = nullptr);
+
+	/** @see ModuleBase::print_status() */
+	int print_status() override;
+
+	bool init();
+
+	/** Maximum motor speed of the generated config [rad/s]: actuator_motors 1.0. */
+	static constexpr float MOTOR_SPEED_MAX_RAD_S = static_cast<float>(BDQ_MAX_SPEED_RAD_S);
+
+	/** Without a new gyro sample for this long, the watchdog runs a (failsafe) tick. */
+	static constexpr uint32_t WATCHDOG_TIMEOUT_US = static_cast<uint32_t>(BDQ_GYRO_TIMEOUT_S * BDQ_R(1e6) + BDQ_R(0.5));
+	/** Period of watchdog ticks once the gyro is lost. */
+	static constexpr uint32_t WATCHDOG_PERIOD_US = static_cast<uint32_t>(BDQ_TICK_DT_S * BDQ_R(1e6) + BDQ_R(0.5));
+
+private:
+	void Run() override;
+
+	void parameters_updated();
+	void reset_controller();
+	void fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint16_t &flags);
+	void fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags);
+	bool fill_motor_speeds(hrt_abstime now, bdq_input &in);
+	void publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
+		     uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us);
+
+	// inputs
+	uORB::SubscriptionCallbackWorkItem _vehicle_angular_velocity_sub{this, ORB_ID(vehicle_angular_velocity)};
+	uORB::Subscription _vehicle_attitude_sub{ORB_ID(vehicle_attitude)};
+	uORB::Subscription _vehicle_local_position_sub{ORB_ID(vehicle_local_position)};
+	uORB::Subscription _trajectory_setpoint_sub{ORB_ID(trajectory_setpoint)};
+	uORB::Subscription _esc_status_sub{ORB_ID(esc_status)};
+	uORB::Subscription _actuator_armed_sub{ORB_ID(actuator_armed)};
+	uORB::Subscription _bdq_command_sub{ORB_ID(bdq_command)};
+	uORB::SubscriptionInterval _parameter_update_sub{ORB_ID(parameter_update), 1_s};
+
+	// outputs
+	uORB::Publication<actuator_motors_s> _actuator_motors_pub{ORB_ID(actuator_motors)};
+	uORB::Publication<bdq_status_s> _bdq_status_pub{ORB_ID(bdq_status)};
+
+	// last copies of the inputs
+	vehicle_angular_velocity_s _gyro{};
+	vehicle_attitude_s _attitude{};
+	vehicle_local_position_s _local_position{};
+	trajectory_setpoint_s _trajectory_setpoint{};
+	esc_status_s _esc_status{};
+	actuator_armed_s _actuator_armed{};
+	bdq_command_s _bdq_command{};
+	bool _have_gyro{false};
+	bool _have_attitude{false};
+	bool _have_local_position{false};
+	bool _have_setpoint{false};
+	bool _have_command{false};
+
+	// the controller: caller-owned state of generated/ (about 61 KB with float, 122 KB with double)
+	bdq_controller _ctrl{};
+	bdq_params _params{};              ///< the BDQ_* parameters, applied on every reset
+	bdq_output _out{};
+	bool _armed{false};
+	hrt_abstime _last_gyro_sample{0};  ///< timestamp_sample of the gyro of the last tick
+	hrt_abstime _last_run{0};          ///< hrt time of the last tick
+	bool _hold_valid{false};           ///< hold setpoint (no trajectory_setpoint yet) latched
+	bdq_real _hold_pos[3] {};
+	bdq_real _hold_yaw{0};
+	bdq_real _last_yaw_sp{0};
+	bool _last_yaw_sp_valid{false};
+	int8_t _last_step_status{bdq_status_s::STEP_NOT_RUN};
+	uint32_t _last_bad_input{0};
+	uint16_t _last_flags{0};
+
+	perf_counter_t _cycle_perf;
+	perf_counter_t _interval_perf;
+	perf_counter_t _step_perf;
+
+	DEFINE_PARAMETERS(
+		(ParamBool<px4::params::BDQ_ESO_EN>) _param_bdq_eso_en,
+		(ParamFloat<px4::params::BDQ_ESO_BW>) _param_bdq_eso_bw,
+		(ParamFloat<px4::params::BDQ_FESO_BW>) _param_bdq_feso_bw,
+		(ParamBool<px4::params::BDQ_FLIP_EN>) _param_bdq_flip_en,
+		(ParamFloat<px4::params::BDQ_FLIP_ACC>) _param_bdq_flip_acc,
+		(ParamFloat<px4::params::BDQ_FLIP_WFRAC>) _param_bdq_flip_wfrac,
+		(ParamFloat<px4::params::BDQ_FLIP_LOCK>) _param_bdq_flip_lock,
+		(ParamBool<px4::params::BDQ_REVERSIBLE>) _param_bdq_reversible,
+		(ParamFloat<px4::params::BDQ_YAW_KP>) _param_bdq_yaw_kp,
+		(ParamFloat<px4::params::BDQ_YAW_KD>) _param_bdq_yaw_kd,
+		(ParamInt<px4::params::BDQ_ESC_FB>) _param_bdq_esc_fb,
+		(ParamFloat<px4::params::BDQ_ESC_TMO>) _param_bdq_esc_tmo
+	)
+};

@@ -1,0 +1,20 @@
+############################################################################
+# bdq_control: PX4 module around the generated bdq controller (generated/).
+# The library target `bdq_generated` (the generated C) is defined in ../../CMakeLists.txt.
+############################################################################
+
+px4_add_module(
+	MODULE modules__bdq_control
+	MAIN bdq_control
+	COMPILE_FLAGS
+		${MAX_CUSTOM_OPT_LEVEL_SPEED}
+	SRCS
+		BdqControl.cpp
+		BdqControl.hpp
+		frames.hpp
+	MODULE_CONFIG
+		module.yaml
+	DEPENDS
+		bdq_generated
+	EXTERNAL
+	)
