@@ -93,6 +93,11 @@ def make_controller(name: str, cfg):
     raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
 
 
+class SetupError(ValueError):
+    """A scenario could not be set up from its config / --set overrides (bad key or value).
+    Raised before the first tick; errors during the flight are not wrapped (they are bugs)."""
+
+
 @dataclass
 class RunResult:
     log: FlightLog
@@ -121,6 +126,25 @@ class _InputRecorder:
 def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
         seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
         record_inputs: bool = False, progress: bool = False) -> RunResult:
+    try:
+        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s)
+    except SetupError:
+        raise
+    except ValueError as e:
+        msg, keys = str(e), list(overrides or {})
+        if keys and not any(msg.startswith(k) for k in keys):  # name what was overridden
+            msg += " (with --set " + ", ".join(f"{k}={overrides[k]}" for k in keys) + ")"
+        raise SetupError(msg) from None
+    return _fly(*setup, scenario_name=scenario_name, controller=controller, mavlink=mavlink,
+                record_inputs=record_inputs, progress=progress)
+
+
+def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
+    """Everything before the first tick (all validation happens here)."""
+    if scenario_name not in SCENARIOS:
+        raise ValueError(f"scenario: {scenario_name!r} is not one of {', '.join(SCENARIOS)}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"--controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
     cfg = config_mod.load(config_path)
     doc = config_mod.load_document(config_path)
     sim_doc = dict(doc.get("sim", {}))
@@ -133,6 +157,8 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
             altitude = float(overrides.pop("sim.altitude_m"))
         except ValueError:
             raise ValueError("sim.altitude_m: expected a number") from None
+        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000):
+            raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
     doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
     if overrides:
@@ -144,7 +170,6 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
 
-    dt = cfg.control.dt_s
     rng = np.random.default_rng(params.seed)
     plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
     sensors = Sensors(params.sensors, rng)
@@ -157,8 +182,16 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
     if params.wind.speed_m_s > 0 or params.wind.gust_amplitude_m_s > 0:
         parts.append(Wind(params.wind))
     ext = Combined(*parts) if parts else None
-    ctl = make_controller(controller, cfg)
+    try:
+        ctl = make_controller(controller, cfg)
+    except ImportError as e:
+        raise ValueError(f"--controller {controller}: not available ({e})") from None
+    return cfg, params, sc, float(altitude), duration, plant, sensors, impact, ext, ctl
 
+
+def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, *, scenario_name,
+         controller, mavlink, record_inputs, progress) -> RunResult:
+    dt = cfg.control.dt_s
     w_max = params.plant.max_speed_rad_s
     rec = FlightLogRecorder(capacity=int(duration / dt) + 8, w_max_rad_s=w_max,
                             meta={"scenario": scenario_name, "controller": controller, "seed": params.seed})
@@ -170,8 +203,9 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
     n = int(round(duration / dt))
     bar = None
     if progress and duration > 3.0:
-        from tqdm import tqdm
-        bar = tqdm(total=n, desc=f"{scenario_name}/{controller}", unit="tick", leave=False, file=sys.stderr)
+        from tqdm import tqdm   # shown only if the run takes longer than `delay` seconds
+        bar = tqdm(total=n, desc=f"{scenario_name}/{controller}", unit="tick", leave=False, file=sys.stderr,
+                   delay=2.0, mininterval=0.5)
     requests = sorted(sc.mode_requests)
     req_idx, mode_request = 0, -1
     step_us = np.zeros(n)
@@ -206,8 +240,8 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
         if streamer is not None:
             streamer.tick(t + dt, plant.p, plant.v, plant.q, plant.omega, plant.motor_speeds,
                           out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
-        if bar is not None and k % 250 == 0:
-            bar.update(min(250, n - bar.n))
+        if bar is not None and (k + 1) % 250 == 0:
+            bar.update(250)
         if plant.crashed:
             step_us = step_us[:k + 1]
             break
@@ -277,9 +311,12 @@ def _jsonable(v):
 
 def summary(m: dict) -> str:
     def f(x, spec=".3g"):
-        return "-" if x is None else (format(x, spec) if isinstance(x, (int, float)) else str(x))
+        if x is None:
+            return "-"
+        return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else str(x)
     lines = [f"{m['scenario']} / {m['controller']} (seed {m['seed']}): {m.get('description', '')}",
-             f"  crashed {m['crashed']}   recovered {f(m.get('recovered'))}   recovery {f(m.get('recovery_time_s'))} s"
+             f"  crashed {m['crashed']}" + (f" ({m['crash_reason']})" if m.get("crash_reason") else "") +
+             f"   recovered {f(m.get('recovered'))}   recovery {f(m.get('recovery_time_s'))} s"
              f"   final mode {m.get('final_mode')}",
              f"  max tilt error {f(m.get('max_tilt_error_deg'))} deg   altitude loss {f(m.get('altitude_loss_m'))} m"
              f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
@@ -308,11 +345,14 @@ def _parse_sets(items: list[str]) -> dict:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     try:
-        overrides = _parse_sets(args.set or [])
+        try:
+            overrides = _parse_sets(args.set or [])
+        except ValueError as e:
+            raise SetupError(str(e)) from None
         res = run(args.scenario, args.controller, config_path=args.config, overrides=overrides, seed=args.seed,
                   duration_s=args.duration, mavlink=args.mavlink, record_inputs=args.record_inputs,
                   progress=not args.no_progress)
-    except ValueError as e:
+    except SetupError as e:   # a bad --set key/value, scenario or config value: before any tick
         print(f"bdq sim: {e}", file=sys.stderr)
         return 2
     cfg = config_mod.load(args.config)
@@ -331,7 +371,9 @@ def register(sub) -> None:
     p.add_argument("--controller", default="proposed", choices=CONTROLLERS)
     p.add_argument("--config", default=None)
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override impact.*, plant.*, wind.*, sensors.* (repeatable)")
+                   help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
+                        "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "
+                        "wind.<field> (speed_m_s, ...), sim.altitude_m, seed")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--out", default=None, help="output folder (default out/SCENARIO-CONTROLLER)")
