@@ -6,6 +6,7 @@ The simulation and the tests call this: it is the C that flies, not a re-impleme
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,16 +167,17 @@ class Components(_C):
 # ------------------------------------------------------------------------------ the controller
 @dataclass(frozen=True)
 class StepOutput:
+    """One step's output; vectors are sequences of floats (lists from the C, or arrays)."""
     status: int
-    motor_cmd_rad_s: np.ndarray
-    u_request: np.ndarray
-    u_applied: np.ndarray
-    eso_accel_rad_s2: np.ndarray
-    s: np.ndarray
+    motor_cmd_rad_s: Sequence[float]
+    u_request: Sequence[float]
+    u_applied: Sequence[float]
+    eso_accel_rad_s2: Sequence[float]
+    s: Sequence[float]
     tilt_error_rad: float
-    u_tran_N: np.ndarray
-    f_xi_N: np.ndarray
-    torque_box_N_m: np.ndarray
+    u_tran_N: Sequence[float]
+    f_xi_N: Sequence[float]
+    torque_box_N_m: Sequence[float]
     mode: int
     flip: int
     att_qp_status: int
@@ -240,13 +242,12 @@ class Controller(_C):
         sp.mode_request = mode_request
         sp.flip_axis[0], sp.flip_axis[1] = flip_axis
         st = self.lib.bdq_controller_step(self.c, i, sp, o)
-        u = self.ffi.unpack
+        u = self.ffi.unpack   # plain lists: this runs every tick (numpy accepts them as they are)
         return StepOutput(
-            status=int(st), motor_cmd_rad_s=np.array(u(o.motor_cmd_rad_s, 4)),
-            u_request=np.array(u(o.u_request, 4)), u_applied=np.array(u(o.u_applied, 4)),
-            eso_accel_rad_s2=np.array(u(o.eso_accel_rad_s2, 3)), s=np.array(u(o.s, 3)),
-            tilt_error_rad=o.tilt_error_rad, u_tran_N=np.array(u(o.u_tran_N, 3)),
-            f_xi_N=np.array(u(o.f_xi_N, 3)), torque_box_N_m=np.array(u(o.torque_box_N_m, 4)), mode=o.mode,
-            flip=o.flip, att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
+            status=st, motor_cmd_rad_s=u(o.motor_cmd_rad_s, 4), u_request=u(o.u_request, 4),
+            u_applied=u(o.u_applied, 4), eso_accel_rad_s2=u(o.eso_accel_rad_s2, 3), s=u(o.s, 3),
+            tilt_error_rad=o.tilt_error_rad, u_tran_N=u(o.u_tran_N, 3), f_xi_N=u(o.f_xi_N, 3),
+            torque_box_N_m=u(o.torque_box_N_m, 4), mode=o.mode, flip=o.flip,
+            att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
             pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
             pos_solved=bool(o.pos_solved), bad_input=o.bad_input)
