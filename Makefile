@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench firmware wcet clean
+.PHONY: all venv codegen codegen-check build test demo bench firmware wcet fixtures clean
 
 all: build
 
@@ -50,6 +50,10 @@ firmware: $(STAMP)
 
 wcet: build
 	$(PY) -m firmware_shim.build wcet
+
+# Regenerate the small recorded-input fixtures the M7 cost tests replay.
+fixtures: build
+	$(PY) -m firmware_shim.build fixtures
 
 clean:
 	rm -rf build out sim/_bdq_ffi*

@@ -77,7 +77,7 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw)
 {
     bdq_real u[4], a[4], v[4], y[4], h[4];
-    bdq_real lo, hi, alpha = BDQ_R(1.0), beta = BDQ_R(1.0), t_lo = BDQ_R(1e30), t_hi = -BDQ_R(1e30), T;
+    bdq_real lo, hi, alpha = BDQ_R(1.0), beta = BDQ_R(1.0), t_lo = BDQ_R(0.0), t_hi = BDQ_R(0.0), T;
     bdq_status st = BDQ_OK;
     int i, j;
 
@@ -111,8 +111,20 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
     }
     /* 2. collective: the T closest to the request for which some yaw scale beta in [0, 1]
      *    fits with the scaled tilt: T range = projection of the polygon
-     *    {(T, beta): lo <= alpha a_i + T v_i + beta y_i <= hi, 0 <= beta <= 1} on T,
-     *    found at its vertices (pairs of the 10 edge lines). */
+     *    {(T, beta): lo <= alpha a_i + T v_i + beta y_i <= hi, 0 <= beta <= 1} on T.
+     *    It always holds the beta = 0 segment (the tilt-only range, where alpha was chosen);
+     *    the vertices (pairs of the 10 edge lines) that pass the feasibility test widen it.
+     *    Starting from that segment keeps T continuous when rounding rejects a vertex of a
+     *    degenerate polygon (alpha at its maximum). */
+    for (i = 0; i < 4; ++i) {
+        const bdq_real l_ = (lo - alpha * a[i]) / v[i];
+        const bdq_real h_ = (hi - alpha * a[i]) / v[i];
+        t_lo = (i == 0 || l_ > t_lo) ? l_ : t_lo;
+        t_hi = (i == 0 || h_ < t_hi) ? h_ : t_hi;
+    }
+    if (t_lo > t_hi) {   /* alpha at its maximum: one point, up to rounding */
+        t_lo = t_hi = BDQ_R(0.5) * (t_lo + t_hi);
+    }
     {
         bdq_real cT[10], cB[10], d[10];
         int k, l;
@@ -144,16 +156,6 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
                         t_hi = Tv;
                     }
                 }
-            }
-        }
-        if (t_lo > t_hi) {   /* numerically empty (cannot happen: beta = 0 fits): tilt-only range */
-            t_lo = -BDQ_R(1e30);
-            t_hi = BDQ_R(1e30);
-            for (i = 0; i < 4; ++i) {
-                const bdq_real l_ = (lo - alpha * a[i]) / v[i];
-                const bdq_real h_ = (hi - alpha * a[i]) / v[i];
-                t_lo = l_ > t_lo ? l_ : t_lo;
-                t_hi = h_ < t_hi ? h_ : t_hi;
             }
         }
     }

@@ -106,3 +106,18 @@ def test_saturation_keeps_tilt_then_thrust_then_yaw(C, cfg, reversible):
 def test_non_finite_request_is_safe(C):
     st, w, ua, _, _ = C.alloc([np.nan, 0, np.inf, 20.0], True)
     assert st == 1 and np.all(np.isfinite(w)) and np.all(np.isfinite(ua))
+
+
+@pytest.mark.parametrize("reversible", [True, False])
+def test_saturated_allocation_is_continuous(C, reversible):
+    """A request changed by 1e-6 changes the applied wrench by at most ~1e-3 (no jumps between
+    solutions at saturation: builds with different rounding must fly alike)."""
+    rng = np.random.default_rng(8)
+    worst = 0.0
+    for _ in range(500):
+        u = np.array([*rng.normal(0, 6, 2), rng.normal(0, 1), rng.uniform(-60, 60)])
+        du = rng.normal(0, 1e-6, 4)
+        _, _, ua, _, _ = C.alloc(u, reversible)
+        _, _, ub, _, _ = C.alloc(u + du, reversible)
+        worst = max(worst, float(np.max(np.abs(ua - ub))))
+    assert worst < 1e-3, worst

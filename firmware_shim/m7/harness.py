@@ -370,8 +370,9 @@ def build_m7(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
              driver_c: Source | None = None, cflags_extra: Sequence[str] = (),
              precision: str = "double", *, defines: Mapping[str, object] | None = None,
              icount_shift: int = ICOUNT_SHIFT, build_root: Path = DEFAULT_BUILD_ROOT,
-             ) -> tuple[Path, bool]:
-    """Cross-compile and link a bare-metal ELF for mps2-an500. Returns (elf, from_cache)."""
+             ldflags_extra: Sequence[str] = ()) -> tuple[Path, bool]:
+    """Cross-compile and link a bare-metal ELF for mps2-an500. Returns (elf, from_cache).
+    ``ldflags_extra`` goes on the link line (e.g. -Wl,--wrap=symbol)."""
     tc = find_toolchain()
     shim = [(str(SHIM_DIR / "startup.S"), (SHIM_DIR / "startup.S").read_bytes()),
             (str(SHIM_DIR / "bdq_m7_rt.c"), (SHIM_DIR / "bdq_m7_rt.c").read_bytes())]
@@ -381,10 +382,11 @@ def build_m7(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
     ld = SHIM_DIR / "mps2_an500.ld"
 
     def link_cmd(objs: list[Path], out: Path) -> list[str]:
-        return [tc.gcc, *LINK_FLAGS, "-T", str(ld), f"-Wl,-Map={out.with_suffix('.map')}",
+        return [tc.gcc, *LINK_FLAGS, *ldflags_extra, "-T", str(ld), f"-Wl,-Map={out.with_suffix('.map')}",
                 *map(str, objs), "-lm", "-o", str(out)]
 
-    key_extra = tc.identity + _sha(ld.read_bytes()) + _sha((SHIM_DIR / "bdq_m7.h").read_bytes())
+    key_extra = (tc.identity + _sha(ld.read_bytes()) + _sha((SHIM_DIR / "bdq_m7.h").read_bytes())
+                 + ("" if not ldflags_extra else json.dumps(list(ldflags_extra))))
     return _build("m7", sources, [SHIM_DIR, *include_dirs], cflags,
                   _Linker(tc.gcc, "arm-none-eabi-gcc", link_cmd), key_extra, build_root, "prog.elf")
 
@@ -447,13 +449,14 @@ def run_counted(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
                 driver_c: Source | None = None, cflags_extra: Sequence[str] = (),
                 precision: str = "double", *, defines: Mapping[str, object] | None = None,
                 expect_status: int = 0, timeout_s: float = 120.0,
-                build_root: Path = DEFAULT_BUILD_ROOT) -> M7Result:
+                build_root: Path = DEFAULT_BUILD_ROOT, ldflags_extra: Sequence[str] = ()) -> M7Result:
     """Cross-compile ``c_sources`` (+ ``driver_c``, which defines ``int main(void)``) for
     the Cortex-M7, run on the emulated board, return per-label instruction counts and the
     output. ``precision`` defines BDQ_M7_REAL (double/float) and BDQ_M7_PRECISION_FLOAT
-    (0/1); ``defines`` adds -D options; ``cflags_extra`` goes last on every compile."""
+    (0/1); ``defines`` adds -D options; ``cflags_extra`` goes last on every compile;
+    ``ldflags_extra`` on the link."""
     elf, cached = build_m7(c_sources, include_dirs, driver_c, cflags_extra, precision,
-                           defines=defines, build_root=build_root)
+                           defines=defines, build_root=build_root, ldflags_extra=ldflags_extra)
     r = run_elf(elf, expect_status=expect_status, timeout_s=timeout_s)
     return M7Result(r.stdout, r.lines, r.values, r.exit_status, counts=r.counts,
                     overhead=r.overhead, elf=r.elf, sizes=r.sizes, cached=cached,

@@ -37,11 +37,11 @@ endif()
 target_include_directories(bdq_generated PUBLIC "${BDQ_GENERATED_DIR_ABS}")
 target_compile_definitions(bdq_generated PUBLIC BDQ_REAL_IS_FLOAT=${BDQ_REAL_IS_FLOAT})
 # The generated C relies on isfinite() to keep NaN away from the motors: never let a
-# fast-math flag turn those checks into constants. Identical results on host and target.
-target_compile_options(bdq_generated PRIVATE -fno-finite-math-only -ffp-contract=off -O2
-	# PX4 compiles C with -Wbad-function-cast -Werror; the generated C casts enum-returning calls
-	# to int ("(int)bdq_switch_update(...)"), which that warning rejects. Harmless here.
-	-Wno-bad-function-cast)
+# fast-math flag turn those checks into constants. PX4 adds -funsafe-math-optimizations to
+# every target; undo it here so the flight build computes what the host, the simulation and
+# the Cortex-M7 counts compute (bit for bit with -ffp-contract=off).
+target_compile_options(bdq_generated PRIVATE -fno-unsafe-math-optimizations -fno-finite-math-only
+	-ffp-contract=off -O2)
 
 set(config_module_list_external
 	modules/bdq_control

@@ -7,7 +7,7 @@ px4_add_module(
 	MODULE modules__bdq_control
 	MAIN bdq_control
 	COMPILE_FLAGS
-		${MAX_CUSTOM_OPT_LEVEL_SPEED}
+		${MAX_CUSTOM_OPT_LEVEL}
 	SRCS
 		BdqControl.cpp
 		BdqControl.hpp
