@@ -213,12 +213,13 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     mode = 0
     wall0 = time.perf_counter()
     estimator = Estimator()
+    state = plant.state            # one snapshot per tick: read by the sensors, then logged
     for k in range(n):
         t = k * dt
         while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
             mode_request = requests[req_idx][1]
             req_idx += 1
-        read = sensors.read(t, plant.state)
+        read = sensors.read(t, state)
         est = estimator.update(t, dt, read.gyro, read.pose)
         kw = dict(dt_s=dt, **est,
                   pos_sp_m=(0.0, 0.0, float(altitude)), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad=0.0,
@@ -235,11 +236,12 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         if impact is not None and not onset_set and impact.contacts:
             rec.set_disturbance_onset(impact.contacts[0].t_s if hasattr(impact.contacts[0], "t_s") else t)
             onset_set = True
-        rec.append(t + dt, plant.p, plant.v, plant.q, plant.omega, plant.motor_speeds, out.motor_cmd_rad_s,
-                   mode, out.eso_accel_rad_s2)
+        state = plant.state
+        rec.append(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s, state.motor_speed_rad_s,
+                   out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
         if streamer is not None:
-            streamer.tick(t + dt, plant.p, plant.v, plant.q, plant.omega, plant.motor_speeds,
-                          out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
+            streamer.tick(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s,
+                          state.motor_speed_rad_s, out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
         if bar is not None and (k + 1) % 250 == 0:
             bar.update(250)
         if plant.crashed:
