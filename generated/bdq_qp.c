@@ -86,11 +86,15 @@ static void bdq_qp_att_gradient(const bdq_real *H, const bdq_real *g, const bdq_
 }
 
 /* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
- * unchanged from the previous list (the factor rows that can be kept for the same H). */
+ * unchanged from the previous list (the factor rows that can be kept for the same H).
+ * The list runs from the last variable to the first: in an MPC the bounds that switch are
+ * mostly those of the early stages, which then sit at the end of the factor, so a change
+ * refactorises only the tail (measured on the closed-loop QPs: worst case -24 % attitude,
+ * -29 % position, bench/RESULTS.md). */
 static int bdq_qp_att_free_list(bdq_qp_att_work *w, const signed char *W, int *same_prefix)
 {
     int i, nf = 0, na = 0, same = -1;
-    for (i = 0; i < 20; ++i) {
+    for (i = 20 - 1; i >= 0; --i) {
         if (W[i] == 0) {
             if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
                 same = nf;
@@ -388,11 +392,15 @@ static void bdq_qp_pos_gradient(const bdq_real *H, const bdq_real *g, const bdq_
 }
 
 /* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
- * unchanged from the previous list (the factor rows that can be kept for the same H). */
+ * unchanged from the previous list (the factor rows that can be kept for the same H).
+ * The list runs from the last variable to the first: in an MPC the bounds that switch are
+ * mostly those of the early stages, which then sit at the end of the factor, so a change
+ * refactorises only the tail (measured on the closed-loop QPs: worst case -24 % attitude,
+ * -29 % position, bench/RESULTS.md). */
 static int bdq_qp_pos_free_list(bdq_qp_pos_work *w, const signed char *W, int *same_prefix)
 {
     int i, nf = 0, na = 0, same = -1;
-    for (i = 0; i < 60; ++i) {
+    for (i = 60 - 1; i >= 0; --i) {
         if (W[i] == 0) {
             if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
                 same = nf;

@@ -43,10 +43,10 @@ pytestmark = pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_mis
 
 TICK_BUDGET = wcet.TICK_BUDGET  # 150,000 instructions: DESIGN.md section 8, the attitude tick
 # The position tick: 1.3 x the worst measured over every tick of the four recordings (float,
-# -O2, newlib): 1,165,480 instructions at impact_2m tick 510, 3 ticks after the compliant
-# flip (2.4 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own work item).
-POS_MPC_MEASURED = 1_165_480
-POS_MPC_BUDGET = 1_520_000
+# -O2, newlib): 861,484 instructions at impact_2m tick 510, 3 ticks after the compliant
+# flip (1.8 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own work item).
+POS_MPC_MEASURED = 861_484
+POS_MPC_BUDGET = 1_120_000
 
 
 def _say(capsys, msg: str) -> None:
