@@ -254,27 +254,11 @@ class ControllerConfig:
         blob = json.dumps(self.codegen_dict(), sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()
 
-    def replace(self, section: str, **fields) -> "ControllerConfig":
-        """A copy with fields of one section changed, validated like a file."""
-        doc = self.codegen_dict()
-        doc[section].update(fields)
-        return from_dict(_to_toml_like(doc), source=self.source)
-
 
 GRAVITY_M_S2 = 9.81
 
 SECTIONS = ("vehicle", "rotor", "control", "eso", "lkt", "attitude_mpc", "position_mpc",
             "yaw", "switching", "failsafe")
-
-
-def _to_toml_like(doc: dict) -> dict:
-    def conv(v):
-        if isinstance(v, tuple):
-            return [conv(x) for x in v]
-        if isinstance(v, dict):
-            return {k: conv(x) for k, x in v.items()}
-        return v
-    return conv(doc)
 
 
 def _read_vehicle(t: dict) -> VehicleSpec:
