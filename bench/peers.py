@@ -7,9 +7,9 @@ API::
     peer_versions() -> {solver: version string}
     SOLVERS = ("daqp", "osqp_1e-3", "osqp_1e-5", "casadi_qrqp", "qpoases", "acados_hpipm")
 
-A result holds ``host_us`` {median, p99, max} (per QP the median over the rounds, then statistics
-over the QPs), ``iterations`` {median, max}, ``max_abs_err`` (|z - z_ref|_inf over the QPs the
-solver reported solved), ``wrong_solutions`` (reported solved, but error > the solver's ``tol``),
+A result holds ``host_us`` {median, p99, max} (per QP the fastest of the rounds, then statistics
+over the QPs; ``host_us_round_median`` uses the per-QP median over the rounds instead),
+``iterations`` {median, max}, ``max_abs_err`` (|z - z_ref|_inf over the QPs the solver reported solved), ``wrong_solutions`` (reported solved, but error > the solver's ``tol``),
 ``failures`` (reported not solved), ``solutions`` (K x n), ``version``, and more; or
 ``{"skipped": reason, "version": ...}`` where a peer cannot be built or run here.
 
@@ -71,12 +71,13 @@ HPIPM = {"mode": "BALANCE", "tol": 1e-8, "iter_max": 100, "warm_start": 2}
 #               only by ~eps/lambda_min(H) (~eps cond(H) here): 100 eps, which ill-conditioned QPs
 #               still exceed; err_p50/err_p99/max_abs_err give the raw errors
 # The sets are scaled so that |z| ~ 1 (bounds of 0.3 to 1.5). Override with run_peers(tol=...).
-TOL = {"daqp": 1e-6, "qpoases": 1e-6, "casadi_qrqp": 1e-6, "acados_hpipm": 1e-4,
+TOL = {"bdq": 1e-6, "daqp": 1e-6, "qpoases": 1e-6, "casadi_qrqp": 1e-6, "acados_hpipm": 1e-4,
        "osqp_1e-5": 1e-3, "osqp_1e-3": 1e-1}
-TOL_CLASS = {"daqp": "exact", "qpoases": "exact", "casadi_qrqp": "exact", "acados_hpipm": "ipm",
+TOL_CLASS = {"bdq": "exact", "daqp": "exact", "qpoases": "exact", "casadi_qrqp": "exact", "acados_hpipm": "ipm",
              "osqp_1e-5": "first_order", "osqp_1e-3": "first_order"}
 
 RUN_TIMEOUT = 600
+WARMUP_K = 200        # the untimed warm-up pass covers the first WARMUP_K QPs of a set
 
 
 class PeerUnavailable(RuntimeError):
@@ -424,10 +425,16 @@ def read_result(path) -> dict:
             "status": r["status"].copy(), "success": r["success"].astype(bool), "z": r["z"].copy()}
 
 
-def run_harness(build: dict, bqp: Path, start: str, warmup: int = 1) -> dict:
+def run_harness(build: dict, bqp: Path, start: str, warmup: int = 1, extra_args=(),
+                warmup_k: int | None = WARMUP_K) -> dict:
     out = Path(build["dir"]) / f"out-{os.getpid()}-{start}.bqr"
-    p = subprocess.run([str(Path(build["dir"]) / "harness"), str(bqp), str(out), start, str(warmup)],
-                       capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    env = dict(os.environ)
+    if warmup_k:
+        env["BQ_WARMUP_K"] = str(int(warmup_k))
+    t0 = time.perf_counter()
+    p = subprocess.run([str(Path(build["dir"]) / "harness"), str(bqp), str(out), start, str(warmup),
+                        *map(str, extra_args)], capture_output=True, text=True, timeout=RUN_TIMEOUT, env=env)
+    wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise PeerUnavailable(f"harness exited {p.returncode}: {p.stderr[-1500:]}")
     try:
@@ -435,6 +442,7 @@ def run_harness(build: dict, bqp: Path, start: str, warmup: int = 1) -> dict:
     finally:
         out.unlink(missing_ok=True)
     r["stderr"] = p.stderr
+    r["wall_s"] = wall
     return r
 
 
@@ -453,13 +461,16 @@ def _stats(x) -> dict:
 def _summarize(solver: str, build: dict, runs: list[dict], ref: dict, qps: QPSet, start: str,
                tol: float | None = None) -> dict:
     T = np.stack([r["t_us"] for r in runs])                 # rounds x K
-    t_qp = np.median(T, axis=0)
+    # per QP the fastest of the rounds: a solve is deterministic, so anything above its fastest
+    # round is interference (preemption, other tenants); the round median is kept alongside
+    t_qp = np.min(T, axis=0)
+    t_med = np.median(T, axis=0)
     r0 = runs[0]
     det = all(np.array_equal(r["z"], r0["z"]) and np.array_equal(r["iter"], r0["iter"]) for r in runs[1:])
     err = solution_errors(r0["z"], ref)
     succ = r0["success"]
     okref = np.asarray(ref["ok"], dtype=bool)
-    tol = TOL[solver] if tol is None else float(tol)
+    tol = TOL.get(solver, TOL["bdq"]) if tol is None else float(tol)
     e_s = err[succ & okref]
     wrong = int(np.sum(e_s > tol))
     Z = r0["z"]
@@ -475,6 +486,7 @@ def _summarize(solver: str, build: dict, runs: list[dict], ref: dict, qps: QPSet
         "solver": solver, "start": start, "qpset": qps.meta.get("name", ""), "n": qps.n, "K": qps.K,
         "sequence": bool(qps.meta.get("sequence", False)),
         "host_us": _stats(t_qp),
+        "host_us_round_median": _stats(t_med),
         "host_us_all_rounds": _stats(T.ravel()),
         "iterations": {"median": float(np.median(r0["iter"])), "max": int(np.max(r0["iter"]))},
         "max_abs_err": float(np.max(e_s, initial=0.0)),
@@ -484,7 +496,7 @@ def _summarize(solver: str, build: dict, runs: list[dict], ref: dict, qps: QPSet
         "max_rel_subopt": float(np.max(subopt[m], initial=0.0)),
         "max_bound_viol": float(np.max(viol[m], initial=0.0)),
         "failures": int(np.sum(~succ)),
-        "tol": tol, "tol_class": TOL_CLASS[solver],
+        "tol": tol, "tol_class": TOL_CLASS.get(solver, "exact"),
         "unverified_reference": int(np.sum(~okref)),
         "status_counts": {int(s): int(c) for s, c in zip(status, counts)},
         "solutions": r0["z"],
@@ -499,20 +511,30 @@ def _summarize(solver: str, build: dict, runs: list[dict], ref: dict, qps: QPSet
 
 
 def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup: int = 1,
-              qps: QPSet | None = None, tol: dict | None = None) -> dict:
+              qps: QPSet | None = None, tol: dict | None = None, extra_builds: dict | None = None,
+              extra_args: dict | None = None, max_pass_s: float | None = None) -> dict:
     """Run several peers over one set, interleaved: round r runs every solver's harness once over
-    the whole set (order rotated by r). Unavailable peers come back as {"skipped": reason}."""
+    the whole set (order rotated by r). Unavailable peers come back as {"skipped": reason}.
+    ``extra_builds`` {name: build dict} adds harnesses built elsewhere (our solver, bench/ours.py)
+    to the same rounds; ``extra_args`` {name: [argv...]} goes after the warm-up count.
+    ``max_pass_s``: a solver whose harness run took longer than this sits out the later rounds
+    (its ``rounds`` says how many it ran); the time budget of the benchmark."""
     if start not in ("warm", "cold"):
         raise ValueError("start must be 'warm' or 'cold'")
     solvers = list(solvers)
+    extra_builds = dict(extra_builds or {})
+    extra_args = dict(extra_args or {})
     for s in solvers:
-        if s not in SOLVERS:
+        if s not in SOLVERS and s not in extra_builds:
             raise ValueError(f"unknown solver {s!r}; one of {SOLVERS}")
     qps = qps if qps is not None else as_qpset(qpset_path)
     ref = load_or_compute_reference(qpset_path, qps)
     bqp = _export(qps)
     builds, out = {}, {}
     for s in solvers:
+        if s in extra_builds:
+            builds[s] = extra_builds[s]
+            continue
         try:
             builds[s] = build_peer(s, qps.n)
         except PeerUnavailable as e:
@@ -527,8 +549,10 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
         for s in order:
             if s in out:
                 continue
+            if max_pass_s is not None and runs[s] and runs[s][-1]["wall_s"] > max_pass_s:
+                continue
             try:
-                runs[s].append(run_harness(builds[s], bqp, start, warmup))
+                runs[s].append(run_harness(builds[s], bqp, start, warmup, extra_args.get(s, ())))
             except (PeerUnavailable, subprocess.TimeoutExpired, OSError) as e:
                 out[s] = {"solver": s, "skipped": f"run: {e}", "version": builds[s]["version"]}
     for s in builds:

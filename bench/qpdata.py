@@ -101,7 +101,7 @@ def make_meta(problem: str, N: int, n: int, kind: str, sequence: bool, **extra) 
     return meta
 
 
-def save_qpset(path, qps: QPSet) -> Path:
+def save_qpset(path, qps: QPSet, compress: bool = True) -> Path:
     qps.meta.setdefault("format", FORMAT)
     qps.meta.setdefault("version", VERSION)
     qps.meta["n"] = qps.n
@@ -117,7 +117,7 @@ def save_qpset(path, qps: QPSet) -> Path:
     if qps.seq_id is not None:
         arrays["seq_id"] = np.asarray(qps.seq_id, dtype=np.int32)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    (np.savez_compressed if compress else np.savez)(tmp, **arrays)
     os.replace(tmp, path)
     return path
 

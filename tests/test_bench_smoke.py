@@ -1,5 +1,6 @@
 """Smoke test of the peer-solver benchmark (issue 5): formats, reference, and every peer that
-builds here solving a few QPs to its tolerance class. No timing is asserted.
+builds here, and our generated solver, solving a few QPs to its tolerance class. No timing is
+asserted.
 
 Builds are cached under .cache/bench (first run ~10-20 s for all peers, then ~0)."""
 import numpy as np
@@ -69,17 +70,31 @@ def test_peer_versions():
     assert all(isinstance(s, str) and s for s in v.values())
 
 
+def _bdq_build(problem, N):
+    """Our solver's harness for the generated C of that horizon (bench/ours.py, bench/variants.py)."""
+    from bench import ours, variants
+    return ours.build_bdq(variants.variant(problem, N), problem)
+
+
 @pytest.fixture(scope="module")
 def results(qpsets):
     out = {}
-    for start, key in (("cold", "random"), ("warm", "sequence")):
-        out[start] = peers.run_peers(peers.SOLVERS, qpsets[key], start, rounds=1, warmup=1)
+    for start, key, prob in (("cold", "random", "attitude"), ("warm", "sequence", "position")):
+        try:
+            extra = {"bdq": _bdq_build(prob, 10)}
+        except Exception as e:  # noqa: BLE001 - reported as a skip of "bdq" below
+            extra = {}
+            out.setdefault("_bdq_skip", {})[start] = f"{type(e).__name__}: {e}"
+        solvers = list(extra) + list(peers.SOLVERS)
+        out[start] = peers.run_peers(solvers, qpsets[key], start, rounds=1, warmup=1, extra_builds=extra)
     return out
 
 
-@pytest.mark.parametrize("solver", peers.SOLVERS)
+@pytest.mark.parametrize("solver", ("bdq",) + peers.SOLVERS)
 @pytest.mark.parametrize("start", ["cold", "warm"])
 def test_peer_matches_reference(results, solver, start):
+    if solver not in results[start]:
+        pytest.fail(f"our solver's harness did not build: {results.get('_bdq_skip', {}).get(start)}")
     r = results[start][solver]
     if "skipped" in r:
         pytest.skip(f"{solver} unavailable here: {r['skipped'][:300]}")

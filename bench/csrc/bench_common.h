@@ -7,7 +7,8 @@
  *         float64 t_us, int32 iter, int32 status, int32 success, int32 pad, float64 z[n].
  *
  * Usage:  harness IN.bqp OUT.bqr warm|cold [warmup_passes]
- * Each solver file defines the four hooks below. A warm-up pass (same mode, untimed) runs first,
+ * Each solver file defines the four hooks below. A warm-up pass (same mode, untimed; over the
+ * first $BQ_WARMUP_K QPs if that is set, else all) runs first,
  * then solver_reset() and the timed pass; only solver_solve() is inside the timed region (it
  * hands the solver the new QP data, which solvers that keep their own copy must take in, and
  * solves); solver_prepare() runs just before it, untimed.
@@ -78,11 +79,11 @@ static int read_qpset(const char *path, qpset_t *s) {
 #define REF_SAMPLES 64
 void bench_ref_loop(double *out_ns, int samples);
 
-static void run_pass(const qpset_t *s, double *t_us, solve_info_t *inf, double *Z) {
+static void run_pass(const qpset_t *s, double *t_us, solve_info_t *inf, double *Z, int K) {
     int n = s->n, k;
     size_t rec = (size_t)n * n + 3 * (size_t)n;
     double *z = (double *)calloc((size_t)n, sizeof(double));
-    for (k = 0; k < s->K; k++) {
+    for (k = 0; k < K; k++) {
         const double *H = s->data + rec * k;
         solve_info_t info = {0, 0, 0};
         double t0, t1;
@@ -117,9 +118,14 @@ static int harness_main(int argc, char **argv) {
     t_us = (double *)malloc(sizeof(double) * s.K);
     Z = (double *)malloc(sizeof(double) * (size_t)s.K * s.n);
     inf = (solve_info_t *)malloc(sizeof(solve_info_t) * s.K);
-    for (p = 0; p < warmup; p++) { run_pass(&s, NULL, NULL, NULL); solver_reset(); }
+    {   /* warm-up passes over the first BQ_WARMUP_K QPs (environment; default all) */
+        const char *wk = getenv("BQ_WARMUP_K");
+        int Kw = wk ? atoi(wk) : s.K;
+        if (Kw <= 0 || Kw > s.K) Kw = s.K;
+        for (p = 0; p < warmup; p++) { run_pass(&s, NULL, NULL, NULL, Kw); solver_reset(); }
+    }
     bench_ref_loop(ref_ns, REF_SAMPLES);
-    run_pass(&s, t_us, inf, Z);
+    run_pass(&s, t_us, inf, Z, s.K);
     bench_ref_loop(ref_ns + REF_SAMPLES, REF_SAMPLES);
     f = fopen(argv[2], "wb");
     if (!f) { perror(argv[2]); return 1; }
