@@ -380,6 +380,7 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
                         "failures": r["failures"], "tol": r["tol"], "rounds": r["rounds"],
                         "max_bound_viol": r["max_bound_viol"], "max_rel_subopt": r["max_rel_subopt"],
                         "deterministic": r["deterministic"], "ref_loop_ns": r["ref_loop_ns"]["median"],
+                        "slow_passes_repeated": r.get("slow_passes_repeated", 0),
                         "version": r["version"]})
             if kind == "closed_loop":
                 for prec in ("double", "float"):

@@ -78,6 +78,14 @@ TOL_CLASS = {"bdq": "exact", "daqp": "exact", "qpoases": "exact", "casadi_qrqp":
 
 RUN_TIMEOUT = 600
 WARMUP_K = 200        # the untimed warm-up pass covers the first WARMUP_K QPs of a set
+# A pass whose reference loop (bench_ref.c, in every harness) ran more than SLOW_FACTOR times
+# slower than the fastest seen in this process was run on a busy machine: it is repeated (up to
+# SLOW_RETRIES times, within RETRY_BUDGET_S per process); the last attempt is kept either way.
+SLOW_FACTOR = 1.25
+SLOW_RETRIES = 2
+RETRY_BUDGET_S = 60.0  # at most this much repeating per process (a busy machine must not stall a run)
+_REF_BEST = [float("inf")]
+_RETRY_SPENT = [0.0]
 
 
 class PeerUnavailable(RuntimeError):
@@ -543,6 +551,7 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
             out[s] = {"solver": s, "skipped": f"build: {type(e).__name__}: {e}",
                       "version": peer_versions().get(s, "?")}
     runs = {s: [] for s in builds}
+    retried: dict = {}
     active = list(builds)
     for r in range(rounds):
         order = active[r % len(active):] + active[: r % len(active)] if active else []
@@ -552,12 +561,23 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
             if max_pass_s is not None and runs[s] and runs[s][-1]["wall_s"] > max_pass_s:
                 continue
             try:
-                runs[s].append(run_harness(builds[s], bqp, start, warmup, extra_args.get(s, ())))
+                for attempt in range(1 + SLOW_RETRIES):
+                    r_ = run_harness(builds[s], bqp, start, warmup, extra_args.get(s, ()))
+                    ref_med = float(np.median(r_["ref_ns"]))
+                    _REF_BEST[0] = min(_REF_BEST[0], ref_med)
+                    # the machine was slow during this pass (the reference loop says so): once more
+                    if (ref_med <= SLOW_FACTOR * _REF_BEST[0] or attempt == SLOW_RETRIES
+                            or _RETRY_SPENT[0] + r_["wall_s"] > RETRY_BUDGET_S):
+                        break
+                    _RETRY_SPENT[0] += r_["wall_s"]
+                    retried[s] = retried.get(s, 0) + 1
+                runs[s].append(r_)
             except (PeerUnavailable, subprocess.TimeoutExpired, OSError) as e:
                 out[s] = {"solver": s, "skipped": f"run: {e}", "version": builds[s]["version"]}
     for s in builds:
         if s not in out:
             out[s] = _summarize(s, builds[s], runs[s], ref, qps, start, (tol or {}).get(s))
+            out[s]["slow_passes_repeated"] = retried.get(s, 0)
     return {s: out[s] for s in solvers}
 
 

@@ -247,6 +247,21 @@ def _closest(doc) -> list[str]:
             wrong_close.append(f"{r['solver']} on {r['problem']} N={r['N']} {r['set'].replace('_', '-')} {r['start']} "
                                f"(median x{b['host_us']['median'] / r['host_us']['median']:.2f}, but "
                                f"{r['wrong_solutions']} wrong / {r['failures']} failed)")
+    bim = []
+    for (prob, N, kind, start), res in (doc.get("host") or {}).items():
+        h = res.get("bdq")
+        if not h or "iters_per_qp" not in h:
+            continue
+        it, tq = np.asarray(h["iters_per_qp"]), np.asarray(h["t_us_per_qp"])
+        multi = it > 1
+        if 0.35 <= multi.mean() <= 0.65:
+            a, b = float(np.median(tq[~multi])), float(np.median(tq[multi]))
+            if b > 1.4 * a:
+                bim.append(f"{prob} N={N} {kind.replace('_', '-')} {start} ({multi.mean():.0%} take more than one "
+                           f"iteration: {_f(a)} us with one, {_f(b)} us with more)")
+    if bim:
+        out.append("Our median sits between two modes (so it can move by up to the gap between runs, and a peer "
+                   "with one mode can land on either side of it) on: " + "; ".join(bim) + ".")
     if wrong_close:
         out.append("Within 20 % of our median, with wrong or failed solutions (so not counted above): "
                    + "; ".join(wrong_close) + ".")
@@ -254,9 +269,9 @@ def _closest(doc) -> list[str]:
         out.append("HPIPM (an interior point method: one n x n factorisation per iteration whatever the active "
                    "set, a few iterations) runs on the prebuilt BLASFEO of comma-deps-acados, whose kernels use "
                    "AVX on this x86 host; our generated C is plain C99 at -O2 (gcc makes its dot products 2-wide SSE2, no FMA, no blocking). "
-                   "At large n (position N = 40: n = 120) that vectorisation makes one of its factorisations much "
-                   "cheaper than ours, so where our active set needs two or more refactorisations (cold starts) it "
-                   "comes level or ahead on the host. The Cortex-M7 has no such SIMD (HPIPM was not counted there), "
+                   "At large n (N = 40: n = 80 and 120) that vectorisation makes one of its factorisations several "
+                   "times cheaper than ours, so a few of its iterations cost about one of our factorisations: level "
+                   "with us on the median there, ahead where our active set needs two or more refactorisations. The Cortex-M7 has no such SIMD (HPIPM was not counted there), "
                    "and the controller warm-starts, where we are ahead of it.")
     return out
 
@@ -598,7 +613,10 @@ def _method(doc) -> str:
         f"- **Timing**: every harness times each solve with CLOCK_MONOTONIC after an untimed warm-up over the first "
         f"{200} QPs; {plan.rounds} round(s), all solvers once per round over the whole set, order rotated; a solver "
         f"whose pass took more than {plan.max_pass_s:g} s sits out the later rounds (`rounds` column). A fixed "
-        "20x20 Cholesky loop runs in every harness before and after its pass (`ref_loop_ns` in results.json).",
+        "20x20 Cholesky loop runs in every harness before and after its pass (`ref_loop_ns` in results.json); a "
+        "pass during which it ran more than 25 % slower than the fastest seen in the run is repeated, at most "
+        "twice and within 60 s per run (`slow_passes_repeated`). The machine is shared (2 vCPUs): sustained load from other work can "
+        "still shift a whole row.",
         "- **M7**: bench/csrc/m7_qp.c under firmware_shim/m7/harness.run_counted; QPs read through semihosting, "
         "each solve in one count region (ours incl. the warm-start shift; DAQP incl. daqp_update_ldp, i.e. its "
         "factorisation of H, as on the host). Each window starts cold (ours from the controller's initial z "
