@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-quick firmware wcet fixtures clean
 
 all: build
 
@@ -44,6 +44,10 @@ demo: codegen build
 
 bench: build
 	$(BDQ) bench
+
+# A smoke run of the benchmark (~1 min): a few QPs per solver, no timing claims.
+bench-quick: build
+	$(BDQ) bench --quick
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware
