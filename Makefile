@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
 
 all: build
 
@@ -48,6 +48,11 @@ bench: build
 # A smoke run of the benchmark (~1 min): a few QPs per solver, no timing claims.
 bench-quick: build
 	$(BDQ) bench --quick
+
+# Simulation speed (plant step, log append, realtime factor of `bdq sim flips`):
+# out/bench/sim_speed.json. Wall-clock figures live here, never in tests.
+bench-sim: build
+	$(PY) -m bench.sim_speed
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware

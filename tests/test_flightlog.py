@@ -1,5 +1,4 @@
 import csv
-import time
 
 import numpy as np
 import pytest
@@ -90,16 +89,6 @@ def test_append_row_matches_append():
     for row in log_a.data:
         b.append_row(row)
     assert np.array_equal(b.finish().data, log_a.data)
-
-
-def test_append_is_cheap():
-    rec = FlightLogRecorder(capacity=16)
-    pos, q = np.zeros(3), np.array([1.0, 0, 0, 0])
-    t0 = time.perf_counter()
-    for k in range(20000):
-        rec.append(k * 0.002, pos, pos, q, pos, np.zeros(4), np.zeros(4), 0, pos)
-    dt = time.perf_counter() - t0
-    assert dt < 2.0, f"20000 appends took {dt:.2f} s"
 
 
 def test_csv_round_trip_exact(tmp_path):

@@ -1,7 +1,7 @@
 """Rigid-body plant against closed forms: torque-free motion, free fall, hover, reversed thrust,
-rotor geometry, ground contact, attached point masses, and the cost of a step."""
+rotor geometry, ground contact, and attached point masses.
+The cost of a step is a benchmark (`make bench-sim`), not a test."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -264,19 +264,3 @@ def test_composite_body_in_free_fall_conserves_momentum_about_its_centre_of_mass
     np.testing.assert_allclose(x, x0 + v0 * t + 0.5 * G * t * t, atol=1e-9)
     np.testing.assert_allclose(v, v0 + G * t, atol=1e-9)
     assert np.linalg.norm(L - L0) / np.linalg.norm(L0) < 1e-9
-
-
-# ----------------------------------------------------------------------------- cost
-def test_a_2ms_step_costs_well_under_100_us():
-    p = params()
-    wh = hover_speed(p)
-    plant = Plant(p, state(w=[wh] * 4))
-    cmd = [wh * 1.001, wh * 0.999, wh, wh]
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(400):
-            plant.step(cmd, 0.002)
-        best = min(best, (time.perf_counter() - t0) / 400)
-    print(f"plant step (2 ms, 4 RK4 substeps): {best * 1e6:.1f} us")
-    assert best < 100e-6
