@@ -142,8 +142,8 @@ bool BdqControl::fill_motor_speeds(hrt_abstime now, bdq_input &in)
 		const esc_report_s &r = _esc_status.esc[i];
 		int motor = i; // ESC order = motor order unless the driver says which output it is
 
-		if (r.actuator_function >= esc_report_s::ACTUATOR_FUNCTION_MOTOR1) {
-			motor = static_cast<int>(r.actuator_function) - static_cast<int>(esc_report_s::ACTUATOR_FUNCTION_MOTOR1);
+		if (r.actuator_function >= actuator_motors_s::ACTUATOR_FUNCTION_MOTOR1) {
+			motor = static_cast<int>(r.actuator_function) - static_cast<int>(actuator_motors_s::ACTUATOR_FUNCTION_MOTOR1);
 		}
 
 		if (motor < 0 || motor >= NUM_MOTORS || (_esc_status.esc_online_flags & (1u << i)) == 0) {
