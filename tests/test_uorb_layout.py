@@ -103,7 +103,7 @@ def test_sort_is_stable_and_pads_like_px4(tmp_path):
     outer = msgs[-1]
     members, size = uorb_gen.sorted_layout(outer, lookup)
     assert [f.name for f in members] == ["timestamp", "c", "e", "b", "d", "_padding0", "inner"]
-    assert members[5].count == 2 and size == 8 + 4 + 4 + 1 + 1 + 2 + 2 * 16
+    assert members[5].count == 6 and size == 8 + 4 + 4 + 1 + 1 + 6 + 2 * 16   # Inner: 9 -> 16
     assert outer.topics == ("outer", "outer_two") and outer.consts[0].value == -3
     hdr = uorb_gen.header(outer, lookup)
     assert "static constexpr int16_t K = -3;" in hdr and "struct inner_s inner[2];" in hdr
