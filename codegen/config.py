@@ -117,6 +117,10 @@ class RotorSpec:
     max_speed_rad_s: float
     reversible: bool
     time_constant_s: float  # first-order motor (torque) lag the attitude MPC models
+    # rotor thrust h(w): "quadratic" c_t w|w| (eq. 3), or "linear" c_t w_max w (thrust
+    # proportional to the normalised command w / w_max, as PX4 SIH's T_MAX u); both reach
+    # c_t w_max^2 at full speed. Optional, default "quadratic".
+    thrust_model: str = "quadratic"
 
 
 @dataclass(frozen=True)
@@ -201,6 +205,21 @@ class FailsafeSpec:
 
 
 @dataclass(frozen=True)
+class GroundSpec:
+    """Ground handling (optional section [ground]; the defaults below apply without it).
+    PX4 counterparts in brackets."""
+    idle_speed_fraction: float = 0.15     # landed and armed: |w| = this x max speed (above the ESC deadband)
+    spoolup_s: float = 0.5                # speed ramp 0 -> idle after arming on the ground [MPC_SPOOLUP_TIME]
+    takeoff_climb_m: float = 0.2          # landed: a setpoint this far above starts the takeoff
+    takeoff_ramp_s: float = 1.0           # collective ramp idle -> controller demand [MPC_TKO_RAMP_T]
+    land_detect_s: float = 0.3            # ground contact held this long: landed [LNDMC_TRIG_TIME]
+    land_speed_max_m_s: float = 0.3       # ground contact: |v| below this [LNDMC_Z_VEL_MAX] ...
+    land_rate_max_rad_s: float = 0.35     # ... and |omega_xy| below this [LNDMC_ROT_MAX] ...
+    land_thrust_fraction: float = 0.8     # ... and the rotors' vertical force below this x weight
+    # (in the air, (1 - fraction) g land_detect_s = 0.59 m/s > land_speed_max_m_s: not still)
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     vehicle: VehicleSpec
     rotor: RotorSpec
@@ -212,6 +231,7 @@ class ControllerConfig:
     yaw: YawSpec
     switching: SwitchingSpec
     failsafe: FailsafeSpec
+    ground: GroundSpec = GroundSpec()
     source: str = ""  # path it was read from (not part of the hash)
 
     # --- derived quantities used by several modules (computed, never configured twice)
@@ -258,7 +278,8 @@ class ControllerConfig:
 GRAVITY_M_S2 = 9.81
 
 SECTIONS = ("vehicle", "rotor", "control", "eso", "lkt", "attitude_mpc", "position_mpc",
-            "yaw", "switching", "failsafe")
+            "yaw", "switching", "failsafe", "ground")
+THRUST_MODELS = ("quadratic", "linear")
 
 
 def _read_vehicle(t: dict) -> VehicleSpec:
@@ -289,7 +310,8 @@ def _read(doc: dict) -> dict:
         _num(t, s, "yaw_moment_per_thrust_m", 0.0, 1.0, lo_open=True),
         _num(t, s, "max_speed_rad_s", 1.0, 1e5),
         _bool(t, s, "reversible"),
-        _num(t, s, "time_constant_s", 0.0, 1.0))
+        _num(t, s, "time_constant_s", 0.0, 1.0),
+        _choice(t, s, "thrust_model", THRUST_MODELS, "quadratic"))
 
     s = "control"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(ControlSpec)})
@@ -359,7 +381,26 @@ def _read(doc: dict) -> dict:
     _no_extra(t, s, {f.name for f in dataclasses.fields(FailsafeSpec)})
     out[s] = FailsafeSpec(_num(t, s, "hold_s", 0.0, 10.0),
                           _num(t, s, "thrust_fraction_of_weight", 0.0, 1.0))
+
+    s = "ground"; t = doc.get(s, {})
+    if not isinstance(t, dict):
+        raise ConfigError(f"{s}: expected a section [{s}]")
+    _no_extra(t, s, {f.name for f in dataclasses.fields(GroundSpec)})
+    g = GroundSpec()
+    ranges = {"idle_speed_fraction": (0.0, 0.5, True), "spoolup_s": (0.0, 10.0, False),
+              "takeoff_climb_m": (0.0, 10.0, True), "takeoff_ramp_s": (0.0, 10.0, True),
+              "land_detect_s": (0.0, 10.0, True), "land_speed_max_m_s": (0.0, 10.0, True),
+              "land_rate_max_rad_s": (0.0, 10.0, True), "land_thrust_fraction": (0.0, 1.0, True)}
+    out[s] = GroundSpec(**{k: (_num(t, s, k, lo, hi, lo_open=lo_open) if k in t else getattr(g, k))
+                           for k, (lo, hi, lo_open) in ranges.items()})
     return out
+
+
+def _choice(tbl: dict, section: str, key: str, allowed: tuple, default: str) -> str:
+    v = tbl.get(key, default)
+    if v not in allowed:
+        raise ConfigError(f"{section}.{key}: {v!r} is not one of {', '.join(allowed)}")
+    return v
 
 
 def _cross_checks(c: ControllerConfig) -> None:
@@ -390,6 +431,14 @@ def _cross_checks(c: ControllerConfig) -> None:
                           "(check positions and vehicle.motor_spin)")
     if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
+    g = c.ground
+    if c.rotor.thrust_model == "linear":
+        idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * c.rotor.max_speed_rad_s ** 2 * g.idle_speed_fraction
+    else:
+        idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * (c.rotor.max_speed_rad_s * g.idle_speed_fraction) ** 2
+    if idle_thrust >= g.land_thrust_fraction * c.vehicle.mass_kg * GRAVITY_M_S2:
+        raise ConfigError(f"ground.idle_speed_fraction: idle thrust {idle_thrust:.3g} N must be below "
+                          f"ground.land_thrust_fraction x weight (the landed vehicle would not be detected)")
     if pos.accel_min_body_m_s2[2] < 0 and not c.rotor.reversible:
         raise ConfigError("position_mpc.accel_min_body_m_s2: body-z entry must be >= 0 when "
                           "rotor.reversible is false")

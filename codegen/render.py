@@ -113,7 +113,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "config_hash": cfg.hash(),
         "source_name": Path(cfg.source).name if cfg.source else "(in memory)",
         "vehicle": cfg.vehicle, "rotor": cfg.rotor, "control": cfg.control, "eso": cfg.eso,
-        "switching": cfg.switching, "yaw": cfg.yaw, "failsafe": cfg.failsafe,
+        "switching": cfg.switching, "yaw": cfg.yaw, "failsafe": cfg.failsafe, "ground": cfg.ground,
         "gravity": GRAVITY_M_S2,
         "inertia": _lits(cfg.vehicle.inertia),
         "inertia_inv": _lits(np.linalg.inv(cfg.vehicle.inertia)),

@@ -93,6 +93,10 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->tilt_error_rad = BDQ_R(0.0);
     c->tick = 0u;
     c->eso_started = 0;
+    c->ground = BDQ_GROUND_FLYING;
+    c->ground_s = BDQ_R(0.0);
+    c->contact_s = BDQ_R(0.0);
+    c->takeoff_z_m = BDQ_R(0.0);
     return BDQ_OK;
 }
 
@@ -132,6 +136,7 @@ static void bdq_output_clear(bdq_output *out)
     out->pos_qp_iterations = 0;
     out->pos_solved = 0;
     out->bad_input = 0u;
+    out->ground = BDQ_GROUND_FLYING;
 }
 
 /* Allocate u_req; the result becomes the controller's last command. */
@@ -187,7 +192,9 @@ bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in
          * holds make the modelled force wrong; v_hat restarts from v after. */
         if (c->params.eso_enabled && c->params.force_eso_bandwidth_rad_s > BDQ_R(0.0)) {
             const bdq_real F[3] = { R[2] * c->thrust_act_N, R[5] * c->thrust_act_N, R[8] * c->thrust_act_N };
-            if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD) {
+            /* also held on the ground and in the takeoff (the ground's reaction is no disturbance) */
+            if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD ||
+                c->ground != BDQ_GROUND_FLYING || c->contact_s > BDQ_R(0.0)) {
                 const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
                 bdq_eso_force_init(&c->force_eso, in->vel_m_s);
                 for (i = 0; i < 3; ++i) {
@@ -330,6 +337,88 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     BDQ_PROBE_END(BDQ_PROBE_ESO);
 
+    /* ---- 1b. ground: contact, land detection, spool-up and takeoff (BDQ_GROUND_* in the
+     *          header). On the ground nothing integrates: the ground's reaction would wind the
+     *          observers up and throw the vehicle over at takeoff. ---- */
+    {
+        const bdq_real w2 = omega[0] * omega[0] + omega[1] * omega[1];
+        const int still = pose_ok && bdq_dot3(in->vel_m_s, in->vel_m_s) <
+                          BDQ_GROUND_LAND_SPEED_MAX_M_S * BDQ_GROUND_LAND_SPEED_MAX_M_S &&
+                          w2 < BDQ_GROUND_LAND_RATE_MAX_RAD_S * BDQ_GROUND_LAND_RATE_MAX_RAD_S;
+        /* ground contact (PX4's land detector, stage 1): still, asked to descend (the setpoint
+         * below) and the rotors' vertical force well below the weight */
+        /* the weight includes a load the force ESO carries (a captured sphere), at least half
+         * the vehicle's own */
+        const bdq_real weight = BDQ_MASS_KG * BDQ_GRAVITY_M_S2 -
+                                (c->f_xi_N[2] < BDQ_R(0.5) * BDQ_MASS_KG * BDQ_GRAVITY_M_S2
+                                     ? c->f_xi_N[2] : BDQ_R(0.5) * BDQ_MASS_KG * BDQ_GRAVITY_M_S2);
+        const int contact = still && c->sp.pos_m[2] < in->pos_m[2] - BDQ_R(0.5) * BDQ_GROUND_TAKEOFF_CLIMB_M &&
+                            c->thrust_act_N * R[8] < BDQ_GROUND_LAND_THRUST_FRACTION * weight;
+        c->contact_s = contact ? c->contact_s + dt : BDQ_R(0.0);
+        if (c->ground == BDQ_GROUND_FLYING) {
+            if (in->landed == BDQ_LANDED_YES ||
+                (in->landed != BDQ_LANDED_NO && c->contact_s >= BDQ_GROUND_LAND_DETECT_S)) {
+                c->ground = BDQ_GROUND_LANDED;
+                /* a fresh controller spools up from rest; after a landing the rotors turn */
+                c->ground_s = c->tick == 0u ? BDQ_R(0.0) : BDQ_GROUND_SPOOLUP_S;
+            }
+        } else if (c->ground == BDQ_GROUND_LANDED) {
+            c->ground_s += dt;
+            if (c->ground_s >= BDQ_GROUND_SPOOLUP_S && pose_ok &&
+                c->sp.pos_m[2] > in->pos_m[2] + BDQ_GROUND_TAKEOFF_CLIMB_M) {
+                c->ground = BDQ_GROUND_TAKEOFF;
+                c->ground_s = BDQ_R(0.0);
+                c->takeoff_z_m = in->pos_m[2];
+            }
+        } else {
+            c->ground_s += dt;
+            if (c->sp.pos_m[2] < c->takeoff_z_m + BDQ_GROUND_TAKEOFF_CLIMB_M) {
+                c->ground = BDQ_GROUND_LANDED;          /* takeoff called off */
+                c->ground_s = BDQ_GROUND_SPOOLUP_S;
+            } else if (c->ground_s >= BDQ_GROUND_TAKEOFF_RAMP_S ||
+                       (pose_ok && in->pos_m[2] > c->takeoff_z_m + BDQ_R(0.5) * BDQ_GROUND_TAKEOFF_CLIMB_M)) {
+                c->ground = BDQ_GROUND_FLYING;
+            }
+        }
+        out->ground = c->ground;
+        if (contact || c->ground == BDQ_GROUND_LANDED || (still && c->ground == BDQ_GROUND_TAKEOFF)) {
+            bdq_eso_init(&c->eso, omega);   /* the torque ESO restarts from the gyro: tau_hat = 0 */
+            for (i = 0; i < 3; ++i) {
+                tau_hat[i] = BDQ_R(0.0);
+                accel[i] = BDQ_R(0.0);
+                out->eso_accel_rad_s2[i] = BDQ_R(0.0);
+            }
+        }
+        if (c->ground == BDQ_GROUND_LANDED) {
+            const bdq_real spool = BDQ_GROUND_SPOOLUP_S > BDQ_R(0.0)
+                                       ? bdq_clamp(c->ground_s / BDQ_GROUND_SPOOLUP_S, BDQ_R(0.0), BDQ_R(1.0))
+                                       : BDQ_R(1.0);
+            const bdq_real w = (c->sw.mode == BDQ_MODE_REVERSED ? -BDQ_R(1.0) : BDQ_R(1.0)) *
+                               BDQ_GROUND_IDLE_SPEED_RAD_S * spool;
+            bdq_eso_force_init(&c->force_eso, pose_ok ? in->vel_m_s : (const bdq_real *)0);
+            c->force_eso_started = 0;
+            for (i = 0; i < 3; ++i) {
+                c->f_xi_N[i] = BDQ_R(0.0);
+            }
+            bdq_hover_force(c->u_tran_N);
+            c->since_pos_s = BDQ_R(0.0);
+            bdq_att_mpc_reset_warm_start(&c->att);
+            for (i = 0; i < 4; ++i) {
+                out->motor_cmd_rad_s[i] = w;
+                c->motor_cmd_rad_s[i] = w;
+            }
+            bdq_alloc_wrench(out->motor_cmd_rad_s, out->u_applied);
+            for (i = 0; i < 4; ++i) {
+                c->u_applied[i] = out->u_applied[i];
+                out->u_request[i] = out->u_applied[i];
+            }
+            out->mode = c->sw.mode;
+            c->tick += 1u;
+            BDQ_PROBE_END(BDQ_PROBE_TICK);
+            return status;
+        }
+    }
+
     /* ---- 2. switching (on this tick's estimate and the speeds of the last command) ---- */
     for (i = 0; i < 4; ++i) {
         const bdq_real w = speed_ok ? in->motor_speed_rad_s[i] : c->motor_cmd_rad_s[i];
@@ -369,7 +458,10 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
 
     /* ---- 4. desired rotation (eq. 12) and the reduced attitude s = R^T R_d e_z ---- */
     un = bdq_sqrt(bdq_dot3(c->u_tran_N, c->u_tran_N));
-    if (un > BDQ_R(1e-6)) {
+    if (c->contact_s > BDQ_R(0.0)) {
+        /* in ground contact the force may point down (the setpoint is below): stay level */
+        b3d[0] = BDQ_R(0.0); b3d[1] = BDQ_R(0.0); b3d[2] = BDQ_R(1.0);
+    } else if (un > BDQ_R(1e-6)) {
         b3d[0] = c->u_tran_N[0] / un; b3d[1] = c->u_tran_N[1] / un; b3d[2] = c->u_tran_N[2] / un;
     } else {
         b3d[0] = BDQ_R(0.0); b3d[1] = BDQ_R(0.0); b3d[2] = BDQ_R(1.0);
@@ -430,6 +522,21 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     u_req[0] = tau_xy[0];
     u_req[1] = tau_xy[1];
     u_req[2] = tau_z;
+    {
+        const bdq_real idle_T = BDQ_R(4.0) * bdq_alloc_thrust(c->sw.mode == BDQ_MODE_REVERSED
+                                                                  ? -BDQ_GROUND_IDLE_SPEED_RAD_S
+                                                                  : BDQ_GROUND_IDLE_SPEED_RAD_S);
+        if (c->ground == BDQ_GROUND_TAKEOFF) {
+            /* takeoff: the collective ramps from the idle thrust to the controller's demand */
+            const bdq_real k = bdq_clamp(c->ground_s / BDQ_GROUND_TAKEOFF_RAMP_S, BDQ_R(0.0), BDQ_R(1.0));
+            u_req[3] = idle_T + k * (u_req[3] - idle_T);
+        }
+        if (c->contact_s > BDQ_R(0.0)) {
+            /* in ground contact: never push into the ground, at least idle (PX4: maybe_landed) */
+            u_req[3] = c->sw.mode == BDQ_MODE_REVERSED ? (u_req[3] < idle_T ? u_req[3] : idle_T)
+                                                       : (u_req[3] > idle_T ? u_req[3] : idle_T);
+        }
+    }
     if (!bdq_all_finite(u_req, 4)) {
         /* defensive: a non-finite solver output must not reach the motors */
         u_req[0] = u_req[1] = u_req[2] = BDQ_R(0.0);

@@ -34,6 +34,30 @@
 #define BDQ_BAD_SETPOINT    (1u << 4)
 #define BDQ_BAD_MOTOR_SPEED (1u << 5)
 
+/* bdq_input.landed: what the flight stack's land detector says (PX4: vehicle_land_detected).
+ * UNKNOWN (0, a zeroed input) = no land detector: the controller's own detection decides. */
+#define BDQ_LANDED_UNKNOWN 0
+#define BDQ_LANDED_YES     1
+#define BDQ_LANDED_NO      2
+
+/* bdq_output.ground: the controller's ground state.
+ *   FLYING   the full controller (a fresh controller starts here: it may be reset in the air);
+ *   LANDED   on the ground: motors spin up to the idle speed (BDQ_GROUND_IDLE_SPEED_RAD_S, above
+ *            the ESC deadband) over BDQ_GROUND_SPOOLUP_S, observers and warm starts are reset
+ *            every tick (nothing winds up against the ground), no flips;
+ *   TAKEOFF  a setpoint BDQ_GROUND_TAKEOFF_CLIMB_M above the vehicle: the full controller with
+ *            its collective ramped from idle to its demand over BDQ_GROUND_TAKEOFF_RAMP_S, until
+ *            the ramp ends or the vehicle has climbed half the takeoff climb.
+ * FLYING -> LANDED when the land detector says landed, or (UNKNOWN) on ground contact held for
+ * BDQ_GROUND_LAND_DETECT_S: |v| and |omega_xy| below their limits, the setpoint more than half
+ * BDQ_GROUND_TAKEOFF_CLIMB_M below the vehicle (a commanded descent that does not happen, as
+ * PX4's land detector requires) and the rotors' vertical force below
+ * BDQ_GROUND_LAND_THRUST_FRACTION of the weight (in the air the vehicle could not stay still on
+ * that). While in contact the observers do not integrate. */
+#define BDQ_GROUND_FLYING  0
+#define BDQ_GROUND_LANDED  1
+#define BDQ_GROUND_TAKEOFF 2
+
 /* Run-time tunables (PX4 parameters BDQ_*); bdq_controller_init sets the config's values. */
 typedef struct {
     int eso_enabled;              /* 0: ablation "no ESO" (tau_hat = 0) */
@@ -56,6 +80,7 @@ typedef struct {
     bdq_real pose_age_s;           /* age of q, pos, vel at this step */
     bdq_real motor_speed_rad_s[4]; /* measured signed speeds, if motor_speed_valid */
     int motor_speed_valid;
+    int landed;                    /* BDQ_LANDED_*: the land detector's verdict (0: none) */
 } bdq_input;
 
 typedef struct {
@@ -82,6 +107,7 @@ typedef struct {
     int pos_qp_status, pos_qp_iterations;
     int pos_solved;                /* 1 if the position MPC ran this step */
     uint32_t bad_input;            /* BDQ_BAD_* bits */
+    int ground;                    /* BDQ_GROUND_* state after this step */
 } bdq_output;
 
 typedef struct {
@@ -105,6 +131,10 @@ typedef struct {
     bdq_real tilt_error_rad;       /* last tilt error */
     uint32_t tick;
     int eso_started;
+    int ground;                    /* BDQ_GROUND_* */
+    bdq_real ground_s;             /* time in LANDED (spool-up) / TAKEOFF (ramp) */
+    bdq_real contact_s;            /* time the ground-contact condition has held */
+    bdq_real takeoff_z_m;          /* altitude where the takeoff started */
 } bdq_controller;
 
 void bdq_params_default(bdq_params *p);

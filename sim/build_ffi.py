@@ -43,6 +43,12 @@ typedef enum {{ BDQ_QP_OPTIMAL = 0, BDQ_QP_MAX_ITER = 1, BDQ_QP_NOT_CONVEX = 2, 
 #define BDQ_ATT_MAX_ITER ...
 #define BDQ_POS_MAX_ITER ...
 #define BDQ_REAL_IS_FLOAT ...
+#define BDQ_LANDED_UNKNOWN ...
+#define BDQ_LANDED_YES ...
+#define BDQ_LANDED_NO ...
+#define BDQ_GROUND_FLYING ...
+#define BDQ_GROUND_LANDED ...
+#define BDQ_GROUND_TAKEOFF ...
 
 /* ESO */
 typedef struct {{ bdq_real omega_hat_rad_s[3]; bdq_real tau_hat_N_m[3]; }} bdq_eso;
@@ -127,15 +133,15 @@ typedef struct {{ int eso_enabled; int reversible; bdq_switch_params switching;
                  bdq_real yaw_kd_1_s; }} bdq_params;
 typedef struct {{ bdq_real dt_s; bdq_real q_wxyz[4]; bdq_real omega_rad_s[3]; bdq_real pos_m[3];
                  bdq_real vel_m_s[3]; bdq_real gyro_age_s; bdq_real pose_age_s;
-                 bdq_real motor_speed_rad_s[4]; int motor_speed_valid; }} bdq_input;
+                 bdq_real motor_speed_rad_s[4]; int motor_speed_valid; int landed; }} bdq_input;
 typedef struct {{ bdq_real pos_m[3]; bdq_real vel_m_s[3]; bdq_real yaw_rad; int mode_request;
                  bdq_real flip_axis[2]; }} bdq_setpoint;
 typedef struct {{ bdq_real motor_cmd_rad_s[4]; bdq_real u_request[4]; bdq_real u_applied[4];
                  bdq_real eso_accel_rad_s2[3]; bdq_real s[3]; bdq_real tilt_error_rad;
                  bdq_real u_tran_N[3]; bdq_real f_xi_N[3]; bdq_real torque_box_N_m[4]; int mode; int flip; int att_qp_status; int att_qp_iterations;
-                 int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input; }} bdq_output;
+                 int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input; int ground; }} bdq_output;
 typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_att_mpc att; bdq_pos_mpc pos;
-                 bdq_switch sw; ...; }} bdq_controller;
+                 bdq_switch sw; int ground; ...; }} bdq_controller;
 void bdq_params_default(bdq_params *p);
 bdq_status bdq_controller_init(bdq_controller *c);
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);

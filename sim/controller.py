@@ -186,9 +186,12 @@ class StepOutput:
     pos_qp_iterations: int
     pos_solved: bool
     bad_input: int
+    ground: int = 0              # BDQ_GROUND_*: 0 flying, 1 landed, 2 takeoff
 
 
 BAD_INPUT_BITS = {"dt": 1, "gyro": 2, "attitude": 4, "position": 8, "setpoint": 16, "motor_speed": 32}
+LANDED_UNKNOWN, LANDED_YES, LANDED_NO = 0, 1, 2       # bdq_input.landed
+GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF = 0, 1, 2  # bdq_output.ground
 
 
 class Controller(_C):
@@ -222,8 +225,9 @@ class Controller(_C):
     def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
              vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
              flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None) -> StepOutput:
+             motor_speed_rad_s=None, landed: int = LANDED_UNKNOWN) -> StepOutput:
         i, sp, o = self._in, self._sp, self._out
+        i.landed = landed
         i.dt_s = dt_s
         i.q_wxyz = list(q_wxyz)
         i.omega_rad_s = list(omega_rad_s)
@@ -250,4 +254,4 @@ class Controller(_C):
             torque_box_N_m=u(o.torque_box_N_m, 4), mode=o.mode, flip=o.flip,
             att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
             pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
-            pos_solved=bool(o.pos_solved), bad_input=o.bad_input)
+            pos_solved=bool(o.pos_solved), bad_input=o.bad_input, ground=o.ground)

@@ -75,7 +75,10 @@ class PlantState:
         if not params.reversible and np.any(h < 0.0):
             raise ValueError("plant: this geometry needs negative thrust to hover, but reversible is false")
         c = np.where(h >= 0.0, params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2)
-        w = np.sign(h) * np.sqrt(np.abs(h) / c)
+        if params.thrust_model == "linear":
+            w = h / (c * params.max_speed_rad_s)
+        else:
+            w = np.sign(h) * np.sqrt(np.abs(h) / c)
         if np.any(np.abs(w) > params.max_speed_rad_s):
             raise ValueError("plant: hover needs more than max_speed_rad_s")
         q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
@@ -93,7 +96,8 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
     force = np.zeros(3)
     torque = np.zeros(3)
     for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s):
-        h = thrust_N(float(w), params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2)
+        h = thrust_N(float(w), params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2,
+                     params.max_speed_rad_s if params.thrust_model == "linear" else 0.0)
         f = np.array([0.0, 0.0, h])
         force += f
         torque += np.cross(d, f) + np.array([0.0, 0.0, -s * params.yaw_moment_per_thrust_m * h])

@@ -31,8 +31,11 @@ from typing import Sequence
 from sim.sim_config import PlantParams
 
 
-def thrust_N(w_rad_s: float, c_pos_N_s2: float, c_neg_N_s2: float) -> float:
-    """Signed propeller thrust h(w) of eq. (3), along +b3."""
+def thrust_N(w_rad_s: float, c_pos_N_s2: float, c_neg_N_s2: float, linear_w_max_rad_s: float = 0.0) -> float:
+    """Signed propeller thrust h(w) of eq. (3), along +b3. With linear_w_max_rad_s > 0 the
+    linear model (thrust_model "linear", PX4 SIH): h = c w_max w, equal at full speed."""
+    if linear_w_max_rad_s > 0.0:
+        return (c_pos_N_s2 if w_rad_s >= 0.0 else c_neg_N_s2) * linear_w_max_rad_s * w_rad_s
     return (c_pos_N_s2 if w_rad_s >= 0.0 else c_neg_N_s2) * w_rad_s * abs(w_rad_s)
 
 
@@ -49,6 +52,7 @@ class RotorBank:
         self._hold_s = params.esc_zero_hold_s
         self._c_pos = params.thrust_coeff_pos_N_s2
         self._c_neg = params.thrust_coeff_neg_N_s2
+        self._linear_w_max = params.max_speed_rad_s if params.thrust_model == "linear" else 0.0
         #: signed rotor speeds [rad/s], + = thrust along +b3
         self.speeds: list[float] = [min(max(float(w), self._w_min), self._w_max) for w in speeds_rad_s]
         #: remaining zero-crossing hold per rotor [s]; > 0 means resting at zero
@@ -96,6 +100,10 @@ class RotorBank:
         """h(w) of the four rotors at their current speeds (thrust_N, unrolled: hot path)."""
         cp, cn = self._c_pos, self._c_neg
         w0, w1, w2, w3 = self.speeds
+        if self._linear_w_max > 0.0:
+            cp, cn = cp * self._linear_w_max, cn * self._linear_w_max
+            return (cp * w0 if w0 >= 0.0 else cn * w0, cp * w1 if w1 >= 0.0 else cn * w1,
+                    cp * w2 if w2 >= 0.0 else cn * w2, cp * w3 if w3 >= 0.0 else cn * w3)
         return (cp * w0 * w0 if w0 >= 0.0 else -cn * w0 * w0,
                 cp * w1 * w1 if w1 >= 0.0 else -cn * w1 * w1,
                 cp * w2 * w2 if w2 >= 0.0 else -cn * w2 * w2,

@@ -28,7 +28,9 @@ from sim.plant import Plant, PlantState
 from sim.estimator import Estimator
 from sim.sensors import Sensors
 
-SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
+SCENARIOS = ("hover", "flip", "flips", "impact", "basketball", "takeoff", "takeoff-hit")
+# controllers that handle the ground (bdq_output.ground): the generated C, directly or in PX4
+FLIGHT_CONTROLLERS = ("proposed", "no-eso", "no-flip", "one-way", "px4-module")
 CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
 DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
@@ -41,6 +43,7 @@ class Scenario:
     mode_requests: tuple = ()          # ((t_s, mode), ...) edge commands
     impact: bool = False
     basketball: bool = False
+    flight: bool = False               # a whole flight from the ground (sim/flight.py)
     description: str = ""
 
 
@@ -57,6 +60,12 @@ def scenario(name: str, params: sim_config.SimParams) -> Scenario:
         return Scenario(name, params.impact.t_s + 5.0, impact=True,
                         description=f"{params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m "
                                     f"on the edge (Fig. 4d-g)")
+    if name in ("takeoff", "takeoff-hit"):
+        hit = name == "takeoff-hit"
+        return Scenario(name, 0.0, impact=hit, flight=True,
+                        description="from the ground: arm, take off, hover" +
+                                    (f", {params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m" if hit else "")
+                                    + ", land, disarm")
     if name == "basketball":
         return Scenario(name, params.impact.t_s + 3.0, impact=True, basketball=True,
                         description="600 g basketball thrown at the edge (Fig. 6)")
@@ -104,6 +113,20 @@ class RunResult:
     metrics: dict
     inputs: dict = field(default_factory=dict)     # recorded controller inputs (for the M7 harness)
     step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    flight: dict = field(default_factory=dict)     # takeoff flights: setpoint, armed, ground state per tick
+
+
+class _Disarmed:
+    """The output while disarmed (the direct controller is not stepped): rotors stopped."""
+    motor_cmd_rad_s = (0.0, 0.0, 0.0, 0.0)
+    eso_accel_rad_s2 = (0.0, 0.0, 0.0)
+    f_xi_N = (0.0, 0.0, 0.0)
+    flip = 0
+    mode = 0
+    ground = 1
+
+
+_DISARMED = _Disarmed()
 
 
 class _InputRecorder:
@@ -166,12 +189,32 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
     if seed is not None:
         params = replace(params, seed=seed)
     sc = scenario(scenario_name, params)
+    plan = None
+    if sc.flight:
+        from sim.flight import FlightPlan
+        if controller not in FLIGHT_CONTROLLERS:
+            raise ValueError(f"--controller: {controller!r} has no ground handling; a flight from the ground "
+                             f"needs one of {', '.join(FLIGHT_CONTROLLERS)}")
+        # with a hit the hover lasts until the recovery is over (paper: ~3.5 s)
+        plan = FlightPlan(altitude_m=float(altitude), hover_s=7.0 if sc.impact else 4.0)
+        sc = replace(sc, duration_s=plan.max_duration_s)
+        if sc.impact:
+            params = replace(params, impact=replace(params.impact, t_s=plan.hit_s))
+        idle = cfg.ground.idle_speed_fraction * cfg.rotor.max_speed_rad_s
+        if idle <= params.plant.esc_deadband_rad_s:
+            raise ValueError(f"ground.idle_speed_fraction: idle speed {idle:g} rad/s must exceed the ESC deadband "
+                             f"plant.esc_deadband_rad_s = {params.plant.esc_deadband_rad_s:g} rad/s")
     duration = sc.duration_s if duration_s is None else duration_s
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
 
     rng = np.random.default_rng(params.seed)
-    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
+    if sc.flight:   # landed and disarmed: on the ground, level, rotors at rest
+        z0 = params.plant.ground_z_m
+        plant = Plant(params.plant, PlantState(0.0, np.array([0.0, 0.0, z0]), np.zeros(3),
+                                               np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.zeros(4)))
+    else:
+        plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
@@ -186,10 +229,12 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
         ctl = make_controller(controller, cfg)
     except ImportError as e:
         raise ValueError(f"--controller {controller}: not available ({e})") from None
-    return cfg, params, sc, float(altitude), duration, plant, sensors, impact, ext, ctl
+    if sc.flight and hasattr(ctl, "set_armed"):
+        ctl.set_armed(False)
+    return cfg, params, sc, float(altitude), duration, plant, sensors, impact, ext, ctl, plan
 
 
-def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, *, scenario_name,
+def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, plan, *, scenario_name,
          controller, mavlink, record_inputs, progress) -> RunResult:
     dt = cfg.control.dt_s
     w_max = params.plant.max_speed_rad_s
@@ -214,6 +259,12 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     wall0 = time.perf_counter()
     estimator = Estimator()
     state = plant.state            # one snapshot per tick: read by the sensors, then logged
+    mission = flight = None
+    if plan is not None:
+        from sim.flight import Mission
+        mission = Mission(plan, params.plant.ground_z_m)
+        flight = {k: [] for k in ("t", "z_sp", "armed", "ground", "f_xi_z", "resting")}
+    armed, ground_state = True, None
     for k in range(n):
         t = k * dt
         while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
@@ -221,30 +272,49 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
             req_idx += 1
         read = sensors.read(t, state)
         est = estimator.update(t, dt, read.gyro, read.pose)
+        z_sp, vz_sp = float(altitude), 0.0
+        if mission is not None:
+            was_armed, armed = armed, mission.update(t, ground_state)
+            z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
+            if hasattr(ctl, "set_armed") and (k == 0 or armed != was_armed):
+                ctl.set_armed(armed)   # PX4: commander's actuator_armed and vehicle_control_mode
+                ctl.publish_control_mode(armed=armed, rates=False, allocation=False)
         kw = dict(dt_s=dt, **est,
-                  pos_sp_m=(0.0, 0.0, float(altitude)), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad=0.0,
+                  pos_sp_m=(0.0, 0.0, z_sp), vel_sp_m_s=(0.0, 0.0, vz_sp), yaw_sp_rad=0.0,
                   mode_request=mode_request, flip_axis=(1.0, 0.0))
+        if mission is not None and controller == "px4-module":
+            # PX4's land detector, stood in for by the plant's ground contact (landed while resting)
+            kw["landed"] = 1 if plant.resting else 2
         if inputs is not None:
             inputs.add(kw)
-        t0 = time.perf_counter_ns()
-        out = ctl.step(**kw)
-        step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
+        if armed or hasattr(ctl, "set_armed"):
+            t0 = time.perf_counter_ns()
+            out = ctl.step(**kw)
+            step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
+        else:      # the direct controller does not run disarmed; a fresh one starts at arming
+            out = _DISARMED
+        cmd = np.nan_to_num(np.asarray(out.motor_cmd_rad_s, float), nan=0.0)   # NaN: stopped
+        ground_state = out.ground if armed else None
+        if flight is not None:
+            for key, v in (("t", t), ("z_sp", z_sp), ("armed", armed), ("ground", -1 if not armed else out.ground),
+                           ("f_xi_z", out.f_xi_N[2] if armed else 0.0), ("resting", plant.resting)):
+                flight[key].append(v)
         if out.flip:
             rec.add_flip(t, "command" if out.flip == 1 else "disturbance")
         mode = out.mode
-        plant.step(out.motor_cmd_rad_s, dt, ext)
+        plant.step(cmd, dt, ext)
         if impact is not None and not onset_set and impact.contacts:
             rec.set_disturbance_onset(impact.contacts[0].t_s if hasattr(impact.contacts[0], "t_s") else t)
             onset_set = True
         state = plant.state
         rec.append(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s, state.motor_speed_rad_s,
-                   out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
+                   cmd, mode, out.eso_accel_rad_s2)
         if streamer is not None:
             streamer.tick(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s,
-                          state.motor_speed_rad_s, out.motor_cmd_rad_s, mode, out.eso_accel_rad_s2)
+                          state.motor_speed_rad_s, cmd, mode, out.eso_accel_rad_s2)
         if bar is not None and (k + 1) % 250 == 0:
             bar.update(250)
-        if plant.crashed:
+        if plant.crashed or (mission is not None and mission.done(t + dt)):
             step_us = step_us[:k + 1]
             break
     wall = time.perf_counter() - wall0
@@ -254,7 +324,8 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         streamer.close()
     log = rec.finish()
     from sim.metrics import compute_metrics
-    m = compute_metrics(log, ground_z_m=params.plant.ground_z_m + 0.02)
+    # a flight from the ground touches it on purpose: only the plant's crash test counts there
+    m = compute_metrics(log, ground_z_m=None if sc.flight else params.plant.ground_z_m + 0.02)
     m["crashed"] = bool(m.get("crashed") or plant.crashed)
     if plant.crashed:
         m["crash_reason"] = plant.crash_reason
@@ -269,7 +340,14 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     if impact is not None:
         m["impact"] = {"mass_kg": impact.params.mass_kg, "height_m": impact.params.height_m,
                        "captured": impact.captured, "contacts": len(impact.contacts)}
-    return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us)
+    if mission is not None:
+        from sim.flight import flight_metrics
+        m["flight"] = flight_metrics(mission, {k: np.asarray(v) for k, v in flight.items()}, log,
+                                     plant_resting=plant.resting)
+        if impact is not None:   # the landing is no altitude loss: measured up to the land command
+            m["altitude_loss_m"] = m["flight"]["hit_altitude_loss_m"]
+    return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us,
+                     {k: np.asarray(v) for k, v in flight.items()} if flight is not None else {})
 
 
 def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_threshold: float,

@@ -94,6 +94,7 @@ class PlantParams:
     crash_tilt_deg: float = 60.0          # touchdown tilted more than this is a crash
     max_substep_s: float = 0.0005         # RK4 substep bound
     contact_radius_m: float | None = None  # radius of the hit-able disc; None: the arm length
+    thrust_model: str = "quadratic"       # "quadratic" c w|w|, or "linear" c w_max w (PX4 SIH)
 
     def __post_init__(self) -> None:
         s = self.SECTION
@@ -125,6 +126,8 @@ class PlantParams:
         _set(self, "crash_speed_m_s", _num(s, "crash_speed_m_s", self.crash_speed_m_s, 0.0, 100.0, lo_open=True))
         _set(self, "crash_tilt_deg", _num(s, "crash_tilt_deg", self.crash_tilt_deg, 0.0, 180.0, lo_open=True))
         _set(self, "max_substep_s", _num(s, "max_substep_s", self.max_substep_s, 0.0, 0.0005, lo_open=True))
+        if self.thrust_model not in ("quadratic", "linear"):
+            raise ValueError(f"{s}.thrust_model: {self.thrust_model!r} is not one of quadratic, linear")
         if self.contact_radius_m is not None:
             _set(self, "contact_radius_m",
                  _num(s, "contact_radius_m", self.contact_radius_m, 0.0, 100.0, lo_open=True))
@@ -301,7 +304,7 @@ def plant_params_from_config(cfg: ControllerConfig, **overrides: Any) -> PlantPa
                 thrust_coeff_neg_N_s2=r.thrust_coeff_neg_N_s2,
                 yaw_moment_per_thrust_m=r.yaw_moment_per_thrust_m,
                 max_speed_rad_s=r.max_speed_rad_s, reversible=r.reversible,
-                motor_time_constant_s=max(r.time_constant_s, 1e-4))
+                motor_time_constant_s=max(r.time_constant_s, 1e-4), thrust_model=r.thrust_model)
     base.update(overrides)
     return PlantParams(**base)
 

@@ -38,6 +38,7 @@ HOVER = (0.0, 0.0, 1.0)
 BAD_DT, BAD_GYRO, BAD_ATT, BAD_POS, BAD_SP, BAD_SPEED = 1, 2, 4, 8, 16, 32
 STEP_OK, STEP_DEGRADED, STEP_FAILSAFE, STEP_NOT_RUN = 0, 1, 2, 3
 FLAG_NO_ATTITUDE, FLAG_LPOS_REJECTED, FLAG_NO_SETPOINT, FLAG_ESC, FLAG_WATCHDOG = 2, 8, 16, 32, 64
+FLAG_NOT_IN_CHARGE, FLAG_NOT_READY, FLAG_LAND_DETECTOR = 256, 512, 1024
 PRECISIONS = ("double", "float")
 
 
@@ -326,27 +327,61 @@ def test_disarmed_and_lockdown_publish_nan_and_rearm_resets(libs):
 
 
 # ------------------------------------------------------------------------------ stale / missing
-def test_no_attitude_yet_is_failsafe(libs):
-    """Gyro, position and setpoint, but no vehicle_attitude ever: the controller's failsafe
-    (hold the last command for 0.1 s, then zero torque and 0.8 of the weight), like the direct
-    controller given a NaN attitude."""
+def test_no_attitude_at_arming_is_refused(libs):
+    """Gyro, position and setpoint, but no vehicle_attitude when armed: the module refuses to
+    fly (motors NaN = stopped, the controller does not run, FLAG_NOT_READY) until disarmed;
+    armed again with a fresh attitude it flies like the direct controller."""
+    m = module(libs, "double")
+    seq = list(hover_sequence(60))
+    for k, kw in enumerate(seq[:30]):
+        m.set_time_us(m.t_us + 2000)
+        m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"], attitude=False)
+        m.publish_setpoint(kw["pos_sp_m"], kw["vel_sp_m_s"], kw["yaw_sp_rad"])
+        m.publish_gyro(kw["omega_rad_s"])
+        assert m.run() == 1
+        st = m.status()
+        assert np.all(np.isnan(m.motors())) and st.step_status == STEP_NOT_RUN, k
+        assert st.flags & FLAG_NO_ATTITUDE and st.flags & FLAG_NOT_READY and not st.ready
+    # the attitude arrives: still refused while this arming lasts
+    kw = seq[30]
+    m.set_time_us(m.t_us + 2000)
+    m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"])
+    m.publish_gyro(kw["omega_rad_s"])
+    m.run()
+    assert np.all(np.isnan(m.motors())) and m.status().flags & FLAG_NOT_READY
+    m.set_armed(False)
+    m.set_time_us(m.t_us + 2000)
+    m.publish_gyro(kw["omega_rad_s"])
+    m.run()
+    m.set_armed(True)
+    c = reference("double", m)
+    seen = Seen("double")
+    for k, kw in enumerate(seq[31:]):
+        a = m.step(**kw)
+        b = c.step(**seen(kw))
+        assert_same(a, b, m.w_max, f"re-armed, step {k}")
+        assert not m.status().flags & FLAG_NOT_READY and m.status().ready
+
+
+def test_attitude_lost_in_flight_is_failsafe(libs):
+    """Armed and flying, then vehicle_attitude stops: the controller's failsafe (hold the last
+    command for 0.1 s, then zero torque and 0.8 of the weight), like the direct controller given
+    a NaN attitude."""
     m = module(libs, "double")
     c = reference("double", m)
     seen = Seen("double")
-    for k, kw in enumerate(hover_sequence(100)):
+    seq = list(hover_sequence(200))
+    for kw in seq[:20]:
+        assert_same(m.step(**kw), c.step(**seen(kw)), m.w_max, "before")
+    for k, kw in enumerate(seq[20:]):
         m.set_time_us(m.t_us + 2000)
         m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"], attitude=False)
         m.publish_setpoint(kw["pos_sp_m"], kw["vel_sp_m_s"], kw["yaw_sp_rad"])
         m.publish_gyro(kw["omega_rad_s"])
         assert m.run() == 1
         a = m.output()
-        ref = seen(kw)
-        ref["q_wxyz"] = [math.nan] * 4
-        b = c.step(**ref)
-        assert_same(a, b, m.w_max, f"no attitude, step {k}")
-        assert a.status == STEP_FAILSAFE and a.bad_input & BAD_ATT
-        assert m.status().flags & FLAG_NO_ATTITUDE
-    # past the hold time: equal speeds, 0.8 of the hover thrust
+        if k >= 60:   # older than BDQ_POSE_TIMEOUT_S (0.1 s) -> failsafe, past the hold -> descend
+            assert a.status == STEP_FAILSAFE and a.bad_input & BAD_ATT
     assert np.ptp(a.motor_cmd_rad_s) < 1e-3 and np.all(a.motor_cmd_rad_s > 0)
 
 

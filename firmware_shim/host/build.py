@@ -68,6 +68,7 @@ PX4_TOPICS = ("VehicleAngularVelocity", "VehicleAttitude", "VehicleLocalPosition
               "VehicleControlMode", "VehicleStatus", "VehicleThrustSetpoint", "VehicleTorqueSetpoint")
 
 snake = uorb_gen.snake
+parse_msg = uorb_gen.parse_msg
 
 
 def messages() -> tuple:

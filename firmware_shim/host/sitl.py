@@ -176,6 +176,19 @@ class Px4ModuleInLoop:
     def set_armed(self, armed: bool, lockdown: bool = False) -> None:
         self.publish("actuator_armed", armed=bool(armed), ready_to_arm=True, lockdown=bool(lockdown))
 
+    def publish_land_detected(self, landed: bool) -> None:
+        """vehicle_land_detected as PX4's land detector publishes it (landed implies the stages)."""
+        self.publish("vehicle_land_detected", landed=bool(landed), maybe_landed=bool(landed),
+                     ground_contact=bool(landed), at_rest=bool(landed))
+
+    def publish_control_mode(self, *, armed: bool = True, rates: bool = True, allocation: bool = True,
+                             termination: bool = False, **flags) -> None:
+        """vehicle_control_mode as commander publishes it (flags: the other flag_control_* fields)."""
+        fields = {f"flag_control_{k}_enabled": bool(v) for k, v in flags.items()}
+        self.publish("vehicle_control_mode", flag_armed=bool(armed), flag_control_rates_enabled=bool(rates),
+                     flag_control_allocation_enabled=bool(allocation),
+                     flag_control_termination_enabled=bool(termination), **fields)
+
     # ------------------------------------------------------------------ publishing the step inputs
     def _stamp(self, age_s: float) -> int:
         """hrt timestamp of data age_s old; a non-finite age (no data) becomes timestamp 0."""
@@ -253,7 +266,8 @@ class Px4ModuleInLoop:
             torque_box_N_m=np.array([box[0], box[1], -box[3], -box[2]]), mode=int(s.mode),
             flip=int(s.flip_cause), att_qp_status=int(s.att_qp_status),
             att_qp_iterations=int(s.att_qp_iterations), pos_qp_status=int(s.pos_qp_status),
-            pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input))
+            pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input),
+            ground=int(s.ground))
         # StepOutput may grow fields the module does not publish yet: None for those
         names = [f.name for f in dataclasses.fields(StepOutput)]
         return StepOutput(**{n: values.get(n) for n in names})
@@ -262,14 +276,18 @@ class Px4ModuleInLoop:
     def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
              vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
              flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None) -> StepOutput:
-        """sim.controller.Controller.step through PX4: publish, run the work item once, read back."""
+             motor_speed_rad_s=None, landed: int | None = None) -> StepOutput:
+        """sim.controller.Controller.step through PX4: publish, run the work item once, read back.
+        landed (sim.controller.LANDED_*): published as vehicle_land_detected (UNKNOWN: nothing is
+        published, the module's controller detects the ground itself)."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be finite and >= 0 (hrt time cannot go back): {dt_s!r}")
         self.set_time_us(self.t_us + round(dt_s * 1e6))
         self.publish_pose(q_wxyz, pos_m, vel_m_s, pose_age_s)
         self.publish_setpoint(pos_sp_m, vel_sp_m_s, yaw_sp_rad)
         self.publish_mode_request(mode_request, flip_axis)
+        if landed is not None and landed != 0:
+            self.publish_land_detected(landed == 1)
         if motor_speed_rad_s is not None or self._esc_published:
             self.publish_motor_speeds(motor_speed_rad_s)
         self.publish_gyro(omega_rad_s, gyro_age_s)

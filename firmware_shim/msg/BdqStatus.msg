@@ -41,7 +41,16 @@ uint16 FLAG_NO_SETPOINT = 16      # no trajectory_setpoint yet: holding the posi
 uint16 FLAG_ESC_FEEDBACK = 32     # measured motor speeds (esc_status) used this tick
 uint16 FLAG_WATCHDOG = 64         # tick run by the watchdog (no new gyro sample)
 uint16 FLAG_OUTPUT_REPLACED = 128 # a non-finite motor command was replaced by 0 (never expected)
+uint16 FLAG_NOT_IN_CHARGE = 256   # armed, but vehicle_control_mode gives the actuators to PX4's own controllers
+uint16 FLAG_NOT_READY = 512       # armed with stale gyro/attitude or a failing controller: refused to fly
+uint16 FLAG_LAND_DETECTOR = 1024  # vehicle_land_detected received: its verdict is the controller's landed input
 uint16 flags
+
+uint8 GROUND_FLYING = 0
+uint8 GROUND_LANDED = 1         # on the ground: idle spin, observers reset
+uint8 GROUND_TAKEOFF = 2        # collective ramping up from idle
+uint8 ground                    # the controller's ground state (bdq_output.ground)
+bool ready                      # the controller may fly now: fresh gyro and attitude, no failsafe
 
 float32 dt                      # [s] dt passed to the controller (PX4 clamp [0.000125, 0.02])
 float32 gyro_age                # [s] now - vehicle_angular_velocity.timestamp_sample

@@ -234,9 +234,52 @@ void BdqControl::fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint1
 
 	in.motor_speed_valid = fill_motor_speeds(now, in) ? 1 : 0;
 
+	// PX4's land detector is the landed input; without it the controller detects the ground itself
+	if (_have_land_detected) {
+		in.landed = _land_detected.landed ? BDQ_LANDED_YES : BDQ_LANDED_NO;
+		flags |= bdq_status_s::FLAG_LAND_DETECTOR;
+
+	} else {
+		in.landed = BDQ_LANDED_UNKNOWN;
+	}
+
 	if (in.motor_speed_valid) {
 		flags |= bdq_status_s::FLAG_ESC_FEEDBACK;
 	}
+}
+
+bool BdqControl::in_charge() const
+{
+	if (_have_control_mode && (!_control_mode.flag_armed || _control_mode.flag_control_termination_enabled)) {
+		return false; // commander: disarmed or flight termination
+	}
+
+	if (_param_bdq_takeover.get() == 1) {
+		return true; // the stock rate/attitude controllers and control_allocator do not run
+	}
+
+	// PX4 hands the actuators over (external/offboard mode with direct actuator setpoints):
+	// mc_rate_control and control_allocator then publish nothing
+	return _have_control_mode && !_control_mode.flag_control_rates_enabled
+	       && !_control_mode.flag_control_allocation_enabled;
+}
+
+bool BdqControl::ready(hrt_abstime now) const
+{
+	if (!_have_gyro || !_have_attitude) {
+		return false;
+	}
+
+	const bdq_real gyro_age = seconds_between(_gyro.timestamp_sample, now);
+	const bdq_real att_age = seconds_between(_attitude.timestamp, now);
+	bool q_ok = true;
+
+	for (int i = 0; i < 4; ++i) {
+		q_ok = q_ok && PX4_ISFINITE(_attitude.q[i]);
+	}
+
+	return q_ok && gyro_age >= BDQ_R(0.0) && gyro_age <= BDQ_GYRO_TIMEOUT_S && att_age >= BDQ_R(0.0)
+	       && att_age <= BDQ_POSE_TIMEOUT_S && _last_step_status != bdq_status_s::STEP_FAILSAFE;
 }
 
 void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags)
@@ -369,13 +412,42 @@ void BdqControl::Run()
 	_esc_status_sub.update(&_esc_status);
 	_actuator_armed_sub.update(&_actuator_armed);
 
-	const bool armed = _actuator_armed.armed && !_actuator_armed.lockdown;
+	if (_vehicle_land_detected_sub.update(&_land_detected)) { _have_land_detected = true; }
 
-	if (armed && !_armed) {
-		reset_controller(); // every flight starts from a fresh controller state
+	if (_vehicle_control_mode_sub.update(&_control_mode)) { _have_control_mode = true; }
+
+	// armed, not locked down (kill switch, lockdown), commander not terminating, and in charge
+	// (BDQ_TAKEOVER, vehicle_control_mode); otherwise the motors are left to PX4
+	const bool armed_raw = _actuator_armed.armed && !_actuator_armed.lockdown && !_actuator_armed.manual_lockdown;
+	const bool charge = in_charge();
+	const bool driving = armed_raw && charge;
+
+	if (driving && !_armed) {
+		// every flight (or hand-over) starts from a fresh controller state, and only with a
+		// fresh gyro and attitude: otherwise refuse and keep the motors stopped until disarmed
+		_refused = !ready(now);
+
+		if (_refused) {
+			PX4_ERR("armed with stale gyro or attitude: refusing to fly (disarm)");
+		}
+
+		reset_controller();
 	}
 
-	_armed = armed;
+	if (!armed_raw) {
+		_refused = false;
+	}
+
+	if (armed_raw && !charge) {
+		flags |= bdq_status_s::FLAG_NOT_IN_CHARGE;
+	}
+
+	if (_refused) {
+		flags |= bdq_status_s::FLAG_NOT_READY;
+	}
+
+	const bool armed = driving && !_refused;
+	_armed = driving;
 
 	bdq_input in{};
 	bdq_setpoint sp{};
@@ -411,14 +483,17 @@ void BdqControl::Run()
 		}
 	}
 
-	publish(now, armed, step_status, _out, bad_input, flags, static_cast<float>(dt), in, cost_us);
+	// with BDQ_TAKEOVER 0 and PX4's controllers in charge, actuator_motors is theirs: publish
+	// only the status
+	publish(now, armed, step_status, _out, bad_input, flags, static_cast<float>(dt), in, cost_us,
+		!(armed_raw && !charge));
 
 	ScheduleDelayed(new_gyro ? WATCHDOG_TIMEOUT_US : WATCHDOG_PERIOD_US);
 	perf_end(_cycle_perf);
 }
 
 void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
-			 uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us)
+			 uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us, bool motors_out)
 {
 	actuator_motors_s motors{};
 	motors.timestamp_sample = _gyro.timestamp_sample;
@@ -442,7 +517,32 @@ void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const 
 	}
 
 	motors.timestamp = hrt_absolute_time();
-	_actuator_motors_pub.publish(motors);
+
+	if (motors_out) {
+		_actuator_motors_pub.publish(motors);
+	}
+
+	if (armed) {
+		// normalised as PX4's controllers publish them: thrust along body z FRD (negative up),
+		// 1 = four rotors at full positive thrust; torque by the attitude MPC's torque box
+		static const bdq_real thrust_max = BDQ_R(4.0) * bdq_alloc_thrust(BDQ_MAX_SPEED_RAD_S);
+		vehicle_thrust_setpoint_s thrust{};
+		thrust.timestamp_sample = _gyro.timestamp_sample;
+		thrust.xyz[0] = 0.f;
+		thrust.xyz[1] = 0.f;
+		thrust.xyz[2] = static_cast<float>(-out.u_applied[3] / thrust_max);
+		thrust.timestamp = motors.timestamp;
+		_vehicle_thrust_setpoint_pub.publish(thrust);
+		vehicle_torque_setpoint_s torque{};
+		bdq_real t_frd[3];
+		flu_to_frd(out.u_applied, t_frd);
+		torque.timestamp_sample = _gyro.timestamp_sample;
+		torque.xyz[0] = static_cast<float>(t_frd[0] / BDQ_ATT_TORQUE_MAX_X_N_M);
+		torque.xyz[1] = static_cast<float>(t_frd[1] / BDQ_ATT_TORQUE_MAX_Y_N_M);
+		torque.xyz[2] = static_cast<float>(t_frd[2] / BDQ_YAW_TORQUE_MAX_N_M);
+		torque.timestamp = motors.timestamp;
+		_vehicle_torque_setpoint_pub.publish(torque);
+	}
 
 	bdq_status_s s{};
 	s.timestamp_sample = _gyro.timestamp_sample;
@@ -486,6 +586,8 @@ void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const 
 	s.pos_qp_iterations = static_cast<uint8_t>(math::constrain(out.pos_qp_iterations, 0, 255));
 	s.pos_solved = out.pos_solved != 0;
 	s.tick_cost_us = cost_us;
+	s.ground = static_cast<uint8_t>(armed ? out.ground : BDQ_GROUND_LANDED);
+	s.ready = ready(now) && !_refused;
 	s.timestamp = hrt_absolute_time();
 	_bdq_status_pub.publish(s);
 

@@ -35,6 +35,10 @@
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
 #include <uORB/topics/vehicle_local_position.h>
+#include <uORB/topics/vehicle_control_mode.h>
+#include <uORB/topics/vehicle_land_detected.h>
+#include <uORB/topics/vehicle_thrust_setpoint.h>
+#include <uORB/topics/vehicle_torque_setpoint.h>
 
 extern "C" {
 #include "bdq_controller.h"
@@ -78,8 +82,10 @@ private:
 	void fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint16_t &flags);
 	void fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags);
 	bool fill_motor_speeds(hrt_abstime now, bdq_input &in);
+	bool in_charge() const;
+	bool ready(hrt_abstime now) const;
 	void publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
-		     uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us);
+		     uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us, bool motors_out);
 
 	// inputs
 	uORB::SubscriptionCallbackWorkItem _vehicle_angular_velocity_sub{this, ORB_ID(vehicle_angular_velocity)};
@@ -89,11 +95,17 @@ private:
 	uORB::Subscription _esc_status_sub{ORB_ID(esc_status)};
 	uORB::Subscription _actuator_armed_sub{ORB_ID(actuator_armed)};
 	uORB::Subscription _bdq_command_sub{ORB_ID(bdq_command)};
+	uORB::Subscription _vehicle_land_detected_sub{ORB_ID(vehicle_land_detected)};
+	uORB::Subscription _vehicle_control_mode_sub{ORB_ID(vehicle_control_mode)};
 	uORB::SubscriptionInterval _parameter_update_sub{ORB_ID(parameter_update), 1_s};
 
 	// outputs
 	uORB::Publication<actuator_motors_s> _actuator_motors_pub{ORB_ID(actuator_motors)};
 	uORB::Publication<bdq_status_s> _bdq_status_pub{ORB_ID(bdq_status)};
+	// what mc_rate_control would publish (normalised), for the land detector, the hover thrust
+	// estimator and the log: only while bdq_control drives the motors
+	uORB::Publication<vehicle_thrust_setpoint_s> _vehicle_thrust_setpoint_pub{ORB_ID(vehicle_thrust_setpoint)};
+	uORB::Publication<vehicle_torque_setpoint_s> _vehicle_torque_setpoint_pub{ORB_ID(vehicle_torque_setpoint)};
 
 	// last copies of the inputs
 	vehicle_angular_velocity_s _gyro{};
@@ -103,6 +115,11 @@ private:
 	esc_status_s _esc_status{};
 	actuator_armed_s _actuator_armed{};
 	bdq_command_s _bdq_command{};
+	vehicle_land_detected_s _land_detected{};
+	vehicle_control_mode_s _control_mode{};
+	bool _have_land_detected{false};
+	bool _have_control_mode{false};
+	bool _refused{false};              ///< armed while not ready: motors kept stopped until disarmed
 	bool _have_gyro{false};
 	bool _have_attitude{false};
 	bool _have_local_position{false};
@@ -141,6 +158,7 @@ private:
 		(ParamFloat<px4::params::BDQ_YAW_KP>) _param_bdq_yaw_kp,
 		(ParamFloat<px4::params::BDQ_YAW_KD>) _param_bdq_yaw_kd,
 		(ParamInt<px4::params::BDQ_ESC_FB>) _param_bdq_esc_fb,
-		(ParamFloat<px4::params::BDQ_ESC_TMO>) _param_bdq_esc_tmo
+		(ParamFloat<px4::params::BDQ_ESC_TMO>) _param_bdq_esc_tmo,
+		(ParamInt<px4::params::BDQ_TAKEOVER>) _param_bdq_takeover
 	)
 };

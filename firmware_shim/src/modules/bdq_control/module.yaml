@@ -150,3 +150,18 @@ parameters:
             decimal: 3
             increment: 0.001
             default: 0.02
+        BDQ_TAKEOVER:
+            description:
+                short: When bdq_control drives the motors
+                long: |
+                    0: only while vehicle_control_mode hands the actuators over
+                    (flag_control_rates_enabled and flag_control_allocation_enabled both
+                    false: an external or offboard mode with direct actuator setpoints);
+                    PX4's own controllers fly every other mode, failsafes included, and
+                    need not be stopped. 1: always while armed (mc_rate_control,
+                    mc_att_control and control_allocator must not run).
+            type: enum
+            values:
+                0: When PX4 hands the actuators over
+                1: Always (stock controllers stopped)
+            default: 1
