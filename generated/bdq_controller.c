@@ -97,6 +97,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->ground_s = BDQ_R(0.0);
     c->contact_s = BDQ_R(0.0);
     c->takeoff_z_m = BDQ_R(0.0);
+    c->detector_airborne = 0;
     return BDQ_OK;
 }
 
@@ -356,8 +357,15 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                             c->thrust_act_N * R[8] < BDQ_GROUND_LAND_THRUST_FRACTION * weight;
         c->contact_s = contact ? c->contact_s + dt : BDQ_R(0.0);
         if (c->ground == BDQ_GROUND_FLYING) {
-            if (in->landed == BDQ_LANDED_YES ||
+            /* a land detector lags a takeoff (PX4: until the thrust rises and the vehicle moves):
+             * its "landed" counts at the start (a fresh controller) or once it has said
+             * "airborne" since the takeoff */
+            if (in->landed == BDQ_LANDED_NO) {
+                c->detector_airborne = 1;
+            }
+            if ((in->landed == BDQ_LANDED_YES && (c->tick == 0u || c->detector_airborne)) ||
                 (in->landed != BDQ_LANDED_NO && c->contact_s >= BDQ_GROUND_LAND_DETECT_S)) {
+                c->detector_airborne = 0;
                 c->ground = BDQ_GROUND_LANDED;
                 /* a fresh controller spools up from rest; after a landing the rotors turn */
                 c->ground_s = c->tick == 0u ? BDQ_R(0.0) : BDQ_GROUND_SPOOLUP_S;

@@ -48,7 +48,8 @@
  *   TAKEOFF  a setpoint BDQ_GROUND_TAKEOFF_CLIMB_M above the vehicle: the full controller with
  *            its collective ramped from idle to its demand over BDQ_GROUND_TAKEOFF_RAMP_S, until
  *            the ramp ends or the vehicle has climbed half the takeoff climb.
- * FLYING -> LANDED when the land detector says landed, or (UNKNOWN) on ground contact held for
+ * FLYING -> LANDED when the land detector says landed (at the start, or after it has said airborne
+ * since the takeoff: detectors lag a takeoff), or (UNKNOWN, or YES not yet trusted) on ground contact held for
  * BDQ_GROUND_LAND_DETECT_S: |v| and |omega_xy| below their limits, the setpoint more than half
  * BDQ_GROUND_TAKEOFF_CLIMB_M below the vehicle (a commanded descent that does not happen, as
  * PX4's land detector requires) and the rotors' vertical force below
@@ -135,6 +136,7 @@ typedef struct {
     bdq_real ground_s;             /* time in LANDED (spool-up) / TAKEOFF (ramp) */
     bdq_real contact_s;            /* time the ground-contact condition has held */
     bdq_real takeoff_z_m;          /* altitude where the takeoff started */
+    int detector_airborne;         /* the land detector said airborne since the last landing */
 } bdq_controller;
 
 void bdq_params_default(bdq_params *p);

@@ -154,12 +154,12 @@ bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
 
 
-def builder(precision: str, generated: Path = GENERATED) -> cffi.FFI:
+def builder(precision: str, generated: Path = GENERATED, module_name: str | None = None) -> cffi.FFI:
     module, real, is_float = VARIANTS[precision]
     ffi = cffi.FFI()
     ffi.cdef(CDEF.format(real=real))
     sources = sorted(str(p) for p in generated.glob("bdq_*.c"))
-    ffi.set_source(f"sim.{module}", '#include "bdq_controller.h"\n',
+    ffi.set_source(module_name or f"sim.{module}", '#include "bdq_controller.h"\n',
                    sources=sources, include_dirs=[str(generated)],
                    define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
                    extra_compile_args=["-O2", "-ffp-contract=off"],
@@ -179,6 +179,25 @@ def build(precisions=("double", "float")) -> None:
         dest = Path(__file__).resolve().parent / built[-1].name
         dest.write_bytes(built[-1].read_bytes())
         print(f"built {dest.relative_to(ROOT)}")
+
+
+def build_from_config(config_path, out_dir: Path, precision: str = "double"):
+    """(ffi, lib, generated folder) of the controller generated from another config, built in
+    out_dir (a temporary folder: nothing is cached). For flying e.g. configs/px4_sih_quadx.toml
+    with sim.controller.Controller(ffi_lib=(ffi, lib))."""
+    import hashlib
+    import importlib.util
+    from codegen import config, render
+    cfg = config.load(config_path)
+    out_dir = Path(out_dir)
+    generated = out_dir / "generated"
+    render.write(render.render(cfg, "double"), generated)
+    name = f"_bdq_ffi_{hashlib.sha256(cfg.hash().encode()).hexdigest()[:10]}_{precision}"
+    so = builder(precision, generated, module_name=name).compile(tmpdir=str(out_dir), verbose=False)
+    spec = importlib.util.spec_from_file_location(name, so)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.ffi, mod.lib, generated
 
 
 if __name__ == "__main__":

@@ -30,9 +30,9 @@ def ffi_module(precision: str = "double"):
 class _C:
     """Helpers to move numpy arrays in and out of bdq_real buffers."""
 
-    def __init__(self, precision: str = "double"):
+    def __init__(self, precision: str = "double", ffi_lib=None):
         self.precision = precision
-        self.ffi, self.lib = ffi_module(precision)
+        self.ffi, self.lib = ffi_lib if ffi_lib is not None else ffi_module(precision)
         self.dtype = np.float32 if precision == "float" else np.float64
 
     def buf(self, values, n: int | None = None):
@@ -198,8 +198,10 @@ class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
     def __init__(self, precision: str = "double", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None):
-        super().__init__(precision)
+                 reversible: bool | None = None, ffi_lib=None):
+        """ffi_lib: (ffi, lib) of another build (sim.build_ffi.build_from_config); default the
+        extension over generated/."""
+        super().__init__(precision, ffi_lib)
         self.c = self.ffi.new("bdq_controller *")
         if self.lib.bdq_controller_init(self.c) != 0:
             raise RuntimeError("bdq_controller_init failed")

@@ -347,3 +347,65 @@ def plot_run(
                         motor_speed_fraction=motor_speed_fraction, dpi=dpi),
         plot_snapshots(log, out / f"{prefix}_snapshots.png", n_snapshots=n_snapshots, dpi=dpi),
     ]
+
+
+_GROUND_NAMES = {-1: "disarmed", 0: "flying", 1: "landed", 2: "takeoff"}
+_GROUND_COLORS = {-1: "0.85", 0: "white", 1: "tab:brown", 2: "gold"}
+
+
+def flight_figure(log: FlightLog, flight: dict, metrics: dict | None = None, *, title: str = "") -> Figure:
+    """A flight from the ground (sim/flight.py): altitude and setpoint, motor speeds, tilt and the
+    force estimate, over the controller's ground state (shaded)."""
+    t = log.t
+    ft, gs = flight["t"], flight["ground"]
+    fig = Figure(figsize=(11, 9), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axs = fig.subplots(4, 1, sharex=True)
+
+    def shade(ax):
+        i0 = 0
+        for i in range(1, len(gs) + 1):
+            if i == len(gs) or gs[i] != gs[i0]:
+                if gs[i0] != 0:
+                    ax.axvspan(ft[i0], ft[min(i, len(ft) - 1)], color=_GROUND_COLORS[int(gs[i0])], alpha=0.25, lw=0)
+                i0 = i
+    ax = axs[0]
+    shade(ax)
+    ax.plot(t, log.pz, label="altitude (plant)")
+    ax.plot(ft, flight["z_sp"], "--", color="k", lw=1, label="setpoint")
+    ax.set_ylabel("z [m]")
+    for g, c in _GROUND_COLORS.items():
+        if g != 0 and np.any(gs == g):
+            ax.fill_between([], [], color=c, alpha=0.25, label=_GROUND_NAMES[g])
+    ax.legend(loc="upper right", fontsize=8, ncol=3)
+    ax = axs[1]
+    shade(ax)
+    for i in range(4):
+        ax.plot(t, log.motors[:, i], color=_MOTOR_COLORS[i], lw=0.8, label=f"motor {i + 1}")
+    ax.set_ylabel("rotor speed [rad/s]")
+    ax.legend(loc="upper right", fontsize=8, ncol=4)
+    ax = axs[2]
+    shade(ax)
+    q = log.quat
+    ax.plot(t, np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1))), color="tab:purple")
+    ax.set_ylabel("tilt [deg]")
+    ax = axs[3]
+    shade(ax)
+    ax.plot(ft, flight["f_xi_z"], color="tab:gray")
+    ax.set_ylabel("force estimate z [N]")
+    ax.set_xlabel("t [s]")
+    f = (metrics or {}).get("flight", {})
+    head = title or (metrics or {}).get("description", "")
+    if f:
+        head += (f"\nlift-off {_fmt(f.get('liftoff_s'), '.2f')} s, hover error {_fmt(f.get('hover_error_m'), '.3f')} m,"
+                 f" touchdown {_fmt(f.get('touchdown_s'), '.2f')} s, landed detected {_fmt(f.get('landed_detected_s'), '.2f')} s,"
+                 f" disarmed {_fmt(f.get('disarmed_s'), '.2f')} s, max tilt {_fmt(f.get('max_tilt_deg'), '.1f')} deg")
+    fig.suptitle(head, fontsize=10)
+    return fig
+
+
+def plot_flight(log: FlightLog, flight: dict, metrics: dict | None, path: str | Path, **kw) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    flight_figure(log, flight, metrics, **kw).savefig(path)
+    return path

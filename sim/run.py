@@ -148,9 +148,13 @@ class _InputRecorder:
 
 def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
         seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
-        record_inputs: bool = False, progress: bool = False) -> RunResult:
+        record_inputs: bool = False, progress: bool = False, controller_instance=None) -> RunResult:
+    """controller_instance: fly this object (a Controller or Px4ModuleInLoop built from another
+    config's generated C) instead of making `controller` from generated/; `controller` then only
+    names the run and selects its handling (e.g. "px4-module")."""
     try:
-        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s)
+        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s,
+                       controller_instance)
     except SetupError:
         raise
     except ValueError as e:
@@ -162,7 +166,7 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
                 record_inputs=record_inputs, progress=progress)
 
 
-def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
+def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance=None):
     """Everything before the first tick (all validation happens here)."""
     if scenario_name not in SCENARIOS:
         raise ValueError(f"scenario: {scenario_name!r} is not one of {', '.join(SCENARIOS)}")
@@ -226,7 +230,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
         parts.append(Wind(params.wind))
     ext = Combined(*parts) if parts else None
     try:
-        ctl = make_controller(controller, cfg)
+        ctl = controller_instance if controller_instance is not None else make_controller(controller, cfg)
     except ImportError as e:
         raise ValueError(f"--controller {controller}: not available ({e})") from None
     if sc.flight and hasattr(ctl, "set_armed"):
@@ -370,6 +374,9 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
         paths += plot_run(res.log, res.metrics, out_dir, w_max_rad_s=w_max_rad_s,
                           eso_threshold_rad_s2=eso_threshold, motor_speed_fraction=motor_fraction,
                           prefix=res.metrics["scenario"])
+        if res.flight:
+            from sim.plots import plot_flight
+            paths.append(plot_flight(res.log, res.flight, res.metrics, out_dir / f"{res.metrics['scenario']}_flight.png"))
     return paths
 
 

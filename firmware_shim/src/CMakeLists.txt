@@ -36,12 +36,14 @@ endif()
 
 target_include_directories(bdq_generated PUBLIC "${BDQ_GENERATED_DIR_ABS}")
 target_compile_definitions(bdq_generated PUBLIC BDQ_REAL_IS_FLOAT=${BDQ_REAL_IS_FLOAT})
-# The generated C relies on isfinite() to keep NaN away from the motors: never let a
-# fast-math flag turn those checks into constants. PX4 adds -funsafe-math-optimizations to
-# every target; undo it here so the flight build computes what the host, the simulation and
-# the Cortex-M7 counts compute (bit for bit with -ffp-contract=off).
-target_compile_options(bdq_generated PRIVATE -fno-unsafe-math-optimizations -fno-finite-math-only
-	-ffp-contract=off -O2)
+# The generated C must compute in IEEE arithmetic what the host, the simulation and the
+# Cortex-M7 counts compute (bit for bit with -ffp-contract=off), and keep its isfinite() checks.
+# PX4 v1.16 adds -fno-signed-zeros -fno-trapping-math -freciprocal-math to every target
+# (cmake/px4_add_common_flags.cmake; -funsafe-math-optimizations itself is commented out there).
+# x / y -> x * (1 / y) changes results in the last bit: undo the three here (target options come
+# after PX4's global ones). -fno-finite-math-only: no flag may fold isfinite() to a constant.
+target_compile_options(bdq_generated PRIVATE -fno-reciprocal-math -fsigned-zeros -ftrapping-math
+	-fno-finite-math-only -ffp-contract=off -O2)
 
 set(config_module_list_external
 	modules/bdq_control

@@ -248,20 +248,22 @@ void BdqControl::fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint1
 	}
 }
 
-bool BdqControl::in_charge() const
+bool BdqControl::stopped_by_commander() const
 {
-	if (_have_control_mode && (!_control_mode.flag_armed || _control_mode.flag_control_termination_enabled)) {
-		return false; // commander: disarmed or flight termination
+	// commander: disarmed, or flight termination
+	return _have_control_mode && (!_control_mode.flag_armed || _control_mode.flag_control_termination_enabled);
+}
+
+bool BdqControl::px4_in_charge() const
+{
+	if (stopped_by_commander() || _param_bdq_takeover.get() == 1) {
+		return false; // BDQ_TAKEOVER 1: the stock rate/attitude controllers and control_allocator do not run
 	}
 
-	if (_param_bdq_takeover.get() == 1) {
-		return true; // the stock rate/attitude controllers and control_allocator do not run
-	}
-
-	// PX4 hands the actuators over (external/offboard mode with direct actuator setpoints):
-	// mc_rate_control and control_allocator then publish nothing
-	return _have_control_mode && !_control_mode.flag_control_rates_enabled
-	       && !_control_mode.flag_control_allocation_enabled;
+	// BDQ_TAKEOVER 0: ours only while PX4 hands the actuators over (an external or offboard mode
+	// with direct actuator setpoints: mc_rate_control and control_allocator then publish nothing)
+	return !(_have_control_mode && !_control_mode.flag_control_rates_enabled
+		 && !_control_mode.flag_control_allocation_enabled);
 }
 
 bool BdqControl::ready(hrt_abstime now) const
@@ -419,8 +421,8 @@ void BdqControl::Run()
 	// armed, not locked down (kill switch, lockdown), commander not terminating, and in charge
 	// (BDQ_TAKEOVER, vehicle_control_mode); otherwise the motors are left to PX4
 	const bool armed_raw = _actuator_armed.armed && !_actuator_armed.lockdown && !_actuator_armed.manual_lockdown;
-	const bool charge = in_charge();
-	const bool driving = armed_raw && charge;
+	const bool px4_owns = px4_in_charge();
+	const bool driving = armed_raw && !px4_owns && !stopped_by_commander();
 
 	if (driving && !_armed) {
 		// every flight (or hand-over) starts from a fresh controller state, and only with a
@@ -438,7 +440,7 @@ void BdqControl::Run()
 		_refused = false;
 	}
 
-	if (armed_raw && !charge) {
+	if (armed_raw && px4_owns) {
 		flags |= bdq_status_s::FLAG_NOT_IN_CHARGE;
 	}
 
@@ -486,7 +488,7 @@ void BdqControl::Run()
 	// with BDQ_TAKEOVER 0 and PX4's controllers in charge, actuator_motors is theirs: publish
 	// only the status
 	publish(now, armed, step_status, _out, bad_input, flags, static_cast<float>(dt), in, cost_us,
-		!(armed_raw && !charge));
+		!(armed_raw && px4_owns));
 
 	ScheduleDelayed(new_gyro ? WATCHDOG_TIMEOUT_US : WATCHDOG_PERIOD_US);
 	perf_end(_cycle_perf);
@@ -497,7 +499,8 @@ void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const 
 {
 	actuator_motors_s motors{};
 	motors.timestamp_sample = _gyro.timestamp_sample;
-	motors.reversible_flags = REVERSIBLE_FLAGS;
+	// 3D-mode ESCs (CA_R_REV) only when the controller may reverse them (BDQ_REVERSIBLE)
+	motors.reversible_flags = _params.reversible ? REVERSIBLE_FLAGS : 0;
 
 	for (int i = 0; i < actuator_motors_s::NUM_CONTROLS; ++i) {
 		motors.control[i] = NAN; // NaN = stopped (disarmed), PX4's actuator_motors convention

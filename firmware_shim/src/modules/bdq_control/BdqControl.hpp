@@ -82,7 +82,8 @@ private:
 	void fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint16_t &flags);
 	void fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags);
 	bool fill_motor_speeds(hrt_abstime now, bdq_input &in);
-	bool in_charge() const;
+	bool stopped_by_commander() const;
+	bool px4_in_charge() const;
 	bool ready(hrt_abstime now) const;
 	void publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
 		     uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us, bool motors_out);
