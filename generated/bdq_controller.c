@@ -544,6 +544,16 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             u_req[3] = c->sw.mode == BDQ_MODE_REVERSED ? (u_req[3] < idle_T ? u_req[3] : idle_T)
                                                        : (u_req[3] > idle_T ? u_req[3] : idle_T);
         }
+        if (c->ground == BDQ_GROUND_TAKEOFF || c->contact_s > BDQ_R(0.0)) {
+            /* while the ground carries part of the weight it also holds the attitude: torque
+             * authority in proportion to the share the rotors carry (full at lift-off), so
+             * gyro noise does not reverse rotors at a low collective */
+            const bdq_real share = bdq_clamp(bdq_fabs(u_req[3]) / (BDQ_MASS_KG * BDQ_GRAVITY_M_S2),
+                                             BDQ_R(0.0), BDQ_R(1.0));
+            u_req[0] *= share;
+            u_req[1] *= share;
+            u_req[2] *= share;
+        }
     }
     if (!bdq_all_finite(u_req, 4)) {
         /* defensive: a non-finite solver output must not reach the motors */
