@@ -286,8 +286,9 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         kw = dict(dt_s=dt, **est,
                   pos_sp_m=(0.0, 0.0, z_sp), vel_sp_m_s=(0.0, 0.0, vz_sp), yaw_sp_rad=0.0,
                   mode_request=mode_request, flip_axis=(1.0, 0.0))
-        if mission is not None and controller == "px4-module":
-            # PX4's land detector, stood in for by the plant's ground contact (landed while resting)
+        if controller == "px4-module":
+            # PX4's land detector, stood in for by the plant's ground contact (landed while
+            # resting; the other scenarios start in the air)
             kw["landed"] = 1 if plant.resting else 2
         if inputs is not None:
             inputs.add(kw)

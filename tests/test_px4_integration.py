@@ -124,3 +124,15 @@ def test_reversible_flags_follow_bdq_reversible(reversible, flags):
     with Px4ModuleInLoop(params={"BDQ_REVERSIBLE": reversible}) as m:
         m.step(**hover_kw())
         assert m.read("actuator_motors")[0].reversible_flags == flags
+
+
+def test_no_refusal_in_the_air(mod):
+    """Armed (e.g. the module restarted) while the land detector says airborne and the attitude
+    is stale: stopping the motors would drop the vehicle, so the controller's failsafe flies."""
+    mod.set_armed(False)
+    mod.step(**hover_kw(), landed=2)
+    mod.set_armed(True)
+    out = mod.step(**{**hover_kw(), "pose_age_s": 0.5}, landed=2)
+    st = mod.status()
+    assert not st.flags & FLAG_NOT_READY and st.step_status == 2     # STEP_FAILSAFE: holding
+    assert np.all(np.isfinite(out.motor_cmd_rad_s))

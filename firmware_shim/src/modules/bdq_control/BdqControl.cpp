@@ -425,9 +425,12 @@ void BdqControl::Run()
 	const bool driving = armed_raw && !px4_owns && !stopped_by_commander();
 
 	if (driving && !_armed) {
-		// every flight (or hand-over) starts from a fresh controller state, and only with a
-		// fresh gyro and attitude: otherwise refuse and keep the motors stopped until disarmed
-		_refused = !ready(now);
+		// every flight (or hand-over) starts from a fresh controller state, and on the ground
+		// only with a fresh gyro and attitude: otherwise refuse and keep the motors stopped
+		// until disarmed. In the air (the land detector says so) stopping the motors would
+		// drop the vehicle: the controller's failsafe handles stale data there.
+		const bool airborne = _have_land_detected && !_land_detected.landed;
+		_refused = !ready(now) && !airborne;
 
 		if (_refused) {
 			PX4_ERR("armed with stale gyro or attitude: refusing to fly (disarm)");
