@@ -26,6 +26,19 @@ and angular momentum of vehicle + sphere are conserved through the contact (to r
 e = 1 kinetic energy is too. The sphere's ground contact is not modelled: it stops being tracked
 once it falls below the ground plane.
 
+Release of a captured sphere (contact mechanics). While attached, the frame carries the sphere
+with the contact force F = m_b (a_x - g), a_x the acceleration of the body point x_b from the
+plant's equations of motion (Plant.point_acceleration). With n the contact normal of the
+capture (fixed in the body), F_n = F . n and F_t = |F - F_n n|, the sphere lets go, with no
+impulse (Plant.detach_point_mass: momentum conserved), as soon as
+    F_n <= 0            (the frame would have to pull it: it lifts off), or
+    F_t >  mu F_n       (friction cone exceeded, mu = ImpactParams.friction_coeff: it slides).
+A sphere on a plate held still therefore slides exactly when tan(tilt) > mu. Once let go it is
+a free sphere again; it still cannot pass through the disc: each substep it is pressed into
+the disc it gets the bounce impulse above with e = restitution (0 for a captured sphere), so it
+slides along the frame (frictionless, no rolling) until it falls off the rim or flies away.
+ImpactParams.release_tilt_deg (a number) replaces the rule by the old fixed-tilt one.
+
 Wind (`Wind`): see WindParams; quadratic drag on the vehicle velocity relative to the air, a
 world force at the centre of mass, evaluated per substep.
 """
@@ -49,6 +62,7 @@ class ContactEvent:
     point_world_m: np.ndarray           # where the vehicle received the impulse
     impulse_on_vehicle_N_s: np.ndarray  # world frame; the sphere received the opposite
     captured: bool
+    normal_world: np.ndarray | None = None   # contact normal, from the disc towards the sphere
 
 
 @dataclass
@@ -93,7 +107,7 @@ def resolve_contact(plant: Plant, ball: Ball, disc_radius_m: float, restitution:
     plant.apply_impulse(-J, point)
     if capture:
         plant.attach_point_mass(m_b, plant.to_body(point))
-    return ContactEvent(plant.t_s, point, -J, capture)
+    return ContactEvent(plant.t_s, point, -J, capture, n)
 
 
 class SphereImpact:
@@ -112,10 +126,17 @@ class SphereImpact:
         self._released = False
         #: body point of the captured sphere's centre
         self.attached_point_body_m: np.ndarray | None = None
-        #: time the captured sphere let go (the frame tilted past release_tilt_deg), else None
+        #: contact normal of the captured sphere (body frame)
+        self.normal_body: np.ndarray | None = None
+        #: time the captured sphere let go, else None; release_reason: why ("lift-off", "slide", "tilt")
         self.released_s: float | None = None
-        self._cos_release = math.cos(math.radians(params.release_tilt_deg))
+        self.release_reason: str | None = None
+        self._cos_release = None if params.release_tilt_deg is None else \
+            math.cos(math.radians(params.release_tilt_deg))
+        #: the impacts (first contacts of a falling / thrown sphere, each bounce)
         self.contacts: list[ContactEvent] = []
+        #: impulses that kept a let-go sphere from passing through the frame (it slides off)
+        self.sliding_contacts = 0
 
     @property
     def captured(self) -> bool:
@@ -138,11 +159,13 @@ class SphereImpact:
                 self._release(plant, t)
             return
         if self.attached_point_body_m is not None:
-            if plant.rotation()[2, 2] < self._cos_release:   # body z tilted past the release angle
+            reason = self._lets_go(plant)
+            if reason is not None:
                 m, x, v = plant.detach_point_mass()
                 self.ball = Ball(m, self.params.radius_m, x, v)
                 self.attached_point_body_m = None
                 self.released_s = t
+                self.release_reason = reason
                 self._t_ball = t
             return
         ball = self.ball
@@ -156,15 +179,45 @@ class SphereImpact:
             self.ball = None
             return
         d = ball.x_m - plant.com_position
-        if self.released_s is not None or d @ d > self._near2:  # let go, or far beyond the disc
+        if d @ d > self._near2:  # far beyond the disc
             return
-        event = resolve_contact(plant, ball, self._disc_r, self.params.restitution, self.params.capture)
+        let_go = self.released_s is not None
+        event = resolve_contact(plant, ball, self._disc_r, self.params.restitution,
+                                self.params.capture and not let_go)
         if event is None:
+            return
+        if let_go:
+            self.sliding_contacts += 1
             return
         self.contacts.append(event)
         if event.captured:
-            self.attached_point_body_m = plant.to_body(event.point_world_m)
+            self.hold(plant, plant.to_body(event.point_world_m), plant.rotation().T @ event.normal_world)
             self.ball = None
+
+    def hold(self, plant: Plant, point_body_m, normal_body) -> None:
+        """The sphere is captured with its centre at a body point (already attached to the plant
+        as a point mass) on a contact of body normal `normal_body` (towards the sphere)."""
+        self.attached_point_body_m = np.asarray(point_body_m, float)
+        n = np.asarray(normal_body, float)
+        self.normal_body = n / np.linalg.norm(n)
+        self._released = True
+
+    def contact_force_N(self, plant: Plant) -> np.ndarray:
+        """World force the frame exerts on the captured sphere: m_b (a_x - g)."""
+        return self.params.mass_kg * (plant.point_acceleration(self.attached_point_body_m) - _G)
+
+    def _lets_go(self, plant: Plant) -> str | None:
+        if self._cos_release is not None:   # the old fixed-tilt rule
+            return "tilt" if plant.rotation()[2, 2] < self._cos_release else None
+        F = self.contact_force_N(plant)
+        n = plant.rotation() @ self.normal_body
+        fn = float(F @ n)
+        if fn <= 0.0:
+            return "lift-off"
+        ft = F - fn * n
+        if math.sqrt(float(ft @ ft)) > self.params.friction_coeff * fn:
+            return "slide"
+        return None
 
     def _release(self, plant: Plant, t: float) -> None:
         """Put the sphere on the arc that reaches the predicted hit point at t_s."""

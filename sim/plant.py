@@ -20,10 +20,24 @@ so the RK4 stages see the rotor wrench at t, t + h/2 (stages 2, 3) and t + h (st
 The command is held over the whole step (zero-order hold of the controller output); an
 external wrench is evaluated once per substep at its start and held over it.
 
-Ground: a plane at z = ground_z_m. When O reaches it moving down faster than crash_speed_m_s,
-or tilted more than crash_tilt_deg, the plant is `crashed` and stops (step does nothing more);
-otherwise it rests: O on the plane, v = 0, Omega = 0, attitude kept, until the net vertical
-force lifts it (horizontal forces are held by friction; no tipping model).
+Ground: a plane at z = ground_z_m with a contact at the body origin O (the landing point; the
+frame's other points may dip below the plane when tilted: no tipping model).
+- Touchdown: when O reaches the plane moving down faster than crash_speed_m_s, or tilted more
+  than crash_tilt_deg, the plant is `crashed` and stops (step does nothing more). Otherwise the
+  normal impact is plastic (v_z -> 0), the horizontal velocity loses at most mu times the normal
+  impulse per unit mass (Coulomb impact friction), Omega -> 0 (the legs absorb it) and the plant
+  is `resting` (landed).
+- Landed: O on the plane, v_z = 0, Omega = 0, attitude held (the ground reacts the rotor
+  torques). Over each substep the applied force F (rotor thrust along b3, Simpson-averaged over
+  the substep like the RK4 stages, plus the external force) gives the normal force
+  N = M g - F_z. N < 0 lifts the vehicle off: that substep is integrated in free flight (RK4).
+  Otherwise the horizontal motion follows Coulomb friction (mu = ground_friction) at the
+  velocity level: v* = v_h + h F_h / M; if M |v*| <= mu N h the contact sticks (v_h = 0), else it
+  slides, v_h = v* (1 - mu N h / (M |v*|)); x_h advances with the trapezoidal mean of v_h.
+  Nothing ever goes below the plane (no penetration): a free substep that ends below it is a
+  touchdown, judged as above.
+- A plant made at or below the plane (`PlantState.landed`) starts landed; thrust above the
+  weight takes off.
 """
 from __future__ import annotations
 
@@ -80,6 +94,14 @@ class PlantState:
             raise ValueError("plant: hover needs more than max_speed_rad_s")
         q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
         return PlantState(t_s, np.array(p_m, float), np.zeros(3), q, np.zeros(3), w)
+
+    @staticmethod
+    def landed(params: PlantParams, p_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0,
+               t_s: float = 0.0) -> "PlantState":
+        """Level on the ground plane at (x, y), motors stopped: a Plant made from it starts landed."""
+        q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
+        p = np.array([float(p_xy_m[0]), float(p_xy_m[1]), params.ground_z_m])
+        return PlantState(t_s, p, np.zeros(3), q, np.zeros(3), np.zeros(4))
 
 
 def allocation_matrix(params: PlantParams) -> np.ndarray:
@@ -157,6 +179,7 @@ class Plant:
         self.crash_reason = ""
         self.resting = False
         self._payload: list[tuple[float, np.ndarray]] = []
+        self._last_load = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # world force on C, body torque about C
         q = np.asarray(state0.q_wxyz, float)
         q = q / np.linalg.norm(q)
         self._qw, self._qx, self._qy, self._qz = q.tolist()
@@ -299,6 +322,21 @@ class Plant:
         """Body force and torque about O of rotor speeds w on this plant."""
         return rotor_wrench(self.params, w_rad_s)
 
+    def point_acceleration(self, point_body_m: Sequence[float]) -> np.ndarray:
+        """World acceleration of a body point now, from the equations of motion at the current
+        state, rotor speeds and the external load of the last substep (0 while landed):
+            a = a_C + R (dOmega/dt x r + Omega x (Omega x r)),  r = point - c."""
+        if self.resting or self.crashed:
+            return np.zeros(3)
+        T, a, b, c = self._rotor_load()
+        fx, fy, fz, ex, ey, ez = self._last_load
+        dv = self._f(self._qw, self._qx, self._qy, self._qz, self._wx, self._wy, self._wz,
+                     T, a + ex, b + ey, c + ez, fx, fy, fz)
+        w = self.omega
+        r = np.asarray(point_body_m, float) - self._c
+        rel = np.cross(np.array(dv[7:10]), r) + np.cross(w, np.cross(w, r))
+        return np.array(dv[0:3]) + self.rotation() @ rel
+
     # ------------------------------------------------------------------ impulses
     def impulse_response(self, point_world_m: Sequence[float]) -> np.ndarray:
         """K (world, 3x3): an impulse J at the point changes that point's velocity by K J."""
@@ -347,6 +385,7 @@ class Plant:
                     return
 
     def _ground_contact(self) -> None:
+        """O reached the plane (free flight): crash, or a plastic touchdown with impact friction."""
         down_speed = -float(self.v[2])
         cos_tilt = 1.0 - 2.0 * (self._qx * self._qx + self._qy * self._qy)
         if down_speed > self.params.crash_speed_m_s:
@@ -356,10 +395,34 @@ class Plant:
             self.crashed, self.crash_reason = True, f"touchdown tilted {tilt:.1f} deg"
         else:
             self.resting = True
-            p_o = self.p
+            p_o, v_o = self.p, self.v
             p_o[2] = self.params.ground_z_m
+            vh = math.hypot(v_o[0], v_o[1])
+            dv = self.params.ground_friction * max(down_speed, 0.0)   # friction impulse / M
+            k = 0.0 if vh <= dv else 1.0 - dv / vh
             self._wx = self._wy = self._wz = 0.0
-            self._place_origin(p_o, np.zeros(3))
+            self._place_origin(p_o, np.array([k * v_o[0], k * v_o[1], 0.0]))
+
+    def _landed_substep(self, h: float, T: float, fx: float, fy: float, fz: float) -> bool:
+        """One substep on the ground under the mean applied force; False if it lifts off."""
+        b3x = 2.0 * (self._qx * self._qz + self._qw * self._qy)
+        b3y = 2.0 * (self._qy * self._qz - self._qw * self._qx)
+        b3z = 1.0 - 2.0 * (self._qx * self._qx + self._qy * self._qy)
+        M = self._mass
+        N = M * GRAVITY_M_S2 - (b3z * T + fz)
+        if N < 0.0:
+            self.resting = False
+            return False
+        vx, vy = self._vx, self._vy
+        sx = vx + h * (b3x * T + fx) / M
+        sy = vy + h * (b3y * T + fy) / M
+        s = math.hypot(sx, sy)
+        limit = self.params.ground_friction * N * h / M
+        k = 0.0 if s <= limit else 1.0 - limit / s
+        self._vx, self._vy, self._vz = k * sx, k * sy, 0.0
+        self._px += 0.5 * h * (vx + self._vx)
+        self._py += 0.5 * h * (vy + self._vy)
+        return True
 
     def _load(self, load: ExternalWrench | None) -> tuple[float, float, float, float, float, float]:
         """World force on C and body torque about C of an external load."""
@@ -383,17 +446,14 @@ class Plant:
                 az[0] * h0 + az[1] * h1 + az[2] * h2 + az[3] * h3)
 
     def _substep(self, target: list[float], h: float, load: ExternalWrench | None) -> None:
-        fx, fy, fz, ex, ey, ez = self._load(load)
+        fx, fy, fz, ex, ey, ez = self._last_load = self._load(load)
         T1, a1, b1, c1 = self._rotor_load()
         self.rotors.advance(target, 0.5 * h)
         T2, a2, b2, c2 = self._rotor_load()
         self.rotors.advance(target, 0.5 * h)
         T4, a4, b4, c4 = self._rotor_load()
-        if self.resting:
-            b3z = 1.0 - 2.0 * (self._qx * self._qx + self._qy * self._qy)
-            if b3z * T4 + fz <= self._mass * GRAVITY_M_S2:
-                return
-            self.resting = False
+        if self.resting and self._landed_substep(h, (T1 + 4.0 * T2 + T4) / 6.0, fx, fy, fz):
+            return
         a1 += ex; b1 += ey; c1 += ez
         a2 += ex; b2 += ey; c2 += ez
         a4 += ex; b4 += ey; c4 += ez

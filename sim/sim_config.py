@@ -90,6 +90,7 @@ class PlantParams:
     esc_deadband_rad_s: float = 50.0      # |command| below this -> the ESC commands zero
     esc_zero_hold_s: float = 0.02         # rest at zero before spinning up the other way
     ground_z_m: float = 0.0               # world height of the ground plane
+    ground_friction: float = 0.5          # Coulomb coefficient between the landing point and the ground
     crash_speed_m_s: float = 1.0          # touchdown faster than this (downwards) is a crash
     crash_tilt_deg: float = 60.0          # touchdown tilted more than this is a crash
     max_substep_s: float = 0.0005         # RK4 substep bound
@@ -122,6 +123,7 @@ class PlantParams:
                                               0.0, self.max_speed_rad_s, hi_open=True))
         _set(self, "esc_zero_hold_s", _num(s, "esc_zero_hold_s", self.esc_zero_hold_s, 0.0, 1.0))
         _set(self, "ground_z_m", _num(s, "ground_z_m", self.ground_z_m, -1e6, 1e6))
+        _set(self, "ground_friction", _num(s, "ground_friction", self.ground_friction, 0.0, 10.0))
         _set(self, "crash_speed_m_s", _num(s, "crash_speed_m_s", self.crash_speed_m_s, 0.0, 100.0, lo_open=True))
         _set(self, "crash_tilt_deg", _num(s, "crash_tilt_deg", self.crash_tilt_deg, 0.0, 180.0, lo_open=True))
         _set(self, "max_substep_s", _num(s, "max_substep_s", self.max_substep_s, 0.0, 0.0005, lo_open=True))
@@ -188,8 +190,11 @@ class ImpactParams:
     on the ballistic arc that reaches the hit point with that velocity.
     capture: after the first contact the sphere stays attached (perfectly plastic contact,
     restitution must then be 0); otherwise it bounces with `restitution`. A captured sphere
-    rests on the frame, held by its weight: it lets go (no impulse) once the frame tilts more
-    than release_tilt_deg from upright, e.g. in a compliant flip (180: never).
+    rests on the frame (it does not roll: a bean-bag-like sphere) held by contact forces: it lets
+    go (no impulse) when the contact normal force the frame must exert to carry it is <= 0 or
+    the tangential force needed exceeds friction_coeff times it (Coulomb cone), e.g. once the
+    frame tilts past atan(friction_coeff) while hovering. release_tilt_deg (a number) restores
+    the old rule instead: it lets go once the frame tilts more than that from upright (180: never).
     """
     SECTION: typing.ClassVar[str] = "impact"
 
@@ -202,7 +207,8 @@ class ImpactParams:
     capture: bool = True
     t_s: float = 1.0
     velocity_m_s: tuple[float, float, float] | None = None
-    release_tilt_deg: float = 90.0
+    release_tilt_deg: float | None = None     # None: release by contact mechanics (see above)
+    friction_coeff: float = 0.5               # Coulomb coefficient between sphere and frame
 
     def __post_init__(self) -> None:
         s = self.SECTION
@@ -216,7 +222,9 @@ class ImpactParams:
         _set(self, "restitution", _num(s, "restitution", self.restitution, 0.0, 1.0))
         _set(self, "capture", _bool(s, "capture", self.capture))
         _set(self, "t_s", _num(s, "t_s", self.t_s, 0.0, 1e6))
-        _set(self, "release_tilt_deg", _num(s, "release_tilt_deg", self.release_tilt_deg, 0.0, 180.0))
+        if self.release_tilt_deg is not None:
+            _set(self, "release_tilt_deg", _num(s, "release_tilt_deg", self.release_tilt_deg, 0.0, 180.0))
+        _set(self, "friction_coeff", _num(s, "friction_coeff", self.friction_coeff, 0.0, 10.0))
         if self.velocity_m_s is not None:
             v = _vec(s, "velocity_m_s", self.velocity_m_s, 3)
             if math.hypot(*v) == 0.0:

@@ -255,3 +255,85 @@ def test_captured_sphere_lets_go_past_release_tilt_conserving_momentum():
         plant.com_position, plant.com_velocity) + m * np.cross(x, v)
     np.testing.assert_allclose(p_after, p_before, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(L_after, L_before, rtol=1e-12, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- release by contact mechanics
+class _Support:
+    """Holds the vehicle (and whatever rides on it) against gravity, plus an extra world force:
+    the composite then moves with a_C = extra / M (no torque about C)."""
+
+    def __init__(self, extra_N=(0.0, 0.0, 0.0)):
+        self.extra = np.asarray(extra_N, float)
+
+    def wrench(self, plant):
+        f = np.array([0.0, 0.0, plant.mass_kg * GRAVITY_M_S2]) + self.extra
+        return ExternalWrench(force_world_N=tuple(f.tolist()))
+
+    def after_substep(self, plant):
+        return None
+
+
+def plate_with_sphere(tilt_deg, mu, extra_N=(0.0, 0.0, 0.0), point=(0.1, 0.05)):
+    """A vehicle tilted by tilt_deg about x, at rest, rotors off, held still by _Support, with
+    a 1 kg sphere resting on its disc (normal = b3) at a body point: the captured state."""
+    a = math.radians(tilt_deg) / 2.0
+    plant = Plant(PP, PlantState(0.0, np.array([0.0, 0.0, 3.0]), np.zeros(3),
+                                 np.array([math.cos(a), math.sin(a), 0.0, 0.0]), np.zeros(3), np.zeros(4)))
+    imp = ImpactParams(friction_coeff=mu)
+    hit = SphereImpact(imp, PP)
+    r = np.array([point[0], point[1], imp.radius_m])
+    plant.attach_point_mass(imp.mass_kg, r)
+    hit.hold(plant, r, (0.0, 0.0, 1.0))
+    from sim.disturbances import Combined
+    return plant, hit, Combined(_Support(extra_N), hit)
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.5, 1.0])
+def test_sphere_on_a_still_tilted_plate_slides_exactly_when_tan_tilt_exceeds_mu(mu):
+    """Closed form: a sphere resting on a plate held still feels F = -m g; it stays while
+    m g sin(tilt) <= mu m g cos(tilt), i.e. it slides exactly when tan(tilt) > mu."""
+    crit = math.degrees(math.atan(mu))
+    for tilt, slides in ((crit - 0.5, False), (crit + 0.5, True)):
+        plant, hit, ext = plate_with_sphere(tilt, mu)
+        if not slides:   # held still: the plate carries the weight, F = -m g
+            plant.step([0.0] * 4, 0.002, ext)
+            np.testing.assert_allclose(hit.contact_force_N(plant), [0.0, 0.0, GRAVITY_M_S2], atol=1e-9)
+        for _ in range(50):
+            plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.released_s is not None) == slides, (tilt, mu)
+        if slides:
+            assert hit.release_reason == "slide" and hit.released_s == pytest.approx(0.0005)
+            assert plant.mass_kg == pytest.approx(PP.mass_kg)
+        else:
+            assert hit.captured and plant.mass_kg == pytest.approx(PP.mass_kg + 1.0)
+
+
+def test_sphere_lifts_off_when_the_frame_accelerates_down_faster_than_gravity():
+    """F_n = m (a - g) . n: pushing the level frame down at more than g makes F_n < 0 (the frame
+    would have to pull the sphere): it lets go at once; pushing it down slower keeps it."""
+    for a_down, lets_go in ((1.2 * GRAVITY_M_S2, True), (0.8 * GRAVITY_M_S2, False)):
+        M = PP.mass_kg + 1.0
+        plant, hit, ext = plate_with_sphere(0.0, 0.5, extra_N=(0.0, 0.0, -M * a_down))
+        for _ in range(5):
+            plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.release_reason == "lift-off") == lets_go
+        assert hit.captured != lets_go
+
+
+def test_released_sphere_slides_off_the_frame_and_does_not_pass_through_it():
+    """After a slide release on a steep still plate (60 deg, mu 0.5) the free sphere keeps
+    pressing on the disc: it slides down along it (never below it) and leaves over the rim."""
+    plant, hit, ext = plate_with_sphere(60.0, 0.5, point=(0.0, 0.0))
+    above, left = [], False
+    for _ in range(200):
+        plant.step([0.0] * 4, 0.002, ext)
+        if hit.ball is not None:
+            b = plant.to_body(hit.ball.x_m)
+            if math.hypot(b[0], b[1]) < PP.disc_radius_m - hit.params.radius_m:   # well inside the rim
+                above.append(float(b[2]))
+            else:
+                left = True
+    assert hit.release_reason == "slide" and hit.sliding_contacts > 10 and left
+    assert min(above) > 0.98 * hit.params.radius_m   # inside the rim the centre stays a radius above it
+    # frictionless slide down the 60 deg plate: along-plate acceleration g sin(60)
+    assert hit.ball is None or np.linalg.norm(hit.ball.v_m_s) > 0.5 * GRAVITY_M_S2 * math.sin(math.radians(60)) * 0.2
