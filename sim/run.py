@@ -30,6 +30,7 @@ from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
 CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
+PLANTS = ("builtin", "mujoco")   # sim/plant.py (+ sim/disturbances.py) or sim/plant_mujoco.py
 DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
@@ -42,6 +43,7 @@ class Scenario:
     impact: bool = False
     basketball: bool = False
     description: str = ""
+    start_landed: bool = False         # start on the ground, motors stopped (else hovering)
 
 
 def scenario(name: str, params: sim_config.SimParams) -> Scenario:
@@ -125,9 +127,10 @@ class _InputRecorder:
 
 def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
         seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
-        record_inputs: bool = False, progress: bool = False) -> RunResult:
+        record_inputs: bool = False, progress: bool = False, plant: str = "builtin") -> RunResult:
+    """Fly one scenario. plant: "builtin" (sim/plant.py) or "mujoco" (sim/plant_mujoco.py)."""
     try:
-        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s)
+        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s, plant)
     except SetupError:
         raise
     except ValueError as e:
@@ -135,12 +138,30 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
         if keys and not any(msg.startswith(k) for k in keys):  # name what was overridden
             msg += " (with --set " + ", ".join(f"{k}={overrides[k]}" for k in keys) + ")"
         raise SetupError(msg) from None
-    return _fly(*setup, scenario_name=scenario_name, controller=controller, mavlink=mavlink,
-                record_inputs=record_inputs, progress=progress)
+    res = _fly(*setup, scenario_name=scenario_name, controller=controller, mavlink=mavlink,
+               record_inputs=record_inputs, progress=progress)
+    res.metrics["plant"] = plant
+    return res
 
 
-def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
+def _start_landed(sim_doc: dict, overrides) -> tuple[bool | None, dict | None]:
+    """[sim] start_landed / --set sim.start_landed=true|false (None: the scenario decides)."""
+    value = sim_doc.pop("start_landed", None)
+    if value is not None and not isinstance(value, bool):
+        raise ValueError(f"sim.start_landed: expected true or false, got {value!r}")
+    if overrides and "sim.start_landed" in overrides:
+        overrides = dict(overrides)
+        text = str(overrides.pop("sim.start_landed")).strip().lower()
+        if text not in ("true", "false", "1", "0"):
+            raise ValueError(f"sim.start_landed: cannot read {text!r} as true or false")
+        value = text in ("true", "1")
+    return value, overrides
+
+
+def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, plant_kind="builtin"):
     """Everything before the first tick (all validation happens here)."""
+    if plant_kind not in PLANTS:
+        raise ValueError(f"--plant: {plant_kind!r} is not one of {', '.join(PLANTS)}")
     if scenario_name not in SCENARIOS:
         raise ValueError(f"scenario: {scenario_name!r} is not one of {', '.join(SCENARIOS)}")
     if controller not in CONTROLLERS:
@@ -159,6 +180,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
             raise ValueError("sim.altitude_m: expected a number") from None
         if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000):
             raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
+    landed, overrides = _start_landed(sim_doc, overrides)
     doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
     if overrides:
@@ -170,15 +192,24 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
 
+    if landed is not None:
+        sc = replace(sc, start_landed=landed)
     rng = np.random.default_rng(params.seed)
-    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
+    state0 = PlantState.landed(params.plant) if sc.start_landed else \
+        PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude)))
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
-    if sc.impact:
-        ip = basketball_params(params.impact) if sc.basketball else params.impact
-        impact = SphereImpact(ip, params.plant)
-        parts.append(impact)
+    ip = (basketball_params(params.impact) if sc.basketball else params.impact) if sc.impact else None
+    if plant_kind == "mujoco":
+        from sim.plant_mujoco import MujocoPlant
+        plant = MujocoPlant(params.plant, state0, ip)
+        impact = plant.sphere
+    else:
+        plant = Plant(params.plant, state0)
+        if ip is not None:
+            impact = SphereImpact(ip, params.plant)
+            parts.append(impact)
     if params.wind.speed_m_s > 0 or params.wind.gust_amplitude_m_s > 0:
         parts.append(Wind(params.wind))
     ext = Combined(*parts) if parts else None
@@ -254,7 +285,8 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         streamer.close()
     log = rec.finish()
     from sim.metrics import compute_metrics
-    m = compute_metrics(log, ground_z_m=params.plant.ground_z_m + 0.02)
+    # the plant judges touchdowns itself; below-ground is the fallback crash rule of a hovering start
+    m = compute_metrics(log, ground_z_m=None if sc.start_landed else params.plant.ground_z_m + 0.02)
     m["crashed"] = bool(m.get("crashed") or plant.crashed)
     if plant.crashed:
         m["crash_reason"] = plant.crash_reason
@@ -268,7 +300,8 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     })
     if impact is not None:
         m["impact"] = {"mass_kg": impact.params.mass_kg, "height_m": impact.params.height_m,
-                       "captured": impact.captured, "contacts": len(impact.contacts)}
+                       "captured": impact.captured, "contacts": len(impact.contacts),
+                       "released_s": impact.released_s, "release_reason": getattr(impact, "release_reason", None)}
     return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us)
 
 
@@ -353,7 +386,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             raise SetupError(str(e)) from None
         res = run(args.scenario, args.controller, config_path=args.config, overrides=overrides, seed=args.seed,
                   duration_s=args.duration, mavlink=args.mavlink, record_inputs=args.record_inputs,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, plant=args.plant)
     except SetupError as e:   # a bad --set key/value, scenario or config value: before any tick
         print(f"bdq sim: {e}", file=sys.stderr)
         return 2
@@ -375,11 +408,13 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
                         "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "
-                        "wind.<field> (speed_m_s, ...), sim.altitude_m, seed")
+                        "wind.<field> (speed_m_s, ...), sim.altitude_m, sim.start_landed, seed")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--out", default=None, help="output folder (default out/SCENARIO-CONTROLLER)")
     p.add_argument("--mavlink", default=None, help="stream live, e.g. udp:127.0.0.1:14550")
     p.add_argument("--record-inputs", action="store_true", help="also write inputs.npz (M7 replay)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--plant", default="builtin", choices=PLANTS,
+                   help="the physics: builtin (sim/plant.py) or mujoco (the MuJoCo engine, free sphere)")
     p.set_defaults(func=_cmd_sim)
