@@ -1,6 +1,6 @@
 """Build the cffi extension (out-of-line, API mode) over generated/.
 
-    python -m sim.build_ffi            # both sim/_bdq_ffi (double) and sim/_bdq_ffi_float
+    python -m sim.build_ffi            # sim/_bdq_ffi (double), sim/_bdq_ffi_float, sim/_bdq_plant
 
 The extension compiles the generated C as it is (the same files the firmware links), with the
 project's warning flags, so the simulation and the tests call the C that would fly.
@@ -161,13 +161,29 @@ def builder(precision: str, generated: Path = GENERATED) -> cffi.FFI:
     return ffi
 
 
-def build(precisions=("double", "float")) -> None:
+PLANT_SOURCE = Path(__file__).resolve().parent / "plant_core.c"
+
+
+def plant_builder() -> cffi.FFI:
+    """sim/_bdq_plant: the built-in plant's hot loop (sim/plant_core.c, see sim/plant_c.py)."""
+    header = PLANT_SOURCE.with_suffix(".h").read_text()
+    cdef = "\n".join(line for line in header.splitlines() if not line.startswith("#"))
+    ffi = cffi.FFI()
+    ffi.cdef(cdef)
+    ffi.set_source("sim._bdq_plant", '#include "plant_core.h"\n', sources=[str(PLANT_SOURCE)],
+                   include_dirs=[str(PLANT_SOURCE.parent)], extra_compile_args=["-O2", "-ffp-contract=off"],
+                   libraries=["m"])
+    return ffi
+
+
+def build(precisions=("double", "float", "plant")) -> None:
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     for p in precisions:
-        ffi = builder(p)
+        ffi = plant_builder() if p == "plant" else builder(p)
         ffi.compile(tmpdir=str(BUILD_DIR / p), verbose=False, target=None)
         # cffi writes the module under tmpdir/sim/; move it next to this file
-        built = sorted((BUILD_DIR / p / "sim").glob(f"{VARIANTS[p][0]}*.so"))
+        name = "_bdq_plant" if p == "plant" else VARIANTS[p][0]
+        built = sorted((BUILD_DIR / p / "sim").glob(f"{name}*.so"))
         if not built:
             raise RuntimeError(f"cffi build produced no module for {p}")
         dest = Path(__file__).resolve().parent / built[-1].name
@@ -176,4 +192,4 @@ def build(precisions=("double", "float")) -> None:
 
 
 if __name__ == "__main__":
-    build(tuple(sys.argv[1:]) or ("double", "float"))
+    build(tuple(sys.argv[1:]) or ("double", "float", "plant"))

@@ -30,7 +30,9 @@ from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
 CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
-PLANTS = ("builtin", "mujoco")   # sim/plant.py (+ sim/disturbances.py) or sim/plant_mujoco.py
+#: builtin: sim/plant.py's model with its hot loop in C (sim/plant_c.py); python: the same model
+#: all in Python (the readable reference, equal to 1e-9); mujoco: sim/plant_mujoco.py
+PLANTS = ("builtin", "mujoco", "python")
 DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
@@ -128,7 +130,7 @@ class _InputRecorder:
 def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
         seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
         record_inputs: bool = False, progress: bool = False, plant: str = "builtin") -> RunResult:
-    """Fly one scenario. plant: "builtin" (sim/plant.py) or "mujoco" (sim/plant_mujoco.py)."""
+    """Fly one scenario. plant: one of PLANTS."""
     try:
         setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s, plant)
     except SetupError:
@@ -206,7 +208,8 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
         plant = MujocoPlant(params.plant, state0, ip)
         impact = plant.sphere
     else:
-        plant = Plant(params.plant, state0)
+        from sim.plant_c import make_plant
+        plant = make_plant(params.plant, state0) if plant_kind == "builtin" else Plant(params.plant, state0)
         if ip is not None:
             impact = SphereImpact(ip, params.plant)
             parts.append(impact)
@@ -416,5 +419,6 @@ def register(sub) -> None:
     p.add_argument("--record-inputs", action="store_true", help="also write inputs.npz (M7 replay)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--plant", default="builtin", choices=PLANTS,
-                   help="the physics: builtin (sim/plant.py) or mujoco (the MuJoCo engine, free sphere)")
+                   help="the physics: builtin (sim/plant.py, hot loop in C), mujoco (the MuJoCo engine, "
+                        "free sphere) or python (the built-in model all in Python, the reference)")
     p.set_defaults(func=_cmd_sim)
