@@ -89,6 +89,8 @@ class CPlant(Plant):
         self._s = ffi.new("bdq_plant_state *")
         self._ld = ffi.new("bdq_plant_load *")
         self._cmd = ffi.new("double[4]")
+        self._snap = ffi.new("double[18]")
+        self._snap_np = np.frombuffer(ffi.buffer(self._snap), dtype=np.float64)
         pp = self._pp
         pp.c_pos, pp.c_neg = params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2
         pp.tau_s, pp.hold_s = params.motor_time_constant_s, params.esc_zero_hold_s
@@ -118,6 +120,13 @@ class CPlant(Plant):
     @property
     def motor_speeds(self) -> np.ndarray:
         return np.array(list(self._s.speed))
+
+    @property
+    def state(self) -> PlantState:
+        """Plant.state from one C call (O = C - R c as there)."""
+        self._lib.bdq_plant_snapshot(self._pp, self._s, self._snap)
+        a = self._snap_np.copy()
+        return PlantState(float(a[0]), a[1:4], a[4:7], a[7:11], a[11:14], a[14:18])
 
     @property
     def crashed(self) -> bool:

@@ -283,3 +283,19 @@ void bdq_plant_step(const bdq_plant_params *pp, bdq_plant_state *s, const double
             return;
     }
 }
+
+void bdq_plant_snapshot(const bdq_plant_params *pp, const bdq_plant_state *s, double out[18])
+{
+    double rc[3], rwc[3];
+    com_offset(pp, s, rc, rwc);
+    out[0] = s->t_s;
+    for (int i = 0; i < 3; ++i) {
+        out[1 + i] = s->p[i] - rc[i];
+        out[4 + i] = s->v[i] - rwc[i];
+        out[11 + i] = s->w[i];
+    }
+    for (int i = 0; i < 4; ++i) {
+        out[7 + i] = s->q[i];
+        out[14 + i] = s->speed[i];
+    }
+}

@@ -50,4 +50,7 @@ void bdq_plant_ground_check(const bdq_plant_params *pp, bdq_plant_state *s);
 void bdq_plant_step(const bdq_plant_params *pp, bdq_plant_state *s, const double cmd[4], double dt_s,
                     double max_substep_s, const bdq_plant_load *load);
 
+/* The snapshot at the body origin O (Plant.state): t, p_O[3], v_O[3], q[4], omega[3], speeds[4]. */
+void bdq_plant_snapshot(const bdq_plant_params *pp, const bdq_plant_state *s, double out[18]);
+
 #endif

@@ -26,7 +26,9 @@ W0 = PlantState.hover(PP).motor_speed_rad_s
 
 
 def state_vec(pl):
-    return np.concatenate([[pl.t_s], pl.p, pl.v, pl.q, pl.omega, pl.motor_speeds, pl.rotors.hold_left_s,
+    st = pl.state
+    return np.concatenate([[pl.t_s, st.t_s], pl.p, pl.v, pl.q, pl.omega, st.p_m, st.v_m_s, st.q_wxyz,
+                           st.omega_rad_s, st.motor_speed_rad_s, pl.rotors.hold_left_s,
                            [pl.resting, pl.crashed, pl.mass_kg]])
 
 
