@@ -61,7 +61,7 @@ class Estimator:
 
     def update(self, t_s: float, dt_s: float, gyro, pose) -> dict:
         """gyro, pose: the sensors' newest samples (or None). Returns the controller's inputs."""
-        omega = tuple(float(x) for x in gyro.omega_rad_s) if gyro is not None else (0.0, 0.0, 0.0)
+        omega = tuple(np.asarray(gyro.omega_rad_s, float).tolist()) if gyro is not None else (0.0, 0.0, 0.0)
         if self.q is not None:
             self.q = _propagate(self.q, omega, dt_s)
         self._gyro_hist.append((t_s, omega, dt_s))
@@ -70,14 +70,18 @@ class Estimator:
         if pose is not None and pose.stamp_s > self._last_pose_stamp:
             self._last_pose_stamp = pose.stamp_s
             q = tuple(float(x) for x in pose.q_wxyz)
-            for (tg, w, dg) in self._gyro_hist:          # replay the gyro since the sample
-                if tg > pose.stamp_s:
-                    q = _propagate(q, w, dg)
+            since = []                                  # the gyro ticks after the sample, newest first
+            for entry in reversed(self._gyro_hist):
+                if entry[0] <= pose.stamp_s:
+                    break
+                since.append(entry)
+            for (tg, w, dg) in reversed(since):          # replay the gyro since the sample
+                q = _propagate(q, w, dg)
             self.q = q if self.q is None else _slerp_to(self.q, q, self.gain)
             self.v = np.asarray(pose.v_m_s, float)
             self.p = np.asarray(pose.p_m, float) + self.v * (t_s - pose.stamp_s)
             self._pose_t = t_s
-        elif np.all(np.isfinite(self.p)):
+        elif math.isfinite(self.p[0]) and math.isfinite(self.p[1]) and math.isfinite(self.p[2]):
             self.p = self.p + self.v * dt_s
         return {
             "q_wxyz": self.q if self.q is not None else (math.nan,) * 4,

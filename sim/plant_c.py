@@ -126,7 +126,10 @@ class CPlant(Plant):
         """Plant.state from one C call (O = C - R c as there)."""
         self._lib.bdq_plant_snapshot(self._pp, self._s, self._snap)
         a = self._snap_np.copy()
-        return PlantState(float(a[0]), a[1:4], a[4:7], a[7:11], a[11:14], a[14:18])
+        st = object.__new__(PlantState)     # the frozen dataclass's fields, without its per-field __init__
+        st.__dict__.update(t_s=self._s.t_s, p_m=a[1:4], v_m_s=a[4:7], q_wxyz=a[7:11], omega_rad_s=a[11:14],
+                           motor_speed_rad_s=a[14:18])
+        return st
 
     @property
     def crashed(self) -> bool:

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.frames import quat_mul
 from sim.plant import PlantState
 from sim.sim_config import SensorParams
 
@@ -121,7 +120,7 @@ class Sensors:
         p = state.p_m + (self._rng.normal(0.0, sp, 3) if sp > 0.0 else 0.0)
         q = np.asarray(state.q_wxyz, float)
         if sa > 0.0:
-            q = quat_mul(q, _quat_exp(self._rng.normal(0.0, sa, 3)))
+            q = _quat_mul_exp(q, self._rng.normal(0.0, sa, 3))
         if self._last_p is None:
             v = np.asarray(state.v_m_s, float).copy()
         else:
@@ -130,10 +129,18 @@ class Sensors:
         return p, q, v
 
 
-def _quat_exp(dtheta: np.ndarray) -> np.ndarray:
-    """Unit quaternion of the rotation vector dtheta."""
+def _quat_mul_exp(q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    """quat_mul(q, _quat_exp(dtheta)) in scalar float math (the same operations in the same
+    order, so the same bits; this runs at the motion-capture rate)."""
     a = float(np.linalg.norm(dtheta))
     if a == 0.0:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    return np.concatenate(([math.cos(a / 2.0)], math.sin(a / 2.0) / a * dtheta))
-
+        bw, bx, by, bz = 1.0, 0.0, 0.0, 0.0
+    else:
+        k = math.sin(a / 2.0) / a
+        bw = math.cos(a / 2.0)
+        bx, by, bz = (k * float(x) for x in dtheta)
+    aw, ax, ay, az = (float(x) for x in q)
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
