@@ -132,14 +132,15 @@ class Sensors:
 def _quat_mul_exp(q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
     """quat_mul(q, _quat_exp(dtheta)) in scalar float math (the same operations in the same
     order, so the same bits; this runs at the motion-capture rate)."""
-    a = float(np.linalg.norm(dtheta))
+    a = math.sqrt(float(dtheta.dot(dtheta)))     # np.linalg.norm's own formula for a vector
     if a == 0.0:
         bw, bx, by, bz = 1.0, 0.0, 0.0, 0.0
     else:
         k = math.sin(a / 2.0) / a
         bw = math.cos(a / 2.0)
-        bx, by, bz = (k * float(x) for x in dtheta)
-    aw, ax, ay, az = (float(x) for x in q)
+        dx, dy, dz = dtheta.tolist()
+        bx, by, bz = k * dx, k * dy, k * dz
+    aw, ax, ay, az = q.tolist()
     return np.array([aw * bw - ax * bx - ay * by - az * bz,
                      aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx,

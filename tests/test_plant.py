@@ -213,6 +213,69 @@ def test_thrust_above_weight_lifts_off_from_rest():
     assert not plant.resting and plant.p[2] > 0.0 and not plant.crashed
 
 
+def landed_plant(mu=0.5, **kw):
+    p = plant_params_from_config(CFG, ground_friction=mu, **kw)
+    plant = Plant(p, PlantState.landed(p))
+    assert plant.resting and plant.p[2] == p.ground_z_m
+    return p, plant
+
+
+@pytest.mark.parametrize("push_factor", [0.5, 0.99, 1.5, 3.0])
+def test_landed_vehicle_under_a_side_push_obeys_coulomb_friction(push_factor):
+    """Closed form: rotors off, a horizontal push F on a landed vehicle of weight W = m g.
+    F <= mu W: it stays (static friction); F > mu W: it slides with a = (F - mu W) / m."""
+    mu = 0.4
+    p, plant = landed_plant(mu)
+    W = p.mass_kg * GRAVITY_M_S2
+    F = push_factor * mu * W
+    for _ in range(250):                                   # 0.5 s
+        plant.step([0.0] * 4, 0.002, ExternalWrench(force_world_N=(F, 0.0, 0.0)))
+    a = max(0.0, (F - mu * W) / p.mass_kg)
+    assert plant.resting and plant.p[2] == 0.0 and plant.v[2] == 0.0       # no penetration, no lift
+    assert plant.v[0] == pytest.approx(a * 0.5, abs=1e-12)
+    assert plant.p[0] == pytest.approx(0.5 * a * 0.25, abs=1e-12)          # trapezoid is exact here
+    np.testing.assert_allclose(plant.omega, 0.0)
+
+
+def test_normal_force_carries_part_of_the_weight_and_sets_the_friction_limit():
+    """With thrust T < W the normal force is W - T: the same push slides once T takes weight off."""
+    mu = 0.5
+    p, plant = landed_plant(mu)
+    W = p.mass_kg * GRAVITY_M_S2
+    w = math.sqrt(0.6 * W / 4 / p.thrust_coeff_pos_N_s2)   # T = 0.6 W: N = 0.4 W
+    plant.rotors.speeds = [w] * 4
+    F = 0.3 * W                                             # < mu W, > mu N = 0.2 W
+    for _ in range(100):
+        plant.step([w] * 4, 0.002, ExternalWrench(force_world_N=(0.0, F, 0.0)))
+    assert plant.resting
+    assert plant.v[1] == pytest.approx((F - mu * 0.4 * W) / p.mass_kg * 0.2, rel=1e-9)
+
+
+def test_touchdown_with_sideways_speed_loses_mu_times_the_normal_speed():
+    """Plastic normal impact, Coulomb impact friction: |dv_h| = min(|v_h|, mu v_down)."""
+    mu = 0.3
+    p = plant_params_from_config(CFG, ground_friction=mu)
+    for vx, vz in ((2.0, -0.5), (0.1, -0.9)):
+        plant = Plant(p, state(p=(0.0, 0.0, 1e-6), v=(vx, 0.0, vz)))
+        plant.step([0.0] * 4, 0.0005)
+        assert plant.resting and not plant.crashed and plant.p[2] == 0.0
+        v_down = -(vz - GRAVITY_M_S2 * 0.0005)
+        assert plant.v[0] == pytest.approx(max(0.0, vx - mu * v_down), rel=1e-6, abs=1e-9)
+        assert plant.v[2] == 0.0
+
+
+def test_a_landed_start_takes_off_exactly_when_thrust_exceeds_the_weight():
+    p, plant = landed_plant()
+    wh = hover_speed(p)
+    for w, lifts in ((0.999 * wh, False), (1.001 * wh, True)):
+        p, plant = landed_plant()
+        plant.rotors.speeds = [w] * 4
+        for _ in range(100):
+            plant.step([w] * 4, 0.002)
+            assert plant.p[2] >= 0.0
+        assert plant.resting != lifts and (plant.p[2] > 0.0) == lifts
+
+
 # ----------------------------------------------------------------------------- attached point mass
 def test_attached_mass_hovers_with_thrusts_balanced_about_the_new_centre_of_mass():
     p = params()
