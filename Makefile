@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim bench-plants firmware wcet fixtures clean
 
 all: build
 
@@ -49,10 +49,15 @@ bench: build
 bench-quick: build
 	$(BDQ) bench --quick
 
-# Simulation speed (plant step, log append, realtime factor of `bdq sim flips`):
-# out/bench/sim_speed.json. Wall-clock figures live here, never in tests.
+# Simulation speed (plant step, log append, realtime factor of `bdq sim flips` for the Python,
+# C and MuJoCo plants, per-part split): out/bench/sim_speed.json. Wall-clock figures live here,
+# never in tests.
 bench-sim: build
 	$(PY) -m bench.sim_speed
+
+# Built-in plant vs MuJoCo (no contact; 1 m and 2 m impacts): out/bench/plant_compare.{md,json,png}
+bench-plants: build
+	$(PY) -m bench.plant_compare
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware
@@ -65,4 +70,4 @@ fixtures: build
 	$(PY) -m firmware_shim.build fixtures
 
 clean:
-	rm -rf build out sim/_bdq_ffi*
+	rm -rf build out sim/_bdq_ffi* sim/_bdq_plant*

@@ -96,7 +96,7 @@ def main(argv=None) -> int:
                  f"{r['max_abs_diff_q']:.1e} | {r['max_abs_diff_omega_rad_s']:.1e} |")
     L += ["", "Halving the substep divides the difference by ~4 (second order: MuJoCo's RK4 combines the "
           "stage angular velocities into one rotation); the built-in RK4 alone converges at fourth order.", "",
-          "## Sphere impacts (1 kg on the edge at motor 1)", "",
+          "## Sphere impacts (1 kg, the config's hit point on the front edge)", "",
           "Per height and plant: median over the seeds [min–max]. *On frame*: from the first contact to the "
           "moment the sphere leaves the frame (built-in: the contact-mechanics release; MuJoCo: its last "
           "contact with the frame).", "",

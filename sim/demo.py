@@ -603,7 +603,8 @@ def write_report(out: Path, results: list[dict], *, controllers: list[str], skip
           "spins up the other way (zero-crossing hold); motor lag 30 ms;",
           "- every scenario starts hovering at 5 m;",
           "- the sphere hits the front edge of the frame, between motors 1 and 3 (azimuth 0°, 0.1485 m "
-          "from the centre) and is captured (plastic contact); it lets go once the frame tilts past 90°;",
+          "from the centre) and is captured (plastic contact, it does not roll); it lets go when the frame "
+          "would have to pull it or friction (μ = 0.5) cannot hold it (sim/disturbances.py);",
           "- the basketball (600 g, r = 0.12 m, restitution 0.6) is thrown from the side at 3.5 m/s, 20° "
           "downwards: speed and angle chosen so that the ESO peak matches the paper's ≈ 30 rad/s².", ""]
     present = [v for v in VARIANTS if any(r["job"]["variant"] == v for r in results)]

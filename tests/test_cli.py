@@ -45,6 +45,10 @@ def test_sim_hover_writes_all_outputs(tmp_path):
     ("wind.speed_m_s=-3", "wind.speed_m_s"),
     ("sim.altitude_m=high", "sim.altitude_m"),
     ("sim.altitude_m=0.1", "sim.altitude_m"),
+    ("sim.start_landed=maybe", "sim.start_landed"),
+    ("impact.friction_coeff=-0.1", "impact.friction_coeff"),
+    ("impact.release_tilt_deg=200", "impact.release_tilt_deg"),
+    ("plant.ground_friction=nan", "plant.ground_friction"),
     ("impact.offset_m", "impact.offset_m"),        # not KEY=VALUE
 ])
 def test_bad_set_is_exit_2_naming_the_key(tmp_path, item, key):
@@ -74,6 +78,21 @@ def test_unknown_scenario_or_controller_fails(tmp_path, args):
     p = bdq(*args, "--out", tmp_path / "x") if len(args) > 1 else bdq(*args)
     assert p.returncode != 0
     assert "invalid choice" in p.stderr
+
+
+def test_mujoco_plant_from_a_landed_start_and_metrics_say_which_plant_flew(tmp_path):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "mj"
+    p = bdq("sim", "hover", "--plant", "mujoco", "--set", "sim.start_landed=true", "--duration", "3",
+            "--out", out)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["plant"] == "mujoco" and m["crashed"] is False
+    from sim.flightlog import read_csv
+    pz = read_csv(out / "log.csv")["pz"]
+    assert pz[0] < 0.01 and pz[-1] > 3.0           # it took off from the ground towards 5 m
+    bad = bdq("sim", "hover", "--plant", "bullet", "--out", tmp_path / "x")
+    assert bad.returncode == 2 and "--plant" in bad.stderr and not (tmp_path / "x").exists()
 
 
 def test_crash_is_a_result_not_an_error(tmp_path):
