@@ -292,12 +292,24 @@ class MujocoPlant:
             for i in range(4):      # the thrust impulse over the substep by Simpson's rule (rotor i)
                 ctrl[i] = (t1[i] + 4.0 * t2[i] + t4[i]) / 6.0
             self._mj.mj_step(self.model, self.data)
+            if self._unstable():
+                return
             self.t_s += h
             if after is not None:
                 after(self)
             self._contacts()
             if self.crashed:
                 return
+
+    def _unstable(self) -> bool:
+        """MuJoCo resets a diverged simulation to its initial state with a warning; here that
+        ends the flight instead (crashed, with the reason), so no reset state is ever flown."""
+        w = self.data.warning
+        bad = [name for name in ("BADQACC", "BADQPOS", "BADQVEL", "BADCTRL")
+               if w[getattr(self._mj.mjtWarning, "mjWARN_" + name)].number > 0]
+        if bad:
+            self.crashed, self.crash_reason = True, f"MuJoCo: diverged ({', '.join(bad)})"
+        return bool(bad)
 
     def _contacts(self) -> None:
         d = self.data

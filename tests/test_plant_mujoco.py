@@ -120,3 +120,14 @@ def test_restitution_maps_to_the_damping_ratio_of_a_linear_contact():
         z = damping_ratio(e)
         assert np.exp(-z * np.pi / np.sqrt(1 - z * z)) == pytest.approx(e, rel=1e-12)
     assert damping_ratio(0.0) == 1.0
+
+
+def test_a_non_finite_command_ends_the_mujoco_flight_instead_of_a_silent_reset():
+    s0 = PlantState.hover(PP, p_m=(0.0, 0.0, 10.0))
+    pl = MujocoPlant(PP, s0)
+    pl.step([float("nan")] * 4, 0.002)
+    pl.step(s0.motor_speed_rad_s, 0.002)
+    assert pl.crashed and "MuJoCo" in pl.crash_reason
+    t = pl.t_s
+    pl.step(s0.motor_speed_rad_s, 0.002)
+    assert pl.t_s == t        # stopped, not reset to the initial state and flown on
