@@ -291,6 +291,9 @@ def profile_run(scenario: str = "flips", duration_s: float = 6.0, config_path: s
             ctl.lib = _TimedLib(ctl.lib, acc)
         return ctl
     wrap(Plant, "step", "plant (RK4 substeps, rotors, ESC, impact/contact)")
+    from sim import plant_c   # the C-core plant (the default) has its own step
+    if plant_c.available():
+        wrap(plant_c.CPlant, "step", "plant (RK4 substeps, rotors, ESC, impact/contact)")
     wrap(Sensors, "read", "sensors (gyro, motion capture, noise)")
     wrap(Estimator, "update", "estimator (gyro propagation, delay compensation)")
     wrap(FlightLogRecorder, "append", "log recorder")
