@@ -273,13 +273,13 @@ class _Support:
         return None
 
 
-def plate_with_sphere(tilt_deg, mu, extra_N=(0.0, 0.0, 0.0), point=(0.1, 0.05)):
+def plate_with_sphere(tilt_deg, mu, extra_N=(0.0, 0.0, 0.0), point=(0.1, 0.05), **impact_kw):
     """A vehicle tilted by tilt_deg about x, at rest, rotors off, held still by _Support, with
     a 1 kg sphere resting on its disc (normal = b3) at a body point: the captured state."""
     a = math.radians(tilt_deg) / 2.0
     plant = Plant(PP, PlantState(0.0, np.array([0.0, 0.0, 3.0]), np.zeros(3),
                                  np.array([math.cos(a), math.sin(a), 0.0, 0.0]), np.zeros(3), np.zeros(4)))
-    imp = ImpactParams(friction_coeff=mu)
+    imp = ImpactParams(friction_coeff=mu, **impact_kw)
     hit = SphereImpact(imp, PP)
     r = np.array([point[0], point[1], imp.radius_m])
     plant.attach_point_mass(imp.mass_kg, r)
@@ -337,3 +337,34 @@ def test_released_sphere_slides_off_the_frame_and_does_not_pass_through_it():
     assert min(above) > 0.98 * hit.params.radius_m   # inside the rim the centre stays a radius above it
     # frictionless slide down the 60 deg plate: along-plate acceleration g sin(60)
     assert hit.ball is None or np.linalg.norm(hit.ball.v_m_s) > 0.5 * GRAVITY_M_S2 * math.sin(math.radians(60)) * 0.2
+
+
+def test_release_conserves_momentum_and_kinetic_energy_of_a_spinning_composite():
+    """Letting go is impulse-free: the sphere leaves with its point's velocity, so linear and
+    angular momentum and the kinetic energy of body + sphere are the same before and after."""
+    plant, hit, ext = plate_with_sphere(10.0, 0.5)
+    plant.apply_impulse([0.3, -0.2, 0.5], plant.to_world([0.1, -0.1, 0.0]))   # spin and move it
+    M, c = plant.mass_kg, plant.com_velocity
+    J_c = plant.inertia_com_kg_m2
+    w = plant.omega
+    R = plant.rotation()
+    P0 = M * c
+    L0 = R @ J_c @ w + M * np.cross(plant.com_position, c)
+    E0 = 0.5 * M * c @ c + 0.5 * w @ J_c @ w
+    m, x, v = plant.detach_point_mass()
+    c1, w1, J1 = plant.com_velocity, plant.omega, plant.inertia_com_kg_m2
+    P1 = plant.mass_kg * c1 + m * v
+    L1 = R @ J1 @ w1 + plant.mass_kg * np.cross(plant.com_position, c1) + m * np.cross(x, v)
+    E1 = 0.5 * plant.mass_kg * c1 @ c1 + 0.5 * w1 @ J1 @ w1 + 0.5 * m * v @ v
+    np.testing.assert_allclose(P1, P0, atol=1e-12)
+    np.testing.assert_allclose(L1, L0, atol=1e-12)
+    assert E1 == pytest.approx(E0, rel=1e-12) and np.linalg.norm(w) > 0.5
+
+
+def test_release_tilt_restores_the_old_fixed_tilt_rule():
+    """impact.release_tilt_deg set: the sphere ignores the friction cone and lets go only past
+    that tilt (the rule before contact mechanics)."""
+    for tilt, lets_go in ((80.0, False), (100.0, True)):
+        plant, hit, ext = plate_with_sphere(tilt, 0.1, release_tilt_deg=90.0)
+        plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.release_reason == "tilt") == lets_go and hit.captured != lets_go
