@@ -112,3 +112,23 @@ def test_plant_core_is_warning_free_c99():
     r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
                         "-Wshadow", "-O2", "-c", str(src), "-o", "/dev/null"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_closed_loop_runs_are_the_same_with_the_c_core_and_the_python_plant():
+    """The whole pipeline (sensors, estimator, controller) on either engine: the same flight."""
+    from sim.run import run
+    kw = dict(duration_s=2.0, overrides={"impact.height_m": "2"})
+    a, b = run("impact", plant="python", **kw), run("impact", plant="builtin", **kw)
+    assert a.metrics["plant"] == "python" and b.metrics["plant"] == "builtin"
+    np.testing.assert_allclose(b.log.motors, a.log.motors, rtol=0, atol=1e-6)
+    for key in ("max_tilt_error_deg", "eso_peak_rad_s2", "altitude_loss_m"):
+        assert b.metrics[key] == pytest.approx(a.metrics[key], rel=1e-9, abs=1e-12), key
+    assert b.metrics["flips"] == a.metrics["flips"] and a.metrics["flips"]      # the 2 m compliant flip
+
+
+def test_a_landed_start_takes_off_to_the_set_altitude():
+    from sim.run import run
+    res = run("hover", overrides={"sim.start_landed": "true", "sim.altitude_m": "2"}, duration_s=4.0)
+    pz = res.log["pz"]
+    assert pz[0] == pytest.approx(0.0, abs=1e-9) and not res.metrics["crashed"]
+    assert abs(pz[-1] - 2.0) < 0.1
