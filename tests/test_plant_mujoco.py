@@ -122,7 +122,8 @@ def test_restitution_maps_to_the_damping_ratio_of_a_linear_contact():
     assert damping_ratio(0.0) == 1.0
 
 
-def test_a_non_finite_command_ends_the_mujoco_flight_instead_of_a_silent_reset():
+def test_a_non_finite_command_ends_the_mujoco_flight_instead_of_a_silent_reset(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)          # MuJoCo logs its warning to ./MUJOCO_LOG.TXT
     s0 = PlantState.hover(PP, p_m=(0.0, 0.0, 10.0))
     pl = MujocoPlant(PP, s0)
     pl.step([float("nan")] * 4, 0.002)
