@@ -1,5 +1,9 @@
 """The simulated vehicle: a 6-DOF rigid body driven by four bidirectional rotors (eqs. 1-3).
 
+This is the readable reference. sim/plant_c.py runs the same model with its hot loop in C
+(sim/plant_core.c; the default of `bdq sim`, equal to this to 1e-9); sim/plant_mujoco.py is the
+same vehicle in an independent engine (MuJoCo).
+
 Equations (world ENU z-up, body FLU, q w-first Hamilton body->world, R = R(q)):
     m dv/dt     = R (sum_i h_i e_z) + f_ext + m g,            g = (0, 0, -9.81)       (eq. 1)
     I dOmega/dt = sum_i d_i x (h_i e_z) - s_i kappa h_i e_z + tau_ext - Omega x I Omega  (eq. 2)

@@ -58,6 +58,10 @@ class _CRotors:
     def speeds(self) -> list[float]:
         return list(self._p._s.speed)
 
+    @speeds.setter
+    def speeds(self, w: Sequence[float]) -> None:
+        self._p._s.speed = [float(x) for x in w]
+
     @property
     def hold_left_s(self) -> list[float]:
         return list(self._p._s.hold)

@@ -7,6 +7,8 @@ One tick = one attitude period: the controller sees the state estimate made from
 newest samples (sim/estimator.py: gyro-propagated, delay-compensated motion capture, as PX4's
 EKF2 output; with the data ages), its command is held over the tick while the plant integrates
 (RK4 substeps), and one log row is recorded. A crash is a result (crashed: true), not an error.
+The plant (`--plant`, `run(plant=...)`, PLANTS) is the built-in model with its C core (default),
+the same model in Python, or MuJoCo; metrics.json records which.
 """
 from __future__ import annotations
 
