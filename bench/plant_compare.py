@@ -46,6 +46,20 @@ def open_loop(substep_div: float = 1.0, ticks: int = 1000, seed: int = 1) -> dic
             "max_abs_diff_v_m_s": worst[1], "max_abs_diff_q": worst[2], "max_abs_diff_omega_rad_s": worst[3]}
 
 
+def closed_loop_flips(duration_s: float = 6.0) -> dict:
+    """bdq sim flips (no contact) on both plants, same seed: how far the closed loops drift apart."""
+    from sim.metrics import tilt_error_rad
+    from sim.run import run
+    a, b = (run("flips", duration_s=duration_s, plant=pl) for pl in ("builtin", "mujoco"))
+    n = min(len(a.log), len(b.log))
+    dp = np.abs(a.log.data[:n, 1:4] - b.log.data[:n, 1:4]).max()
+    dtilt = np.degrees(np.abs(tilt_error_rad(a.log)[:n] - tilt_error_rad(b.log)[:n])).max()
+    return {"sim_s": n * a.log.dt_s, "flips": [len(a.metrics["flips"]), len(b.metrics["flips"])],
+            "max_abs_diff_p_m": float(dp), "max_abs_diff_tilt_error_deg": float(dtilt),
+            "altitude_drop_per_flip_m": [a.metrics.get("altitude_drop_per_flip_m"),
+                                         b.metrics.get("altitude_drop_per_flip_m")]}
+
+
 def impact(height_m: float, plant: str, seed: int) -> tuple[dict, object]:
     from sim.metrics import tilt_error_rad
     from sim.run import run
@@ -75,6 +89,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     nc = [open_loop(1.0), open_loop(2.0)]
+    cl = closed_loop_flips()
+    print(cl)
     rows, curves = [], {}
     for h in args.heights:
         for pl in ("builtin", "mujoco"):
@@ -83,7 +99,7 @@ def main(argv=None) -> int:
                 rows.append(r)
                 curves[(h, pl, s)] = c
                 print(r)
-    doc = {"no_contact": nc, "impacts": rows}
+    doc = {"no_contact": nc, "closed_loop_flips": cl, "impacts": rows}
     (args.out / "plant_compare.json").write_text(json.dumps(doc, indent=2) + "\n")
 
     L = ["# Built-in plant vs MuJoCo", "",
@@ -96,6 +112,9 @@ def main(argv=None) -> int:
                  f"{r['max_abs_diff_q']:.1e} | {r['max_abs_diff_omega_rad_s']:.1e} |")
     L += ["", "Halving the substep divides the difference by ~4 (second order: MuJoCo's RK4 combines the "
           "stage angular velocities into one rotation); the built-in RK4 alone converges at fourth order.", "",
+          f"Closed loop, `bdq sim flips` ({cl['sim_s']:.0f} s, {cl['flips'][0]} / {cl['flips'][1]} flips, same seed): "
+          f"largest position difference {cl['max_abs_diff_p_m']:.1e} m, tilt error "
+          f"{cl['max_abs_diff_tilt_error_deg']:.1e} deg.", "",
           "## Sphere impacts (1 kg, the config's hit point on the front edge)", "",
           "Per height and plant: median over the seeds [min–max]. *On frame*: from the first contact to the "
           "moment the sphere leaves the frame (built-in: the contact-mechanics release; MuJoCo: its last "
