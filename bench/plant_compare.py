@@ -132,7 +132,7 @@ def main(argv=None) -> int:
             rs = [r for r in rows if r["height_m"] == h and r["plant"] == pl]
             reasons = sorted({str(r["release_reason"]) for r in rs if r["released_s"] is not None})
             L.append(f"| {h:g} m | {pl} | {stat([r['on_frame_s'] for r in rs], '.3f')} | "
-                     f"{', '.join(reasons) if pl == 'builtin' else 'rolls/slides off'} | "
+                     f"{(', '.join(reasons) or 'stays on') if pl == 'builtin' else 'rolls/slides off'} | "
                      f"{stat([r['max_tilt_error_deg'] for r in rs], '.1f')} | {stat([r['recovery_time_s'] for r in rs])} | "
                      f"{stat([r['altitude_loss_m'] for r in rs])} | {stat([r['eso_peak_rad_s2'] for r in rs], '.0f')} | "
                      f"{'/'.join(str(r['flips']) for r in rs)} | {sum(r['crashed'] for r in rs)}/{len(rs)} |")
