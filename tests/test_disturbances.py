@@ -255,3 +255,116 @@ def test_captured_sphere_lets_go_past_release_tilt_conserving_momentum():
         plant.com_position, plant.com_velocity) + m * np.cross(x, v)
     np.testing.assert_allclose(p_after, p_before, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(L_after, L_before, rtol=1e-12, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- release by contact mechanics
+class _Support:
+    """Holds the vehicle (and whatever rides on it) against gravity, plus an extra world force:
+    the composite then moves with a_C = extra / M (no torque about C)."""
+
+    def __init__(self, extra_N=(0.0, 0.0, 0.0)):
+        self.extra = np.asarray(extra_N, float)
+
+    def wrench(self, plant):
+        f = np.array([0.0, 0.0, plant.mass_kg * GRAVITY_M_S2]) + self.extra
+        return ExternalWrench(force_world_N=tuple(f.tolist()))
+
+    def after_substep(self, plant):
+        return None
+
+
+def plate_with_sphere(tilt_deg, mu, extra_N=(0.0, 0.0, 0.0), point=(0.1, 0.05), **impact_kw):
+    """A vehicle tilted by tilt_deg about x, at rest, rotors off, held still by _Support, with
+    a 1 kg sphere resting on its disc (normal = b3) at a body point: the captured state."""
+    a = math.radians(tilt_deg) / 2.0
+    plant = Plant(PP, PlantState(0.0, np.array([0.0, 0.0, 3.0]), np.zeros(3),
+                                 np.array([math.cos(a), math.sin(a), 0.0, 0.0]), np.zeros(3), np.zeros(4)))
+    imp = ImpactParams(friction_coeff=mu, **impact_kw)
+    hit = SphereImpact(imp, PP)
+    r = np.array([point[0], point[1], imp.radius_m])
+    plant.attach_point_mass(imp.mass_kg, r)
+    hit.hold(plant, r, (0.0, 0.0, 1.0))
+    from sim.disturbances import Combined
+    return plant, hit, Combined(_Support(extra_N), hit)
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.5, 1.0])
+def test_sphere_on_a_still_tilted_plate_slides_exactly_when_tan_tilt_exceeds_mu(mu):
+    """Closed form: a sphere resting on a plate held still feels F = -m g; it stays while
+    m g sin(tilt) <= mu m g cos(tilt), i.e. it slides exactly when tan(tilt) > mu."""
+    crit = math.degrees(math.atan(mu))
+    for tilt, slides in ((crit - 0.5, False), (crit + 0.5, True)):
+        plant, hit, ext = plate_with_sphere(tilt, mu)
+        if not slides:   # held still: the plate carries the weight, F = -m g
+            plant.step([0.0] * 4, 0.002, ext)
+            np.testing.assert_allclose(hit.contact_force_N(plant), [0.0, 0.0, GRAVITY_M_S2], atol=1e-9)
+        for _ in range(50):
+            plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.released_s is not None) == slides, (tilt, mu)
+        if slides:
+            assert hit.release_reason == "slide" and hit.released_s == pytest.approx(0.0005)
+            assert plant.mass_kg == pytest.approx(PP.mass_kg)
+        else:
+            assert hit.captured and plant.mass_kg == pytest.approx(PP.mass_kg + 1.0)
+
+
+def test_sphere_lifts_off_when_the_frame_accelerates_down_faster_than_gravity():
+    """F_n = m (a - g) . n: pushing the level frame down at more than g makes F_n < 0 (the frame
+    would have to pull the sphere): it lets go at once; pushing it down slower keeps it."""
+    for a_down, lets_go in ((1.2 * GRAVITY_M_S2, True), (0.8 * GRAVITY_M_S2, False)):
+        M = PP.mass_kg + 1.0
+        plant, hit, ext = plate_with_sphere(0.0, 0.5, extra_N=(0.0, 0.0, -M * a_down))
+        for _ in range(5):
+            plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.release_reason == "lift-off") == lets_go
+        assert hit.captured != lets_go
+
+
+def test_released_sphere_slides_off_the_frame_and_does_not_pass_through_it():
+    """After a slide release on a steep still plate (60 deg, mu 0.5) the free sphere keeps
+    pressing on the disc: it slides down along it (never below it) and leaves over the rim."""
+    plant, hit, ext = plate_with_sphere(60.0, 0.5, point=(0.0, 0.0))
+    above, left = [], False
+    for _ in range(200):
+        plant.step([0.0] * 4, 0.002, ext)
+        if hit.ball is not None:
+            b = plant.to_body(hit.ball.x_m)
+            if math.hypot(b[0], b[1]) < PP.disc_radius_m - hit.params.radius_m:   # well inside the rim
+                above.append(float(b[2]))
+            else:
+                left = True
+    assert hit.release_reason == "slide" and hit.sliding_contacts > 10 and left
+    assert min(above) > 0.98 * hit.params.radius_m   # inside the rim the centre stays a radius above it
+    # frictionless slide down the 60 deg plate: along-plate acceleration g sin(60)
+    assert hit.ball is None or np.linalg.norm(hit.ball.v_m_s) > 0.5 * GRAVITY_M_S2 * math.sin(math.radians(60)) * 0.2
+
+
+def test_release_conserves_momentum_and_kinetic_energy_of_a_spinning_composite():
+    """Letting go is impulse-free: the sphere leaves with its point's velocity, so linear and
+    angular momentum and the kinetic energy of body + sphere are the same before and after."""
+    plant, hit, ext = plate_with_sphere(10.0, 0.5)
+    plant.apply_impulse([0.3, -0.2, 0.5], plant.to_world([0.1, -0.1, 0.0]))   # spin and move it
+    M, c = plant.mass_kg, plant.com_velocity
+    J_c = plant.inertia_com_kg_m2
+    w = plant.omega
+    R = plant.rotation()
+    P0 = M * c
+    L0 = R @ J_c @ w + M * np.cross(plant.com_position, c)
+    E0 = 0.5 * M * c @ c + 0.5 * w @ J_c @ w
+    m, x, v = plant.detach_point_mass()
+    c1, w1, J1 = plant.com_velocity, plant.omega, plant.inertia_com_kg_m2
+    P1 = plant.mass_kg * c1 + m * v
+    L1 = R @ J1 @ w1 + plant.mass_kg * np.cross(plant.com_position, c1) + m * np.cross(x, v)
+    E1 = 0.5 * plant.mass_kg * c1 @ c1 + 0.5 * w1 @ J1 @ w1 + 0.5 * m * v @ v
+    np.testing.assert_allclose(P1, P0, atol=1e-12)
+    np.testing.assert_allclose(L1, L0, atol=1e-12)
+    assert E1 == pytest.approx(E0, rel=1e-12) and np.linalg.norm(w) > 0.5
+
+
+def test_release_tilt_restores_the_old_fixed_tilt_rule():
+    """impact.release_tilt_deg set: the sphere ignores the friction cone and lets go only past
+    that tilt (the rule before contact mechanics)."""
+    for tilt, lets_go in ((80.0, False), (100.0, True)):
+        plant, hit, ext = plate_with_sphere(tilt, 0.1, release_tilt_deg=90.0)
+        plant.step([0.0] * 4, 0.002, ext)
+        assert (hit.release_reason == "tilt") == lets_go and hit.captured != lets_go
