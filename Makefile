@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim firmware wcet fixtures clean
 
 all: build
 
@@ -36,8 +36,18 @@ build: $(STAMP)
 
 # test regenerates into a temporary folder and compares (codegen-check) instead of overwriting
 # generated/, so a stale generated/ fails here rather than being silently refreshed.
-test: codegen-check build
+test: codegen-check build peers
 	$(PY) -m pytest -q
+
+# The fast tier (a few minutes): Python + the cffi build, no cross toolchain, no C++ module
+# builds, no closed-loop scenario runs, no network. Markers: pyproject.toml [tool.pytest].
+test-fast: build
+	$(PY) -m pytest -q -m "not toolchain and not slow and not network"
+
+# Install step of the peer solvers the benchmark tests compare against (pip into .cache/peers;
+# the only network access, so that no test reaches the network).
+peers: $(STAMP)
+	$(PY) -c "from bench import peers; peers.daqp_sources(); peers.qpoases_prefix(); peers.acados_install()"
 
 demo: codegen build
 	$(BDQ) demo --out out/demo

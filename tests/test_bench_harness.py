@@ -89,6 +89,9 @@ def test_random_sets_and_condensing_harness(default, prob, tmp_path):
     assert c["bit_exact_vs_set"] and c["K"] == 12 and c["host_us"]["median"] > 0
 
 
+@pytest.mark.toolchain
+@pytest.mark.network
+@pytest.mark.slow
 def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
     from bench import m7
     why = m7.available()

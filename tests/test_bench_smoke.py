@@ -11,6 +11,8 @@ from bench.qpdata import (QPSet, export_bin, generate_random_set, load_qpset, ma
                           save_qpset, BIN_MAGIC)
 from bench.reference import compute_reference, verify_solution
 
+pytestmark = [pytest.mark.toolchain, pytest.mark.network, pytest.mark.slow]
+
 K = 8
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -10,7 +11,6 @@ from pathlib import Path
 
 import pytest
 
-from codegen import render
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
@@ -31,8 +31,19 @@ def test_codegen_check_byte_identical(tmp_path):
         assert (GEN / name).read_bytes() == (out / name).read_bytes(), f"generated/{name} differs from codegen"
 
 
-def test_render_is_deterministic(cfg):
-    assert render.render(cfg) == render.render(cfg)
+def test_render_is_deterministic_across_processes_and_hash_seeds(tmp_path):
+    """Two codegen processes with different string-hash seeds (set iteration order, dict
+    orders built from sets) and different output folders write the same bytes."""
+    outs = []
+    for seed in ("0", "4242"):
+        out = tmp_path / f"gen-{seed}"
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT,
+                       capture_output=True, env=env)
+        outs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
+    assert outs[0].keys() == outs[1].keys() and len(outs[0]) > 1
+    for name in outs[0]:
+        assert outs[0][name] == outs[1][name], f"{name} depends on the hash seed"
 
 
 def test_manifest_hashes(cfg):
@@ -60,6 +71,7 @@ def test_generated_compiles_gcc(tmp_path, is_float):
     _compile("gcc", FLAGS + [f"-DBDQ_REAL_IS_FLOAT={is_float}"], GEN, tmp_path)
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("is_float", [0, 1])
 def test_generated_compiles_arm(tmp_path, is_float):
     cc = shutil.which("arm-none-eabi-gcc")

@@ -26,7 +26,8 @@ from firmware_shim.m7 import harness as h  # noqa: E402
 _missing = h.toolchain_missing_reason()
 if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":  # set by .ci/run
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the M7 harness cannot run: {_missing}")
-pytestmark = pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
+              pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
 
 N_CHOL = 20
 DESIGN_CHOL_REF = 10_257  # DESIGN.md §9, 20x20 double Cholesky on the emulated M7

@@ -33,6 +33,8 @@ from firmware_shim.host.sitl import Px4ModuleInLoop  # noqa: E402
 from sim import frames  # noqa: E402
 from sim.controller import Controller  # noqa: E402
 
+pytestmark = [pytest.mark.slow]
+
 DT = 0.002
 HOVER = (0.0, 0.0, 1.0)
 BAD_DT, BAD_GYRO, BAD_ATT, BAD_POS, BAD_SP, BAD_SPEED = 1, 2, 4, 8, 16, 32

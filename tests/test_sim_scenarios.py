@@ -20,6 +20,8 @@ from sim.run import run
 
 from pymavlink import mavutil  # noqa: E402
 
+pytestmark = [pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parents[1]
 ALT = 5.0  # configs/paper.toml [sim] altitude_m
 

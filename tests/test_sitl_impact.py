@@ -8,6 +8,8 @@ import pytest
 
 from sim import run as run_mod
 
+pytestmark = [pytest.mark.slow]
+
 DURATION_S = 2.6   # impact at 1.0 s, then 1.6 s of recovery
 
 

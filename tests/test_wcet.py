@@ -39,7 +39,8 @@ from firmware_shim.m7 import harness, wcet  # noqa: E402
 _missing = harness.toolchain_missing_reason()
 if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the M7 harness cannot run: {_missing}")
-pytestmark = pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
+              pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
 
 TICK_BUDGET = wcet.TICK_BUDGET  # 150,000 instructions: DESIGN.md section 8, the attitude tick
 # The position tick: 1.3 x the worst measured over every tick of the four recordings (float,
