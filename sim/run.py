@@ -22,6 +22,7 @@ import numpy as np
 
 from codegen import config as config_mod
 from sim import sim_config
+from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
 from sim.flightlog import FlightLog, FlightLogRecorder
 from sim.plant import Plant, PlantState
@@ -29,7 +30,7 @@ from sim.estimator import Estimator
 from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
-CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
+CONTROLLERS = registry.names()   # sim/controllers/registry.py
 DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
@@ -74,23 +75,9 @@ def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParam
 
 
 def make_controller(name: str, cfg):
-    """The controller under test (lazy imports: baselines and the module are optional)."""
-    from sim.controller import Controller
-    if name == "proposed":
-        return Controller()
-    if name == "no-eso":
-        return Controller(eso=False)
-    if name == "no-flip":
-        return Controller(flip=False)
-    if name == "one-way":
-        return Controller(reversible=False)
-    if name in ("lee", "px4"):
-        from sim import baselines
-        return baselines.make_controller(name, cfg)
-    if name == "px4-module":
-        from firmware_shim.host.sitl import Px4ModuleInLoop
-        return Px4ModuleInLoop()
-    raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    """The controller under test, from the registry (a module-level name: `bdq demo`'s profile
+    run wraps it)."""
+    return registry.make(name, cfg)
 
 
 class SetupError(ValueError):

@@ -1,35 +1,4 @@
-"""Baseline controllers flown on the same plant and the same generated allocator as the proposed one.
-
-Both baselines have the step(...) signature of `sim.controller.Controller` and return its
-`StepOutput` (eso_accel_rad_s2 = 0, mode = 0, flip = 0, no QPs), so the scenario runner swaps
-them in (`make_controller`). They compute u_flat = [tau_x, tau_y, tau_z, T] in Python and hand it
-to the generated allocator `bdq_alloc` (eqs. 3-7, tilt > thrust > yaw), exactly like the
-proposed controller: same plant, same allocator, same saturation priority. PX4's own mixer
-(control_allocator + its desaturation) is deliberately NOT reproduced.
-
-Frames as everywhere in sim/: world ENU z-up, body FLU, q w-first Hamilton body->world.
-
-LeeController -- Lee, Leok, McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3)",
-CDC 2010, eqs. (15)-(16), written for z up:
-    e_x = x - x_d, e_v = v - v_d
-    F   = -k_x e_x - k_v e_v + m g e3 + m a_d                 (a_d = 0: no acceleration setpoint)
-    b3_d = F / |F|,  b1_c = (cos psi_d, sin psi_d, 0),  b2_d = b3_d x b1_c / |.|,  b1_d = b2_d x b3_d
-    e_R = 1/2 vee(R_d^T R - R^T R_d),  e_Omega = Omega - R^T R_d Omega_d
-    M   = -k_R e_R - k_Omega e_Omega + Omega x J Omega - J (Omega^ R^T R_d Omega_d - R^T R_d Omega_d')
-    f   = F . R e3    (may be < 0 on a bidirectional vehicle when reversible; else clamped at 0)
-  Omega_d = vee(R_d^T R_d') is computed analytically from F' = -k_x e_v - k_v a, with the
-  acceleration a = f R e3 / m - g e3 of the model and the last allocated thrust (a step set point
-  has no derivative; a numerical derivative of R_d would spike); Omega_d' is taken as 0.
-  Omega_d matters: without it (feedforward=False) the paper's gains limit-cycle here (the
-  attitude loop's slow pole, 4 rad/s at k_R = 8.81, k_Omega = 2.54, sits on the position
-  bandwidth); with it a 30 deg tilt or a 1 m step settle.
-  Gains: the paper's numerical example (Sec. V) was for J = diag(0.0820, 0.0845, 0.1377) kg m^2,
-  practically this vehicle's diag(0.083, 0.083, 0.1):
-  k_x = 16 m, k_v = 5.6 m (per kg: omega_n 4 rad/s, zeta 0.7), k_R = 8.81, k_Omega = 2.54 --
-  used as they are (k_x = 36.8 N/m, k_v = 12.88 N s/m for m = 2.3 kg). The paper has no
-  saturation; here the allocator saturates (tilt first).
-
-Px4CascadeController -- PX4's multicopter cascade (PX4-Autopilot, read from its source):
+"""Px4CascadeController -- PX4's multicopter cascade (PX4-Autopilot, read from its source):
   mc_pos_control/PositionControl/PositionControl.cpp (P position -> velocity set point, PID on
   velocity -> acceleration, _accelerationControl: tilt limit ControlMath::limitTilt, hover-thrust
   scaling, MPC_THR_MIN, vertical-priority thrust limiting with MPC_THR_XY_MARG, vertical
@@ -73,49 +42,28 @@ Px4CascadeController -- PX4's multicopter cascade (PX4-Autopilot, read from its 
   Saturation feedback for the rate integrator: the allocator's unallocated torque
   (u_request - u_applied), one tick late, as control_allocator_status reaches mc_rate_control.
 
-Bad input is handled like the generated step (bdq_controller.c): same bad_input bits and status
-codes; no usable gyro/attitude: hold the last command for failsafe.hold_s, then level, zero
-torque, failsafe.thrust_fraction_of_weight of m g; bad position: the last position-loop output;
-bad set point: the last good one; bad dt: clamped. No NaN ever reaches the motors.
+The shared input checks, failsafe and allocation: sim/controllers/base.py.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
-from sim.controller import BAD_INPUT_BITS, Components, StepOutput
+from sim.controllers.base import E3 as _E3
+from sim.controllers.base import BaselineController, VehicleModel
+from sim.frames import enu_to_ned, ned_to_enu, quat_conj, quat_mul, quat_to_rotmat
 
 FLT_EPSILON = 1.1920929e-07
-QUAT_NORM_TOL = 0.05            # as BDQ_QUAT_NORM_TOL in the generated step
-_E3 = np.array([0.0, 0.0, 1.0])
 
 
-# ------------------------------------------------------------------------------ small math
-def hat(v) -> np.ndarray:
-    """The skew matrix: hat(a) b = a x b."""
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def vee(S) -> np.ndarray:
-    """Inverse of hat for a skew matrix."""
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
-
-
-def quat_to_rotmat(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def rotmat_to_quat(R) -> np.ndarray:
-    """Unit quaternion (w-first) of a rotation matrix (Shepperd; as matrix::Quaternion(Dcm))."""
+# ------------------------------------------------------------------------------ PX4's matrix library
+def px4_quat_from_dcm(R) -> np.ndarray:
+    """matrix::Quaternion(const Dcm &): unit quaternion (w-first) of a rotation matrix with PX4's
+    branch order (Shepperd), so its sign follows PX4 -- sim.frames.rotmat_to_quat gives the same
+    rotation with w >= 0 (tests/test_baselines.py)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0.0:
         t = math.sqrt(1.0 + tr)
@@ -132,19 +80,6 @@ def rotmat_to_quat(R) -> np.ndarray:
     q = np.array(q)
     return q / np.linalg.norm(q)
 
-
-def qmul(a, b) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw])
-
-
-def qinv(q) -> np.ndarray:
-    """Inverse of a unit quaternion (its conjugate)."""
-    return np.array([q[0], -q[1], -q[2], -q[3]])
 
 
 def qcanonical(q) -> np.ndarray:
@@ -198,287 +133,6 @@ def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
     b1 = b1 / np.linalg.norm(b1)
     b2 = np.cross(b3, b1)
     return np.column_stack([b1, b2, b3])
-
-
-# ------------------------------------------------------------------------------ the vehicle
-@dataclass(frozen=True)
-class VehicleModel:
-    """What a baseline knows of the vehicle (from the controller config, like codegen)."""
-    mass_kg: float
-    inertia: np.ndarray
-    max_rotor_thrust_N: float          # h_max = c_t+ w_max^2
-    arm_m: float                       # largest horizontal motor distance
-    yaw_moment_per_thrust_m: float
-    reversible: bool
-    dt_s: float
-    dt_min_s: float
-    dt_max_s: float
-    gyro_timeout_s: float
-    pose_timeout_s: float
-    position_every_n_ticks: int
-    failsafe_hold_s: float
-    failsafe_thrust_fraction: float
-
-    @staticmethod
-    def from_config(cfg, reversible: bool | None = None) -> "VehicleModel":
-        d = np.array(cfg.vehicle.motor_positions_m)
-        return VehicleModel(
-            mass_kg=cfg.vehicle.mass_kg, inertia=cfg.vehicle.inertia,
-            max_rotor_thrust_N=cfg.max_thrust_pos_N(),
-            arm_m=float(np.max(np.hypot(d[:, 0], d[:, 1]))),
-            yaw_moment_per_thrust_m=cfg.rotor.yaw_moment_per_thrust_m,
-            reversible=cfg.rotor.reversible if reversible is None else bool(reversible),
-            dt_s=cfg.control.dt_s, dt_min_s=cfg.control.dt_min_s, dt_max_s=cfg.control.dt_max_s,
-            gyro_timeout_s=cfg.control.gyro_timeout_s, pose_timeout_s=cfg.control.pose_timeout_s,
-            position_every_n_ticks=cfg.control.position_every_n_ticks,
-            failsafe_hold_s=cfg.failsafe.hold_s,
-            failsafe_thrust_fraction=cfg.failsafe.thrust_fraction_of_weight)
-
-    @property
-    def weight_N(self) -> float:
-        return self.mass_kg * GRAVITY_M_S2
-
-
-def _finite(x, n: int) -> bool:
-    try:
-        a = np.asarray(x, dtype=float).ravel()
-    except (TypeError, ValueError):
-        return False
-    return a.size == n and bool(np.all(np.isfinite(a)))
-
-
-def _age_ok(age, timeout: float) -> bool:
-    return age is not None and math.isfinite(age) and 0.0 <= age <= timeout
-
-
-class _Baseline:
-    """Input checks, failsafe, allocation and the StepOutput, shared by the baselines.
-
-    step(...) takes the arguments of sim.controller.Controller.step; mode_request and flip_axis
-    are accepted and ignored (no flips), motor_speed_rad_s is checked but not used."""
-
-    def __init__(self, vehicle: VehicleModel, precision: str = "double"):
-        self.vehicle = vehicle
-        self.reversible = vehicle.reversible
-        self.alloc = Components(precision)
-        self._tick = 0
-        self._unusable_s = 0.0
-        self._sp = (np.zeros(3), np.zeros(3), 0.0)
-        self._have_sp = False
-        self.motor_cmd_rad_s = np.zeros(4)
-        self.u_applied = np.zeros(4)
-        self.u_request = np.zeros(4)
-        self.alloc_alpha = 1.0
-        self.alloc_beta = 1.0
-
-    # --- to implement
-    def _control(self, dt, q, R, omega, pos, vel, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick):
-        """-> (u_flat_request, b3_d, u_tran_N, pos_solved)"""
-        raise NotImplementedError
-
-    def _after_alloc(self, u_req: np.ndarray, u_app: np.ndarray) -> None:
-        """Saturation feedback hook."""
-
-    # --- the step
-    def _command(self, u_req) -> None:
-        u_req = np.asarray(u_req, float)
-        st, w, ua, al, be = self.alloc.alloc(u_req, self.reversible)
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(ua))):
-            w, ua = self.motor_cmd_rad_s.copy(), self.u_applied.copy()     # never send NaN
-        self.motor_cmd_rad_s, self.u_applied, self.u_request = w, ua, u_req.copy()
-        self.alloc_alpha, self.alloc_beta = al, be
-
-    def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
-             vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
-             flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None) -> StepOutput:
-        veh = self.vehicle
-        bad = 0
-        try:
-            dt = float(dt_s)
-        except (TypeError, ValueError):
-            dt = math.nan
-        if not (math.isfinite(dt) and veh.dt_min_s <= dt <= veh.dt_max_s):
-            bad |= BAD_INPUT_BITS["dt"]
-            dt = min(max(dt, veh.dt_min_s), veh.dt_max_s) if math.isfinite(dt) else veh.dt_s
-        if _finite(pos_sp_m, 3) and _finite(vel_sp_m_s, 3) and _finite([yaw_sp_rad], 1):
-            self._sp = (np.asarray(pos_sp_m, float).copy(), np.asarray(vel_sp_m_s, float).copy(), float(yaw_sp_rad))
-            self._have_sp = True
-        else:
-            bad |= BAD_INPUT_BITS["setpoint"]
-        rate_ok = _finite(omega_rad_s, 3) and _age_ok(gyro_age_s, veh.gyro_timeout_s)
-        att_ok = _finite(q_wxyz, 4) and _age_ok(pose_age_s, veh.pose_timeout_s)
-        qn = float(np.linalg.norm(np.asarray(q_wxyz, float))) if att_ok else 0.0
-        att_ok = att_ok and abs(qn - 1.0) < QUAT_NORM_TOL
-        pos_ok = att_ok and _finite(pos_m, 3) and _finite(vel_m_s, 3)
-        if not rate_ok:
-            bad |= BAD_INPUT_BITS["gyro"]
-        if not att_ok:
-            bad |= BAD_INPUT_BITS["attitude"]
-        if not pos_ok:
-            bad |= BAD_INPUT_BITS["position"]
-        if motor_speed_rad_s is not None and not _finite(motor_speed_rad_s, 4):
-            bad |= BAD_INPUT_BITS["motor_speed"]
-
-        if not (rate_ok and att_ok):
-            self._unusable_s += dt
-            if self._unusable_s > veh.failsafe_hold_s:
-                self._command([0.0, 0.0, 0.0, veh.failsafe_thrust_fraction * veh.weight_N])
-            self._tick += 1
-            return self._output(2, bad, np.zeros(3), 0.0, np.zeros(3), False)
-        self._unusable_s = 0.0
-        status = 1 if bad else 0
-        q = np.asarray(q_wxyz, float) / qn
-        R = quat_to_rotmat(q)
-        omega = np.asarray(omega_rad_s, float)
-        pos_sp, vel_sp, yaw_sp = self._sp if self._have_sp else (np.asarray(pos_m, float), np.zeros(3), 0.0)
-        position_tick = self._tick % max(1, self.position_every_n_ticks) == 0
-        u_req, b3_d, u_tran, solved = self._control(
-            dt, q, R, omega, np.asarray(pos_m, float) if pos_ok else None,
-            np.asarray(vel_m_s, float) if pos_ok else None, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick)
-        u_req = np.where(np.isfinite(u_req), u_req, 0.0)
-        self._command(u_req)
-        self._after_alloc(self.u_request, self.u_applied)
-        self._tick += 1
-        s = self.R_d.T @ R[:, 2]
-        tilt = math.atan2(math.hypot(s[0], s[1]), s[2])
-        return self._output(status, bad, s, tilt, u_tran, solved)
-
-    def _output(self, status, bad, s, tilt, u_tran, solved) -> StepOutput:
-        return make_step_output(
-            status=int(status), motor_cmd_rad_s=self.motor_cmd_rad_s.copy(), u_request=self.u_request.copy(),
-            u_applied=self.u_applied.copy(), eso_accel_rad_s2=np.zeros(3), s=np.asarray(s, float),
-            tilt_error_rad=float(tilt), u_tran_N=np.asarray(u_tran, float), mode=0, flip=0,
-            att_qp_status=0, att_qp_iterations=0, pos_qp_status=0, pos_qp_iterations=0,
-            pos_solved=bool(solved), bad_input=int(bad))
-
-
-# sizes of StepOutput's array fields a baseline has no value for (filled with zeros)
-_ZERO_FIELD_SIZES = {"f_xi_N": 3, "torque_box_N_m": 4}
-
-
-def make_step_output(**values) -> StepOutput:
-    """A sim.controller.StepOutput from the fields given; any other field of StepOutput (the
-    generated controller's internals a baseline does not have) is 0 / False / zeros."""
-    kw = {}
-    for f in dataclasses.fields(StepOutput):
-        if f.name in values:
-            kw[f.name] = values[f.name]
-            continue
-        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-        if "ndarray" in t:
-            kw[f.name] = np.zeros(_ZERO_FIELD_SIZES.get(f.name, 3))
-        elif "bool" in t:
-            kw[f.name] = False
-        elif "float" in t:
-            kw[f.name] = 0.0
-        else:
-            kw[f.name] = 0
-    return StepOutput(**kw)
-
-
-# ------------------------------------------------------------------------------ Lee 2010
-@dataclass(frozen=True)
-class LeeGains:
-    """Lee, Leok, McClamroch 2010, Sec. V: k_x = 16 m, k_v = 5.6 m, k_R = 8.81, k_Omega = 2.54."""
-    k_x_per_kg: float = 16.0          # k_x = 16 m  [N/m]
-    k_v_per_kg: float = 5.6           # k_v = 5.6 m [N s/m]
-    k_R: float = 8.81                 # [N m / rad]
-    k_Omega: float = 2.54             # [N m s / rad]
-
-
-def lee_attitude_error(R, R_d) -> np.ndarray:
-    """e_R = 1/2 vee(R_d^T R - R^T R_d) (Lee et al. 2010, eq. 10)."""
-    R = np.asarray(R, float)
-    R_d = np.asarray(R_d, float)
-    return 0.5 * vee(R_d.T @ R - R.T @ R_d)
-
-
-def lee_desired_rotation(b3_d, yaw_rad: float, b1_prev=None) -> np.ndarray:
-    """R_d = [b2_d x b3_d, b2_d, b3_d], b2_d = b3_d x b1_c / |b3_d x b1_c| (Lee et al. 2010).
-    b1_c parallel to b3_d (tilt of 90 deg towards the heading) has no b2_d: keep the previous b1."""
-    b3 = np.asarray(b3_d, float)
-    b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    c = np.cross(b3, b1c)
-    n = np.linalg.norm(c)
-    if n < 1e-6:
-        b1c = np.asarray(b1_prev, float) if b1_prev is not None else np.array([0.0, 0.0, -1.0])
-        c = np.cross(b3, b1c)
-        n = np.linalg.norm(c)
-        if n < 1e-6:
-            c = np.cross(b3, [0.0, 1.0, 0.0] if abs(b3[1]) < 0.9 else [1.0, 0.0, 0.0])
-            n = np.linalg.norm(c)
-    b2 = c / n
-    b1 = np.cross(b2, b3)
-    return np.column_stack([b1, b2, b3])
-
-
-class LeeController(_Baseline):
-    """Geometric SE(3) tracking control (Lee, Leok, McClamroch 2010) + the generated allocator."""
-
-    def __init__(self, vehicle: VehicleModel, gains: LeeGains = LeeGains(), *,
-                 position_every_n_ticks: int | None = None, feedforward: bool = True,
-                 precision: str = "double"):
-        super().__init__(vehicle, precision)
-        self.gains = gains
-        m = vehicle.mass_kg
-        self.k_x = gains.k_x_per_kg * m
-        self.k_v = gains.k_v_per_kg * m
-        self.J = np.array(vehicle.inertia, float)
-        self.feedforward = feedforward
-        self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
-                                       else int(position_every_n_ticks))
-        self.F_des = np.array([0.0, 0.0, vehicle.weight_N])
-        self.F_des_dot = np.zeros(3)
-        self.R_d = np.eye(3)
-        self.Omega_d = np.zeros(3)
-
-    def _control(self, dt, q, R, omega, pos, vel, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick):
-        solved = False
-        m = self.vehicle.mass_kg
-        if position_tick and pos_ok:
-            e_x = pos - pos_sp
-            e_v = vel - vel_sp
-            self.F_des = -self.k_x * e_x - self.k_v * e_v + self.vehicle.weight_N * _E3
-            # dF/dt along the model: e_x' = e_v, e_v' = a = f R e3 / m - g e3 (f: last allocated thrust)
-            a = self.u_applied[3] * R[:, 2] / m - GRAVITY_M_S2 * _E3
-            self.F_des_dot = -self.k_x * e_v - self.k_v * a
-            solved = True
-        n = np.linalg.norm(self.F_des)
-        b3_d = self.F_des / n if n > 1e-9 else _E3.copy()
-        self.R_d = lee_desired_rotation(b3_d, yaw_sp, self.R_d[:, 0])
-        if self.feedforward and n > 1e-9:
-            self.Omega_d = lee_desired_rate(self.R_d, self.F_des_dot / n, yaw_sp)
-        else:
-            self.Omega_d = np.zeros(3)
-        e_R = lee_attitude_error(R, self.R_d)
-        RtRd = R.T @ self.R_d
-        Wd_b = RtRd @ self.Omega_d                       # Omega_d in the body frame
-        e_W = omega - Wd_b
-        M = -self.gains.k_R * e_R - self.gains.k_Omega * e_W + np.cross(omega, self.J @ omega) \
-            - self.J @ np.cross(omega, Wd_b)            # Omega_d' = 0
-        f = float(self.F_des @ R[:, 2])
-        if not self.reversible:
-            f = max(f, 0.0)
-        return np.array([M[0], M[1], M[2], f]), b3_d, self.F_des.copy(), solved
-
-
-def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
-    """Omega_d = vee(R_d^T R_d') for R_d = lee_desired_rotation(F / |F|, yaw) with F' given
-    (as F' / |F|) and a constant heading: b3' = (I - b3 b3^T) F' / |F|, b2 = c / |c| with
-    c = b3 x b1_c, b1 = b2 x b3."""
-    b2, b3 = R_d[:, 1], R_d[:, 2]
-    b3_dot = F_dot_over_norm - b3 * float(b3 @ F_dot_over_norm)
-    b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    c = np.cross(b3, b1c)
-    nc = np.linalg.norm(c)
-    if nc < 1e-6:
-        return np.zeros(3)
-    c_dot = np.cross(b3_dot, b1c)
-    b2_dot = (c_dot - b2 * float(b2 @ c_dot)) / nc
-    b1_dot = np.cross(b2_dot, b3) + np.cross(b2, b3_dot)
-    A = R_d.T @ np.column_stack([b1_dot, b2_dot, b3_dot])
-    return 0.5 * vee(A - A.T)
 
 
 # ------------------------------------------------------------------------------ PX4 pieces
@@ -582,22 +236,22 @@ class Px4AttitudeControl:
     def update(self, q, qd, yawspeed_sp: float = 0.0) -> np.ndarray:
         q = np.asarray(q, float)
         qd = np.asarray(qd, float) / np.linalg.norm(qd)
-        e_z = quat_to_rotmat(q)[:, 2]
-        e_z_d = quat_to_rotmat(qd)[:, 2]
+        e_z = quat_to_rotmat(q, normalize=False)[:, 2]
+        e_z_d = quat_to_rotmat(qd, normalize=False)[:, 2]
         qd_red = quat_from_two_vectors(e_z, e_z_d)
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
             qd_red = qd                       # opposite thrust directions: full attitude
         else:
-            qd_red = qmul(qd_red, q)          # world-frame tilt error applied to q
-        qd_dyaw = qcanonical(qmul(qinv(qd_red), qd))
+            qd_red = quat_mul(qd_red, q)          # world-frame tilt error applied to q
+        qd_dyaw = qcanonical(quat_mul(quat_conj(qd_red), qd))
         c = min(max(qd_dyaw[0], -1.0), 1.0)
         s = min(max(qd_dyaw[3], -1.0), 1.0)
-        qd = qmul(qd_red, np.array([math.cos(self.yaw_w * math.acos(c)), 0.0, 0.0,
+        qd = quat_mul(qd_red, np.array([math.cos(self.yaw_w * math.acos(c)), 0.0, 0.0,
                                     math.sin(self.yaw_w * math.asin(s))]))
-        qe = qmul(qinv(q), qd)
+        qe = quat_mul(quat_conj(q), qd)
         eq = 2.0 * qcanonical(qe)[1:]
         rate_sp = eq * self.gain
-        rate_sp = rate_sp + quat_to_rotmat(q)[2, :] * yawspeed_sp     # q^-1 dcm_z * yawspeed
+        rate_sp = rate_sp + quat_to_rotmat(q, normalize=False)[2, :] * yawspeed_sp     # q^-1 dcm_z * yawspeed
         return np.clip(rate_sp, -self.rate_limit, self.rate_limit)
 
 
@@ -796,7 +450,7 @@ class Px4Gains:
                     lim_int=np.array(self.rate_int_lim) * s)
 
 
-class Px4CascadeController(_Baseline):
+class Px4CascadeController(BaselineController):
     """PX4's P position / PID velocity / P attitude (tilt priority) / PID rate cascade,
     normalised outputs mapped to SI u_flat, then the generated allocator."""
 
@@ -839,7 +493,7 @@ class Px4CascadeController(_Baseline):
             thr_enu = ned_to_enu(self.thr_sp_ned)
             self.thrust_norm = float(np.linalg.norm(thr_enu))
             self.R_d = desired_rotation_px4(thr_enu, yaw_sp)
-            self.q_d = rotmat_to_quat(self.R_d)
+            self.q_d = px4_quat_from_dcm(self.R_d)
             solved = True
         # VehicleAngularVelocity: filtered rate, filtered derivative of the rate
         if self._gyro_prev is None:
@@ -869,37 +523,7 @@ class Px4CascadeController(_Baseline):
         self.rate_control.set_saturation_status(un > FLT_EPSILON, un < -FLT_EPSILON)
 
 
-# ------------------------------------------------------------------------------ the factory
-CONTROLLER_NAMES = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way")
-_ONE_WAY_BASES = ("proposed", "lee", "px4")
-
-
-def make_controller(name: str, cfg, *, one_way: bool = False, one_way_base: str = "proposed",
-                    precision: str = "double"):
-    """The controller called `name` for the vehicle config `cfg`.
-
-    "proposed", "no-eso", "no-flip", "one-way": the generated controller (sim.controller.Controller)
-    with those flags; "lee", "px4": the baselines, whose allocator is reversible as
-    cfg.rotor.reversible says. One-way thrust for a baseline: `one_way=True` (with any name:
-    "lee", "px4", or the ablations, which then also lose reversal), or name "one-way" with
-    `one_way_base="lee"` / `"px4"` ("one-way" alone is the proposed controller, one-way)."""
-    if not isinstance(name, str) or name not in CONTROLLER_NAMES:
-        raise ValueError(f"controller: {name!r} is not one of {', '.join(CONTROLLER_NAMES)}")
-    if one_way_base not in _ONE_WAY_BASES:
-        raise ValueError(f"one_way_base: {one_way_base!r} is not one of {', '.join(_ONE_WAY_BASES)}")
-    if name == "one-way":
-        name, one_way = one_way_base, True
-    if name in ("lee", "px4"):
-        vehicle = VehicleModel.from_config(cfg, reversible=False if one_way else None)
-        if name == "lee":
-            return LeeController(vehicle, precision=precision)
-        return Px4CascadeController(vehicle, precision=precision)
-    from sim.controller import Controller
-    return Controller(precision, eso=name != "no-eso", flip=name != "no-flip",
-                      reversible=False if one_way else None)
-
-
-__all__ = ["LeeController", "LeeGains", "Px4CascadeController", "Px4Gains", "Px4PositionGains",
-           "Px4RateControl", "Px4AttitudeControl", "Px4PositionControl", "LowPassFilter2p", "VehicleModel",
-           "lee_attitude_error", "lee_desired_rotation", "desired_rotation_px4", "make_controller",
-           "CONTROLLER_NAMES"]
+def make(cfg, *, precision: str = "double", one_way: bool = False) -> Px4CascadeController:
+    """The registry's factory ("px4"): PX4's default gains scaled to this vehicle."""
+    return Px4CascadeController(VehicleModel.from_config(cfg, reversible=False if one_way else None),
+                                precision=precision)
