@@ -1,6 +1,9 @@
-"""Frame conventions and the ONE place where PX4's NED/FRD meets the project's ENU/FLU.
+"""Frame conventions, the project's one rotation/quaternion module for Python, and the ONE place
+where PX4's NED/FRD meets the project's ENU/FLU. (The plant's hot path inlines its rotation in
+float math, sim/plant.py, tested against this module; the PX4 cascade baseline ports PX4's own
+matrix-library conversions where their sign conventions matter, sim/controllers/px4_cascade.py.)
 
-Project convention (DESIGN.md §4): world ENU (x east, y north, z up), body FLU (x forward,
+Project convention (docs/design.md, frames): world ENU (x east, y north, z up), body FLU (x forward,
 y left, z up), thrust along +b3 for positive motor speed; quaternions w-first, Hamilton,
 body -> world (v_world = R(q) v_body).
 
@@ -36,6 +39,8 @@ __all__ = [
     "quat_normalize",
     "quat_to_rotmat",
     "rotmat_to_quat",
+    "hat",
+    "vee",
     "body_z_axis",
     "euler_zyx_from_quat",
 ]
@@ -113,9 +118,15 @@ def quat_frd_ned_to_flu_enu(q) -> np.ndarray:
     return quat_mul(quat_mul(quat_conj(_Q_T), q), _Q_F)
 
 
-def quat_to_rotmat(q) -> np.ndarray:
-    """Rotation matrix (..., 3, 3) of a (not necessarily unit) quaternion, w-first."""
-    q = quat_normalize(q)
+def quat_to_rotmat(q, *, normalize: bool = True) -> np.ndarray:
+    """Rotation matrix (..., 3, 3) of a quaternion, w-first; normalize=False for a quaternion
+    already of unit norm (the matrix of q as it is, one division fewer)."""
+    q = quat_normalize(q) if normalize else np.asarray(q, dtype=float)
+    if q.ndim == 1:   # one quaternion (every tick of the plant and the baselines): Python floats
+        w, x, y, z = q.tolist()
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     r = np.empty(q.shape[:-1] + (3, 3))
     r[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -149,6 +160,18 @@ def rotmat_to_quat(r) -> np.ndarray:
         q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
     q = np.array(q)
     return q if q[0] >= 0 else -q
+
+
+# ----------------------------------------------------------------------------- rotation matrices
+def hat(v) -> np.ndarray:
+    """The skew matrix of a 3-vector: hat(a) b = a x b."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def vee(S) -> np.ndarray:
+    """Inverse of hat for a skew matrix."""
+    return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
 def body_z_axis(q) -> np.ndarray:

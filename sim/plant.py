@@ -34,6 +34,7 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
+from sim.frames import quat_to_rotmat
 from sim.rotors import RotorBank, thrust_N
 from sim.sim_config import PlantParams
 
@@ -100,17 +101,10 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
     return force, torque
 
 
-def quat_to_rotmat(qw: float, qx: float, qy: float, qz: float) -> np.ndarray:
-    """R(q) of a unit quaternion (w-first, Hamilton, body->world)."""
-    return np.array([
-        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-        [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-        [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
-
-
 def _rotate(qw: float, qx: float, qy: float, qz: float, x: float, y: float, z: float
             ) -> tuple[float, float, float]:
-    """R(q) (x, y, z) for a unit quaternion, in float math: v + 2 w (u x v) + 2 u x (u x v)."""
+    """R(q) (x, y, z) for a unit quaternion, in float math: v + 2 w (u x v) + 2 u x (u x v).
+    The hot path's inlined rotation (sim.frames.quat_to_rotmat is the reference; tests/test_frames.py)."""
     tx = 2.0 * (qy * z - qz * y)
     ty = 2.0 * (qz * x - qx * z)
     tz = 2.0 * (qx * y - qy * x)
@@ -236,7 +230,7 @@ class Plant:
 
     # ------------------------------------------------------------------ state access
     def rotation(self) -> np.ndarray:
-        return quat_to_rotmat(self._qw, self._qx, self._qy, self._qz)
+        return quat_to_rotmat((self._qw, self._qx, self._qy, self._qz), normalize=False)
 
     @property
     def q(self) -> np.ndarray:

@@ -166,3 +166,29 @@ def test_rotmat_quat_round_trip():
 def test_quat_mul_matches_matrix_form():
     p, q = RNG.normal(size=4), RNG.normal(size=4)
     assert np.allclose(F.quat_mul(p, q), hamilton(p, q))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
+    """sim/plant.py inlines R(q) v and b3 = R(q) e_z in float math; sim.frames is the reference
+    (a single quaternion and a stack give the same matrices, too)."""
+    from sim import plant
+    rng = np.random.default_rng(100 + seed)
+    qs = F.quat_normalize(rng.normal(size=(20, 4)))
+    stack = F.quat_to_rotmat(qs)
+    for q, R in zip(qs, stack):
+        assert np.array_equal(F.quat_to_rotmat(q), R)
+        v = rng.normal(size=3)
+        assert np.allclose(plant._rotate(*q, *v), R @ v, atol=1e-14)
+        assert np.allclose(F.body_z_axis(q), R[:, 2], atol=1e-15)
+        assert np.allclose(F.hat(v) @ R[:, 0], np.cross(v, R[:, 0]), atol=1e-14)
+        assert np.allclose(F.vee(F.hat(v)), v)
+    # the plant's derivative: dv = (b3 T + F) / m - g e_z with b3 of the rotation module
+    J = np.diag([0.08, 0.09, 0.1])
+    f = plant._make_derivative(0.5, J, np.linalg.inv(J))
+    q = qs[0]
+    w = np.array([0.3, -0.2, 0.5])
+    d = np.array(f(*q, *w, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert np.allclose(d[:3], 0.5 * 3.0 * F.body_z_axis(q) - [0.0, 0.0, plant.GRAVITY_M_S2], atol=1e-12)
+    assert np.allclose(d[3:7], 0.5 * F.quat_mul(q, [0.0, *w]), atol=1e-15)   # q' = q (x) (0, w) / 2
+
