@@ -41,8 +41,9 @@ def _hash(*parts) -> str:
 
 
 def _codegen_fingerprint() -> str:
-    """Sources that determine generated code (codegen/*.py and the templates)."""
-    files = sorted((ROOT / "codegen").glob("*.py")) + sorted((ROOT / "codegen" / "templates").glob("*.j2"))
+    """Sources that determine generated code (codegen/*.py, the templates, the plain C)."""
+    from codegen.render import input_files
+    files = input_files()
     return _hash(*[f.read_bytes() for f in files])
 
 

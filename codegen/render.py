@@ -1,6 +1,8 @@
 """Render generated/ from a config: CasADi model code + Jinja templates, byte-reproducibly.
 
-Each template makes one file. Output depends only on the config, the precision and the
+Each template (templates/*.j2) makes one file; the C sources that depend on no config value
+(csrc/*.c|h: plain C, edited and linted as C) are copied as they are. Both are hashed in
+manifest.json. Output depends only on the config, the precision and the
 versions recorded in manifest.json: no timestamps, sorted iteration, floats printed exactly.
 """
 from __future__ import annotations
@@ -21,6 +23,7 @@ from codegen.config import GRAVITY_M_S2, ControllerConfig
 from codegen.sxc import c_literal, emit_function, prototype
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 PRECISIONS = ("double", "float")
 # The QP's primal-dual phase: iterations before the primal active-set fallback.
 PDAS_MAX_ITERATIONS = 12
@@ -148,6 +151,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
 
 
 # template -> output file, and per-template context overrides
+#: (source, output) in output order; a source "csrc/NAME" is copied, "NAME.j2" is rendered.
 OUTPUTS = (
     ("bdq_common.h.j2", "bdq_common.h"),
     ("bdq_models.h.j2", "bdq_models.h"),
@@ -156,8 +160,8 @@ OUTPUTS = (
     ("bdq_condense.c.j2", "bdq_condense.c"),
     ("bdq_qp.h.j2", "bdq_qp.h"),
     ("bdq_qp.c.j2", "bdq_qp.c"),
-    ("bdq_eso.h.j2", "bdq_eso.h"),
-    ("bdq_eso.c.j2", "bdq_eso.c"),
+    ("csrc/bdq_eso.h", "bdq_eso.h"),
+    ("csrc/bdq_eso.c", "bdq_eso.c"),
     ("bdq_lkt.h.j2", "bdq_lkt.h"),
     ("bdq_lkt.c.j2", "bdq_lkt.c"),
     ("bdq_alloc.h.j2", "bdq_alloc.h"),
@@ -166,12 +170,12 @@ OUTPUTS = (
     ("bdq_att_mpc.c.j2", "bdq_att_mpc.c"),
     ("bdq_pos_mpc.h.j2", "bdq_pos_mpc.h"),
     ("bdq_pos_mpc.c.j2", "bdq_pos_mpc.c"),
-    ("bdq_yaw.h.j2", "bdq_yaw.h"),
-    ("bdq_yaw.c.j2", "bdq_yaw.c"),
-    ("bdq_switch.h.j2", "bdq_switch.h"),
-    ("bdq_switch.c.j2", "bdq_switch.c"),
+    ("csrc/bdq_yaw.h", "bdq_yaw.h"),
+    ("csrc/bdq_yaw.c", "bdq_yaw.c"),
+    ("csrc/bdq_switch.h", "bdq_switch.h"),
+    ("csrc/bdq_switch.c", "bdq_switch.c"),
     ("bdq_controller.h.j2", "bdq_controller.h"),
-    ("bdq_controller.c.j2", "bdq_controller.c"),
+    ("csrc/bdq_controller.c", "bdq_controller.c"),
 )
 
 
@@ -182,6 +186,21 @@ def _versions() -> dict:
     return out
 
 
+def _plain_source(rel: str) -> str:
+    text = (CSRC_DIR.parent / rel).read_text()
+    for tag in ("{{", "{%", "{#"):
+        if tag in text:
+            raise ValueError(f"codegen/{rel} contains the Jinja tag {tag!r}: a file that needs the "
+                             f"config is a template (move it to codegen/templates/ as .j2)")
+    return text
+
+
+def input_files() -> list[Path]:
+    """Every file that determines generated/ besides the config (for build caches)."""
+    here = Path(__file__).resolve().parent
+    return sorted(here.glob("*.py")) + sorted(TEMPLATE_DIR.glob("*.j2")) + sorted(CSRC_DIR.glob("bdq_*"))
+
+
 def render(cfg: ControllerConfig, precision: str = "double") -> dict[str, str]:
     """All generated files as {name: text}, manifest.json included."""
     if precision not in PRECISIONS:
@@ -190,6 +209,9 @@ def render(cfg: ControllerConfig, precision: str = "double") -> dict[str, str]:
     ctx = context(cfg, precision)
     files: dict[str, str] = {}
     for tpl, name in OUTPUTS:
+        if tpl.startswith("csrc/"):
+            files[name] = _plain_source(tpl)
+            continue
         local = dict(ctx)
         if name.startswith("bdq_att_mpc"):
             local["max_iterations"] = cfg.attitude_mpc.max_iterations

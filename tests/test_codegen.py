@@ -102,3 +102,23 @@ def test_float_codegen_compiles_and_links_without_python(tmp_path):
     subprocess.run(["gcc", *FLAGS, "-I", str(out), str(main), *srcs, "-lm", "-o", str(exe)], check=True)
     r = subprocess.run([str(exe)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout
+
+
+def test_plain_c_sources_are_copied_as_they_are_and_hashed(cfg):
+    from codegen import render
+    files = render.render(cfg)
+    man = json.loads(files["manifest.json"])
+    plain = sorted(p.name for p in render.CSRC_DIR.glob("bdq_*"))
+    assert plain and set(plain) <= set(man["files"])
+    for name in plain:
+        assert files[name] == (render.CSRC_DIR / name).read_text()
+        assert man["files"][name] == hashlib.sha256((render.CSRC_DIR / name).read_bytes()).hexdigest()
+
+
+def test_a_jinja_tag_in_a_plain_c_source_is_an_error(tmp_path, monkeypatch):
+    from codegen import render
+    (tmp_path / "csrc").mkdir()
+    (tmp_path / "csrc" / "bdq_x.c").write_text("int x = {{ n }};\n")
+    monkeypatch.setattr(render, "CSRC_DIR", tmp_path / "csrc")
+    with pytest.raises(ValueError, match="Jinja tag"):
+        render._plain_source("csrc/bdq_x.c")
