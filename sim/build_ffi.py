@@ -7,7 +7,10 @@ project's warning flags, so the simulation and the tests call the C that would f
 """
 from __future__ import annotations
 
+import re
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import cffi
@@ -19,139 +22,69 @@ BUILD_DIR = ROOT / "build" / "cffi"
 WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
             "-Wshadow", "-Wfloat-equal"]
 
-# Declarations the wrapper uses; struct layouts come from the real headers ("...;" = the rest).
-CDEF = r"""
-typedef {real} bdq_real;
-typedef enum {{ BDQ_OK = 0, BDQ_DEGRADED = 1, BDQ_FAILSAFE = 2, BDQ_ERR_ARG = -1 }} bdq_status;
-typedef enum {{ BDQ_QP_OPTIMAL = 0, BDQ_QP_MAX_ITER = 1, BDQ_QP_NOT_CONVEX = 2, BDQ_QP_BAD_INPUT = 3 }} bdq_qp_status;
+# The cffi declarations are read from the generated headers themselves (nothing is copied by
+# hand, so a header change reaches the wrapper): bdq_controller.h and the component headers it
+# includes, run through the C preprocessor with the precision's BDQ_REAL_IS_FLOAT and empty
+# stand-ins for the system headers (cffi knows the <stdint.h> types), minus the bodies of the
+# static inline helpers; every object-like BDQ_* macro of the headers that is an integer
+# constant becomes `#define NAME ...` (lib.NAME).
+HEADER = "bdq_controller.h"
+CC = "cc"
+_SYSTEM_HEADERS = ("math.h", "stdint.h", "stddef.h")
+_MACRO = re.compile(r"^[ \t]*#[ \t]*define[ \t]+(BDQ_[A-Z0-9_]+)[ \t]+\S", re.M)
+_INT_EXPR = re.compile(r"^(?:\s|[()<>|&~+\-*/]|0[xX][0-9a-fA-F]+[uUlL]*|[0-9]+[uUlL]*)+$")
 
-#define BDQ_ATT_NX ...
-#define BDQ_ATT_NU ...
-#define BDQ_ATT_N ...
-#define BDQ_ATT_NZ ...
-#define BDQ_ATT_NTHETA ...
-#define BDQ_ATT_NP ...
-#define BDQ_POS_NX ...
-#define BDQ_POS_NU ...
-#define BDQ_POS_N ...
-#define BDQ_POS_NZ ...
-#define BDQ_POS_NTHETA ...
-#define BDQ_POS_NP ...
-#define BDQ_LKT_CAPACITY ...
-#define BDQ_ATT_LKT_STRIDE ...
-#define BDQ_POS_EVERY_N_TICKS ...
-#define BDQ_ATT_MAX_ITER ...
-#define BDQ_POS_MAX_ITER ...
-#define BDQ_REAL_IS_FLOAT ...
 
-/* ESO */
-typedef struct {{ bdq_real omega_hat_rad_s[3]; bdq_real tau_hat_N_m[3]; }} bdq_eso;
-void bdq_eso_init(bdq_eso *e, const bdq_real omega_rad_s[3]);
-void bdq_eso_update(bdq_eso *e, const bdq_real omega_rad_s[3], const bdq_real torque_N_m[3],
-                    bdq_real dt_s, bdq_real bandwidth_rad_s);
-void bdq_eso_accel(const bdq_eso *e, bdq_real accel_rad_s2[3]);
+def _preprocess(text: str, generated: Path, is_float: int) -> str:
+    with tempfile.TemporaryDirectory() as stub:
+        for h in _SYSTEM_HEADERS:
+            (Path(stub) / h).write_text("")
+        r = subprocess.run([CC, "-E", "-P", "-nostdinc", "-I", stub, "-I", str(generated),
+                            f"-DBDQ_REAL_IS_FLOAT={is_float}", "-x", "c", "-"],
+                           input=text, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"{CC} -E over {generated / HEADER} failed:\n{r.stderr}")
+    return r.stdout
 
-/* LKT */
-typedef struct {{ int n; bdq_real step_s; bdq_real tilt_rad[...]; bdq_real rate_rad_s[...];
-                 bdq_real sin_tilt[...]; bdq_real cos_tilt[...]; }} bdq_lkt;
-extern const bdq_lkt bdq_lkt_default;
-bdq_real bdq_lkt_fhan(bdq_real x1, bdq_real x2, bdq_real r, bdq_real h0);
-bdq_status bdq_lkt_generate(bdq_lkt *t, bdq_real r, bdq_real h0, bdq_real step_s);
-int bdq_lkt_nearest(const bdq_lkt *t, bdq_real tilt_rad);
-int bdq_lkt_segment(const bdq_lkt *t, const bdq_real s[3], bdq_real torsion[2], int n_points,
-                    int stride, bdq_real *ref_s, bdq_real *ref_omega_xy);
 
-/* allocation */
-bdq_real bdq_alloc_thrust(bdq_real w_rad_s);
-bdq_real bdq_alloc_speed(bdq_real h_N);
-void bdq_alloc_wrench(const bdq_real w_rad_s[4], bdq_real u_flat[4]);
-void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
-void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
-bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
-                     bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw);
+def _strip_function_bodies(text: str) -> str:
+    """Drop `static inline ... { ... }` definitions (cffi declares, it does not define)."""
+    out, i = [], 0
+    while (j := text.find("static inline", i)) >= 0:
+        k = text.index("{", j)
+        depth, m = 1, k + 1
+        while depth:
+            depth += {"{": 1, "}": -1}.get(text[m], 0)
+            m += 1
+        out.append(text[i:j])
+        i = m
+    out.append(text[i:])
+    return "".join(out)
 
-/* models, condensing, QP */
-void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14],
-                   bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
-void bdq_pos_stage(const bdq_real theta[6], const bdq_real P[12], bdq_real A[36], bdq_real B[18],
-                   bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
-typedef struct {{ ...; }} bdq_att_condense_work;
-typedef struct {{ ...; }} bdq_pos_condense_work;
-bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
-                            bdq_att_condense_work *w, bdq_real *H, bdq_real *g);
-bdq_status bdq_pos_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
-                            bdq_pos_condense_work *w, bdq_real *H, bdq_real *g);
-typedef struct {{ ...; }} bdq_qp_att_work;
-typedef struct {{ ...; }} bdq_qp_pos_work;
-bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
-                               const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                               bdq_qp_att_work *w, int *iterations);
-bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
-                               const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                               bdq_qp_pos_work *w, int *iterations);
 
-/* yaw, switching */
-void bdq_yaw_desired_rotation(const bdq_real b3_d[3], bdq_real yaw_rad, int reversed, bdq_real Rd[9]);
-bdq_real bdq_yaw_torque(const bdq_real R[9], const bdq_real Rd[9], const bdq_real omega_rad_s[3],
-                        bdq_real tau_hat_z_N_m, bdq_real kp_1_s2, bdq_real kd_1_s);
-typedef struct {{ int mode; int last_request; bdq_real since_flip_s; int flip_count; }} bdq_switch;
-typedef struct {{ int enabled; bdq_real eso_threshold_rad_s2; bdq_real motor_speed_fraction;
-                 bdq_real lockout_s; }} bdq_switch_params;
-int bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, const bdq_real eso_accel_rad_s2[3],
-                      bdq_real max_motor_speed_rad_s, int mode_request, const bdq_real flip_axis[2],
-                      bdq_real dt_s, bdq_real torsion[2]);
-void bdq_switch_init(bdq_switch *sw);
+def _integer_macros(generated: Path, is_float: int) -> list[str]:
+    names = sorted({n for h in sorted(generated.glob("bdq_*.h")) for n in _MACRO.findall(h.read_text())})
+    probe = f'#include "{HEADER}"\n' + "".join(f"@@{i}@@ {n}\n" for i, n in enumerate(names))
+    found = re.findall(r"^@@(\d+)@@ (.*)$", _preprocess(probe, generated, is_float), re.M)
+    values = {names[int(i)]: v.strip() for i, v in found}
+    return [n for n in names if n in values and _INT_EXPR.match(values[n])]
 
-/* MPC glue */
-typedef struct {{ bdq_real H[...]; bdq_real g[...]; bdq_real lb[...]; bdq_real ub[...];
-                 bdq_real z[...]; signed char W[...]; bdq_real ref_s[...]; bdq_real ref_omega[...];
-                 bdq_real theta[...]; bdq_real torsion[2]; int lkt_index; int status;
-                 int iterations; ...; }} bdq_att_mpc;
-typedef struct {{ bdq_real H[...]; bdq_real g[...]; bdq_real lb[...]; bdq_real ub[...];
-                 bdq_real z[...]; signed char W[...]; bdq_real theta[...]; int status;
-                 int iterations; ...; }} bdq_pos_mpc;
-void bdq_att_mpc_init(bdq_att_mpc *m);
-void bdq_att_mpc_set_bounds(bdq_att_mpc *m, const bdq_real lo_N_m[2], const bdq_real hi_N_m[2]);
-void bdq_att_mpc_reference(bdq_att_mpc *m, const bdq_lkt *lkt, const bdq_real s[3]);
-bdq_qp_status bdq_att_mpc_solve(bdq_att_mpc *m, const bdq_real s[3], const bdq_real omega_rad_s[3],
-                                const bdq_real tau_act_xy_N_m[2], bdq_real tau_z_N_m,
-                                const bdq_real tau_hat_N_m[3], bdq_real tau_xy_N_m[2]);
-void bdq_pos_mpc_init(bdq_pos_mpc *m);
-bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq_real v_m_s[3],
-                                const bdq_real R0[9], const bdq_real p_ref_m[3], const bdq_real v_ref_m_s[3],
-                                const bdq_real f_xi_N[3], bdq_real u_tran_N[3]);
 
-/* controller */
-typedef struct {{ int eso_enabled; int reversible; bdq_switch_params switching;
-                 bdq_real eso_bandwidth_rad_s; bdq_real force_eso_bandwidth_rad_s; int position_external; bdq_real yaw_kp_1_s2;
-                 bdq_real yaw_kd_1_s; }} bdq_params;
-typedef struct {{ bdq_real dt_s; bdq_real q_wxyz[4]; bdq_real omega_rad_s[3]; bdq_real pos_m[3];
-                 bdq_real vel_m_s[3]; bdq_real gyro_age_s; bdq_real pose_age_s;
-                 bdq_real motor_speed_rad_s[4]; int motor_speed_valid; }} bdq_input;
-typedef struct {{ bdq_real pos_m[3]; bdq_real vel_m_s[3]; bdq_real yaw_rad; int mode_request;
-                 bdq_real flip_axis[2]; }} bdq_setpoint;
-typedef struct {{ bdq_real motor_cmd_rad_s[4]; bdq_real u_request[4]; bdq_real u_applied[4];
-                 bdq_real eso_accel_rad_s2[3]; bdq_real s[3]; bdq_real tilt_error_rad;
-                 bdq_real u_tran_N[3]; bdq_real f_xi_N[3]; bdq_real torque_box_N_m[4]; int mode; int flip; int att_qp_status; int att_qp_iterations;
-                 int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input; }} bdq_output;
-typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_att_mpc att; bdq_pos_mpc pos;
-                 bdq_switch sw; ...; }} bdq_controller;
-void bdq_params_default(bdq_params *p);
-bdq_status bdq_controller_init(bdq_controller *c);
-bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);
-bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
-                               bdq_output *out);
-void bdq_quat_to_rot(const bdq_real q_wxyz[4], bdq_real R[9]);
-bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in);
-"""
+def cdef(precision: str, generated: Path = GENERATED) -> str:
+    """The cffi declarations of the public C API of generated/ for that precision."""
+    is_float = VARIANTS[precision][2]
+    decls = _strip_function_bodies(_preprocess(f'#include "{HEADER}"\n', generated, is_float))
+    macros = "".join(f"#define {n} ...\n" for n in _integer_macros(generated, is_float))
+    return decls + "\n" + macros
+
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
 
 
 def builder(precision: str, generated: Path = GENERATED) -> cffi.FFI:
-    module, real, is_float = VARIANTS[precision]
+    module, _real, is_float = VARIANTS[precision]
     ffi = cffi.FFI()
-    ffi.cdef(CDEF.format(real=real))
+    ffi.cdef(cdef(precision, generated))
     sources = sorted(str(p) for p in generated.glob("bdq_*.c"))
     ffi.set_source(f"sim.{module}", '#include "bdq_controller.h"\n',
                    sources=sources, include_dirs=[str(generated)],

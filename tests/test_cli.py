@@ -88,6 +88,7 @@ def test_crash_is_a_result_not_an_error(tmp_path):
     assert (out / "log.ulg").exists() and (out / "log.csv").exists()
 
 
+@pytest.mark.slow
 def test_demo_small(tmp_path):
     out = tmp_path / "demo"
     p = bdq("demo", "--out", out, "--jobs", "2", "--experiments", "basketball,flip", "--controllers",
