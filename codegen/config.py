@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.toml"
+from codegen.toolchain import CONFIG_DIR
+
+DEFAULT_CONFIG = CONFIG_DIR / "paper.toml"
 
 
 class ConfigError(ValueError):

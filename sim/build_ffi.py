@@ -2,8 +2,10 @@
 
     python -m sim.build_ffi            # both sim/_bdq_ffi (double) and sim/_bdq_ffi_float
 
-The extension compiles the generated C as it is (the same files the firmware links), with the
-project's warning flags, so the simulation and the tests call the C that would fly.
+The extension compiles the generated C as it is (the same files the firmware links, -O2
+-ffp-contract=off), so the simulation and the tests call the C that would fly. (The warning
+flags the generated C is clean under, codegen.toolchain.C99_STRICT, are checked by
+tests/test_codegen.py: cffi's own wrapper code is not compiled under them.)
 """
 from __future__ import annotations
 
@@ -15,12 +17,11 @@ from pathlib import Path
 
 import cffi
 
-ROOT = Path(__file__).resolve().parent.parent
-GENERATED = ROOT / "generated"
-BUILD_DIR = ROOT / "build" / "cffi"
+from codegen import toolchain
 
-WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
-            "-Wshadow", "-Wfloat-equal"]
+ROOT = toolchain.ROOT
+GENERATED = toolchain.GENERATED_DIR
+BUILD_DIR = toolchain.BUILD_DIR / "cffi"
 
 # The cffi declarations are read from the generated headers themselves (nothing is copied by
 # hand, so a header change reaches the wrapper): bdq_controller.h and the component headers it

@@ -702,10 +702,10 @@ def demo(out: Path, jobs: int | None = None, controllers=None, experiments=None,
         echo(f"  profile: flips 6 s alone x3, realtime "
              + "/".join(f"x{p['realtime_factor']:.1f}" for p in runs))
     wall = time.perf_counter() - t0
-    from sim.run import _jsonable
-    (out / "results.json").write_text(json.dumps(_jsonable(
+    from sim import jsonio
+    (out / "results.json").write_text(jsonio.dumps(
         {"wall_s": wall, "jobs": jobs, "skipped": skipped, "profile": prof,
-         "runs": [{k: v for k, v in r.items() if k != "traceback"} for r in results]}), indent=1) + "\n")
+         "runs": [{k: v for k, v in r.items() if k != "traceback"} for r in results]}, indent=1) + "\n")
     rep = write_report(out, results, controllers=controllers, skipped=skipped, wall_s=wall, jobs=jobs,
                        prof=prof, experiments=experiments)
     echo(f"bdq demo: {wall:.0f} s; report {rep}")

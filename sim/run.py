@@ -11,7 +11,6 @@ EKF2 output; with the data ages), its command is held over the tick while the pl
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen import config as config_mod
-from sim import sim_config
+from sim import jsonio, sim_config
 from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
 from sim.flightlog import FlightLog, FlightLogRecorder
@@ -266,7 +265,7 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
     from sim.ulog_writer import write_ulog
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "metrics.json"]
-    paths[0].write_text(json.dumps(_jsonable(res.metrics), indent=2, sort_keys=True) + "\n")
+    paths[0].write_text(jsonio.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
     paths.append(write_csv(res.log, out_dir / "log.csv"))
     write_ulog(res.log, out_dir / "log.ulg", w_max_rad_s=w_max_rad_s)
     write_tlog(res.log, out_dir / "log.tlog")
@@ -280,22 +279,6 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
                           eso_threshold_rad_s2=eso_threshold, motor_speed_fraction=motor_fraction,
                           prefix=res.metrics["scenario"])
     return paths
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if hasattr(v, "to_dict"):
-        return v.to_dict()
-    return v
 
 
 def summary(m: dict) -> str:

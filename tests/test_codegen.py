@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 
+from codegen import toolchain
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
-FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
-         "-Wshadow", "-Wfloat-equal", "-Wconversion", "-Wno-sign-conversion"]
-ARM = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"]
+FLAGS = [*toolchain.C99_STRICT, "-O2", *toolchain.C_CONVERSION]
+ARM = list(toolchain.M7_ARCH)
 
 
 def test_codegen_check_byte_identical(tmp_path):

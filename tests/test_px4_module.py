@@ -27,6 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from codegen import toolchain  # noqa: E402
 from firmware_shim.host import build as hb  # noqa: E402
 from firmware_shim.host.params_sync import generated_defaults, sync_module_yaml  # noqa: E402
 from firmware_shim.host.sitl import Px4ModuleInLoop  # noqa: E402
@@ -700,7 +701,7 @@ def test_messages_and_module_layout():
     assert not re.search(r"\bned\b.*=.*-\s*\w+\.z\b", cpp)
 
 
-ARM = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-O2", "-ffp-contract=off",
+ARM = [*toolchain.M7_ARCH, "-O2", *toolchain.NO_FP_CONTRACT,
        "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
 PX4_C_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal",
                   "-Wbad-function-cast", "-Wmissing-prototypes", "-Wstrict-prototypes", "-Wnested-externs"]

@@ -50,11 +50,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from codegen import toolchain
 from firmware_shim.m7 import stack as stack_mod
 
 SHIM_DIR = Path(__file__).resolve().parent
 FW_DIR = SHIM_DIR / "fw"
-REPO_ROOT = SHIM_DIR.parents[1]
+REPO_ROOT = toolchain.ROOT
 GENERATED = REPO_ROOT / "generated"
 MODULE_DIR = REPO_ROOT / "firmware_shim" / "src" / "modules" / "bdq_control"
 HOST_INCLUDE = REPO_ROOT / "firmware_shim" / "host" / "include"
@@ -64,7 +65,7 @@ DEFAULT_OUT = REPO_ROOT / "out" / "firmware"
 
 PRECISIONS = {"float": 1, "double": 0}
 
-ARCH = ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard")
+ARCH = toolchain.M7_ARCH
 OPT = ("-O2",)  # ${MAX_CUSTOM_OPT_LEVEL} on fmu-v6x
 PX4_CODEGEN = ("-fomit-frame-pointer", "-funsafe-math-optimizations", "-fno-strict-aliasing",
                "-fno-math-errno")

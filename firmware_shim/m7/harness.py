@@ -35,15 +35,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence, Union
 
+from codegen import toolchain
+
 SHIM_DIR = Path(__file__).resolve().parent
-REPO_ROOT = SHIM_DIR.parents[1]
+REPO_ROOT = toolchain.ROOT
 DEFAULT_BUILD_ROOT = REPO_ROOT / "build" / "m7"
 
 CACHE_KEEP = 64  # builds of each kind (m7, host) kept under build/m7/
 ICOUNT_SHIFT = 10  # 1024 ns per instruction: 25.6 timer ticks per instruction
 TIMER_NS_PER_TICK = 40  # mps2-an500 SYSCLK 25 MHz
 
-ARCH_FLAGS = ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard")
+ARCH_FLAGS = toolchain.M7_ARCH
 WARN_FLAGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion")
 TARGET_CFLAGS = ARCH_FLAGS + ("-O2", "-ffp-contract=off", "-std=c99") + WARN_FLAGS + (
     "-ffunction-sections", "-fdata-sections", "-g")

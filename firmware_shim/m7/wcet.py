@@ -58,10 +58,12 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from codegen import toolchain
 from firmware_shim.m7 import harness
+from sim import jsonio
 
 SHIM_DIR = Path(__file__).resolve().parent
-REPO_ROOT = SHIM_DIR.parents[1]
+REPO_ROOT = toolchain.ROOT
 GENERATED = REPO_ROOT / "generated"
 REPLAY_DIR = SHIM_DIR / "replay"
 DRIVER = REPLAY_DIR / "replay_driver.c"
@@ -897,18 +899,8 @@ def run_wcet(out_path: Path = DEFAULT_OUT, *, force_record: bool = False, precis
                         "counts with those flags, outputs not bit-identical to the host"}
     report["meta"] = meta
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    out_path.write_text(jsonio.dumps(report, indent=2) + "\n")
     return report
-
-
-def _json_default(o):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o))
 
 
 def summary(report: dict) -> str:
@@ -1012,7 +1004,7 @@ def make_fixtures(force_record: bool = False, path: Path = FIXTURE) -> Path:
                                      for c, d in af["components"].items()},
             "full_replay_worst_tick": a["worst_tick"], "full_replay_worst_pos_mpc": a["worst_pos_mpc"],
             "generated_manifest_sha256": hashlib.sha256((gen / "manifest.json").read_bytes()).hexdigest()}
-    path.with_suffix(".json").write_text(json.dumps(info, indent=2, default=_json_default) + "\n")
+    path.with_suffix(".json").write_text(jsonio.dumps(info, indent=2) + "\n")
     return path
 
 
