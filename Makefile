@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim firmware wcet fixtures clean
 
 all: build
 
@@ -19,6 +19,22 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# The developer tools (ruff, mypy, pre-commit: the `dev` extra); `pre-commit install` once
+# to run ruff, codegen-check and test-fast before every commit (.pre-commit-config.yaml).
+DEV_STAMP := $(VENV)/.installed-dev
+$(DEV_STAMP): $(STAMP)
+	$(VENV)/bin/pip install --quiet -e '.[test,dev]'
+	touch $(DEV_STAMP)
+
+dev: $(DEV_STAMP)
+
+# Lint and types where they are clean (codegen/, the controllers); the rest of the tree is a
+# follow-up (`ruff check .` lists it). No `ruff format` on the tree.
+LINT_PATHS := codegen sim/controllers sim/jsonio.py firmware_shim/host/registration.py
+lint: $(DEV_STAMP)
+	$(VENV)/bin/ruff check $(LINT_PATHS)
+	$(VENV)/bin/mypy
 
 # Regenerate generated/ from the config (CasADi + Jinja). Byte-reproducible.
 codegen: $(STAMP)

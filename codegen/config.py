@@ -281,7 +281,7 @@ def _read_vehicle(t: dict) -> VehicleSpec:
 
 
 def _read(doc: dict) -> dict:
-    out = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
+    out: dict[str, Any] = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
 
     s = "rotor"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(RotorSpec)})

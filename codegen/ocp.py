@@ -33,7 +33,9 @@ Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -88,8 +90,8 @@ class LtvOcp:
         th = ca.SX.sym("theta", self.n_stage_param)
         P = ca.SX.sym("P", self.n_solve_param)
         Ad, Bd, c, Q, R, q, r = dense(th, P)
-        nzA = [ca.SX(Ad)[i, j] for i, j in zip(*spA.get_triplet())]
-        nzB = [ca.SX(Bd)[i, j] for i, j in zip(*spB.get_triplet())]
+        nzA = [ca.SX(Ad)[i, j] for i, j in zip(*spA.get_triplet(), strict=True)]
+        nzB = [ca.SX(Bd)[i, j] for i, j in zip(*spB.get_triplet(), strict=True)]
         n = f"bdq_{self.name}"
         return [
             ca.Function(f"{n}_stage_nz", [th, P], [ca.vertcat(*nzA), ca.vertcat(*nzB), c, Q, R, q, r],
@@ -149,7 +151,8 @@ class LtvOcp:
         Th = ca.SX.sym("Theta", self.n_stage_param, self.horizon + 1)
         P = ca.SX.sym("P", self.n_solve_param)
         z = ca.SX.sym("z", self.nz)
-        x, J = x0, 0
+        x = x0
+        J: Any = 0   # an SX expression from the first stage on
         for k in range(self.horizon):
             uk = z[k * self.nu:(k + 1) * self.nu]
             J = J + self.stage_cost(x, uk, Th[:, k], P)
@@ -159,7 +162,7 @@ class LtvOcp:
         g0 = ca.substitute(g, z, np.zeros(self.nz))
         return ca.Function(f"{self.name}_condensed_ref", [x0, Th, P], [H, g0])
 
-    def qrqp_solver(self) -> tuple[ca.Function, callable]:
+    def qrqp_solver(self) -> tuple[ca.Function, Callable]:
         """CasADi's qrqp on the multiple-shooting OCP (states and inputs as variables,
         dynamics as equality constraints). Returns (solver, solve(x0, Theta, P) -> u (nu x N))."""
         X = ca.SX.sym("X", self.nx, self.horizon + 1)
@@ -167,7 +170,8 @@ class LtvOcp:
         x0 = ca.SX.sym("x0", self.nx)
         Th = ca.SX.sym("Theta", self.n_stage_param, self.horizon + 1)
         P = ca.SX.sym("P", self.n_solve_param)
-        J, g = 0, [X[:, 0] - x0]
+        J: Any = 0   # an SX expression from the first stage on
+        g = [X[:, 0] - x0]
         for k in range(self.horizon):
             J = J + self.stage_cost(X[:, k], U[:, k], Th[:, k], P)
             g.append(X[:, k + 1] - self.dynamics(X[:, k], U[:, k], Th[:, k], P))

@@ -130,7 +130,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "tilt": tilt, "rate": rate, "sin": sin, "cos": cos,
         "M": _lits(M), "Minv": _lits(Minv),
         "motors": [{"x": f"{p[0]:.4f}", "y": f"{p[1]:.4f}", "spin": spin_name[s]}
-                   for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin)],
+                   for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin, strict=True)],
         "torque_max": list(cfg.attitude_mpc.torque_max_N_m),
         "time_constant_s": cfg.rotor.time_constant_s,
         "torque_floor": cfg.attitude_mpc.torque_floor_fraction,

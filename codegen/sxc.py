@@ -46,14 +46,14 @@ def emit_function(f: ca.Function, c_name: str, arg_names: list[str] | None = Non
     for i in range(f.n_out()):
         sp = f.sparsity_out(i)
         rows, cols = sp.get_triplet()
-        out_map.append([r * sp.size2() + c for r, c in zip(rows, cols)])
+        out_map.append([r * sp.size2() + c for r, c in zip(rows, cols, strict=True)])
     in_map = []
     for i in range(f.n_in()):
         sp = f.sparsity_in(i)
         if not sp.is_dense():
             raise ValueError(f"{f.name()}: input {i} must be dense")
         rows, cols = sp.get_triplet()
-        in_map.append([r * sp.size2() + c for r, c in zip(rows, cols)])  # column vectors: identity
+        in_map.append([r * sp.size2() + c for r, c in zip(rows, cols, strict=True)])  # column vectors: identity
 
     lines = [f"{'' if public else 'static '}void {c_name}({', '.join(params)})", "{"]
     nw = f.sz_w()

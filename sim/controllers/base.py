@@ -51,7 +51,7 @@ class VehicleModel:
     failsafe_thrust_fraction: float
 
     @staticmethod
-    def from_config(cfg, reversible: bool | None = None) -> "VehicleModel":
+    def from_config(cfg, reversible: bool | None = None) -> VehicleModel:
         d = np.array(cfg.vehicle.motor_positions_m)
         return VehicleModel(
             mass_kg=cfg.vehicle.mass_kg, inertia=cfg.vehicle.inertia,

@@ -12,7 +12,8 @@ A controller that lacks some output (a baseline has no ESO, no QPs) reports 0 / 
 """
 from __future__ import annotations
 
-from typing import Protocol, Sequence, runtime_checkable
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
 
 from sim.controller import BAD_INPUT_BITS, StepOutput
 

@@ -110,13 +110,6 @@ def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def enu_to_ned(v) -> np.ndarray:
-    return np.array([v[1], v[0], -v[2]])
-
-
-ned_to_enu = enu_to_ned     # the map is its own inverse
-
-
 def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
     """ControlMath::bodyzToAttitude in ENU/FLU: b3 along b3_d, b1 orthogonal to the horizontal
     lateral axis (-sin yaw, cos yaw, 0); b1 flipped when b3_d points down (nose kept forward
@@ -431,7 +424,7 @@ class Px4Gains:
         return np.array([rp, rp, 4.0 * vehicle.yaw_moment_per_thrust_m * h])
 
     @classmethod
-    def scaled_to(cls, vehicle: VehicleModel, reference: dict = SIH_QUADX, **kw) -> "Px4Gains":
+    def scaled_to(cls, vehicle: VehicleModel, reference: dict = SIH_QUADX, **kw) -> Px4Gains:
         """PX4 defaults with the rate loop giving the same angular acceleration per rad/s of rate
         error on `vehicle` as PX4's defaults give on the reference airframe."""
         r = reference

@@ -18,9 +18,10 @@ Factories are called as factory(cfg, **options); every factory here accepts `pre
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
-from typing import Any, Callable
+from typing import Any
 
 ENTRY_POINT_GROUP = "bdq.controllers"
 DEMO_ROLES = ("default", "optional", "none")   # flown by `bdq demo`: always / if it runs / never
