@@ -1,4 +1,4 @@
-"""`bdq bench [--quick]`: the solve-latency benchmark (issue 5).
+"""`bdq bench [--quick]`: the solve-latency benchmark.
 
 Our box-QP solver (generated bdq_qp_<problem>_solve) against the peers of bench/peers.py on the
 controller's own QPs: the attitude and position MPCs at N = 10, 20, 40, recorded in closed loop

@@ -1,4 +1,4 @@
-"""Peer box-QP solvers, driven from C, for the side-by-side solve-latency benchmark (issue 5).
+"""Peer box-QP solvers, driven from C, for the side-by-side solve-latency benchmark.
 
 API::
 

@@ -1,4 +1,4 @@
-"""QP sets for the solve-latency benchmark (issue 5): file format, random generator, C export.
+"""QP sets for the solve-latency benchmark: file format, random generator, C export.
 
 A QP set is an ``.npz`` file holding K box-constrained QPs of one size n::
 

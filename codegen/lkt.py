@@ -3,8 +3,8 @@
 The generated C has the same two routines (bdq_lkt_fhan, bdq_lkt_generate) so a vehicle can
 regenerate its table at run time for a new (r, h0); tests check both agree.
 
-Decisions (DESIGN.md §3.2, §6):
-- fhan exactly as DESIGN.md §6 (with sign(y) in a2).
+Decisions (docs/design.md §3.2, §6):
+- fhan exactly as docs/design.md §6 (with sign(y) in a2).
 - Algorithm 2 drives theta from 0 to pi by fhan(theta - pi, theta_dot). Its literal interpolation
   sin(pi - theta) b3 + sin(theta) b3_d is the same vector for every theta (sin(pi - x) = sin x),
   so the table stores the great circle itself: entry k is the tilt phi_k = pi - theta_k from e_z,
@@ -34,7 +34,7 @@ def fsg(x: float, d: float) -> float:
 
 
 def fhan(x1: float, x2: float, r: float, h0: float) -> float:
-    """Han's time-optimal synthesis function (DESIGN.md §6)."""
+    """Han's time-optimal synthesis function (docs/design.md §6)."""
     d = r * h0 * h0
     a0 = h0 * x2
     y = x1 + a0

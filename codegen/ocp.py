@@ -9,7 +9,7 @@ CasADi derives the per-stage matrices (A, B, c, Hessians and gradients of L) fro
 equations; codegen/sxc.py prints them as C, and a templated loop condenses them into the box
 QP  min 1/2 z'Hz + g'z, lb <= z <= ub  over z = (u_0, ..., u_{N-1}).
 
-Attitude (eqs. 13-15), body-frame reduced attitude (DESIGN.md §3.2-3.3):
+Attitude (eqs. 13-15), body-frame reduced attitude (docs/design.md §3.2-3.3):
     x = (s, Omega_xy, tau_act), s = R^T R_d e_z the desired thrust axis seen from the body,
     tau_act the tilt torque the rotors give now, u = tau_xy the torque commanded.
     s_{k+1}      = s_k + dt * (s_ref,k x Omega_k),          Omega_k = (Omega_xy,k, Omega_z)

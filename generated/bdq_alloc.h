@@ -1,7 +1,7 @@
 /* bdq_alloc.h: bidirectional thrust allocation, eqs. (3)-(7).
  *   u_flat = [tau_x, tau_y, tau_z, T] = M h,   h_i = c_t+ w_i^2 (w_i >= 0), -c_t- w_i^2 (w_i < 0)
  *   (the paper's h(w) = c_t- w^2 for w < 0 loses the sign; thrust reverses with w).
- * Saturation keeps tilt torque first, then collective thrust, then yaw (DESIGN.md §3.6):
+ * Saturation keeps tilt torque first, then collective thrust, then yaw (docs/design.md §3.6):
  *   alpha = the largest scale of (tau_x, tau_y) that fits the rotor box for some collective,
  *   T = the request clamped to what fits with that tilt and some yaw scale in [0, 1],
  *   then the largest scale of tau_z that still fits (lexicographic: exact when feasible).

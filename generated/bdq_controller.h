@@ -1,4 +1,4 @@
-/* bdq_controller.h: one controller step (DESIGN.md §3): ESO -> LKT segment -> attitude MPC
+/* bdq_controller.h: one controller step (docs/design.md §3): ESO -> LKT segment -> attitude MPC
  * (+ yaw law) -> switching -> bidirectional allocation at the attitude rate, and the position
  * MPC every BDQ_POS_EVERY_N_TICKS ticks. Frames: world ENU, body FLU; quaternions w-first,
  * body->world. All state is in the caller-owned bdq_controller; no allocation, no globals.

@@ -33,7 +33,7 @@ typedef struct {
 /* The table of the config (r = 34.0 rad/s^2, h0 = 0.002 s), made at codegen. */
 extern const bdq_lkt bdq_lkt_default;
 
-/* Han's fhan (DESIGN.md §6). */
+/* Han's fhan (docs/design.md §6). */
 bdq_real bdq_lkt_fhan(bdq_real x1, bdq_real x2, bdq_real r, bdq_real h0);
 
 /* Algorithm 2 at run time for a new (r, h0, step). On BDQ_ERR_ARG (bad numbers, or the

@@ -10,7 +10,7 @@ sensitivity runs of the proposed controller (ESC zero-crossing hold 20 ms, a pla
 thrust-to-weight 2.0 that the controller does not know about, another sensor-noise seed) and
 times one run component by component (where the simulation's wall time goes).
 
-Acceptance (issue 3):
+Acceptance:
 - flip: 90 % rise <= 0.51 s and overshoot < 2 % on every flip,
 - continuous flips: altitude drop per flip <= 0.6 m (every flip completed),
 - 1 m impact: recovered, no flip, motors briefly reversing, ESO peak in [40, 60] rad/s^2,

@@ -3,7 +3,7 @@
 Definitions (all angles from the logged attitude, world ENU z-up):
 - b3 = R(q) e_z, the body z axis in the world.
 - tilt error: angle between b3 and the desired axis, +e_z when the logged mode is normal (0),
-  -e_z when reversed (1) (reversed flight: R_d <- R_d diag(1,-1,-1), DESIGN.md §3.5). The mode
+  -e_z when reversed (1) (reversed flight: R_d <- R_d diag(1,-1,-1), docs/design.md §3.5). The mode
   is taken per tick from the log.
 - recovery: the first instant t >= disturbance onset from which tilt error < tilt_tol_deg AND
   |Omega| < rate_tol_rad_s hold without a break for hold_s (the log must contain the whole

@@ -303,7 +303,7 @@ def test_px4_gains_scaled_by_the_torque_per_unit(cfg):
     assert np.allclose(gains["I"], [0.2 * s_rp, 0.2 * s_rp, 0.1 * s_y])
     assert np.allclose(gains["D"], [0.003 * s_rp, 0.003 * s_rp, 0.0])
     assert np.allclose(gains["lim_int"], [0.3 * s_rp, 0.3 * s_rp, 0.3 * s_y])
-    # c_t+ = 3.68e-6 (DESIGN.md section 5): x 1.984 (roll/pitch), x 1.848 (yaw)
+    # c_t+ = 3.68e-6 (docs/design.md §5): x 1.984 (roll/pitch), x 1.848 (yaw)
     veh368 = replace(veh, max_rotor_thrust_N=3.68e-6 * 1750.0 ** 2)
     assert np.allclose(px4.Px4Gains.scaled_to(veh368).scale, [1.984, 1.984, 1.848], atol=1e-3)
 

@@ -1,4 +1,4 @@
-"""The benchmark's own machinery (issue 5): the controller's QPs as recorded and condensed, our
+"""The benchmark's own machinery: the controller's QPs as recorded and condensed, our
 solver's C harness reproducing the controller bit for bit, the condensing harness, the M7 driver.
 Small and fast; no timing is asserted. Builds are cached under .cache/bench."""
 import numpy as np

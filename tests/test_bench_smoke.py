@@ -1,4 +1,4 @@
-"""Smoke test of the peer-solver benchmark (issue 5): formats, reference, and every peer that
+"""Smoke test of the peer-solver benchmark: formats, reference, and every peer that
 builds here, and our generated solver, solving a few QPs to its tolerance class. No timing is
 asserted.
 

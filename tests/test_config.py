@@ -59,7 +59,7 @@ def test_one_way_rotors_reject_negative_body_z_bound():
 
 
 def test_paper_config_values(cfg):
-    # DESIGN.md §5: 2.3 kg, diag(0.083, 0.083, 0.1), 0.42 m diagonal, 1750 rad/s
+    # docs/design.md §5: 2.3 kg, diag(0.083, 0.083, 0.1), 0.42 m diagonal, 1750 rad/s
     assert cfg.vehicle.mass_kg == 2.3
     d = [((x ** 2 + y ** 2) ** 0.5) for x, y, _ in cfg.vehicle.motor_positions_m]
     assert all(abs(2 * v - 0.42) < 1e-12 for v in d)

@@ -131,7 +131,7 @@ def test_captured_sphere_from_1m_and_2m_gives_several_rad_s():
     _, hit1, (dw1, _) = hover_and_hit(ImpactParams(height_m=1.0, release_tilt_deg=180.0))
     plant2, hit2, (dw2, _) = hover_and_hit(ImpactParams(height_m=2.0, release_tilt_deg=180.0))
     assert hit1.captured and hit2.captured
-    assert 4.0 < np.linalg.norm(dw1) < 7.0          # DESIGN.md §5: a jump of several rad/s
+    assert 4.0 < np.linalg.norm(dw1) < 7.0          # docs/design.md §5: a jump of several rad/s
     assert np.linalg.norm(dw2) / np.linalg.norm(dw1) == pytest.approx(math.sqrt(2), rel=0.05)
     assert plant2.mass_kg == pytest.approx(PP.mass_kg + 1.0)
     # the attached sphere rides on the body at its hit point

@@ -30,7 +30,7 @@ pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
               pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
 
 N_CHOL = 20
-DESIGN_CHOL_REF = 10_257  # DESIGN.md §9, 20x20 double Cholesky on the emulated M7
+DESIGN_CHOL_REF = 10_257  # docs/design.md §9, 20x20 double Cholesky on the emulated M7
 
 
 def _say(capsys, msg: str) -> None:

@@ -42,7 +42,7 @@ if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
               pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
 
-TICK_BUDGET = wcet.TICK_BUDGET  # 150,000 instructions: DESIGN.md section 8, the attitude tick
+TICK_BUDGET = wcet.TICK_BUDGET  # 150,000 instructions: docs/design.md §8, the attitude tick
 # The position tick: 1.3 x the worst measured over every tick of the four recordings (float,
 # -O2, newlib): 861,484 instructions at impact_2m tick 510, 3 ticks after the compliant
 # flip (1.8 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own work item).

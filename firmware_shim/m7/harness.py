@@ -8,9 +8,11 @@ instruction (see ``bdq_m7.h``; evidence in ``tests/test_m7_harness.py``). Output
 through semihosting to qemu's stdout; the exit status is the program's (SYS_EXIT_EXTENDED).
 
     from firmware_shim.m7.harness import run_counted, run_host, assert_same_output
-    m7 = run_counted([Path("generated/bdq_att.c")], include_dirs=[Path("generated")],
-                     driver_c=Path("bench/m7_driver.c"), precision="float")
+    srcs = sorted(Path("generated").glob("bdq_*.c"))
+    m7 = run_counted(srcs, include_dirs=[Path("generated")],
+                     driver_c=Path("my_driver.c"), precision="float")   # your main(): BDQ_M7_COUNT("att_mpc", ...)
     m7.counts["att_mpc"]        # [instructions of call 1, call 2, ...]
+    # real drivers: firmware_shim/m7/replay/replay_driver.c (wcet.py), bench/csrc/m7_qp.c (bench/m7.py)
     host = run_host(...same arguments...)
     assert_same_output(m7, host)   # every printed line equal, doubles compared as hex bits
 

@@ -22,7 +22,7 @@
   moves every motor by +-1/sqrt 2 of its range, a yaw command of 1 by +-1, a thrust of 1 puts all
   motors at full. For this vehicle (h_max = c_t+ w_max^2 per rotor, arm L = 0.21 m, kappa):
       tau_rp = 2 L h_max per unit,  tau_z = 4 kappa h_max,  T = 4 h_max
-  (c_t+ = 3.68e-6, DESIGN.md section 5: h_max = 11.27 N -> 4.733 N m, 0.721 N m, 45.08 N;
+  (c_t+ = 3.68e-6, docs/design.md §5: h_max = 11.27 N -> 4.733 N m, 0.721 N m, 45.08 N;
    c_t+ = 4.6e-6: 14.09 N -> 5.917 N m, 0.902 N m, 56.35 N). Everything is computed from cfg.
   Gains. Attitude/position gains are in 1/s and m/s^2 per (m/s): PX4 defaults unchanged
   (MC_ROLL_P = MC_PITCH_P = 6.5, MC_YAW_P = 2.8, MC_YAW_WEIGHT = 0.4, rate limits 220/220/200

@@ -1,6 +1,6 @@
 /**
  * @file frames.hpp
- * The ONE place where PX4's frames meet the controller's (DESIGN.md section 4).
+ * The ONE place where PX4's frames meet the controller's (docs/design.md §4).
  *
  *   PX4 (uORB):       world NED (x north, y east, z down), body FRD (x fwd, y right, z down)
  *   bdq controller:   world ENU (x east, y north, z up),   body FLU (x fwd, y left,  z up)
