@@ -9,6 +9,7 @@ tests/test_codegen.py: cffi's own wrapper code is not compiled under them.)
 """
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import cffi
 
-from codegen import toolchain
+from codegen import buildcache, toolchain
 
 ROOT = toolchain.ROOT
 GENERATED = toolchain.GENERATED_DIR
@@ -96,17 +97,25 @@ def builder(precision: str, generated: Path = GENERATED) -> cffi.FFI:
 
 
 def build(precisions=("double", "float")) -> None:
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    """Build (or reuse: build/cffi/<precision>-<key>/, codegen.buildcache) and install next to
+    this file. The key hashes the generated sources, this file, cffi, the compiler and Python."""
+    sources = sorted(GENERATED.glob("bdq_*.[ch]"))
     for p in precisions:
         ffi = builder(p)
-        ffi.compile(tmpdir=str(BUILD_DIR / p), verbose=False, target=None)
-        # cffi writes the module under tmpdir/sim/; move it next to this file
-        built = sorted((BUILD_DIR / p / "sim").glob(f"{VARIANTS[p][0]}*.so"))
+        key = buildcache.content_key(p, sources, Path(__file__), cffi.__version__, sys.version,
+                                     buildcache.compiler_version(os.environ.get("CC", "cc")))
+        folder, reused = buildcache.cached_build(
+            BUILD_DIR, p, key, lambda tmp, ffi=ffi: ffi.compile(tmpdir=str(tmp), verbose=False, target=None))
+        # cffi writes the module under tmpdir/sim/; install it next to this file
+        built = sorted((folder / "sim").glob(f"{VARIANTS[p][0]}*.so"))
         if not built:
             raise RuntimeError(f"cffi build produced no module for {p}")
         dest = Path(__file__).resolve().parent / built[-1].name
-        dest.write_bytes(built[-1].read_bytes())
-        print(f"built {dest.relative_to(ROOT)}")
+        if not dest.exists() or dest.read_bytes() != built[-1].read_bytes():
+            tmp = dest.with_suffix(".tmp")
+            tmp.write_bytes(built[-1].read_bytes())
+            os.replace(tmp, dest)       # a process that has the old module loaded keeps it intact
+        print(f"{'up to date' if reused else 'built'} {dest.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":
