@@ -138,7 +138,7 @@ def build_module(v: Variant):
             if not so:
                 bdir.mkdir(parents=True, exist_ok=True)
                 ffi = cffi.FFI()
-                ffi.cdef(build_ffi.CDEF.format(real="double"))
+                ffi.cdef(build_ffi.cdef("double", v.gen_dir))   # declarations of this variant's headers
                 ffi.set_source(name, '#include "bdq_controller.h"\n',
                                sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
                                include_dirs=[str(v.gen_dir)], define_macros=[("BDQ_REAL_IS_FLOAT", "0")],
