@@ -114,6 +114,8 @@ def _run(cmd, cwd=None, timeout=600, env=None):
 
 
 def _pip(args, timeout=600):
+    if os.environ.get("BDQ_NO_DOWNLOAD") == "1":   # set by tests/conftest.py: tests never download
+        raise PeerUnavailable(f"not fetched (BDQ_NO_DOWNLOAD=1; `make peers` fetches it): pip {' '.join(args)}")
     return _run([sys.executable, "-m", "pip", "--disable-pip-version-check", "-q", *args], timeout=timeout)
 
 

@@ -1,9 +1,15 @@
 """Shared fixtures: the paper config, its OCPs and the cffi-wrapped generated C."""
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from codegen import config, ocp
+
+# No test reaches the network: bench/peers.py fetches nothing under the tests (`make peers`, an
+# install step run by `make test`, does); a peer that is not there is reported as unavailable.
+os.environ["BDQ_NO_DOWNLOAD"] = "1"
 
 
 @pytest.fixture(scope="session")
