@@ -81,3 +81,37 @@ def test_cli_bad_config_exit_code(tmp_path):
     assert r.returncode == 2
     assert "eso.bandwidth_rad_s" in r.stderr
     assert not out.exists()  # nothing written, nothing lost
+
+
+def _readme_config_table() -> dict[str, set[str]]:
+    """{section: field names} of the README's "Config fields" table (`a_min/max_b` = two fields)."""
+    from pathlib import Path
+    import re
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = text[text.index("## Config fields"):]
+    table = table[:table.index("\n## ")]
+    out = {}
+    for m in re.finditer(r"^\| `([\w.*]+)` \| (.*) \|$", table, re.M):
+        names = set()
+        for f in re.findall(r"(?:^|, |: )`([\w/]+)`", m.group(2)):
+            if "min/max" in f:
+                names |= {f.replace("min/max", "min"), f.replace("min/max", "max")}
+            else:
+                names.add(f)
+        out[m.group(1)] = names
+    return out
+
+
+def test_readme_config_table_lists_exactly_the_config_fields():
+    """Every field of every codegen section is in the README's table, and nothing else; the
+    [sim] row names SimParams' sections and fields (plus altitude_m, read by sim/run.py)."""
+    import dataclasses
+    from sim.sim_config import SimParams
+    table = _readme_config_table()
+    cfg_sections = {f.name: f.type for f in dataclasses.fields(config.ControllerConfig) if f.name != "source"}
+    spec = {name: {f.name for f in dataclasses.fields(getattr(config, t) if isinstance(t, str) else t)}
+            for name, t in cfg_sections.items()}
+    assert set(table) - {"sim.*"} == set(spec)
+    for section, fields in spec.items():
+        assert table[section] == fields, section
+    assert table["sim.*"] == {f.name for f in dataclasses.fields(SimParams)} | {"altitude_m"}
