@@ -30,7 +30,6 @@ from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
 CONTROLLERS = registry.names()   # sim/controllers/registry.py
-DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
 @dataclass(frozen=True)
@@ -133,19 +132,6 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
         raise ValueError(f"--controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
     cfg = config_mod.load(config_path)
     doc = config_mod.load_document(config_path)
-    sim_doc = dict(doc.get("sim", {}))
-    altitude = sim_doc.pop("altitude_m", DEFAULT_ALTITUDE_M)
-    if isinstance(altitude, bool) or not isinstance(altitude, (int, float)) or not 0.5 <= altitude <= 1000:
-        raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
-    if overrides and "sim.altitude_m" in overrides:
-        overrides = dict(overrides)
-        try:
-            altitude = float(overrides.pop("sim.altitude_m"))
-        except ValueError:
-            raise ValueError("sim.altitude_m: expected a number") from None
-        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000):
-            raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
-    doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
     if overrides:
         params = sim_config.apply_overrides(params, overrides)
@@ -157,7 +143,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
 
     rng = np.random.default_rng(params.seed)
-    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
+    plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, params.altitude_m)))
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
@@ -172,7 +158,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
         ctl = make_controller(controller, cfg)
     except ImportError as e:
         raise ValueError(f"--controller {controller}: not available ({e})") from None
-    return cfg, params, sc, float(altitude), duration, plant, sensors, impact, ext, ctl
+    return cfg, params, sc, params.altitude_m, duration, plant, sensors, impact, ext, ctl
 
 
 def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, *, scenario_name,

@@ -104,7 +104,7 @@ def _readme_config_table() -> dict[str, set[str]]:
 
 def test_readme_config_table_lists_exactly_the_config_fields():
     """Every field of every codegen section is in the README's table, and nothing else; the
-    [sim] row names SimParams' sections and fields (plus altitude_m, read by sim/run.py)."""
+    [sim] row names SimParams' sections and fields."""
     import dataclasses
     from sim.sim_config import SimParams
     table = _readme_config_table()
@@ -114,4 +114,4 @@ def test_readme_config_table_lists_exactly_the_config_fields():
     assert set(table) - {"sim.*"} == set(spec)
     for section, fields in spec.items():
         assert table[section] == fields, section
-    assert table["sim.*"] == {f.name for f in dataclasses.fields(SimParams)} | {"altitude_m"}
+    assert table["sim.*"] == {f.name for f in dataclasses.fields(SimParams)}
