@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim bench-plants firmware wcet fixtures clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim bench-plants firmware wcet fixtures clean
 
 all: build
 
@@ -19,6 +19,22 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# The developer tools (ruff, mypy, pre-commit: the `dev` extra); `pre-commit install` once
+# to run ruff, codegen-check and test-fast before every commit (.pre-commit-config.yaml).
+DEV_STAMP := $(VENV)/.installed-dev
+$(DEV_STAMP): $(STAMP)
+	$(VENV)/bin/pip install --quiet -e '.[test,dev]'
+	touch $(DEV_STAMP)
+
+dev: $(DEV_STAMP)
+
+# Lint and types where they are clean (codegen/, the controllers); the rest of the tree is a
+# follow-up (`ruff check .` lists it). No `ruff format` on the tree.
+LINT_PATHS := codegen sim/controllers sim/jsonio.py firmware_shim/host/registration.py
+lint: $(DEV_STAMP)
+	$(VENV)/bin/ruff check $(LINT_PATHS)
+	$(VENV)/bin/mypy
 
 # Regenerate generated/ from the config (CasADi + Jinja). Byte-reproducible.
 codegen: $(STAMP)
@@ -36,8 +52,18 @@ build: $(STAMP)
 
 # test regenerates into a temporary folder and compares (codegen-check) instead of overwriting
 # generated/, so a stale generated/ fails here rather than being silently refreshed.
-test: codegen-check build
+test: codegen-check build peers
 	$(PY) -m pytest -q
+
+# The fast tier (a few minutes): Python + the cffi build, no cross toolchain, no C++ module
+# builds, no closed-loop scenario runs, no network. Markers: pyproject.toml [tool.pytest].
+test-fast: build
+	$(PY) -m pytest -q -m "not toolchain and not slow and not network"
+
+# Install step of the peer solvers the benchmark tests compare against (pip into .cache/peers;
+# the only network access, so that no test reaches the network).
+peers: $(STAMP)
+	$(PY) -c "from bench import peers; peers.daqp_sources(); peers.qpoases_prefix(); peers.acados_install()"
 
 demo: codegen build
 	$(BDQ) demo --out out/demo

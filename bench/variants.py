@@ -41,8 +41,9 @@ def _hash(*parts) -> str:
 
 
 def _codegen_fingerprint() -> str:
-    """Sources that determine generated code (codegen/*.py and the templates)."""
-    files = sorted((ROOT / "codegen").glob("*.py")) + sorted((ROOT / "codegen" / "templates").glob("*.j2"))
+    """Sources that determine generated code (codegen/*.py, the templates, the plain C)."""
+    from codegen.render import input_files
+    files = input_files()
     return _hash(*[f.read_bytes() for f in files])
 
 
@@ -137,7 +138,7 @@ def build_module(v: Variant):
             if not so:
                 bdir.mkdir(parents=True, exist_ok=True)
                 ffi = cffi.FFI()
-                ffi.cdef(build_ffi.CDEF.format(real="double"))
+                ffi.cdef(build_ffi.cdef("double", v.gen_dir))   # declarations of this variant's headers
                 ffi.set_source(name, '#include "bdq_controller.h"\n',
                                sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
                                include_dirs=[str(v.gen_dir)], define_macros=[("BDQ_REAL_IS_FLOAT", "0")],

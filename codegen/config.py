@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.toml"
+from codegen.toolchain import CONFIG_DIR
+
+DEFAULT_CONFIG = CONFIG_DIR / "paper.toml"
 
 
 class ConfigError(ValueError):
@@ -300,7 +302,7 @@ def _read_vehicle(t: dict) -> VehicleSpec:
 
 
 def _read(doc: dict) -> dict:
-    out = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
+    out: dict[str, Any] = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
 
     s = "rotor"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(RotorSpec)})

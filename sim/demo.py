@@ -10,7 +10,7 @@ sensitivity runs of the proposed controller (ESC zero-crossing hold 20 ms, a pla
 thrust-to-weight 2.0 that the controller does not know about, another sensor-noise seed) and
 times one run component by component (where the simulation's wall time goes).
 
-Acceptance (issue 3):
+Acceptance:
 - flip: 90 % rise <= 0.51 s and overshoot < 2 % on every flip,
 - continuous flips: altitude drop per flip <= 0.6 m (every flip completed),
 - 1 m impact: recovered, no flip, motors briefly reversing, ESO peak in [40, 60] rad/s^2,
@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.controllers import registry as controller_registry
+
 # ----------------------------------------------------------------------------- what is flown
 #: experiment -> (scenario, --set overrides, short title)
 EXPERIMENTS: dict[str, tuple[str, dict, str]] = {
@@ -45,11 +47,9 @@ EXPERIMENTS: dict[str, tuple[str, dict, str]] = {
     "impact-2m": ("impact", {"impact.height_m": "2"}, "1 kg sphere from 2 m (Fig. 4f-g)"),
     "basketball": ("basketball", {}, "600 g basketball (Fig. 6)"),
 }
-CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way")
-OPTIONAL_CONTROLLERS = ("px4-module",)      # flown only if it imports and steps
-CONTROLLER_TITLES = {"proposed": "proposed", "lee": "Lee SE(3)", "px4": "PX4 cascade",
-                     "no-eso": "no ESO", "no-flip": "no flip", "one-way": "one-way thrust",
-                     "px4-module": "PX4 module (SITL)"}
+CONTROLLERS = controller_registry.names(demo="default")
+OPTIONAL_CONTROLLERS = controller_registry.names(demo="optional")   # flown only if it imports and steps
+CONTROLLER_TITLES = controller_registry.titles()
 
 #: sensitivity variants of the proposed controller: key -> (title, overrides)
 VARIANTS: dict[str, tuple[str, dict]] = {
@@ -706,10 +706,10 @@ def demo(out: Path, jobs: int | None = None, controllers=None, experiments=None,
         echo(f"  profile: flips 6 s alone x3, realtime "
              + "/".join(f"x{p['realtime_factor']:.1f}" for p in runs))
     wall = time.perf_counter() - t0
-    from sim.run import _jsonable
-    (out / "results.json").write_text(json.dumps(_jsonable(
+    from sim import jsonio
+    (out / "results.json").write_text(jsonio.dumps(
         {"wall_s": wall, "jobs": jobs, "skipped": skipped, "profile": prof,
-         "runs": [{k: v for k, v in r.items() if k != "traceback"} for r in results]}), indent=1) + "\n")
+         "runs": [{k: v for k, v in r.items() if k != "traceback"} for r in results]}, indent=1) + "\n")
     rep = write_report(out, results, controllers=controllers, skipped=skipped, wall_s=wall, jobs=jobs,
                        prof=prof, experiments=experiments)
     echo(f"bdq demo: {wall:.0f} s; report {rep}")

@@ -13,7 +13,6 @@ the same model in Python, or MuJoCo; metrics.json records which.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -23,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from codegen import config as config_mod
-from sim import sim_config
+from sim import jsonio, sim_config
+from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
 from sim.flightlog import FlightLog, FlightLogRecorder
 from sim.plant import Plant, PlantState
@@ -33,11 +33,10 @@ from sim.sensors import Sensors
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball", "takeoff", "takeoff-hit")
 # controllers that handle the ground (bdq_output.ground): the generated C, directly or in PX4
 FLIGHT_CONTROLLERS = ("proposed", "no-eso", "no-flip", "one-way", "px4-module")
-CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
+CONTROLLERS = registry.names()   # sim/controllers/registry.py
 #: builtin: sim/plant.py's model with its hot loop in C (sim/plant_c.py); python: the same model
 #: all in Python (the readable reference, equal to 1e-9); mujoco: sim/plant_mujoco.py
 PLANTS = ("builtin", "mujoco", "python")
-DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
 @dataclass(frozen=True)
@@ -89,23 +88,9 @@ def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParam
 
 
 def make_controller(name: str, cfg):
-    """The controller under test (lazy imports: baselines and the module are optional)."""
-    from sim.controller import Controller
-    if name == "proposed":
-        return Controller()
-    if name == "no-eso":
-        return Controller(eso=False)
-    if name == "no-flip":
-        return Controller(flip=False)
-    if name == "one-way":
-        return Controller(reversible=False)
-    if name in ("lee", "px4"):
-        from sim import baselines
-        return baselines.make_controller(name, cfg)
-    if name == "px4-module":
-        from firmware_shim.host.sitl import Px4ModuleInLoop
-        return Px4ModuleInLoop()
-    raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+    """The controller under test, from the registry (a module-level name: `bdq demo`'s profile
+    run wraps it)."""
+    return registry.make(name, cfg)
 
 
 class SetupError(ValueError):
@@ -201,17 +186,6 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
     cfg = config_mod.load(config_path)
     doc = config_mod.load_document(config_path)
     sim_doc = dict(doc.get("sim", {}))
-    altitude = sim_doc.pop("altitude_m", DEFAULT_ALTITUDE_M)
-    if isinstance(altitude, bool) or not isinstance(altitude, (int, float)) or not 0.5 <= altitude <= 1000:
-        raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
-    if overrides and "sim.altitude_m" in overrides:
-        overrides = dict(overrides)
-        try:
-            altitude = float(overrides.pop("sim.altitude_m"))
-        except ValueError:
-            raise ValueError("sim.altitude_m: expected a number") from None
-        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000):
-            raise ValueError(f"sim.altitude_m: {altitude!r} must be a number in [0.5, 1000] m")
     landed, overrides = _start_landed(sim_doc, overrides)
     doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
@@ -227,7 +201,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
             raise ValueError(f"--controller: {controller!r} has no ground handling; a flight from the ground "
                              f"needs one of {', '.join(FLIGHT_CONTROLLERS)}")
         # with a hit the hover lasts until the recovery is over (paper: ~3.5 s)
-        plan = FlightPlan(altitude_m=float(altitude), hover_s=7.0 if sc.impact else 4.0)
+        plan = FlightPlan(altitude_m=params.altitude_m, hover_s=7.0 if sc.impact else 4.0)
         sc = replace(sc, duration_s=plan.max_duration_s)
         if sc.impact:
             params = replace(params, impact=replace(params.impact, t_s=plan.hit_s))
@@ -244,7 +218,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
     rng = np.random.default_rng(params.seed)
     start_landed = sc.start_landed or sc.flight   # a flight: landed and disarmed, rotors at rest
     state0 = PlantState.landed(params.plant) if start_landed else \
-        PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude)))
+        PlantState.hover(params.plant, p_m=(0.0, 0.0, params.altitude_m))
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
@@ -268,7 +242,7 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
         raise ValueError(f"--controller {controller}: not available ({e})") from None
     if sc.flight and hasattr(ctl, "set_armed"):
         ctl.set_armed(False)
-    return cfg, params, sc, float(altitude), duration, plant, sensors, impact, ext, ctl, plan
+    return cfg, params, sc, params.altitude_m, duration, plant, sensors, impact, ext, ctl, plan
 
 
 def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, plan, *, scenario_name,
@@ -396,7 +370,7 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
     from sim.ulog_writer import write_ulog
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "metrics.json"]
-    paths[0].write_text(json.dumps(_jsonable(res.metrics), indent=2, sort_keys=True) + "\n")
+    paths[0].write_text(jsonio.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
     paths.append(write_csv(res.log, out_dir / "log.csv"))
     write_ulog(res.log, out_dir / "log.ulg", w_max_rad_s=w_max_rad_s)
     write_tlog(res.log, out_dir / "log.tlog")
@@ -413,22 +387,6 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
             from sim.plots import plot_flight
             paths.append(plot_flight(res.log, res.flight, res.metrics, out_dir / f"{res.metrics['scenario']}_flight.png"))
     return paths
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if hasattr(v, "to_dict"):
-        return v.to_dict()
-    return v
 
 
 def summary(m: dict) -> str:

@@ -1,4 +1,4 @@
-"""Smoke test of the peer-solver benchmark (issue 5): formats, reference, and every peer that
+"""Smoke test of the peer-solver benchmark: formats, reference, and every peer that
 builds here, and our generated solver, solving a few QPs to its tolerance class. No timing is
 asserted.
 
@@ -10,6 +10,8 @@ from bench import peers
 from bench.qpdata import (QPSet, export_bin, generate_random_set, load_qpset, make_meta,
                           save_qpset, BIN_MAGIC)
 from bench.reference import compute_reference, verify_solution
+
+pytestmark = [pytest.mark.toolchain, pytest.mark.network, pytest.mark.slow]
 
 K = 8
 

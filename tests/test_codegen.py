@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -10,13 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from codegen import render
+from codegen import toolchain
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
-FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
-         "-Wshadow", "-Wfloat-equal", "-Wconversion", "-Wno-sign-conversion"]
-ARM = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"]
+FLAGS = [*toolchain.C99_STRICT, "-O2", *toolchain.C_CONVERSION]
+ARM = list(toolchain.M7_ARCH)
 
 
 def test_codegen_check_byte_identical(tmp_path):
@@ -31,8 +31,19 @@ def test_codegen_check_byte_identical(tmp_path):
         assert (GEN / name).read_bytes() == (out / name).read_bytes(), f"generated/{name} differs from codegen"
 
 
-def test_render_is_deterministic(cfg):
-    assert render.render(cfg) == render.render(cfg)
+def test_render_is_deterministic_across_processes_and_hash_seeds(tmp_path):
+    """Two codegen processes with different string-hash seeds (set iteration order, dict
+    orders built from sets) and different output folders write the same bytes."""
+    outs = []
+    for seed in ("0", "4242"):
+        out = tmp_path / f"gen-{seed}"
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT,
+                       capture_output=True, env=env)
+        outs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
+    assert outs[0].keys() == outs[1].keys() and len(outs[0]) > 1
+    for name in outs[0]:
+        assert outs[0][name] == outs[1][name], f"{name} depends on the hash seed"
 
 
 def test_manifest_hashes(cfg):
@@ -60,6 +71,7 @@ def test_generated_compiles_gcc(tmp_path, is_float):
     _compile("gcc", FLAGS + [f"-DBDQ_REAL_IS_FLOAT={is_float}"], GEN, tmp_path)
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("is_float", [0, 1])
 def test_generated_compiles_arm(tmp_path, is_float):
     cc = shutil.which("arm-none-eabi-gcc")
@@ -90,3 +102,23 @@ def test_float_codegen_compiles_and_links_without_python(tmp_path):
     subprocess.run(["gcc", *FLAGS, "-I", str(out), str(main), *srcs, "-lm", "-o", str(exe)], check=True)
     r = subprocess.run([str(exe)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout
+
+
+def test_plain_c_sources_are_copied_as_they_are_and_hashed(cfg):
+    from codegen import render
+    files = render.render(cfg)
+    man = json.loads(files["manifest.json"])
+    plain = sorted(p.name for p in render.CSRC_DIR.glob("bdq_*"))
+    assert plain and set(plain) <= set(man["files"])
+    for name in plain:
+        assert files[name] == (render.CSRC_DIR / name).read_text()
+        assert man["files"][name] == hashlib.sha256((render.CSRC_DIR / name).read_bytes()).hexdigest()
+
+
+def test_a_jinja_tag_in_a_plain_c_source_is_an_error(tmp_path, monkeypatch):
+    from codegen import render
+    (tmp_path / "csrc").mkdir()
+    (tmp_path / "csrc" / "bdq_x.c").write_text("int x = {{ n }};\n")
+    monkeypatch.setattr(render, "CSRC_DIR", tmp_path / "csrc")
+    with pytest.raises(ValueError, match="Jinja tag"):
+        render._plain_source("csrc/bdq_x.c")

@@ -59,7 +59,7 @@ def test_one_way_rotors_reject_negative_body_z_bound():
 
 
 def test_paper_config_values(cfg):
-    # DESIGN.md §5: 2.3 kg, diag(0.083, 0.083, 0.1), 0.42 m diagonal, 1750 rad/s
+    # docs/design.md §5: 2.3 kg, diag(0.083, 0.083, 0.1), 0.42 m diagonal, 1750 rad/s
     assert cfg.vehicle.mass_kg == 2.3
     d = [((x ** 2 + y ** 2) ** 0.5) for x, y, _ in cfg.vehicle.motor_positions_m]
     assert all(abs(2 * v - 0.42) < 1e-12 for v in d)
@@ -81,3 +81,37 @@ def test_cli_bad_config_exit_code(tmp_path):
     assert r.returncode == 2
     assert "eso.bandwidth_rad_s" in r.stderr
     assert not out.exists()  # nothing written, nothing lost
+
+
+def _readme_config_table() -> dict[str, set[str]]:
+    """{section: field names} of the README's "Config fields" table (`a_min/max_b` = two fields)."""
+    from pathlib import Path
+    import re
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = text[text.index("## Config fields"):]
+    table = table[:table.index("\n## ")]
+    out = {}
+    for m in re.finditer(r"^\| `([\w.*]+)` \| (.*) \|$", table, re.M):
+        names = set()
+        for f in re.findall(r"(?:^|, |: )`([\w/]+)`", m.group(2)):
+            if "min/max" in f:
+                names |= {f.replace("min/max", "min"), f.replace("min/max", "max")}
+            else:
+                names.add(f)
+        out[m.group(1)] = names
+    return out
+
+
+def test_readme_config_table_lists_exactly_the_config_fields():
+    """Every field of every codegen section is in the README's table, and nothing else; the
+    [sim] row names SimParams' sections and fields."""
+    import dataclasses
+    from sim.sim_config import SimParams
+    table = _readme_config_table()
+    cfg_sections = {f.name: f.type for f in dataclasses.fields(config.ControllerConfig) if f.name != "source"}
+    spec = {name: {f.name for f in dataclasses.fields(getattr(config, t) if isinstance(t, str) else t)}
+            for name, t in cfg_sections.items()}
+    assert set(table) - {"sim.*"} == set(spec)
+    for section, fields in spec.items():
+        assert table[section] == fields, section
+    assert table["sim.*"] == {f.name for f in dataclasses.fields(SimParams)}

@@ -8,9 +8,11 @@ instruction (see ``bdq_m7.h``; evidence in ``tests/test_m7_harness.py``). Output
 through semihosting to qemu's stdout; the exit status is the program's (SYS_EXIT_EXTENDED).
 
     from firmware_shim.m7.harness import run_counted, run_host, assert_same_output
-    m7 = run_counted([Path("generated/bdq_att.c")], include_dirs=[Path("generated")],
-                     driver_c=Path("bench/m7_driver.c"), precision="float")
+    srcs = sorted(Path("generated").glob("bdq_*.c"))
+    m7 = run_counted(srcs, include_dirs=[Path("generated")],
+                     driver_c=Path("my_driver.c"), precision="float")   # your main(): BDQ_M7_COUNT("att_mpc", ...)
     m7.counts["att_mpc"]        # [instructions of call 1, call 2, ...]
+    # real drivers: firmware_shim/m7/replay/replay_driver.c (wcet.py), bench/csrc/m7_qp.c (bench/m7.py)
     host = run_host(...same arguments...)
     assert_same_output(m7, host)   # every printed line equal, doubles compared as hex bits
 
@@ -35,15 +37,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence, Union
 
+from codegen import toolchain
+
 SHIM_DIR = Path(__file__).resolve().parent
-REPO_ROOT = SHIM_DIR.parents[1]
+REPO_ROOT = toolchain.ROOT
 DEFAULT_BUILD_ROOT = REPO_ROOT / "build" / "m7"
 
 CACHE_KEEP = 64  # builds of each kind (m7, host) kept under build/m7/
 ICOUNT_SHIFT = 10  # 1024 ns per instruction: 25.6 timer ticks per instruction
 TIMER_NS_PER_TICK = 40  # mps2-an500 SYSCLK 25 MHz
 
-ARCH_FLAGS = ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard")
+ARCH_FLAGS = toolchain.M7_ARCH
 WARN_FLAGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion")
 TARGET_CFLAGS = ARCH_FLAGS + ("-O2", "-ffp-contract=off", "-std=c99") + WARN_FLAGS + (
     "-ffunction-sections", "-fdata-sections", "-g")
