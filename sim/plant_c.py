@@ -68,6 +68,8 @@ class _CRotors:
 
     def thrusts_N(self) -> tuple[float, float, float, float]:
         pp = self._p._pp
+        if pp.linear_w_max > 0.0:
+            return tuple((pp.c_pos if w >= 0.0 else pp.c_neg) * pp.linear_w_max * w for w in self._p._s.speed)
         return tuple(pp.c_pos * w * w if w >= 0.0 else -pp.c_neg * w * w for w in self._p._s.speed)
 
     def command(self, w_cmd_rad_s: Sequence[float]) -> list[float]:
@@ -99,6 +101,7 @@ class CPlant(Plant):
         pp.c_pos, pp.c_neg = params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2
         pp.tau_s, pp.hold_s = params.motor_time_constant_s, params.esc_zero_hold_s
         pp.w_max = params.max_speed_rad_s
+        pp.linear_w_max = params.max_speed_rad_s if params.thrust_model == "linear" else 0.0
         pp.w_min = -params.max_speed_rad_s if params.reversible else 0.0
         pp.deadband = params.esc_deadband_rad_s
         pp.ground_z_m, pp.ground_friction = params.ground_z_m, params.ground_friction

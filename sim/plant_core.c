@@ -60,7 +60,10 @@ static void rotor_load(const bdq_plant_params *pp, const bdq_plant_state *s, dou
     double h[4];
     for (int i = 0; i < 4; ++i) {
         double w = s->speed[i];
-        h[i] = w >= 0.0 ? pp->c_pos * w * w : -pp->c_neg * w * w;
+        if (pp->linear_w_max > 0.0)
+            h[i] = (w >= 0.0 ? pp->c_pos : pp->c_neg) * pp->linear_w_max * w;
+        else
+            h[i] = w >= 0.0 ? pp->c_pos * w * w : -pp->c_neg * w * w;
     }
     out[0] = h[0] + h[1] + h[2] + h[3];
     out[1] = pp->arm_x[0] * h[0] + pp->arm_x[1] * h[1] + pp->arm_x[2] * h[2] + pp->arm_x[3] * h[3];

@@ -17,6 +17,7 @@ typedef struct {
     double c_body[3];            /* C from the body origin O, body frame */
     /* rotors (RotorBank) */
     double c_pos, c_neg, tau_s, hold_s, w_min, w_max, deadband;
+    double linear_w_max;         /* > 0: linear thrust h = c w_max w (thrust_model "linear") */
     /* ground */
     double ground_z_m, ground_friction, crash_speed_m_s, cos_crash_tilt;
     double gravity;

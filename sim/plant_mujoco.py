@@ -40,7 +40,8 @@ from typing import Sequence
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
-from sim.plant import ExternalWrench, PlantState, quat_to_rotmat
+from sim.frames import quat_to_rotmat
+from sim.plant import ExternalWrench, PlantState
 from sim.rotors import RotorBank
 from sim.sim_config import ImpactParams, PlantParams
 
@@ -171,7 +172,7 @@ class MujocoPlant:
         self._sphere_v = self.model.joint("sphere").dofadr[0] if impact is not None else -1
         q = np.asarray(state0.q_wxyz, float)
         p = np.array(state0.p_m, float)
-        R = quat_to_rotmat(*(q / np.linalg.norm(q)))
+        R = quat_to_rotmat(q)
         low = self._lowest_frame_z(p, R)
         if low < params.ground_z_m:         # start landed: lift the frame onto the plane
             p[2] += params.ground_z_m - low
@@ -227,7 +228,7 @@ class MujocoPlant:
                           d.qvel[3:6].copy(), np.array(self.rotors.speeds))
 
     def rotation(self) -> np.ndarray:
-        return quat_to_rotmat(*self.data.qpos[3:7])
+        return quat_to_rotmat(self.data.qpos[3:7], normalize=False)
 
     def to_world(self, point_body_m: Sequence[float]) -> np.ndarray:
         return self.p + self.rotation() @ np.asarray(point_body_m, float)

@@ -160,20 +160,6 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
     return res
 
 
-def _start_landed(sim_doc: dict, overrides) -> tuple[bool | None, dict | None]:
-    """[sim] start_landed / --set sim.start_landed=true|false (None: the scenario decides)."""
-    value = sim_doc.pop("start_landed", None)
-    if value is not None and not isinstance(value, bool):
-        raise ValueError(f"sim.start_landed: expected true or false, got {value!r}")
-    if overrides and "sim.start_landed" in overrides:
-        overrides = dict(overrides)
-        text = str(overrides.pop("sim.start_landed")).strip().lower()
-        if text not in ("true", "false", "1", "0"):
-            raise ValueError(f"sim.start_landed: cannot read {text!r} as true or false")
-        value = text in ("true", "1")
-    return value, overrides
-
-
 def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance=None,
            plant_kind="builtin"):
     """Everything before the first tick (all validation happens here)."""
@@ -185,9 +171,6 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
         raise ValueError(f"--controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
     cfg = config_mod.load(config_path)
     doc = config_mod.load_document(config_path)
-    sim_doc = dict(doc.get("sim", {}))
-    landed, overrides = _start_landed(sim_doc, overrides)
-    doc = {**doc, "sim": sim_doc}
     params = sim_config.load_sim_params(cfg, doc)
     if overrides:
         params = sim_config.apply_overrides(params, overrides)
@@ -213,8 +196,8 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
 
-    if landed is not None:
-        sc = replace(sc, start_landed=landed)
+    if params.start_landed is not None:
+        sc = replace(sc, start_landed=params.start_landed)
     rng = np.random.default_rng(params.seed)
     start_landed = sc.start_landed or sc.flight   # a flight: landed and disarmed, rotors at rest
     state0 = PlantState.landed(params.plant) if start_landed else \

@@ -293,10 +293,14 @@ class SimParams:
     wind: WindParams
     seed: int = 0
     altitude_m: float = 5.0     # [sim] altitude_m: where every scenario starts and holds
+    #: [sim] start_landed: start on the ground, motors stopped (None: the scenario decides)
+    start_landed: bool | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
+        if self.start_landed is not None and not isinstance(self.start_landed, bool):
+            raise ValueError(f"sim.start_landed: expected true or false, got {self.start_landed!r}")
         _set(self, "altitude_m", _num("sim", "altitude_m", self.altitude_m, 0.5, 1000.0))
 
 
@@ -342,7 +346,8 @@ def load_sim_params(cfg: ControllerConfig, doc: Mapping[str, Any]) -> SimParams:
                      impact=ImpactParams(**_table(sim, "impact")),
                      wind=WindParams(**_table(sim, "wind")),
                      seed=sim.get("seed", 0),
-                     altitude_m=sim.get("altitude_m", SimParams.altitude_m))
+                     altitude_m=sim.get("altitude_m", SimParams.altitude_m),
+                     start_landed=sim.get("start_landed"))
 
 
 # ----------------------------------------------------------------------------- --set overrides
@@ -381,11 +386,11 @@ def _to_tuple(v: Any) -> Any:
 
 
 def apply_overrides(params: SimParams, overrides: Mapping[str, str]) -> SimParams:
-    """`--set KEY=VALUE` pairs applied to params: keys `seed`, `sim.altitude_m` or
+    """`--set KEY=VALUE` pairs applied to params: keys `seed`, `sim.altitude_m`, `sim.start_landed` or
     `<section>.<field>` with section one of plant, sensors, impact, wind. Values are text, converted to the field's type
     (numbers, true/false, `none` for optional fields, TOML arrays for vectors/matrices)."""
     changes: dict[str, dict[str, Any]] = {}
-    seed, altitude = params.seed, params.altitude_m
+    seed, altitude, landed = params.seed, params.altitude_m, params.start_landed
     for key, text in overrides.items():
         if key == "seed":
             seed = _parse(key, int, text)
@@ -393,9 +398,12 @@ def apply_overrides(params: SimParams, overrides: Mapping[str, str]) -> SimParam
         if key == "sim.altitude_m":
             altitude = _parse(key, float, text)
             continue
+        if key == "sim.start_landed":
+            landed = _parse(key, bool, text)
+            continue
         section, _, field = key.partition(".")
         if section not in _SECTIONS or not field:
-            raise ValueError(f"{key}: unknown key (expected seed, sim.altitude_m or one of "
+            raise ValueError(f"{key}: unknown key (expected seed, sim.altitude_m, sim.start_landed or one of "
                              f"{', '.join(s + '.<field>' for s in _SECTIONS)})")
         cls = _SECTIONS[section]
         hints = typing.get_type_hints(cls)
@@ -404,4 +412,4 @@ def apply_overrides(params: SimParams, overrides: Mapping[str, str]) -> SimParam
             raise ValueError(f"{key}: unknown field of {section} (known: {', '.join(names)})")
         changes.setdefault(section, {})[field] = _parse(key, hints[field], text)
     new = {s: dataclasses.replace(getattr(params, s), **c) for s, c in changes.items()}
-    return dataclasses.replace(params, seed=seed, altitude_m=altitude, **new)
+    return dataclasses.replace(params, seed=seed, altitude_m=altitude, start_landed=landed, **new)

@@ -132,3 +132,18 @@ def test_a_landed_start_takes_off_to_the_set_altitude():
     pz = res.log["pz"]
     assert pz[0] == pytest.approx(0.0, abs=1e-9) and not res.metrics["crashed"]
     assert abs(pz[-1] - 2.0) < 0.1
+
+
+def test_the_linear_thrust_model_matches_the_python_plant():
+    """PX4 SIH's linear rotor (rotor.thrust_model = "linear", configs/px4_sih_quadx.toml) in both
+    engines: the C core must not fall back to the quadratic law."""
+    pl = dataclasses.replace(PP, thrust_model="linear")
+    s0 = PlantState.hover(pl, p_m=(0.0, 0.0, 20.0))
+    w0 = s0.motor_speed_rad_s
+    rng = np.random.default_rng(7)
+    cmds = [list(w0 * (1.0 + 0.2 * rng.standard_normal(4))) for _ in range(400)]
+    a, b, worst = fly(pl, s0, cmds)
+    assert worst < 1e-9
+    # and it is the linear law: hover speeds are thrust / (c w_max), not sqrt(thrust / c)
+    h = sum(b.rotors.thrusts_N())
+    assert h == pytest.approx(sum(pl.thrust_coeff_pos_N_s2 * pl.max_speed_rad_s * w for w in b.rotors.speeds))
