@@ -1,4 +1,4 @@
-"""The `bdq` command: codegen, sim, demo, bench.
+"""The `bdq` command: codegen, sim, demo, sweep, bench.
 
 Subcommands import what they need lazily so `bdq codegen` works without the cffi build.
 """
@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_optional(sub) -> None:
     """Subcommands of the simulation, demo and benchmark (registered by their modules)."""
-    for mod_name in ("sim.run", "sim.demo", "bench.cli"):
+    for mod_name in ("sim.run", "sim.demo", "sim.sweep.cli", "bench.cli"):
         try:
             mod = __import__(mod_name, fromlist=["register"])
         except ModuleNotFoundError as e:

@@ -1,0 +1,262 @@
+"""The runs of a sweep on Dask distributed, one result row each, written as they finish.
+
+Cluster: an embedded `distributed.LocalCluster` (one single-threaded worker process per core, or
+`workers`), or an existing scheduler (`scheduler="tcp://HOST:8786"`); the same `Client.map` path
+either way. Every worker must be able to `import sim` of the same checkout (run ids carry the code
+version, see spec.code_version).
+
+Files in DIR:
+    parts/<run_id>.parquet   one row per finished run, written (atomically) as it finishes: a
+                             killed sweep loses only the runs in flight
+    results.parquet          every row so far, compacted from parts/ at the end (and read back
+                             on a rerun: runs whose run_id is there are not flown again)
+    errors/<run_id>.txt      the traceback of a run that raised (its row: outcome "error")
+    sweep.json               engine, scheduler, workers, runs_total/new/failed, elapsed_s, ...
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import math
+import os
+import time
+import traceback
+from pathlib import Path
+from typing import Callable, Iterable
+
+from . import outcome as outcome_mod
+from .spec import Run, SweepSpec, code_version, config_sha256, set_text
+
+RESULTS = "results.parquet"
+PARTS = "parts"
+ERRORS = "errors"
+SUMMARY = "sweep.json"
+
+#: columns of every row, in order (then one column per swept key)
+BASE_COLUMNS = (("run_id", "string"), ("scenario", "string"), ("controller", "string"), ("seed", "int64"),
+                ("draw", "int64"), ("plant", "string"), ("outcome", "string"),
+                ("recovery_time_s", "float64"), ("altitude_loss_m", "float64"), ("eso_peak_rad_s2", "float64"),
+                ("flips", "int64"), ("flips_disturbance", "int64"), ("max_tilt_deg", "float64"),
+                ("touchdown_speed_m_s", "float64"), ("final_position_error_m", "float64"),
+                ("final_mode", "string"), ("crash_reason", "string"), ("error", "string"),
+                ("wall_time_s", "float64"))
+
+
+# ----------------------------------------------------------------------------- one run (on a worker)
+def fly(run: Run) -> dict:
+    """Fly one run through sim.run.run and return its row; an exception becomes an `error` row
+    carrying the traceback (the sweep goes on)."""
+    t0 = time.perf_counter()
+    try:
+        from sim import run as run_mod
+        kw = {} if run.plant == "builtin" else {"plant": run.plant}
+        res = run_mod.run(run.scenario, run.controller, config_path=run.config, overrides=dict(run.overrides),
+                          seed=run.seed, duration_s=run.duration_s, **kw)
+        m = {**outcome_mod.settle_metrics(res.log, run.hold_point_m, run.ground_z_m), **res.metrics}
+        r = outcome_mod.row(m)
+        r["error"] = None
+        r["traceback"] = None
+    except Exception as e:  # noqa: BLE001 - a run that raises is a result of the sweep
+        r = outcome_mod.row({"error": True})
+        r["error"] = f"{type(e).__name__}: {e}"[:500]
+        r["traceback"] = traceback.format_exc()
+    r["plant"] = r.get("plant") or run.plant
+    r["wall_time_s"] = time.perf_counter() - t0
+    return _identify(r, run)
+
+
+def _identify(r: dict, run: Run) -> dict:
+    r.update(run_id=run.run_id, scenario=run.scenario, controller=run.controller, seed=run.seed, draw=run.draw)
+    r["values"] = dict(run.values)
+    return r
+
+
+def _lost(run: Run, exc: BaseException, tb: str | None) -> dict:
+    """The row of a run whose task itself failed (e.g. its worker died)."""
+    r = outcome_mod.row({"error": True})
+    r.update(plant=run.plant, wall_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500],
+             traceback=tb or "".join(traceback.format_exception(exc)))
+    return _identify(r, run)
+
+
+# ----------------------------------------------------------------------------- tables
+def _key_type(values: Iterable):
+    import pyarrow as pa
+    vals = list(values)
+    if all(isinstance(v, bool) for v in vals):
+        return pa.bool_()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return pa.float64()
+    return pa.string()      # arrays (e.g. an inertia matrix), "none", mixed: their --set text
+
+
+def schema(spec: SweepSpec):
+    import pyarrow as pa
+    fields = [pa.field(n, getattr(pa, t)()) for n, t in BASE_COLUMNS]
+    fields += [pa.field(k, _key_type(vals)) for k, vals in spec.grid.items()]
+    fields += [pa.field(k, pa.float64()) for k in spec.random]
+    return pa.schema(fields)
+
+
+def _column_value(v, typ):
+    import pyarrow as pa
+    if v is None:
+        return None
+    if pa.types.is_string(typ):
+        return v if isinstance(v, str) else set_text(v)
+    if pa.types.is_floating(typ):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    return v
+
+
+def to_table(rows: list[dict], spec: SweepSpec):
+    """Rows (dicts from `fly`, swept values under "values") as a table of the sweep's schema."""
+    import pyarrow as pa
+    sch = schema(spec)
+    base = dict(BASE_COLUMNS)
+    cols = {}
+    for f in sch:
+        if f.name in base:
+            vals = [_column_value(r.get(f.name), f.type) for r in rows]
+        else:
+            vals = [_column_value(r["values"].get(f.name), f.type) for r in rows]
+        cols[f.name] = pa.array(vals, type=f.type)
+    return pa.table(cols, schema=sch)
+
+
+def _write_atomic(table, path: Path) -> None:
+    import pyarrow.parquet as pq
+    tmp = path.with_name(path.name + ".tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def read_results(out_dir: Path):
+    """Every row in DIR (results.parquet and parts not compacted yet), last write of a run_id wins;
+    None if there is none."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    tables = []
+    main = out_dir / RESULTS
+    if main.is_file():
+        tables.append(pq.read_table(main))
+    parts_dir = out_dir / PARTS
+    if parts_dir.is_dir():
+        for p in sorted(parts_dir.glob("*.parquet"), key=lambda p: p.stat().st_mtime_ns):
+            try:
+                tables.append(pq.read_table(p))
+            except Exception:  # noqa: BLE001 - a part cut short by a kill: that run is flown again
+                continue
+    if not tables:
+        return None
+    t = pa.concat_tables(tables, promote_options="permissive")
+    ids = t.column("run_id").to_pylist()
+    last = {rid: i for i, rid in enumerate(ids)}
+    if len(last) != len(ids):
+        t = t.take(sorted(last.values()))
+    return t
+
+
+def compact(out_dir: Path):
+    """results.parquet := every row; parts/ emptied. Returns the table (or None)."""
+    t = read_results(out_dir)
+    if t is None:
+        return None
+    _write_atomic(t, out_dir / RESULTS)
+    parts_dir = out_dir / PARTS
+    if parts_dir.is_dir():
+        for p in parts_dir.glob("*.parquet*"):
+            p.unlink()
+        parts_dir.rmdir()
+    return t
+
+
+# ----------------------------------------------------------------------------- the sweep
+def _client(workers: int | None, scheduler: str | None):
+    from distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int | None = None,
+              scheduler: str | None = None, progress: bool = True, retry_errors: bool = False,
+              task: Callable[[Run], dict] = fly) -> dict:
+    """Fly every run of `runs` not already in out_dir on Dask; return (and write) sweep.json."""
+    out_dir = Path(out_dir)
+    t_start = time.perf_counter()
+    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    existing = read_results(out_dir)
+    done = set()
+    if existing is not None:
+        ids = existing.column("run_id").to_pylist()
+        outs = existing.column("outcome").to_pylist()
+        done = {i for i, o in zip(ids, outs) if not (retry_errors and o == "error")}
+    pending = [r for r in runs if r.run_id not in done]
+    client, cluster = _client(workers, scheduler)     # before DIR: a cluster that fails writes nothing
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / PARTS).mkdir(exist_ok=True)
+    failed = 0
+    new_rows: list[dict] = []
+    try:
+        address = client.scheduler.address
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(runs), initial=len(runs) - len(pending), unit="run", desc="bdq sweep",
+                       dynamic_ncols=True, smoothing=0.05)
+        if pending:
+            from distributed import as_completed
+            futures = client.map(task, pending, pure=False)
+            by_key = {f.key: r for f, r in zip(futures, pending)}
+            for fut in as_completed(futures):
+                run = by_key[fut.key]
+                if fut.status == "finished":
+                    row = fut.result()
+                else:
+                    exc = fut.exception()
+                    tb = fut.traceback()
+                    row = _lost(run, exc, "".join(traceback.format_tb(tb)) + repr(exc) if tb else None)
+                fut.release()
+                if row["outcome"] == "error":
+                    failed += 1
+                    (out_dir / ERRORS).mkdir(exist_ok=True)
+                    (out_dir / ERRORS / f"{run.run_id}.txt").write_text(
+                        f"run_id {run.run_id}\n{run.scenario} / {run.controller} / seed {run.seed}\n"
+                        f"parameters {json.dumps(run.overrides, sort_keys=True)}\n\n{row.get('traceback')}")
+                _write_atomic(to_table([row], spec), out_dir / PARTS / f"{run.run_id}.parquet")
+                new_rows.append(row)
+                if bar is not None:
+                    bar.update(1)
+        if bar is not None:
+            bar.close()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    table = compact(out_dir)
+    walls = [r["wall_time_s"] for r in new_rows if r.get("wall_time_s") is not None]
+    summary = {
+        "engine": "dask",
+        "scheduler": address if scheduler else f"{address} (embedded LocalCluster)",
+        "workers": n_workers,
+        "threads_per_worker": 1 if cluster is not None else None,
+        "runs_total": len(runs),
+        "runs_new": len(new_rows),
+        "runs_failed": failed,
+        "runs_in_dir": 0 if table is None else table.num_rows,
+        "elapsed_s": round(time.perf_counter() - t_start, 3),
+        "wall_time_per_new_run_s": round(sum(walls) / len(walls), 4) if walls else None,
+        "started_utc": started,
+        "spec": spec.to_dict(),
+        "code_version": code_version(),
+        "config_sha256": config_sha256(spec.config),
+    }
+    (out_dir / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
