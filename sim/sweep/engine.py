@@ -72,11 +72,11 @@ def _identify(r: dict, run: Run) -> dict:
     return r
 
 
-def _lost(run: Run, exc: BaseException, tb: str | None) -> dict:
+def _lost(run: Run, exc: BaseException, tb: str) -> dict:
     """The row of a run whose task itself failed (e.g. its worker died)."""
     r = outcome_mod.row({"error": True})
     r.update(plant=run.plant, wall_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500],
-             traceback=tb or "".join(traceback.format_exception(exc)))
+             traceback=tb)
     return _identify(r, run)
 
 
@@ -184,6 +184,24 @@ def _client(workers: int | None, scheduler: str | None):
     return Client(cluster), cluster
 
 
+def _fly_all(client, task, pending: list[Run]):
+    """(run, row) as the runs finish, in any order; a task that failed as a task (its worker died,
+    it could not be unpickled, ...) gives an error row too."""
+    from distributed import as_completed
+    futures = client.map(task, pending, pure=False)
+    by_key = {f.key: r for f, r in zip(futures, pending)}
+    for fut in as_completed(futures):
+        run = by_key[fut.key]
+        if fut.status == "finished":
+            row = fut.result()
+        else:
+            exc = fut.exception()
+            tb = fut.traceback()
+            row = _lost(run, exc, "".join(traceback.format_exception(type(exc), exc, tb)))
+        fut.release()
+        yield run, row
+
+
 def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int | None = None,
               scheduler: str | None = None, progress: bool = True, retry_errors: bool = False,
               task: Callable[[Run], dict] = fly) -> dict:
@@ -198,55 +216,48 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
         outs = existing.column("outcome").to_pylist()
         done = {i for i, o in zip(ids, outs) if not (retry_errors and o == "error")}
     pending = [r for r in runs if r.run_id not in done]
-    client, cluster = _client(workers, scheduler)     # before DIR: a cluster that fails writes nothing
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / PARTS).mkdir(exist_ok=True)
     failed = 0
     new_rows: list[dict] = []
-    try:
-        address = client.scheduler.address
-        n_workers = len(client.scheduler_info().get("workers", {}))
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=len(runs), initial=len(runs) - len(pending), unit="run", desc="bdq sweep",
-                       dynamic_ncols=True, smoothing=0.05)
-        if pending:
-            from distributed import as_completed
-            futures = client.map(task, pending, pure=False)
-            by_key = {f.key: r for f, r in zip(futures, pending)}
-            for fut in as_completed(futures):
-                run = by_key[fut.key]
-                if fut.status == "finished":
-                    row = fut.result()
-                else:
-                    exc = fut.exception()
-                    tb = fut.traceback()
-                    row = _lost(run, exc, "".join(traceback.format_tb(tb)) + repr(exc) if tb else None)
-                fut.release()
+    address, n_workers, local = None, 0, scheduler is None
+    if pending:      # nothing to fly: no cluster either
+        client, cluster = _client(workers, scheduler)   # before DIR: a cluster that fails writes nothing
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / PARTS).mkdir(exist_ok=True)
+        try:
+            address = client.scheduler.address
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            bar = None
+            if progress:
+                from tqdm import tqdm
+                bar = tqdm(total=len(runs), initial=len(runs) - len(pending), unit="run", desc="bdq sweep",
+                           dynamic_ncols=True, smoothing=0.05)
+            for run, row in _fly_all(client, task, pending):
+                err_file = out_dir / ERRORS / f"{run.run_id}.txt"
+                if row["outcome"] != "error" and err_file.is_file():
+                    err_file.unlink()        # retried (--retry-errors) and flown this time
                 if row["outcome"] == "error":
                     failed += 1
                     (out_dir / ERRORS).mkdir(exist_ok=True)
-                    (out_dir / ERRORS / f"{run.run_id}.txt").write_text(
+                    err_file.write_text(
                         f"run_id {run.run_id}\n{run.scenario} / {run.controller} / seed {run.seed}\n"
                         f"parameters {json.dumps(run.overrides, sort_keys=True)}\n\n{row.get('traceback')}")
                 _write_atomic(to_table([row], spec), out_dir / PARTS / f"{run.run_id}.parquet")
                 new_rows.append(row)
                 if bar is not None:
                     bar.update(1)
-        if bar is not None:
-            bar.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            if bar is not None:
+                bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
     table = compact(out_dir)
     walls = [r["wall_time_s"] for r in new_rows if r.get("wall_time_s") is not None]
     summary = {
         "engine": "dask",
-        "scheduler": address if scheduler else f"{address} (embedded LocalCluster)",
+        "scheduler": address if address is None or not local else f"{address} (embedded LocalCluster)",
         "workers": n_workers,
-        "threads_per_worker": 1 if cluster is not None else None,
+        "threads_per_worker": 1 if local else None,
         "runs_total": len(runs),
         "runs_new": len(new_rows),
         "runs_failed": failed,

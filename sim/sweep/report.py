@@ -123,7 +123,8 @@ def fig_heatmap(rows, spec, k1: str, k2: str, path: Path) -> Path:
     v1, v2 = list(spec.grid[k1]), list(spec.grid[k2])
     t1, t2 = [set_text(v) for v in v1], [set_text(v) for v in v2]
     ncol = len(spec.controllers)
-    fig = Figure(figsize=(1.2 + 0.55 * len(v1) * ncol + 0.6 * ncol, 1.3 + 0.42 * len(v2) * 2 + 1.2))
+    fig = Figure(figsize=(1.6 + (0.9 + 0.55 * len(v1)) * ncol, 1.6 + (1.0 + 0.4 * len(v2)) * 2),
+                 layout="constrained")
     axes = fig.subplots(2, ncol, squeeze=False)
     key_of = {k1: {}, k2: {}}
     for r in rows:
@@ -143,8 +144,9 @@ def fig_heatmap(rows, spec, k1: str, k2: str, path: Path) -> Path:
             for a in range(len(v1)):
                 for b in range(len(v2)):
                     if np.isfinite(z[b, a]):
-                        ax.text(a, b, f"{100 * z[b, a]:.0f}", ha="center", va="center", fontsize=7,
-                                color="black")
+                        pct = 100 * z[b, a]
+                        ax.text(a, b, f"{pct:.0f}", ha="center", va="center", fontsize=7,
+                                color="white" if pct < 20 or pct > 85 else "black")
             ax.set_xticks(range(len(v1)), [_label(v) for v in v1], fontsize=7,
                           rotation=45 if max(len(_label(v)) for v in v1) > 4 else 0)
             ax.set_yticks(range(len(v2)), [_label(v) for v in v2], fontsize=7)
@@ -154,6 +156,7 @@ def fig_heatmap(rows, spec, k1: str, k2: str, path: Path) -> Path:
             if j == 0:
                 ax.set_ylabel(k2, fontsize=8)
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label="% of runs in the cell")
+    fig.get_layout_engine().set(h_pad=0.08, w_pad=0.06)
     fig.suptitle(f"{k2} x {k1} (other keys and seeds pooled)", fontsize=10)
     return _save(fig, path)
 
