@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim sweeps firmware wcet fixtures clean
 
 all: build
 
@@ -53,6 +53,12 @@ bench-quick: build
 # out/bench/sim_speed.json. Wall-clock figures live here, never in tests.
 bench-sim: build
 	$(PY) -m bench.sim_speed
+
+# The two shipped sweeps on an embedded Dask LocalCluster (one worker per core):
+# out/sweeps/{envelope,mismatch}/report.md. Resumable: rerun to finish an interrupted one.
+sweeps: build
+	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
+	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware

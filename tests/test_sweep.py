@@ -252,8 +252,14 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
         assert (out / png).stat().st_size > 5000
     assert "controller | runs | recovered" in capsys.readouterr().out
 
-    # --retry-errors flies the failed run again (now with the real task)
-    s3 = engine.run_sweep(sp, runs, out, workers=1, progress=False, retry_errors=True)
+    # --retry-errors flies the failed run again (now with the real task), this time submitted to
+    # a running cluster by its address (--scheduler: the same path as a remote one)
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        s3 = engine.run_sweep(sp, runs, out, scheduler=cluster.scheduler_address, progress=False,
+                              retry_errors=True)
+    assert s3["scheduler"] == cluster.scheduler_address and s3["workers"] == 1
     assert (s3["runs_new"], s3["runs_failed"]) == (1, 0)
+    assert not (out / "errors" / f"{bad[0]['run_id']}.txt").exists()
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert len(rows) == 8 and not any(r["outcome"] == "error" for r in rows)

@@ -47,6 +47,8 @@ TOP_KEYS = ("scenario", "controllers", "seeds", "config", "duration_s", "plant",
             "grid", "random")
 RANDOM_META = ("n", "seed")
 MAX_TRUNCATION_TRIES = 1000
+#: sweep modules that cannot change a row (the spec's parameters enter the run id themselves)
+NOT_IN_CODE_VERSION = ("sweep/spec.py", "sweep/cli.py", "sweep/report.py", "sweep/__init__.py")
 
 
 class SpecError(ValueError):
@@ -278,8 +280,9 @@ def load(path: str | Path) -> SweepSpec:
         if duration <= 0:
             raise SpecError(f"duration_s: {duration} must be positive")
     plant = doc.get("plant", "builtin")
-    if plant not in PLANTS:
-        raise SpecError(f"plant: {plant!r} is not one of {', '.join(PLANTS)}")
+    plants = getattr(run_mod, "PLANTS", PLANTS)        # sim.run's list once it has one
+    if plant not in plants:
+        raise SpecError(f"plant: {plant!r} is not one of {', '.join(plants)}")
     if plant != "builtin":
         accepts = "plant" in inspect.signature(run_mod.run).parameters
         if not accepts:
@@ -345,8 +348,9 @@ def config_sha256(config: Path | None) -> str:
 
 def code_version() -> str:
     """sha256 over generated/manifest.json (the generated controller, by its files' hashes) and every
-    source file under sim/ that decides a result row (all of sim/**.py but the report), 16 hex.
-    A change there gives new run ids, so a resumed sweep re-flies what the change may alter."""
+    source file under sim/ that may decide a result row: all of sim/**.py except the sweep's own
+    spec, CLI and report modules (NOT_IN_CODE_VERSION), 16 hex digits. A change there gives new
+    run ids, so a resumed sweep re-flies what the change may alter."""
     import sim
     sim_dir = Path(sim.__file__).resolve().parent
     h = hashlib.sha256()
@@ -354,7 +358,7 @@ def code_version() -> str:
     h.update(manifest.read_bytes() if manifest.is_file() else b"no manifest")
     for p in sorted(sim_dir.rglob("*.py")):
         rel = p.relative_to(sim_dir).as_posix()
-        if rel == "sweep/report.py":
+        if rel in NOT_IN_CODE_VERSION:
             continue
         h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:16]
