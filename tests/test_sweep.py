@@ -263,3 +263,15 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     assert not (out / "errors" / f"{bad[0]['run_id']}.txt").exists()
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert len(rows) == 8 and not any(r["outcome"] == "error" for r in rows)
+
+
+def test_undisturbed_hover_counts_as_recovered_for_every_controller(tmp_path):
+    """The 'recovered' tolerances must be met by each controller's own undisturbed hover (else a
+    controller could never recover by construction), and a run's row comes from sim.run.run."""
+    p = _write(tmp_path, 'scenario = "hover"\ncontrollers = ["proposed", "lee", "px4"]\nseeds = [2]\n'
+                         'duration_s = 2.5\n')
+    for run in spec_mod.plan(spec_mod.load(p)):
+        r = engine.fly(run)
+        assert r["outcome"] == "recovered", (run.controller, r)
+        assert r["recovery_time_s"] == pytest.approx(0.0, abs=0.01)
+        assert r["final_position_error_m"] < outcome.POSITION_TOL_M / 3

@@ -10,9 +10,9 @@ Outcomes (exactly one per run, checked in this order):
       tilt error < TILT_TOL_DEG   (b3 to +e_z, or to -e_z while the logged mode is reversed),
       |Omega| < RATE_TOL_RAD_S,
       |p - p_hold| < POSITION_TOL_M  (p_hold: the scenario's hold point, where every run starts),
-  and t_end - t_r >= HOLD_S. recovery_time_s = t_r - onset. (Stricter than metrics.json's
-  `recovery_time_s`, which is the first 0.5 s of attitude-only calm and may be followed by a
-  relapse or a drift away.)
+  and t_end - t_r >= HOLD_S. recovery_time_s = t_r - onset. (Unlike metrics.json's
+  `recovery_time_s`, the first 0.5 s of attitude-only calm, which may be followed by a relapse
+  or a drift away; its 0.5 rad/s is inside the hover noise of some controllers, see below.)
 - recovered_reversed: recovered, the final mode is reversed and a flip was caused by the
   disturbance (the compliant flip); a commanded flip to reversed counts as plain recovered.
 - survived: not crashed, not settled by the end of the run.
@@ -32,8 +32,11 @@ OUTCOMES = ("recovered", "recovered_reversed", "survived", "crashed", "error")
 SURVIVING = ("recovered", "recovered_reversed", "survived")
 RECOVERING = ("recovered", "recovered_reversed")
 
+# About 1.5x (rate, tilt) and 4x (position) the worst undisturbed hover of proposed, lee and px4
+# (seeds 1-2, configs/paper.toml, 1-5 s): |Omega| <= 0.68 rad/s, tilt <= 3.2 deg, |p - p_hold|
+# <= 0.07 m. metrics.json's 0.5 rad/s is below that noise floor (lee never "settles" there).
 TILT_TOL_DEG = 5.0
-RATE_TOL_RAD_S = 0.5
+RATE_TOL_RAD_S = 1.0
 POSITION_TOL_M = 0.3
 HOLD_S = 0.5
 GROUND_MARGIN_M = 0.02          # as sim.run's crash check (ground_z_m + 0.02)
