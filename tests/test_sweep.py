@@ -229,6 +229,7 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     assert "RuntimeError: injected failure" in tb and "Traceback" in tb
     for r in rows:
         assert r["outcome"] in outcome.OUTCOMES
+        assert r["outcome"] == "error" or r["cpu_time_s"] > 0
         assert r["impact.height_m"] in (0.3, 1.0) and r["impact.t_s"] == 0.5
 
     # an independent reference: the same run flown directly gives the same row

@@ -40,14 +40,14 @@ BASE_COLUMNS = (("run_id", "string"), ("scenario", "string"), ("controller", "st
                 ("flips", "int64"), ("flips_disturbance", "int64"), ("max_tilt_deg", "float64"),
                 ("touchdown_speed_m_s", "float64"), ("final_position_error_m", "float64"),
                 ("final_mode", "string"), ("crash_reason", "string"), ("error", "string"),
-                ("wall_time_s", "float64"))
+                ("wall_time_s", "float64"), ("cpu_time_s", "float64"))
 
 
 # ----------------------------------------------------------------------------- one run (on a worker)
 def fly(run: Run) -> dict:
     """Fly one run through sim.run.run and return its row; an exception becomes an `error` row
     carrying the traceback (the sweep goes on)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         from sim import run as run_mod
         kw = {} if run.plant == "builtin" else {"plant": run.plant}
@@ -63,6 +63,7 @@ def fly(run: Run) -> dict:
         r["traceback"] = traceback.format_exc()
     r["plant"] = r.get("plant") or run.plant
     r["wall_time_s"] = time.perf_counter() - t0
+    r["cpu_time_s"] = time.process_time() - c0      # the worker's CPU: shared-machine independent
     return _identify(r, run)
 
 
@@ -75,7 +76,7 @@ def _identify(r: dict, run: Run) -> dict:
 def _lost(run: Run, exc: BaseException, tb: str) -> dict:
     """The row of a run whose task itself failed (e.g. its worker died)."""
     r = outcome_mod.row({"error": True})
-    r.update(plant=run.plant, wall_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500],
+    r.update(plant=run.plant, wall_time_s=None, cpu_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500],
              traceback=tb)
     return _identify(r, run)
 
@@ -253,6 +254,7 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
                 cluster.close()
     table = compact(out_dir)
     walls = [r["wall_time_s"] for r in new_rows if r.get("wall_time_s") is not None]
+    cpus = [r["cpu_time_s"] for r in new_rows if r.get("cpu_time_s") is not None]
     summary = {
         "engine": "dask",
         "scheduler": address if address is None or not local else f"{address} (embedded LocalCluster)",
@@ -264,6 +266,7 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
         "runs_in_dir": 0 if table is None else table.num_rows,
         "elapsed_s": round(time.perf_counter() - t_start, 3),
         "wall_time_per_new_run_s": round(sum(walls) / len(walls), 4) if walls else None,
+        "cpu_time_per_new_run_s": round(sum(cpus) / len(cpus), 4) if cpus else None,
         "started_utc": started,
         "spec": spec.to_dict(),
         "code_version": code_version(),

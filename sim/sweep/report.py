@@ -6,8 +6,8 @@
                                     one column per controller (other keys and seeds pooled)
     fig_by_key.png                  survival / recovery rate against each swept key ([random] keys
                                     in quantile bins)
-    fig_distributions.png           recovery time (recovered runs) and altitude loss (every run
-                                    that did not raise), per controller
+    fig_distributions.png           cumulative recovery time (share of all runs) and altitude loss
+                                    (runs that did not raise), per controller
 
 matplotlib through the object API (Agg canvas, no pyplot), as sim/plots.py.
 """
@@ -68,7 +68,7 @@ def _label(v) -> str:
 def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
     """The headline table: runs and outcome shares per controller, recovery time, altitude loss."""
     head = ("| controller | runs | " + " | ".join(OUTCOMES) +
-            " | survival | recovery time median / p90 [s] | altitude loss median / p90 [m] | wall per run [s] |")
+            " | survival | recovery time median / p90 [s] | altitude loss median / p90 [m] | wall / CPU per run [s] |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for c in spec.controllers:
         rs = [r for r in rows if r["controller"] == c]
@@ -81,13 +81,14 @@ def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
         rec = [r["recovery_time_s"] for r in rs if r["outcome"] in RECOVERING and r["recovery_time_s"] is not None]
         loss = [r["altitude_loss_m"] for r in rs if r["altitude_loss_m"] is not None]
         wall = [r["wall_time_s"] for r in rs if r["wall_time_s"] is not None]
+        cpu = [r.get("cpu_time_s") for r in rs if r.get("cpu_time_s") is not None]
 
         def q(xs, p):
             return float(np.percentile(xs, p)) if xs else None
         cells = [f"{cnt[o]} ({100 * cnt[o] / n:.0f} %)" for o in OUTCOMES]
         lines.append(f"| {c} | {n} | " + " | ".join(cells) + f" | {100 * surv:.0f} % | "
                      f"{_fmt(q(rec, 50))} / {_fmt(q(rec, 90))} | {_fmt(q(loss, 50))} / {_fmt(q(loss, 90))} | "
-                     f"{_fmt(float(np.mean(wall)) if wall else None)} |")
+                     f"{_fmt(float(np.mean(wall)) if wall else None)} / {_fmt(float(np.mean(cpu)) if cpu else None)} |")
     return "\n".join(lines)
 
 
@@ -180,8 +181,12 @@ def _key_groups(rows, spec, k) -> tuple[list[str], list[list[dict]], bool]:
     return labels, groups, True
 
 
+def _varied_keys(spec) -> list[str]:
+    return [k for k in spec.grid if len(spec.grid[k]) > 1] + list(spec.random)
+
+
 def fig_by_key(rows, spec, path: Path) -> Path:
-    keys = list(spec.swept_keys)
+    keys = _varied_keys(spec)
     ncol = min(3, len(keys))
     nrow = math.ceil(len(keys) / ncol)
     fig = Figure(figsize=(4.0 * ncol, 2.9 * nrow))
@@ -193,9 +198,10 @@ def fig_by_key(rows, spec, path: Path) -> Path:
             s = [_rates(g)[0] for g in groups]
             rcv = [_rates(g)[1] for g in groups]
             x = np.arange(len(labels))
+            xj = x + 0.03 * (ci - (len(spec.controllers) - 1) / 2)   # overlapping lines stay visible
             col = colors[ci % len(colors)]
-            ax.plot(x, 100 * np.array(s), "-o", color=col, ms=3, label=f"{c} survival")
-            ax.plot(x, 100 * np.array(rcv), "--s", color=col, ms=3, alpha=0.8, label=f"{c} recovered")
+            ax.plot(xj, 100 * np.array(s), "-o", color=col, ms=3, label=f"{c} survival")
+            ax.plot(xj, 100 * np.array(rcv), "--s", color=col, ms=3, alpha=0.8, label=f"{c} recovered")
         ax.set_xticks(x, labels, fontsize=7, rotation=30 if max(len(s) for s in labels) > 5 else 0)
         ax.set_ylim(-3, 103)
         ax.set_title(k + (" (quantile bins)" if binned else ""), fontsize=9)
@@ -209,29 +215,39 @@ def fig_by_key(rows, spec, path: Path) -> Path:
 
 
 def fig_distributions(rows, spec, path: Path) -> Path:
-    fig = Figure(figsize=(10, 3.6))
+    """Cumulative distributions: share of a controller's runs recovered within t (its plateau is
+    the recovery rate), and share of its runs that lost at most x of altitude."""
+    fig = Figure(figsize=(10, 3.8))
     ax1, ax2 = fig.subplots(1, 2)
-    rec = {c: [r["recovery_time_s"] for r in rows if r["controller"] == c and r["outcome"] in RECOVERING
-               and r["recovery_time_s"] is not None] for c in spec.controllers}
-    loss = {c: [r["altitude_loss_m"] for r in rows if r["controller"] == c and r["outcome"] != "error"
-                and r["altitude_loss_m"] is not None] for c in spec.controllers}
-    for ax, data, xl, title in ((ax1, rec, "recovery time [s]", "recovery time (recovered runs)"),
-                                (ax2, loss, "altitude loss [m]", "altitude loss (runs that did not raise)")):
-        allv = [v for vs in data.values() for v in vs]
-        if allv:
-            lo, hi = min(allv), max(allv)
-            bins = np.linspace(lo, hi if hi > lo else lo + 1e-3, 25)
-            for c, vs in data.items():
-                if vs:
-                    ax.hist(vs, bins=bins, histtype="step", lw=1.6,
-                            label=f"{c} (n={len(vs)}, median {np.median(vs):.2f})")
-            ax.legend(fontsize=7)
+    for c in spec.controllers:
+        rc = [r for r in rows if r["controller"] == c]
+        n = len(rc)
+        if n == 0:
+            continue
+        rec = np.sort([r["recovery_time_s"] for r in rc if r["outcome"] in RECOVERING
+                       and r["recovery_time_s"] is not None])
+        loss = np.sort([r["altitude_loss_m"] for r in rc if r["outcome"] != "error"
+                        and r["altitude_loss_m"] is not None])
+        if len(rec):
+            x = np.concatenate([[0.0], rec])
+            y = np.arange(len(x)) / n
+            ax1.step(x, 100 * y, where="post", lw=1.6,
+                     label=f"{c}: {100 * len(rec) / n:.0f} % recovered, median {np.median(rec):.2f} s")
         else:
-            ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
-        ax.set_xlabel(xl)
-        ax.set_ylabel("runs")
-        ax.set_title(title, fontsize=10)
+            ax1.plot([], [], label=f"{c}: none recovered")
+        if len(loss):
+            ax2.step(np.concatenate([[0.0], loss]), 100 * np.arange(len(loss) + 1) / len(loss), where="post",
+                     lw=1.6, label=f"{c}: median {np.median(loss):.2f} m, p90 {np.percentile(loss, 90):.2f} m")
+    ax1.set_xlabel("recovery time after the first contact [s]")
+    ax1.set_ylabel("runs recovered by then [% of all]")
+    ax1.set_title("recovery time (cumulative)", fontsize=10)
+    ax2.set_xlabel("altitude loss [m]")
+    ax2.set_ylabel("runs with at most this loss [%]")
+    ax2.set_title("altitude loss (cumulative, runs that did not raise)", fontsize=10)
+    for ax in (ax1, ax2):
+        ax.set_ylim(0, 102)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -252,7 +268,7 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     gk = list(spec.grid_keys)
     pairs = [(a, b) for i, a in enumerate(gk) for b in gk[i + 1:] if len(spec.grid[a]) > 1 and len(spec.grid[b]) > 1]
     heat = [fig_heatmap(rows, spec, a, b, out_dir / f"fig_heatmap_{_slug(a)}__{_slug(b)}.png") for a, b in pairs]
-    by_key = [fig_by_key(rows, spec, out_dir / "fig_by_key.png")] if spec.swept_keys and rows else []
+    by_key = [fig_by_key(rows, spec, out_dir / "fig_by_key.png")] if _varied_keys(spec) and rows else []
     dist = [fig_distributions(rows, spec, out_dir / "fig_distributions.png")]
     runs_by_id = {r.run_id: r for r in runs}
 
@@ -266,13 +282,15 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
           f"| plant | {spec.plant} |",
           f"| config | {spec.config or 'default (configs/paper.toml)'} (sha256 {summary.get('config_sha256', '')[:12]}) |",
           f"| duration | {str(spec.duration_s) + ' s' if spec.duration_s else 'the scenario default'} |",
-          f"| grid | " + (", ".join(f"`{k}` {[_label(v) for v in vs]}" for k, vs in spec.grid.items()) or "-") + " |",
+          f"| grid | " + ("; ".join(f"`{k}` = {', '.join(_label(v) for v in vs)}" for k, vs in spec.grid.items())
+                           or "-") + " |",
           f"| random | " + (f"{spec.random_n} draws (seed {spec.random_seed}): " +
                             ", ".join(f"`{k}` {d.to_dict()}" for k, d in spec.random.items()) if spec.random else "-") + " |",
           f"| runs | {summary['runs_total']} in the spec, {len(rows)} with a row, {summary['runs_new']} flown by "
           f"the last invocation ({summary['runs_failed']} raised) |",
           f"| engine | dask, {summary['workers']} workers, scheduler {summary['scheduler']} |",
-          f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall per run |",
+          f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
+          f"and {_fmt(summary.get('cpu_time_per_new_run_s'))} s CPU per run |",
           f"| code version | {summary.get('code_version')} |", ""]
     L += ["## Outcomes per controller", "", outcome_table_md(rows, spec), "",
           "![outcomes](fig_outcomes.png)", "",

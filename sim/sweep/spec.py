@@ -47,8 +47,6 @@ TOP_KEYS = ("scenario", "controllers", "seeds", "config", "duration_s", "plant",
             "grid", "random")
 RANDOM_META = ("n", "seed")
 MAX_TRUNCATION_TRIES = 1000
-#: sweep modules that cannot change a row (the spec's parameters enter the run id themselves)
-NOT_IN_CODE_VERSION = ("sweep/spec.py", "sweep/cli.py", "sweep/report.py", "sweep/__init__.py")
 
 
 class SpecError(ValueError):
@@ -347,19 +345,18 @@ def config_sha256(config: Path | None) -> str:
 
 
 def code_version() -> str:
-    """sha256 over generated/manifest.json (the generated controller, by its files' hashes) and every
-    source file under sim/ that may decide a result row: all of sim/**.py except the sweep's own
-    spec, CLI and report modules (NOT_IN_CODE_VERSION), 16 hex digits. A change there gives new
-    run ids, so a resumed sweep re-flies what the change may alter."""
+    """sha256 over generated/manifest.json (the generated controller, by its files' hashes), the
+    simulation's sources (sim/*.py) and the outcome classification (sim/sweep/outcome.py), 16 hex
+    digits. A change there gives new run ids, so a resumed sweep re-flies what the change may
+    alter; the rest of sim/sweep/ (spec, engine, report, CLI) decides which runs and how they are
+    stored and shown, not a run's result."""
     import sim
     sim_dir = Path(sim.__file__).resolve().parent
     h = hashlib.sha256()
     manifest = sim_dir.parent / "generated" / "manifest.json"
     h.update(manifest.read_bytes() if manifest.is_file() else b"no manifest")
-    for p in sorted(sim_dir.rglob("*.py")):
+    for p in sorted(sim_dir.glob("*.py")) + [sim_dir / "sweep" / "outcome.py"]:
         rel = p.relative_to(sim_dir).as_posix()
-        if rel in NOT_IN_CODE_VERSION:
-            continue
         h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
