@@ -247,6 +247,7 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     assert bdq_main(["sweep", str(p), "--out", str(out), "--no-progress"]) == 0
     s2 = json.loads((out / "sweep.json").read_text())
     assert s2["runs_new"] == 0 and s2["runs_total"] == 8
+    assert [h["runs_new"] for h in s2["history"]] == [8, 0]
     report = (out / "report.md").read_text()
     assert "| proposed | 4 |" in report and "| px4 | 4 |" in report
     for png in ("fig_outcomes.png", "fig_distributions.png", "fig_by_key.png"):
@@ -256,7 +257,7 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     # --retry-errors flies the failed run again (now with the real task), this time submitted to
     # a running cluster by its address (--scheduler: the same path as a remote one)
     from distributed import LocalCluster
-    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
         s3 = engine.run_sweep(sp, runs, out, scheduler=cluster.scheduler_address, progress=False,
                               retry_errors=True)
     assert s3["scheduler"] == cluster.scheduler_address and s3["workers"] == 1

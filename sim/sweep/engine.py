@@ -180,7 +180,7 @@ def _client(workers: int | None, scheduler: str | None):
     if scheduler:
         return Client(scheduler, timeout="30s"), None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
@@ -272,5 +272,15 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
         "code_version": code_version(),
         "config_sha256": config_sha256(spec.config),
     }
+    history = []
+    if (out_dir / SUMMARY).is_file():
+        try:
+            prev = json.loads((out_dir / SUMMARY).read_text())
+            history = prev.get("history", [])
+        except (json.JSONDecodeError, AttributeError):
+            history = []
+    history.append({k: summary[k] for k in ("started_utc", "scheduler", "workers", "runs_total", "runs_new",
+                                            "runs_failed", "elapsed_s", "code_version")})
+    summary["history"] = history           # every invocation into this DIR, oldest first
     (out_dir / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
     return summary

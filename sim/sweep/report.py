@@ -291,6 +291,8 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
           f"| engine | dask, {summary['workers']} workers, scheduler {summary['scheduler']} |",
           f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
           f"and {_fmt(summary.get('cpu_time_per_new_run_s'))} s CPU per run |",
+          *(f"| invocation {i + 1} | {h['started_utc']}: {h['runs_new']} new runs ({h['runs_failed']} raised) on "
+            f"{h['workers']} workers in {h['elapsed_s']:.1f} s |" for i, h in enumerate(summary.get("history", []))),
           f"| code version | {summary.get('code_version')} |", ""]
     L += ["## Outcomes per controller", "", outcome_table_md(rows, spec), "",
           "![outcomes](fig_outcomes.png)", "",
