@@ -267,6 +267,14 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     assert len(rows) == 8 and not any(r["outcome"] == "error" for r in rows)
 
 
+def test_worker_with_other_code_refuses_the_run(tmp_path):
+    from dataclasses import replace
+    p = _write(tmp_path, 'scenario = "hover"\ncontrollers = ["lee"]\nseeds = [1]\nduration_s = 0.1\n')
+    run = spec_mod.plan(spec_mod.load(p))[0]
+    r = engine.fly(replace(run, code_version="0" * 16))
+    assert r["outcome"] == "error" and "code version" in r["error"] and "0" * 16 in r["traceback"]
+
+
 def test_undisturbed_hover_counts_as_recovered_for_every_controller(tmp_path):
     """The 'recovered' tolerances must be met by each controller's own undisturbed hover (else a
     controller could never recover by construction), and a run's row comes from sim.run.run."""

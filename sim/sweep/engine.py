@@ -16,6 +16,7 @@ Files in DIR:
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import logging
 import math
@@ -49,6 +50,11 @@ def fly(run: Run) -> dict:
     carrying the traceback (the sweep goes on)."""
     t0, c0 = time.perf_counter(), time.process_time()
     try:
+        mine = _worker_code_version()
+        if run.code_version and mine != run.code_version:
+            raise RuntimeError(f"this worker runs code version {mine}, the sweep was planned with "
+                               f"{run.code_version}: start the workers again from the same checkout "
+                               f"(then rerun with --retry-errors)")
         from sim import run as run_mod
         kw = {} if run.plant == "builtin" else {"plant": run.plant}
         res = run_mod.run(run.scenario, run.controller, config_path=run.config, overrides=dict(run.overrides),
@@ -65,6 +71,12 @@ def fly(run: Run) -> dict:
     r["wall_time_s"] = time.perf_counter() - t0
     r["cpu_time_s"] = time.process_time() - c0      # the worker's CPU: shared-machine independent
     return _identify(r, run)
+
+
+@functools.lru_cache(maxsize=1)
+def _worker_code_version() -> str:
+    """The code version of this process, taken once (at its first run, close to its imports)."""
+    return code_version()
 
 
 def _identify(r: dict, run: Run) -> dict:

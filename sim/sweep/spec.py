@@ -108,6 +108,7 @@ class Run:
     plant: str
     hold_point_m: tuple[float, float, float]
     ground_z_m: float
+    code_version: str = ""          # the client's; a worker with other code refuses the run
 
 
 @dataclass(frozen=True)
@@ -406,5 +407,5 @@ def plan(spec: SweepSpec) -> list[Run]:
                 rid = run_id(spec.scenario, c, s, ov, spec.duration_s, spec.plant, cfg_hash, code)
                 runs.append(Run(rid, spec.scenario, c, s, ov, dict(ps.values), ps.draw,
                                 None if spec.config is None else str(spec.config), spec.duration_s,
-                                spec.plant, hold, ground))
+                                spec.plant, hold, ground, code))
     return runs
