@@ -2,8 +2,9 @@
 
 Cluster: an embedded `distributed.LocalCluster` (one single-threaded worker process per core, or
 `workers`), or an existing scheduler (`scheduler="tcp://HOST:8786"`); the same `Client.map` path
-either way. Every worker must be able to `import sim` of the same checkout (run ids carry the code
-version, see spec.code_version).
+either way. Every worker must be able to `import sim` of the same checkout: run ids carry the
+code version (spec.code_version) and a worker whose code differs from the client's refuses the
+run (an `error` row naming both versions).
 
 Files in DIR:
     parts/<run_id>.parquet   one row per finished run, written (atomically) as it finishes: a
