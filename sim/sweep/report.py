@@ -60,8 +60,11 @@ def _fmt(x, spec=".3g") -> str:
 def _label(v) -> str:
     if isinstance(v, float):
         return f"{v:g}"
+    if (isinstance(v, (list, tuple)) and v and all(isinstance(r, (list, tuple)) and len(r) == len(v) for r in v)
+            and all(v[i][j] == 0 for i in range(len(v)) for j in range(len(v)) if i != j)):
+        return "diag(" + ", ".join(f"{v[i][i]:g}" for i in range(len(v))) + ")"    # e.g. an inertia
     s = v if isinstance(v, str) else set_text(v)
-    return s if len(s) <= 14 else s[:12] + "…"
+    return s if len(s) <= 24 else s[:22] + "…"
 
 
 # ----------------------------------------------------------------------------- tables
