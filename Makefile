@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim bench-plants firmware wcet fixtures clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim bench-plants sweeps firmware wcet fixtures clean
 
 all: build
 
@@ -84,6 +84,11 @@ bench-sim: build
 # Built-in plant vs MuJoCo (no contact; 1 m and 2 m impacts): out/bench/plant_compare.{md,json,png}
 bench-plants: build
 	$(PY) -m bench.plant_compare
+# The two shipped sweeps on an embedded Dask LocalCluster (one worker per core):
+# out/sweeps/{envelope,mismatch}/report.md. Resumable: rerun to finish an interrupted one.
+sweeps: build
+	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
+	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware
