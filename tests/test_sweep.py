@@ -82,12 +82,11 @@ def test_bad_cli_arguments(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_mujoco_plant_needs_run_support(tmp_path, capsys):
-    import inspect
-    from sim import run as run_mod
-    if "plant" in inspect.signature(run_mod.run).parameters:
-        pytest.skip("sim.run.run takes plant=: a mujoco spec is valid")
-    p = _write(tmp_path, BASE + 'plant = "mujoco"\n')
+def test_plant_key_selects_the_engine_and_an_unknown_plant_is_refused(tmp_path, capsys):
+    spec = spec_mod.load(_write(tmp_path, BASE + 'plant = "mujoco"\n'))
+    assert spec.plant == "mujoco"
+    assert {r.plant for r in spec_mod.plan(spec)} == {"mujoco"}
+    p = _write(tmp_path, BASE + 'plant = "bullet"\n')
     assert bdq_main(["sweep", str(p), "--out", str(tmp_path / "out")]) == 2
     assert "plant" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
