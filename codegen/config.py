@@ -79,6 +79,15 @@ def _mat(tbl: dict, section: str, key: str, rows: int, cols: int, lo: float, hi:
                  for i, r in enumerate(v))
 
 
+def _optional(tbl: dict, section: str, specs) -> dict:
+    """Optional numeric fields: validated when present, the dataclass default otherwise."""
+    return {k: _num(tbl, section, k, lo, hi) for k, lo, hi in specs if k in tbl}
+
+
+def _optional_vec(tbl: dict, section: str, key: str, n: int, lo: float, hi: float) -> dict:
+    return {key: _vec(tbl, section, key, n, lo, hi)} if key in tbl else {}
+
+
 def _section(doc: dict, name: str) -> dict:
     if name not in doc or not isinstance(doc[name], dict):
         raise ConfigError(f"{name}: missing section [{name}]")
@@ -128,6 +137,13 @@ class ControlSpec:
     gyro_timeout_s: float
     pose_timeout_s: float
     thrust_tilt_compensation_max_deg: float  # 0: T = u.b3 exactly (eq. 12)
+    # --- plausibility limits of the inputs (optional in the TOML; defaults in PLAUSIBILITY_DEFAULTS)
+    gyro_range_rad_s: float = 34.9          # full scale of the gyro (2000 deg/s): beyond = not a measurement
+    impact_momentum_max_N_s: float = 10.0   # hardest hit the rate-step limit admits (1 kg at 10 m/s)
+    motor_speed_margin: float = 0.2         # measured |w| above (1 + margin) w_max is not a speed
+    velocity_max_m_s: float = 50.0          # measured or commanded speeds beyond this are not real
+    pose_jump_max_m: float = 2.0            # position step beyond velocity_max_m_s * dt (one tick)
+    flight_box_m: tuple = (1000.0, 1000.0, 1000.0)  # |setpoint_i| <= box_i (world ENU, about the origin)
 
     @property
     def dt_s(self) -> float:
@@ -238,6 +254,25 @@ class ControllerConfig:
     def max_thrust_pos_N(self) -> float:
         return self.rotor.thrust_coeff_pos_N_s2 * self.rotor.max_speed_rad_s ** 2
 
+    def max_angular_accel_rad_s2(self) -> float:
+        """Largest tilt angular acceleration the rotors can give (every rotor at its limit, the
+        pairs on either side of an axis pushing opposite ways), about the weaker axis."""
+        d = np.array(self.vehicle.motor_positions_m)
+        h = self.max_thrust_pos_N() + self.max_thrust_neg_N()   # thrust swing per rotor pair side
+        J = self.vehicle.inertia
+        arm_x = np.sum(np.abs(d[:, 1])) / 2.0   # sum over rotors of |y| (torque about x), per side
+        arm_y = np.sum(np.abs(d[:, 0])) / 2.0
+        return float(max(h * arm_x / J[0, 0], h * arm_y / J[1, 1]))
+
+    def impact_rate_step_rad_s(self) -> float:
+        """Largest rate change an impact of control.impact_momentum_max_N_s gives at once: the
+        whole momentum at the outermost point of the frame (the motor radius), about the axis
+        of least inertia."""
+        d = np.array(self.vehicle.motor_positions_m)
+        r = float(np.max(np.linalg.norm(d, axis=1)))
+        i_min = float(np.min(np.linalg.eigvalsh(self.vehicle.inertia)))
+        return self.control.impact_momentum_max_N_s * r / i_min
+
     def max_thrust_neg_N(self) -> float:
         """Largest magnitude of negative rotor thrust (0 for one-way rotors)."""
         if not self.rotor.reversible:
@@ -256,6 +291,20 @@ class ControllerConfig:
 
 
 GRAVITY_M_S2 = 9.81
+# Both MPCs are dense: the Hessian and its factor grow as nz^2 (nz = horizon x inputs) and a
+# tick's solve as nz^3. Horizon 50 is 200 KB of attitude-QP state and ~125x the cost of the
+# paper's N = 10 (the M7 budget is one 2 ms tick); 200 would be 2.8 MB.
+HORIZON_MAX = 50
+# The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
+# range bounds bdq_lkt_generate at run time.
+LKT_STEP_MIN_S = 1e-5
+LKT_STEP_MAX_S = 0.02
+# Observer gain x step: forward Euler of an observer with a double pole at -l is stable for
+# l dt < 2 but rings above ~0.5 and, with the MPC and the 30 ms motor lag in the loop, crashes
+# the vehicle well before 2 (l = 600 rad/s at 2 ms crashed). The config must keep l dt at or
+# below this at the nominal tick; at run time the observers clamp l to OBSERVER_GAIN_STEP_MAX / dt
+# for longer ticks (bdq_eso.c), so no dt the controller accepts can destabilise them.
+OBSERVER_GAIN_STEP_MAX = 0.25
 
 SECTIONS = ("vehicle", "rotor", "control", "eso", "lkt", "attitude_mpc", "position_mpc",
             "yaw", "switching", "failsafe")
@@ -300,7 +349,11 @@ def _read(doc: dict) -> dict:
         _num(t, s, "dt_max_s", 0.0, 1.0, lo_open=True),
         _num(t, s, "gyro_timeout_s", 0.0, 10.0, lo_open=True),
         _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True),
-        _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0))
+        _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0),
+        **_optional(t, s, (("gyro_range_rad_s", 1.0, 1000.0), ("impact_momentum_max_N_s", 0.0, 1000.0),
+                           ("motor_speed_margin", 0.0, 1.0), ("velocity_max_m_s", 1.0, 1000.0),
+                           ("pose_jump_max_m", 0.01, 1000.0))),
+        **_optional_vec(t, s, "flight_box_m", 3, 1.0, 1e6))
 
     s = "eso"; t = _section(doc, s)
     _no_extra(t, s, {"bandwidth_rad_s", "force_bandwidth_rad_s", "force_max_tilt_deg"})
@@ -313,13 +366,13 @@ def _read(doc: dict) -> dict:
     out[s] = LktSpec(
         _num(t, s, "r_rad_s2", 0.1, 10000.0),
         _num(t, s, "h0_s", 1e-5, 1.0),
-        _num(t, s, "step_s", 1e-5, 1.0),
+        _num(t, s, "step_s", LKT_STEP_MIN_S, LKT_STEP_MAX_S),
         _int(t, s, "capacity", 16, 65536))
 
     s = "attitude_mpc"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(AttitudeMpcSpec)})
     out[s] = AttitudeMpcSpec(
-        _int(t, s, "horizon", 1, 200),
+        _int(t, s, "horizon", 1, HORIZON_MAX),
         _num(t, s, "dt_s", 1e-5, 1.0),
         _vec(t, s, "q_b3", 3, 0.0, 1e9), _vec(t, s, "q_omega", 2, 0.0, 1e9),
         _vec(t, s, "r_torque", 2, 0.0, 1e9, lo_open=True),
@@ -332,7 +385,7 @@ def _read(doc: dict) -> dict:
     s = "position_mpc"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(PositionMpcSpec)})
     out[s] = PositionMpcSpec(
-        _int(t, s, "horizon", 1, 200),
+        _int(t, s, "horizon", 1, HORIZON_MAX),
         _num(t, s, "dt_s", 1e-4, 10.0),
         _vec(t, s, "q_pos", 3, 0.0, 1e9), _vec(t, s, "q_vel", 3, 0.0, 1e9),
         _vec(t, s, "r_force", 3, 0.0, 1e9, lo_open=True),
@@ -388,11 +441,34 @@ def _cross_checks(c: ControllerConfig) -> None:
     if abs(np.linalg.det(M)) < 1e-9:
         raise ConfigError("vehicle.motor_positions_m: allocation matrix M of eq. (6) is singular "
                           "(check positions and vehicle.motor_spin)")
+    if np.any(np.linalg.inv(M)[:, 3] <= 0):
+        raise ConfigError("vehicle.motor_positions_m: collective thrust must load every rotor "
+                          "positively (M^-1[:, 3] > 0)")
     if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
     if pos.accel_min_body_m_s2[2] < 0 and not c.rotor.reversible:
         raise ConfigError("position_mpc.accel_min_body_m_s2: body-z entry must be >= 0 when "
                           "rotor.reversible is false")
+    if c.eso.bandwidth_rad_s * ctl.dt_s > OBSERVER_GAIN_STEP_MAX:
+        raise ConfigError(f"eso.bandwidth_rad_s: {c.eso.bandwidth_rad_s} x the tick {ctl.dt_s} s exceeds "
+                          f"{OBSERVER_GAIN_STEP_MAX} (forward-Euler ESO; allowed range (0, "
+                          f"{OBSERVER_GAIN_STEP_MAX / ctl.dt_s:g}] rad/s at this rate)")
+    if c.eso.force_bandwidth_rad_s * pos.dt_s > OBSERVER_GAIN_STEP_MAX:
+        raise ConfigError(f"eso.force_bandwidth_rad_s: {c.eso.force_bandwidth_rad_s} x the position tick "
+                          f"{pos.dt_s} s exceeds {OBSERVER_GAIN_STEP_MAX} (allowed range [0, "
+                          f"{OBSERVER_GAIN_STEP_MAX / pos.dt_s:g}] rad/s)")
+    d = np.array(c.vehicle.motor_positions_m)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            if np.linalg.norm(d[i] - d[j]) < 0.01:
+                raise ConfigError(f"vehicle.motor_positions_m: motors {i + 1} and {j + 1} are closer than "
+                                  f"1 cm (coincident)")
+    # the fastest rate the vehicle flies on purpose (the LKT's peak) must be well inside the gyro range
+    from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
+    table = lkt_generate(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
+    if table is not None and ctl.gyro_range_rad_s < 2.0 * float(np.max(np.abs(table.rate_rad_s))):
+        raise ConfigError(f"control.gyro_range_rad_s: {ctl.gyro_range_rad_s} must be at least twice the "
+                          f"flip's peak rate {float(np.max(np.abs(table.rate_rad_s))):.3g} rad/s")
     # the LKT must reach the end of a full flip within its capacity
     from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
     n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
@@ -412,16 +488,24 @@ def from_dict(doc: dict, source: str = "") -> ControllerConfig:
 
 def load(path: str | Path | None = None) -> ControllerConfig:
     p = Path(path) if path is not None else DEFAULT_CONFIG
-    try:
-        doc = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {p}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not valid TOML: {e}") from None
-    return from_dict(doc, source=str(p))
+    return from_dict(load_document(p), source=str(p))
 
 
 def load_document(path: str | Path | None = None) -> dict:
-    """The raw TOML document (the simulation reads its [sim] section from here)."""
+    """The raw TOML document (the simulation reads its [sim] section from here). Every way a
+    file can fail to be a config (missing, a directory, unreadable, not UTF-8, not TOML) is a
+    ConfigError naming the file."""
     p = Path(path) if path is not None else DEFAULT_CONFIG
-    return tomllib.loads(p.read_text())
+    try:
+        text = p.read_bytes().decode("utf-8")
+        return tomllib.loads(text)
+    except FileNotFoundError:
+        raise ConfigError(f"--config: config file not found: {p}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"--config: {p} is a directory, not a TOML file") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"--config: {p} is not UTF-8 text (byte {e.start}: {e.reason})") from None
+    except OSError as e:
+        raise ConfigError(f"--config: cannot read {p}: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None

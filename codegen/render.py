@@ -17,7 +17,8 @@ import numpy as np
 
 from codegen import lkt as lkt_mod
 from codegen import ocp as ocp_mod
-from codegen.config import GRAVITY_M_S2, ControllerConfig
+from codegen.config import (GRAVITY_M_S2, LKT_STEP_MAX_S, LKT_STEP_MIN_S, OBSERVER_GAIN_STEP_MAX,
+                            ControllerConfig)
 from codegen.sxc import c_literal, emit_function, prototype
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
@@ -97,9 +98,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
     cos = np.concatenate([np.cos(table.tilt_rad), np.ones(pad)])
     M = cfg.allocation_matrix()
     Minv = np.linalg.inv(M)
-    if np.any(Minv[:, 3] <= 0):
-        raise ValueError("vehicle.motor_positions_m: collective thrust must load every rotor "
-                         "positively (M^-1[:, 3] > 0)")
+    assert np.all(Minv[:, 3] > 0)  # the config's cross checks guarantee it
     problems = [
         _problem(att, "attitude MPC (eqs. 13-15)",
                  "s_ref[3], omega_ref_xy[2]", "omega_z, tau_z, omega_lin[3], tau_hat[3]"),
@@ -144,6 +143,34 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "size_hint_kb": size_hint,
         "thrust_comp_cos2": math.cos(math.radians(cfg.control.thrust_tilt_compensation_max_deg)) ** 2,
         "bound_frame_max_tilt_rad": math.radians(cfg.position_mpc.bound_frame_max_tilt_deg),
+        "plaus": _plausibility(cfg),
+    }
+
+
+def _plausibility(cfg: ControllerConfig) -> dict:
+    """Limits of the input checks and of the state checks (bdq_common.h), from the vehicle."""
+    ctl = cfg.control
+    accel = cfg.max_angular_accel_rad_s2()
+    weight = cfg.vehicle.mass_kg * GRAVITY_M_S2
+    rotor_torque = accel * float(np.max(np.diag(cfg.vehicle.inertia)))
+    thrust_max = 4.0 * max(cfg.max_thrust_pos_N(), cfg.max_thrust_neg_N())
+    return {
+        "gyro_range": ctl.gyro_range_rad_s,
+        "gyro_step": cfg.impact_rate_step_rad_s(),
+        "ang_accel": accel,
+        "motor_speed": (1.0 + ctl.motor_speed_margin) * cfg.rotor.max_speed_rad_s,
+        "velocity": ctl.velocity_max_m_s,
+        "pose_jump": ctl.pose_jump_max_m,
+        "box": list(ctl.flight_box_m),
+        "gain_step": OBSERVER_GAIN_STEP_MAX,
+        # state checks: a value beyond these is a broken state, not a flight condition
+        "eso_accel_absurd": 1000.0 * accel,
+        "force_absurd": 100.0 * weight,
+        "torque_absurd": 4.0 * rotor_torque + 4.0 * cfg.yaw.torque_max_N_m,
+        "thrust_absurd": 4.0 * thrust_max,
+        "eso_bw_max": OBSERVER_GAIN_STEP_MAX / ctl.dt_s,
+        "feso_bw_max": OBSERVER_GAIN_STEP_MAX / cfg.position_mpc.dt_s,
+        "lkt_step_min": LKT_STEP_MIN_S, "lkt_step_max": LKT_STEP_MAX_S,
     }
 
 

@@ -2,6 +2,9 @@
 #include "bdq_controller.h"
 
 #define BDQ_QUAT_NORM_TOL BDQ_R(0.05)
+/* a force-ESO update over a longer gap than this restarts it (keeping f_xi) */
+#define BDQ_POS_GAP_MAX_S (BDQ_R(4.0) * (bdq_real)BDQ_POS_EVERY_N_TICKS * BDQ_TICK_DT_S)
+#define BDQ_FLIP_AXIS_MAX BDQ_R(1e6)
 
 void bdq_params_default(bdq_params *p)
 {
@@ -93,16 +96,217 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->tilt_error_rad = BDQ_R(0.0);
     c->tick = 0u;
     c->eso_started = 0;
+    for (i = 0; i < 3; ++i) {
+        c->omega_ok_rad_s[i] = c->omega_raw_rad_s[i] = BDQ_R(0.0);
+        c->pos_ok_m[i] = c->pos_raw_m[i] = BDQ_R(0.0);
+    }
+    c->since_gyro_ok_s = c->since_pose_ok_s = BDQ_R(0.0);
+    c->gyro_seen = c->pose_seen = 0;
+    c->tau_xy_good_N_m[0] = c->tau_xy_good_N_m[1] = BDQ_R(0.0);
+    c->pos_fault = 0u;
     return BDQ_OK;
 }
 
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt)
 {
-    if (!c || !lkt || lkt->n < 2 || lkt->n > BDQ_LKT_CAPACITY) {
+    int k;
+    if (!c || !lkt || lkt->n < 2 || lkt->n > BDQ_LKT_CAPACITY || !bdq_isfinite(lkt->step_s) ||
+        !(bdq_fabs(lkt->step_s - BDQ_LKT_STEP_S) <= BDQ_R(1e-6) * BDQ_LKT_STEP_S)) {
         return BDQ_ERR_ARG;
+    }
+    for (k = 0; k < lkt->n; ++k) {
+        const bdq_real t = lkt->tilt_rad[k];
+        /* written so that NaN fails every test */
+        if (!(t >= BDQ_R(0.0) && t <= BDQ_R(3.1415927)) || (k > 0 && !(t <= lkt->tilt_rad[k - 1])) ||
+            !(bdq_fabs(lkt->sin_tilt[k]) <= BDQ_R(1.0)) || !(bdq_fabs(lkt->cos_tilt[k]) <= BDQ_R(1.0)) ||
+            !(lkt->rate_rad_s[k] <= BDQ_R(0.0) && lkt->rate_rad_s[k] >= -BDQ_GYRO_RANGE_RAD_S)) {
+            return BDQ_ERR_ARG;
+        }
     }
     c->lkt = lkt;
     return BDQ_OK;
+}
+
+/* ---- hardening: parameter ranges, plausibility of the inputs, state checks ---- */
+
+/* x into [lo, hi]; NaN or outside: *bad = 1, and NaN becomes def */
+static bdq_real bdq_param(bdq_real x, bdq_real lo, bdq_real hi, bdq_real def, uint32_t *fault)
+{
+    if (!bdq_isfinite(x)) {
+        *fault |= BDQ_FAULT_PARAMS;
+        return def;
+    }
+    if (x < lo || x > hi) {
+        *fault |= BDQ_FAULT_PARAMS;
+        return bdq_clamp(x, lo, hi);
+    }
+    return x;
+}
+
+/* The tunables clamped in place to the ranges codegen validates (the config's own value when
+ * NaN): an observer gain the forward-Euler step cannot hold, a negative threshold, a NaN gain
+ * would otherwise fly (PX4 parameters arrive unchecked). */
+static uint32_t bdq_params_sanitize(bdq_params *p)
+{
+    uint32_t f = 0u;
+    p->eso_enabled = p->eso_enabled != 0;
+    p->reversible = p->reversible != 0;
+    p->switching.enabled = p->switching.enabled != 0;
+    p->position_external = p->position_external != 0;
+    p->eso_bandwidth_rad_s = bdq_param(p->eso_bandwidth_rad_s, BDQ_R(0.1), BDQ_ESO_BANDWIDTH_MAX_RAD_S,
+                                       BDQ_ESO_BANDWIDTH_RAD_S, &f);
+    p->force_eso_bandwidth_rad_s = bdq_param(p->force_eso_bandwidth_rad_s, BDQ_R(0.0),
+                                             BDQ_ESO_FORCE_BANDWIDTH_MAX_RAD_S, BDQ_ESO_FORCE_BANDWIDTH_RAD_S, &f);
+    p->switching.eso_threshold_rad_s2 = bdq_param(p->switching.eso_threshold_rad_s2, BDQ_R(1e-3), BDQ_R(1e6),
+                                                  BDQ_SWITCH_ESO_THRESHOLD_RAD_S2, &f);
+    p->switching.motor_speed_fraction = bdq_param(p->switching.motor_speed_fraction, BDQ_R(1e-3), BDQ_R(1.0),
+                                                  BDQ_SWITCH_MOTOR_FRACTION, &f);
+    p->switching.lockout_s = bdq_param(p->switching.lockout_s, BDQ_R(0.0), BDQ_R(100.0), BDQ_SWITCH_LOCKOUT_S, &f);
+    p->yaw_kp_1_s2 = bdq_param(p->yaw_kp_1_s2, BDQ_R(0.0), BDQ_R(1e6), BDQ_YAW_KP_1_S2, &f);
+    p->yaw_kd_1_s = bdq_param(p->yaw_kd_1_s, BDQ_R(0.0), BDQ_R(1e6), BDQ_YAW_KD_1_S, &f);
+    return f;
+}
+
+static int bdq_all_within(const bdq_real *v, int n, bdq_real limit)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!(bdq_fabs(v[i]) <= limit)) {   /* NaN fails */
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static bdq_real bdq_dist3(const bdq_real a[3], const bdq_real b[3])
+{
+    const bdq_real d[3] = { a[0] - b[0], a[1] - b[1], a[2] - b[2] };
+    return bdq_sqrt(bdq_dot3(d, d));
+}
+
+/* A gyro sample is a measurement if it is within the sensor's range and differs from the last
+ * accepted one by no more than the hardest admitted impact plus the rotors' acceleration over
+ * the time since; a larger step is taken when the previous sample already showed it (real
+ * steps persist, spikes do not). Finite input assumed. */
+static int bdq_gyro_plausible(bdq_controller *c, const bdq_real w[3], bdq_real dt)
+{
+    const bdq_real step_max = BDQ_GYRO_STEP_MAX_RAD_S + BDQ_ANG_ACCEL_MAX_RAD_S2 * (c->since_gyro_ok_s + dt);
+    int ok = bdq_all_within(w, 3, BDQ_GYRO_RANGE_RAD_S);
+    if (ok && c->gyro_seen && bdq_dist3(w, c->omega_ok_rad_s) > step_max) {
+        ok = bdq_dist3(w, c->omega_raw_rad_s) <= BDQ_GYRO_STEP_MAX_RAD_S + BDQ_ANG_ACCEL_MAX_RAD_S2 * dt;
+    }
+    if (bdq_all_within(w, 3, BDQ_GYRO_RANGE_RAD_S)) {
+        c->omega_raw_rad_s[0] = w[0]; c->omega_raw_rad_s[1] = w[1]; c->omega_raw_rad_s[2] = w[2];
+    }
+    return ok;
+}
+
+/* Position and velocity: finite, |v| <= BDQ_VELOCITY_MAX_M_S, p within twice the flight box. */
+static int bdq_pose_bounded(const bdq_input *in)
+{
+    return bdq_all_finite(in->pos_m, 3) && bdq_all_finite(in->vel_m_s, 3) &&
+           bdq_sqrt(bdq_dot3(in->vel_m_s, in->vel_m_s)) <= BDQ_VELOCITY_MAX_M_S &&
+           bdq_fabs(in->pos_m[0]) <= BDQ_R(2.0) * BDQ_FLIGHT_BOX_X_M &&
+           bdq_fabs(in->pos_m[1]) <= BDQ_R(2.0) * BDQ_FLIGHT_BOX_Y_M &&
+           bdq_fabs(in->pos_m[2]) <= BDQ_R(2.0) * BDQ_FLIGHT_BOX_Z_M;
+}
+
+/* A position jump beyond BDQ_VELOCITY_MAX_M_S over the time since the last accepted pose plus
+ * BDQ_POSE_JUMP_MAX_M is not flown unless the previous sample showed it too (an estimator
+ * reset persists). */
+static int bdq_pose_plausible(bdq_controller *c, const bdq_input *in, bdq_real dt)
+{
+    int ok = bdq_pose_bounded(in);
+    if (!ok) {
+        return 0;
+    }
+    if (c->pose_seen &&
+        bdq_dist3(in->pos_m, c->pos_ok_m) > BDQ_VELOCITY_MAX_M_S * (c->since_pose_ok_s + dt) + BDQ_POSE_JUMP_MAX_M) {
+        ok = bdq_dist3(in->pos_m, c->pos_raw_m) <= BDQ_VELOCITY_MAX_M_S * dt + BDQ_POSE_JUMP_MAX_M;
+    }
+    c->pos_raw_m[0] = in->pos_m[0]; c->pos_raw_m[1] = in->pos_m[1]; c->pos_raw_m[2] = in->pos_m[2];
+    return ok;
+}
+
+/* The position part of a setpoint: finite, inside the flight box, |v| <= BDQ_VELOCITY_MAX_M_S. */
+static int bdq_setpoint_position_ok(const bdq_setpoint *sp)
+{
+    return bdq_all_finite(sp->pos_m, 3) && bdq_all_finite(sp->vel_m_s, 3) &&
+           bdq_fabs(sp->pos_m[0]) <= BDQ_FLIGHT_BOX_X_M && bdq_fabs(sp->pos_m[1]) <= BDQ_FLIGHT_BOX_Y_M &&
+           bdq_fabs(sp->pos_m[2]) <= BDQ_FLIGHT_BOX_Z_M &&
+           bdq_sqrt(bdq_dot3(sp->vel_m_s, sp->vel_m_s)) <= BDQ_VELOCITY_MAX_M_S &&
+           bdq_fabs(sp->yaw_rad) <= BDQ_YAW_SETPOINT_MAX_RAD;
+}
+
+/* The command part: a mode request of -1, 0, 1 and a finite, bounded flip axis. */
+static int bdq_setpoint_command_ok(const bdq_setpoint *sp)
+{
+    return sp->mode_request >= -1 && sp->mode_request <= 1 &&
+           bdq_all_within(sp->flip_axis, 2, BDQ_FLIP_AXIS_MAX);
+}
+
+/* The ESO after its update: a non-finite or absurd estimate (beyond any disturbance) restarts
+ * it from the measured rate. */
+static uint32_t bdq_check_eso(bdq_eso *e, const bdq_real omega[3])
+{
+    bdq_real acc[3];
+    bdq_eso_accel(e, acc);
+    if (bdq_all_within(e->omega_hat_rad_s, 3, BDQ_R(4.0) * BDQ_GYRO_RANGE_RAD_S) &&
+        bdq_all_within(acc, 3, BDQ_ESO_ACCEL_ABSURD_RAD_S2)) {
+        return 0u;
+    }
+    bdq_eso_init(e, omega);
+    return BDQ_FAULT_ESO;
+}
+
+/* The acting torque/thrust model and the last command: reset to the last command (or hover). */
+static uint32_t bdq_check_actuation(bdq_controller *c)
+{
+    uint32_t f = 0u;
+    int i;
+    if (!bdq_all_within(c->motor_cmd_rad_s, 4, BDQ_MAX_SPEED_RAD_S) || !bdq_all_finite(c->u_applied, 4)) {
+        const bdq_real hover = bdq_alloc_speed(BDQ_MASS_KG * BDQ_GRAVITY_M_S2 / BDQ_R(4.0));
+        for (i = 0; i < 4; ++i) {
+            c->motor_cmd_rad_s[i] = c->sw.mode == BDQ_MODE_REVERSED ? -hover : hover;
+        }
+        bdq_alloc_wrench(c->motor_cmd_rad_s, c->u_applied);
+        f |= BDQ_FAULT_STATE;
+    }
+    if (!bdq_all_within(c->tau_act_N_m, 3, BDQ_TORQUE_ABSURD_N_M) || !(bdq_fabs(c->thrust_act_N) <= BDQ_THRUST_ABSURD_N)) {
+        for (i = 0; i < 3; ++i) {
+            c->tau_act_N_m[i] = c->u_applied[i];
+        }
+        c->thrust_act_N = c->u_applied[3];
+        f |= BDQ_FAULT_MOTOR_LAG;
+    }
+    return f;
+}
+
+/* Switching, held force and timers. */
+static uint32_t bdq_check_state(bdq_controller *c)
+{
+    uint32_t f = 0u;
+    if ((c->sw.mode != BDQ_MODE_NORMAL && c->sw.mode != BDQ_MODE_REVERSED) || !bdq_isfinite(c->sw.since_flip_s) ||
+        c->sw.last_request < -1 || c->sw.last_request > 1) {
+        const int mode = c->sw.mode == BDQ_MODE_REVERSED ? BDQ_MODE_REVERSED : BDQ_MODE_NORMAL;
+        const int flips = c->sw.flip_count;
+        bdq_switch_init(&c->sw);
+        c->sw.mode = mode;
+        c->sw.flip_count = flips;
+        f |= BDQ_FAULT_STATE;
+    }
+    if (!bdq_all_within(c->u_tran_N, 3, BDQ_FORCE_ABSURD_N) || !bdq_all_within(c->f_xi_N, 3, BDQ_FORCE_ABSURD_N) ||
+        !bdq_isfinite(c->since_pos_s) || !bdq_isfinite(c->tilt_error_rad) || !bdq_isfinite(c->unusable_s) ||
+        !bdq_all_within(c->tau_xy_good_N_m, 2, BDQ_TORQUE_ABSURD_N_M)) {
+        bdq_hover_force(c->u_tran_N);
+        c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
+        c->since_pos_s = BDQ_R(0.0);
+        c->tilt_error_rad = BDQ_R(0.0);
+        c->unusable_s = BDQ_R(0.0);
+        c->tau_xy_good_N_m[0] = c->tau_xy_good_N_m[1] = BDQ_R(0.0);
+        f |= BDQ_FAULT_STATE;
+    }
+    return f;
 }
 
 static void bdq_output_clear(bdq_output *out)
@@ -132,6 +336,7 @@ static void bdq_output_clear(bdq_output *out)
     out->pos_qp_iterations = 0;
     out->pos_solved = 0;
     out->bad_input = 0u;
+    out->fault = 0u;
 }
 
 /* Allocate u_req; the result becomes the controller's last command. */
@@ -148,6 +353,7 @@ static void bdq_command(bdq_controller *c, const bdq_real u_req[4], bdq_output *
             out->motor_cmd_rad_s[i] = c->motor_cmd_rad_s[i];
         }
         bdq_alloc_wrench(out->motor_cmd_rad_s, out->u_applied);
+        out->fault |= BDQ_FAULT_STATE;
     }
     for (i = 0; i < 4; ++i) {
         out->u_request[i] = u_req[i];
@@ -159,19 +365,18 @@ static void bdq_command(bdq_controller *c, const bdq_real u_req[4], bdq_output *
 /* The position tick: eqs. (9)-(12) with the force ESO for f_xi. The bounds (10) are taken in
  * the measured frame R0 = R, except while the tilt error is large (a flip) or on a flip tick:
  * the body frame is then transient and would drag b3_d along with it; R_d is where it goes. */
-bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in)
+static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, int pose_ok)
 {
     bdq_real q[4], qn, R[9], R0[9];
+    bdq_qp_status st;
     int i;
-    if (!c || !in) {
-        return BDQ_ERR_ARG;
-    }
     qn = bdq_all_finite(in->q_wxyz, 4)
              ? bdq_sqrt(in->q_wxyz[0] * in->q_wxyz[0] + in->q_wxyz[1] * in->q_wxyz[1] +
                         in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3])
              : BDQ_R(0.0);
-    if (!(bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL) || !bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S) ||
-        !bdq_all_finite(in->pos_m, 3) || !bdq_all_finite(in->vel_m_s, 3)) {
+    c->pos_fault = 0u;
+    if (!pose_ok || !(bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL) ||
+        !bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S) || !bdq_pose_bounded(in)) {
         bdq_hover_force(c->u_tran_N);
         c->since_pos_s = BDQ_R(0.0);
         return BDQ_DEGRADED;
@@ -187,7 +392,9 @@ bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in
          * holds make the modelled force wrong; v_hat restarts from v after. */
         if (c->params.eso_enabled && c->params.force_eso_bandwidth_rad_s > BDQ_R(0.0)) {
             const bdq_real F[3] = { R[2] * c->thrust_act_N, R[5] * c->thrust_act_N, R[8] * c->thrust_act_N };
-            if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD) {
+            /* a gap longer than BDQ_POS_GAP_MAX_S (a stalled position task) restarts it too */
+            if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD ||
+                !(c->since_pos_s > BDQ_R(0.0) && c->since_pos_s <= BDQ_POS_GAP_MAX_S)) {
                 const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
                 bdq_eso_force_init(&c->force_eso, in->vel_m_s);
                 for (i = 0; i < 3; ++i) {
@@ -197,6 +404,11 @@ bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in
             } else {
                 bdq_eso_force_update(&c->force_eso, in->vel_m_s, F, c->since_pos_s,
                                      c->params.force_eso_bandwidth_rad_s);
+            }
+            if (!bdq_all_within(c->force_eso.f_hat_N, 3, BDQ_FORCE_ABSURD_N) ||
+                !bdq_all_within(c->force_eso.v_hat_m_s, 3, BDQ_R(4.0) * BDQ_VELOCITY_MAX_M_S)) {
+                bdq_eso_force_init(&c->force_eso, in->vel_m_s);   /* broken: restart, f_xi = 0 */
+                c->pos_fault |= BDQ_FAULT_FORCE_ESO;
             }
             for (i = 0; i < 3; ++i) {
                 c->f_xi_N[i] = c->force_eso.f_hat_N[i];
@@ -213,10 +425,27 @@ bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in
             }
         }
     }
-    (void)bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0, c->sp.pos_m, c->sp.vel_m_s,
-                            c->f_xi_N, c->u_tran_N);
+    st = bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0, c->sp.pos_m, c->sp.vel_m_s,
+                           c->f_xi_N, c->u_tran_N);
     c->since_pos_s = BDQ_R(0.0);
-    return BDQ_OK;
+    if (st == BDQ_QP_BAD_INPUT || st == BDQ_QP_NOT_CONVEX || !bdq_all_within(c->u_tran_N, 3, BDQ_FORCE_ABSURD_N)) {
+        /* no usable answer: the hover force (never the solver's zero), a cold warm start */
+        bdq_hover_force(c->u_tran_N);
+        bdq_pos_mpc_init(&c->pos);
+        c->pos.status = st;
+        c->pos_fault |= BDQ_FAULT_POS_QP;
+    } else if (st == BDQ_QP_MAX_ITER) {
+        c->pos_fault |= BDQ_FAULT_QP_MAX_ITER;
+    }
+    return c->pos_fault ? BDQ_DEGRADED : BDQ_OK;
+}
+
+bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in)
+{
+    if (!c || !in) {
+        return BDQ_ERR_ARG;
+    }
+    return bdq_position_tick(c, in, 1);
 }
 
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
@@ -232,6 +461,10 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     BDQ_PROBE_BEGIN(BDQ_PROBE_TICK);
     bdq_output_clear(out);
+    /* the tunables and the state carried over from the last tick, before anything uses them */
+    out->fault |= bdq_params_sanitize(&c->params);
+    out->fault |= bdq_check_state(c);
+    out->fault |= bdq_check_actuation(c);
 
     /* ---- input checks ---- */
     dt = in->dt_s;
@@ -239,13 +472,37 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         out->bad_input |= BDQ_BAD_DT;
         dt = bdq_isfinite(dt) ? bdq_clamp(dt, BDQ_DT_MIN_S, BDQ_DT_MAX_S) : BDQ_TICK_DT_S;
     }
-    if (bdq_all_finite(sp->pos_m, 3) && bdq_all_finite(sp->vel_m_s, 3) && bdq_isfinite(sp->yaw_rad) &&
-        bdq_all_finite(sp->flip_axis, 2) && sp->mode_request >= -1 && sp->mode_request <= 1) {
-        c->sp = *sp;
+    /* the setpoint in two parts: a bad flip axis or mode request must not hold the position
+     * setpoint, nor a bad position the command (each bad part: BAD_SETPOINT, the last valid kept,
+     * no mode request this tick) */
+    if (bdq_setpoint_position_ok(sp)) {
+        for (i = 0; i < 3; ++i) {
+            c->sp.pos_m[i] = sp->pos_m[i];
+            c->sp.vel_m_s[i] = sp->vel_m_s[i];
+        }
+        c->sp.yaw_rad = sp->yaw_rad;
     } else {
         out->bad_input |= BDQ_BAD_SETPOINT;
     }
-    rate_ok = bdq_all_finite(in->omega_rad_s, 3) && bdq_age_ok(in->gyro_age_s, BDQ_GYRO_TIMEOUT_S);
+    if (bdq_setpoint_command_ok(sp)) {
+        c->sp.mode_request = sp->mode_request;
+        c->sp.flip_axis[0] = sp->flip_axis[0];
+        c->sp.flip_axis[1] = sp->flip_axis[1];
+    } else {
+        c->sp.mode_request = -1;
+        out->bad_input |= BDQ_BAD_SETPOINT;
+    }
+    rate_ok = bdq_all_finite(in->omega_rad_s, 3) && bdq_age_ok(in->gyro_age_s, BDQ_GYRO_TIMEOUT_S) &&
+              bdq_gyro_plausible(c, in->omega_rad_s, dt);
+    if (rate_ok) {
+        c->omega_ok_rad_s[0] = in->omega_rad_s[0];
+        c->omega_ok_rad_s[1] = in->omega_rad_s[1];
+        c->omega_ok_rad_s[2] = in->omega_rad_s[2];
+        c->since_gyro_ok_s = BDQ_R(0.0);
+        c->gyro_seen = 1;
+    } else if (c->since_gyro_ok_s < BDQ_R(1e3)) {
+        c->since_gyro_ok_s += dt;
+    }
     qn = BDQ_R(0.0);
     att_ok = bdq_all_finite(in->q_wxyz, 4) && bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S);
     if (att_ok) {
@@ -253,8 +510,16 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                       in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3]);
         att_ok = bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL;
     }
-    pose_ok = att_ok && bdq_all_finite(in->pos_m, 3) && bdq_all_finite(in->vel_m_s, 3);
-    speed_ok = in->motor_speed_valid && bdq_all_finite(in->motor_speed_rad_s, 4);
+    pose_ok = att_ok && bdq_pose_plausible(c, in, dt);
+    if (pose_ok) {
+        c->pos_ok_m[0] = in->pos_m[0]; c->pos_ok_m[1] = in->pos_m[1]; c->pos_ok_m[2] = in->pos_m[2];
+        c->since_pose_ok_s = BDQ_R(0.0);
+        c->pose_seen = 1;
+    } else if (c->since_pose_ok_s < BDQ_R(1e3)) {
+        c->since_pose_ok_s += dt;
+    }
+    /* measured speeds beyond what the motor can turn are not speeds: the lag model is used */
+    speed_ok = in->motor_speed_valid && bdq_all_within(in->motor_speed_rad_s, 4, BDQ_MOTOR_SPEED_PLAUSIBLE_RAD_S);
     if (!rate_ok) {
         out->bad_input |= BDQ_BAD_GYRO;
     }
@@ -288,9 +553,6 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         return BDQ_FAILSAFE;
     }
     c->unusable_s = BDQ_R(0.0);
-    if (out->bad_input) {
-        status = BDQ_DEGRADED;
-    }
     for (i = 0; i < 4; ++i) {
         q[i] = in->q_wxyz[i] / qn;
     }
@@ -323,6 +585,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         c->eso_started = 1;
     }
     bdq_eso_update(&c->eso, omega, torque_in, dt, c->params.eso_bandwidth_rad_s);
+    out->fault |= bdq_check_eso(&c->eso, omega);
     bdq_eso_accel(&c->eso, accel);
     for (i = 0; i < 3; ++i) {
         tau_hat[i] = c->params.eso_enabled ? c->eso.tau_hat_N_m[i] : BDQ_R(0.0);
@@ -354,10 +617,11 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     c->since_pos_s += dt;
     if (!c->params.position_external && c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
         BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
-        (void)bdq_controller_position_update(c, in);
+        (void)bdq_position_tick(c, in, pose_ok);
         BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
         out->pos_solved = 1;
     }
+    out->fault |= c->pos_fault;   /* held with its fallback force until the next position tick */
     out->pos_qp_status = c->pos.status;
     out->pos_qp_iterations = c->pos.iterations;
     for (i = 0; i < 3; ++i) {
@@ -418,6 +682,10 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
 
     /* ---- 7. yaw about b3, then the LKT segment and the attitude MPC ---- */
     tau_z = bdq_yaw_torque(R, Rd, omega, tau_hat[2], c->params.yaw_kp_1_s2, c->params.yaw_kd_1_s);
+    if (!bdq_isfinite(tau_z)) {
+        tau_z = BDQ_R(0.0);
+        out->fault |= BDQ_FAULT_STATE;
+    }
     BDQ_PROBE_BEGIN(BDQ_PROBE_LKT);
     bdq_att_mpc_reference(&c->att, c->lkt, s);
     BDQ_PROBE_END(BDQ_PROBE_LKT);
@@ -425,6 +693,20 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     out->att_qp_status = bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, tau_hat, tau_xy);
     BDQ_PROBE_END(BDQ_PROBE_ATT_MPC);
     out->att_qp_iterations = c->att.iterations;
+    if (out->att_qp_status == BDQ_QP_BAD_INPUT || out->att_qp_status == BDQ_QP_NOT_CONVEX) {
+        /* no usable answer: the last good torque inside this tick's box (never the solver's 0) */
+        for (i = 0; i < 2; ++i) {
+            tau_xy[i] = bdq_clamp(c->tau_xy_good_N_m[i], c->att.lb[i], c->att.ub[i]);
+        }
+        bdq_att_mpc_reset_warm_start(&c->att);
+        out->fault |= BDQ_FAULT_ATT_QP;
+    } else {
+        if (out->att_qp_status == BDQ_QP_MAX_ITER) {
+            out->fault |= BDQ_FAULT_QP_MAX_ITER;   /* feasible: flown */
+        }
+        c->tau_xy_good_N_m[0] = tau_xy[0];
+        c->tau_xy_good_N_m[1] = tau_xy[1];
+    }
 
     /* ---- 8. allocation ---- */
     u_req[0] = tau_xy[0];
@@ -435,9 +717,12 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         u_req[0] = u_req[1] = u_req[2] = BDQ_R(0.0);
         u_req[3] = (c->sw.mode == BDQ_MODE_REVERSED ? -BDQ_R(1.0) : BDQ_R(1.0)) * BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
         bdq_att_mpc_reset_warm_start(&c->att);
-        status = BDQ_DEGRADED;
+        out->fault |= BDQ_FAULT_STATE;
     }
     bdq_command(c, u_req, out);
+    if (out->bad_input || out->fault) {
+        status = BDQ_DEGRADED;   /* and OK only then: the status and the bits never disagree */
+    }
     c->tick += 1u;
     BDQ_PROBE_END(BDQ_PROBE_TICK);
     return status;

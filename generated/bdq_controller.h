@@ -10,7 +10,10 @@
  *   BDQ_POS_EVERY_N_TICKS ticks itself, unless params.position_external is set (see below).
  *
  * Bad input never reaches the motors as NaN: bdq_output.bad_input says which input was bad
- * (BDQ_BAD_*), the status says what was done:
+ * (BDQ_BAD_*: non-finite, stale, or implausible: beyond the sensor's range or the vehicle's
+ * physics, see BDQ_GYRO_RANGE_RAD_S .. BDQ_FLIGHT_BOX_*_M), bdq_output.fault which state the
+ * controller found broken and re-initialised or which solver gave no usable answer (BDQ_FAULT_*),
+ * the status says what was done (OK exactly when bad_input == 0 and fault == 0):
  *   BDQ_DEGRADED  dt clamped / setpoint held / position missing (level hover force) /
  *                 measured motor speeds ignored,
  *   BDQ_FAILSAFE  rate or attitude unusable: the last command is held for BDQ_FAILSAFE_HOLD_S,
@@ -34,7 +37,22 @@
 #define BDQ_BAD_SETPOINT    (1u << 4)
 #define BDQ_BAD_MOTOR_SPEED (1u << 5)
 
-/* Run-time tunables (PX4 parameters BDQ_*); bdq_controller_init sets the config's values. */
+/* bdq_output.fault: each bit makes the step DEGRADED; the next clean tick clears it (the
+ * position QP's bits stay while its fallback force is held, at most one position period). */
+#define BDQ_FAULT_ESO         (1u << 0)  /* ESO non-finite/absurd: restarted from the gyro */
+#define BDQ_FAULT_FORCE_ESO   (1u << 1)  /* force ESO likewise: restarted from v, f_xi = 0 */
+#define BDQ_FAULT_MOTOR_LAG   (1u << 2)  /* acting torque/thrust model: reset to the last command */
+#define BDQ_FAULT_STATE       (1u << 3)  /* switching, held force or command state, or the yaw
+                                          * torque, was non-finite: reset */
+#define BDQ_FAULT_ATT_QP      (1u << 4)  /* attitude QP BAD_INPUT/NOT_CONVEX: last good torque, in the box */
+#define BDQ_FAULT_POS_QP      (1u << 5)  /* position QP BAD_INPUT/NOT_CONVEX: hover force */
+#define BDQ_FAULT_QP_MAX_ITER (1u << 6)  /* a QP stopped at its iteration limit (feasible, not optimal) */
+#define BDQ_FAULT_PARAMS      (1u << 7)  /* a bdq_params value was NaN or out of range: clamped */
+
+/* Run-time tunables (PX4 parameters BDQ_*); bdq_controller_init sets the config's values. Each
+ * step clamps them to their validated range (eso_bandwidth_rad_s <= BDQ_ESO_BANDWIDTH_MAX_RAD_S,
+ * force_eso_bandwidth_rad_s <= BDQ_ESO_FORCE_BANDWIDTH_MAX_RAD_S, ...; NaN: the config's value)
+ * in place and reports BDQ_FAULT_PARAMS. */
 typedef struct {
     int eso_enabled;              /* 0: ablation "no ESO" (tau_hat = 0) */
     int reversible;               /* 0: ablation "one-way thrust" (w >= 0) */
@@ -82,6 +100,7 @@ typedef struct {
     int pos_qp_status, pos_qp_iterations;
     int pos_solved;                /* 1 if the position MPC ran this step */
     uint32_t bad_input;            /* BDQ_BAD_* bits */
+    uint32_t fault;                /* BDQ_FAULT_* bits */
 } bdq_output;
 
 typedef struct {
@@ -105,18 +124,31 @@ typedef struct {
     bdq_real tilt_error_rad;       /* last tilt error */
     uint32_t tick;
     int eso_started;
+    /* plausibility and fallbacks (the last accepted and the last raw sample, for the step and
+     * jump checks: a step that persists for two samples is real, a spike is not) */
+    bdq_real omega_ok_rad_s[3], omega_raw_rad_s[3], since_gyro_ok_s;
+    bdq_real pos_ok_m[3], pos_raw_m[3], since_pose_ok_s;
+    int gyro_seen, pose_seen;
+    bdq_real tau_xy_good_N_m[2];   /* last torque of an attitude QP that solved */
+    uint32_t pos_fault;            /* BDQ_FAULT_* of the last position tick */
 } bdq_controller;
 
 void bdq_params_default(bdq_params *p);
 bdq_status bdq_controller_init(bdq_controller *c);
-/* Use another LKT (e.g. one made by bdq_lkt_generate); the table must outlive c. */
+/* Use another LKT (e.g. one made by bdq_lkt_generate); the table must outlive c. BDQ_ERR_ARG
+ * (c unchanged) unless 2 <= n <= capacity, step_s is the compiled BDQ_LKT_STEP_S (the attitude
+ * MPC's stride assumes it) and every entry is finite: tilt non-increasing in [0, pi], |sin|,
+ * |cos| <= 1, rate <= 0 and bounded by BDQ_GYRO_RANGE_RAD_S. */
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
                                bdq_output *out);
 /* The position tick alone (eqs. 9-12): a flight stack runs it from its own lower-priority task
  * at 1 / (BDQ_POS_EVERY_N_TICKS * BDQ_TICK_DT_S) Hz with params.position_external = 1, so the
  * rate loop's worst tick stays small; the step then uses the latest u_tran. It reads the
- * setpoint the last step accepted. BDQ_DEGRADED (hover force held) on a bad or stale pose. */
+ * setpoint the last step accepted. BDQ_DEGRADED (hover force held) on a bad, stale or implausible
+ * pose, or a position QP that gave no usable answer (hover force, BDQ_FAULT_POS_QP). The force
+ * ESO integrates over the time since the last position tick; after a gap longer than
+ * BDQ_POS_GAP_MAX_S it restarts from v (keeping f_xi) instead. */
 bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in);
 /* Rotation matrix (row-major, body->world) of a unit quaternion w-first. */
 void bdq_quat_to_rot(const bdq_real q_wxyz[4], bdq_real R[9]);

@@ -13,12 +13,27 @@ void bdq_eso_init(bdq_eso *e, const bdq_real omega_rad_s[3])
     }
 }
 
+/* The observer gain for this step: l dt <= BDQ_OBSERVER_GAIN_STEP_MAX (forward Euler with a
+ * double pole at -l stays monotone and stable for any dt; a long tick lowers the bandwidth of
+ * that one step instead of overshooting). A non-finite or negative l is taken as 0. */
+static bdq_real bdq_eso_gain(bdq_real bandwidth_rad_s, bdq_real dt_s)
+{
+    const bdq_real l_max = BDQ_OBSERVER_GAIN_STEP_MAX / dt_s;
+    if (!(bandwidth_rad_s > BDQ_R(0.0)) || !bdq_isfinite(bandwidth_rad_s)) {
+        return BDQ_R(0.0);
+    }
+    return bandwidth_rad_s < l_max ? bandwidth_rad_s : l_max;
+}
+
 void bdq_eso_update(bdq_eso *e, const bdq_real omega_rad_s[3], const bdq_real torque_N_m[3],
                     bdq_real dt_s, bdq_real bandwidth_rad_s)
 {
-    bdq_real Iw[3], gyro[3], net[3], acc[3], err[3], Ierr[3];
-    const bdq_real l = bandwidth_rad_s;
+    bdq_real Iw[3], gyro[3], net[3], acc[3], err[3], Ierr[3], l;
     int i;
+    if (!(dt_s > BDQ_R(0.0)) || !bdq_isfinite(dt_s)) {
+        return;
+    }
+    l = bdq_eso_gain(bandwidth_rad_s, dt_s);
     bdq_mat3_vec(bdq_eso_inertia, omega_rad_s, Iw);
     bdq_cross3(omega_rad_s, Iw, gyro);
     for (i = 0; i < 3; ++i) {
@@ -50,8 +65,12 @@ void bdq_eso_force_init(bdq_eso_force *e, const bdq_real v_m_s[3])
 void bdq_eso_force_update(bdq_eso_force *e, const bdq_real v_m_s[3], const bdq_real force_N[3],
                           bdq_real dt_s, bdq_real bandwidth_rad_s)
 {
-    const bdq_real l = bandwidth_rad_s;
+    bdq_real l;
     int i;
+    if (!(dt_s > BDQ_R(0.0)) || !bdq_isfinite(dt_s)) {
+        return;
+    }
+    l = bdq_eso_gain(bandwidth_rad_s, dt_s);
     for (i = 0; i < 3; ++i) {
         const bdq_real err = v_m_s[i] - e->v_hat_m_s[i];
         const bdq_real g = i == 2 ? -BDQ_GRAVITY_M_S2 : BDQ_R(0.0);

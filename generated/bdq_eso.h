@@ -1,7 +1,8 @@
 /* bdq_eso.h: linear extended state observer of the angular disturbance torque, eq. (8):
  *     dOmega_hat/dt = I^-1 (tau - Omega x I Omega + tau_hat) + 2 l (Omega - Omega_hat)
  *     dtau_hat/dt   = I l^2 (Omega - Omega_hat)
- * discretised by forward Euler at the tick's dt. The known gyroscopic torque -Omega x I Omega
+ * discretised by forward Euler at the tick's dt, with l clamped to BDQ_OBSERVER_GAIN_STEP_MAX / dt
+ * (stable for every dt > 0; a non-positive or non-finite dt leaves the state unchanged). The known gyroscopic torque -Omega x I Omega
  * is modelled (eq. (8) lumps it into tau_hat; then the flip threshold would see yaw-rate
  * coupling as "disturbance"). tau is the torque the motors were commanded to give after
  * saturation (or the measured one), never the MPC's unsaturated request (DESIGN.md §3.1).

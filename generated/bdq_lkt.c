@@ -1095,8 +1095,9 @@ static int bdq_lkt_run(bdq_lkt *t, bdq_real r, bdq_real h0, bdq_real step_s)
 bdq_status bdq_lkt_generate(bdq_lkt *t, bdq_real r, bdq_real h0, bdq_real step_s)
 {
     int n, k;
-    if (!t || !bdq_isfinite(r) || !bdq_isfinite(h0) || !bdq_isfinite(step_s) ||
-        !(r > BDQ_R(0.0)) || !(h0 > BDQ_R(0.0)) || !(step_s > BDQ_R(0.0)) || h0 < step_s) {
+    /* the ranges codegen validates (lkt.r_rad_s2, h0_s, step_s); NaN fails every test */
+    if (!t || !(r >= BDQ_R(0.1) && r <= BDQ_R(10000.0)) || !(h0 >= BDQ_R(1e-5) && h0 <= BDQ_R(1.0)) ||
+        !(step_s >= BDQ_LKT_STEP_MIN_S && step_s <= BDQ_LKT_STEP_MAX_S) || h0 < step_s) {
         return BDQ_ERR_ARG;
     }
     if (bdq_lkt_run((bdq_lkt *)0, r, h0, step_s) < 0) {   /* dry run: leave t untouched on failure */

@@ -36,8 +36,10 @@ extern const bdq_lkt bdq_lkt_default;
 /* Han's fhan (DESIGN.md §6). */
 bdq_real bdq_lkt_fhan(bdq_real x1, bdq_real x2, bdq_real r, bdq_real h0);
 
-/* Algorithm 2 at run time for a new (r, h0, step). On BDQ_ERR_ARG (bad numbers, or the
- * trajectory does not settle within BDQ_LKT_CAPACITY entries) *t is left untouched. */
+/* Algorithm 2 at run time for a new (r, h0, step). On BDQ_ERR_ARG (bad numbers: outside the
+ * config's ranges r in [0.1, 1e4], h0 in [1e-5, 1], step in [BDQ_LKT_STEP_MIN_S,
+ * BDQ_LKT_STEP_MAX_S], h0 >= step; or the trajectory does not settle within BDQ_LKT_CAPACITY
+ * entries) *t is left untouched. */
 bdq_status bdq_lkt_generate(bdq_lkt *t, bdq_real r, bdq_real h0, bdq_real step_s);
 
 /* Index of the entry whose tilt is nearest to tilt_rad (binary search). */

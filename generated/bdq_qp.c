@@ -118,6 +118,28 @@ static int bdq_qp_att_free_list(bdq_qp_att_work *w, const signed char *W, int *s
     return nf;
 }
 
+/* Every return of a solution passes here: a non-finite iterate (data near overflow, e.g. g
+ * near DBL_MAX: NaN passes no bound test) is not a solution but BAD_INPUT, z the projection
+ * of 0 and a cold working set. Kept apart from the method so the method can change. */
+static bdq_qp_status bdq_qp_att_checked(const bdq_real *lb, const bdq_real *ub, bdq_real *z, signed char *W,
+                                   bdq_qp_status st)
+{
+    int i;
+    for (i = 0; i < 20; ++i) {
+        if (!bdq_isfinite(z[i])) {
+            break;
+        }
+    }
+    if (i == 20) {
+        return st;
+    }
+    for (i = 0; i < 20; ++i) {
+        z[i] = bdq_clamp(BDQ_R(0.0), lb[i], ub[i]);
+        W[i] = 0;
+    }
+    return BDQ_QP_BAD_INPUT;
+}
+
 bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_att_work *w, int *iterations)
@@ -221,7 +243,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             if (iterations) {
                 *iterations = it;
             }
-            return BDQ_QP_OPTIMAL;
+            return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_OPTIMAL);
         }
     }
 
@@ -271,7 +293,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                     if (iterations) {
                         *iterations = it;
                     }
-                    return BDQ_QP_OPTIMAL;
+                    return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_OPTIMAL);
                 }
                 W[rel] = 0;
                 at_face_minimum = 0;
@@ -284,7 +306,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                     if (iterations) {
                         *iterations = it;
                     }
-                    return BDQ_QP_NOT_CONVEX;
+                    return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
                 }
             }
             for (k = 0; k < nf; ++k) {
@@ -328,7 +350,7 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     if (iterations) {
         *iterations = it;
     }
-    return BDQ_QP_MAX_ITER;
+    return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
 }
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
@@ -422,6 +444,28 @@ static int bdq_qp_pos_free_list(bdq_qp_pos_work *w, const signed char *W, int *s
         *same_prefix = same;
     }
     return nf;
+}
+
+/* Every return of a solution passes here: a non-finite iterate (data near overflow, e.g. g
+ * near DBL_MAX: NaN passes no bound test) is not a solution but BAD_INPUT, z the projection
+ * of 0 and a cold working set. Kept apart from the method so the method can change. */
+static bdq_qp_status bdq_qp_pos_checked(const bdq_real *lb, const bdq_real *ub, bdq_real *z, signed char *W,
+                                   bdq_qp_status st)
+{
+    int i;
+    for (i = 0; i < 60; ++i) {
+        if (!bdq_isfinite(z[i])) {
+            break;
+        }
+    }
+    if (i == 60) {
+        return st;
+    }
+    for (i = 0; i < 60; ++i) {
+        z[i] = bdq_clamp(BDQ_R(0.0), lb[i], ub[i]);
+        W[i] = 0;
+    }
+    return BDQ_QP_BAD_INPUT;
 }
 
 bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
@@ -527,7 +571,7 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             if (iterations) {
                 *iterations = it;
             }
-            return BDQ_QP_OPTIMAL;
+            return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_OPTIMAL);
         }
     }
 
@@ -577,7 +621,7 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                     if (iterations) {
                         *iterations = it;
                     }
-                    return BDQ_QP_OPTIMAL;
+                    return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_OPTIMAL);
                 }
                 W[rel] = 0;
                 at_face_minimum = 0;
@@ -590,7 +634,7 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                     if (iterations) {
                         *iterations = it;
                     }
-                    return BDQ_QP_NOT_CONVEX;
+                    return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
                 }
             }
             for (k = 0; k < nf; ++k) {
@@ -634,5 +678,5 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     if (iterations) {
         *iterations = it;
     }
-    return BDQ_QP_MAX_ITER;
+    return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
 }

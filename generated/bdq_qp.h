@@ -20,7 +20,7 @@ typedef enum {
     BDQ_QP_OPTIMAL = 0,
     BDQ_QP_MAX_ITER = 1,    /* z feasible, not optimal */
     BDQ_QP_NOT_CONVEX = 2,  /* a free block was not positive definite; z = projected warm start */
-    BDQ_QP_BAD_INPUT = 3    /* non-finite data or lb > ub; z = clamp of input or 0 */
+    BDQ_QP_BAD_INPUT = 3    /* non-finite data, lb > ub, or a non-finite iterate (overflow); z = clamp of 0 */
 } bdq_qp_status;
 
 /* n = 20 (attitude MPC (eqs. 13-15)) */

@@ -43,6 +43,12 @@ typedef enum {{ BDQ_QP_OPTIMAL = 0, BDQ_QP_MAX_ITER = 1, BDQ_QP_NOT_CONVEX = 2, 
 #define BDQ_ATT_MAX_ITER ...
 #define BDQ_POS_MAX_ITER ...
 #define BDQ_REAL_IS_FLOAT ...
+static const double BDQ_GYRO_RANGE_RAD_S;
+static const double BDQ_GYRO_STEP_MAX_RAD_S;
+static const double BDQ_ANG_ACCEL_MAX_RAD_S2;
+static const double BDQ_MOTOR_SPEED_PLAUSIBLE_RAD_S;
+static const double BDQ_ESO_BANDWIDTH_MAX_RAD_S;
+static const double BDQ_ESO_FORCE_BANDWIDTH_MAX_RAD_S;
 
 /* ESO */
 typedef struct {{ bdq_real omega_hat_rad_s[3]; bdq_real tau_hat_N_m[3]; }} bdq_eso;
@@ -50,6 +56,11 @@ void bdq_eso_init(bdq_eso *e, const bdq_real omega_rad_s[3]);
 void bdq_eso_update(bdq_eso *e, const bdq_real omega_rad_s[3], const bdq_real torque_N_m[3],
                     bdq_real dt_s, bdq_real bandwidth_rad_s);
 void bdq_eso_accel(const bdq_eso *e, bdq_real accel_rad_s2[3]);
+
+typedef struct {{ bdq_real v_hat_m_s[3]; bdq_real f_hat_N[3]; }} bdq_eso_force;
+void bdq_eso_force_init(bdq_eso_force *e, const bdq_real v_m_s[3]);
+void bdq_eso_force_update(bdq_eso_force *e, const bdq_real v_m_s[3], const bdq_real force_N[3],
+                          bdq_real dt_s, bdq_real bandwidth_rad_s);
 
 /* LKT */
 typedef struct {{ int n; bdq_real step_s; bdq_real tilt_rad[...]; bdq_real rate_rad_s[...];
@@ -133,9 +144,12 @@ typedef struct {{ bdq_real pos_m[3]; bdq_real vel_m_s[3]; bdq_real yaw_rad; int 
 typedef struct {{ bdq_real motor_cmd_rad_s[4]; bdq_real u_request[4]; bdq_real u_applied[4];
                  bdq_real eso_accel_rad_s2[3]; bdq_real s[3]; bdq_real tilt_error_rad;
                  bdq_real u_tran_N[3]; bdq_real f_xi_N[3]; bdq_real torque_box_N_m[4]; int mode; int flip; int att_qp_status; int att_qp_iterations;
-                 int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input; }} bdq_output;
-typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_att_mpc att; bdq_pos_mpc pos;
-                 bdq_switch sw; ...; }} bdq_controller;
+                 int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input;
+                 uint32_t fault; }} bdq_output;
+typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_eso_force force_eso;
+                 bdq_att_mpc att; bdq_pos_mpc pos; bdq_switch sw; bdq_real u_tran_N[3]; bdq_real u_applied[4];
+                 bdq_real tau_act_N_m[3]; bdq_real thrust_act_N; bdq_real since_pos_s;
+                 bdq_real motor_cmd_rad_s[4]; ...; }} bdq_controller;
 void bdq_params_default(bdq_params *p);
 bdq_status bdq_controller_init(bdq_controller *c);
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);

@@ -186,9 +186,12 @@ class StepOutput:
     pos_qp_iterations: int
     pos_solved: bool
     bad_input: int
+    fault: int = 0
 
 
 BAD_INPUT_BITS = {"dt": 1, "gyro": 2, "attitude": 4, "position": 8, "setpoint": 16, "motor_speed": 32}
+FAULT_BITS = {"eso": 1, "force_eso": 2, "motor_lag": 4, "state": 8, "att_qp": 16, "pos_qp": 32,
+              "qp_max_iter": 64, "params": 128}
 
 
 class Controller(_C):
@@ -250,4 +253,4 @@ class Controller(_C):
             torque_box_N_m=u(o.torque_box_N_m, 4), mode=o.mode, flip=o.flip,
             att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
             pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
-            pos_solved=bool(o.pos_solved), bad_input=o.bad_input)
+            pos_solved=bool(o.pos_solved), bad_input=o.bad_input, fault=o.fault)

@@ -31,7 +31,7 @@ def _with(section, key, value):
     ("vehicle", "mass_kg", "heavy", "vehicle.mass_kg: expected a number"),
     ("rotor", "max_speed_rad_s", 0.5, "rotor.max_speed_rad_s"),
     ("eso", "bandwidth_rad_s", 0.0, "eso.bandwidth_rad_s"),
-    ("attitude_mpc", "horizon", 0, "attitude_mpc.horizon: 0 outside allowed range [1, 200]"),
+    ("attitude_mpc", "horizon", 0, "attitude_mpc.horizon: 0 outside allowed range [1, 50]"),
     ("attitude_mpc", "horizon", 2.5, "attitude_mpc.horizon: expected an integer"),
     ("attitude_mpc", "q_b3", [1.0, 2.0], "attitude_mpc.q_b3: expected a list of 3 numbers"),
     ("attitude_mpc", "r_torque", [0.0, 1.0], "attitude_mpc.r_torque[0]"),
