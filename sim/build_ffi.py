@@ -147,7 +147,7 @@ typedef struct {{ bdq_real motor_cmd_rad_s[4]; bdq_real u_request[4]; bdq_real u
                  int pos_qp_status; int pos_qp_iterations; int pos_solved; uint32_t bad_input;
                  uint32_t fault; }} bdq_output;
 typedef struct {{ bdq_params params; const bdq_lkt *lkt; bdq_eso eso; bdq_eso_force force_eso;
-                 bdq_att_mpc att; bdq_pos_mpc pos; bdq_switch sw; bdq_real u_tran_N[3]; bdq_real u_applied[4];
+                 bdq_att_mpc att; bdq_pos_mpc pos; bdq_switch sw; bdq_setpoint sp; bdq_real u_tran_N[3]; bdq_real u_applied[4];
                  bdq_real tau_act_N_m[3]; bdq_real thrust_act_N; bdq_real since_pos_s;
                  bdq_real motor_cmd_rad_s[4]; ...; }} bdq_controller;
 void bdq_params_default(bdq_params *p);
