@@ -729,6 +729,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         experiments = _csv(args.experiments, tuple(EXPERIMENTS), "--experiments")
         if args.jobs is not None and args.jobs < 1:
             raise ValueError("--jobs: must be >= 1")
+        if args.flips_duration is not None and not 0 < args.flips_duration <= 600:
+            raise ValueError(f"--flips-duration: {args.flips_duration!r} must be in (0, 600] s")
+        from sim.cli import check_out_dir
+        check_out_dir(args.out)
     except ValueError as e:
         print(f"bdq demo: {e}", file=sys.stderr)
         return 2

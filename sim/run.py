@@ -23,7 +23,7 @@ import numpy as np
 from codegen import config as config_mod
 from sim import sim_config
 from sim.disturbances import Combined, SphereImpact, Wind
-from sim.flightlog import FlightLog, FlightLogRecorder
+from sim.flightlog import NCOL, FlightLog, FlightLogRecorder
 from sim.plant import Plant, PlantState
 from sim.estimator import Estimator
 from sim.sensors import Sensors
@@ -91,6 +91,10 @@ def make_controller(name: str, cfg):
         from firmware_shim.host.sitl import Px4ModuleInLoop
         return Px4ModuleInLoop()
     raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+
+
+# A run's length limit: the log is preallocated (FlightLogRecorder) before the first tick.
+MAX_DURATION_S = 600.0
 
 
 class SetupError(ValueError):
@@ -169,6 +173,11 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s):
     duration = sc.duration_s if duration_s is None else duration_s
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
+    if duration > MAX_DURATION_S:
+        raise ValueError(f"--duration: {duration_s!r} s is above {MAX_DURATION_S:g} s (the flight log is "
+                         f"preallocated, ~{8 * NCOL} B per tick: {MAX_DURATION_S:g} s at "
+                         f"{cfg.control.attitude_rate_hz:g} Hz is "
+                         f"{MAX_DURATION_S * cfg.control.attitude_rate_hz * 8 * NCOL / 1e6:.0f} MB)")
 
     rng = np.random.default_rng(params.seed)
     plant = Plant(params.plant, PlantState.hover(params.plant, p_m=(0.0, 0.0, float(altitude))))
@@ -346,6 +355,10 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
+    from sim.cli import check_mavlink, check_out_dir
+    out = check_out_dir(args.out or f"out/{args.scenario}-{args.controller}")   # before flying
+    if args.mavlink:
+        check_mavlink(args.mavlink)
     try:
         try:
             overrides = _parse_sets(args.set or [])
@@ -358,7 +371,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         print(f"bdq sim: {e}", file=sys.stderr)
         return 2
     cfg = config_mod.load(args.config)
-    out = Path(args.out or f"out/{args.scenario}-{args.controller}")
     write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
                   eso_threshold=cfg.switching.eso_threshold_rad_s2,
                   motor_fraction=cfg.switching.motor_speed_fraction)

@@ -110,3 +110,101 @@ def test_demo_small(tmp_path):
 def test_demo_bad_option_is_exit_2(tmp_path):
     p = bdq("demo", "--out", tmp_path / "d", "--controllers", "proposed,nobody")
     assert p.returncode == 2 and "nobody" in p.stderr
+
+
+# ------------------------------------------------------------------ issue 10: every failure is exit 2
+def _paper_text() -> str:
+    return (ROOT / "configs" / "paper.toml").read_text()
+
+
+def _codegen_case(tmp_path, name):
+    cfg = tmp_path / "cfg.toml"
+    text = _paper_text()
+    if name == "coincident motors":
+        text = text.replace("[-0.14849242404917498, 0.14849242404917498, 0.0],",
+                            "[0.14849242404917498, -0.14849242404917498, 0.0],", 1)
+        cfg.write_text(text)
+        return ["--config", cfg], "vehicle.motor_positions_m"
+    if name == "non-UTF-8 file":
+        cfg.write_bytes(text.encode() + b"\n# \xff\xfe caf\xe9\n")
+        return ["--config", cfg], "not UTF-8"
+    if name == "directory as config":
+        return ["--config", tmp_path], "is a directory"
+    if name == "attitude horizon 200":
+        cfg.write_text(text.replace("horizon = 10", "horizon = 200", 1))
+        return ["--config", cfg], "attitude_mpc.horizon"
+    if name == "ESO bandwidth 600":
+        cfg.write_text(text.replace("bandwidth_rad_s = 30.0", "bandwidth_rad_s = 600.0", 1))
+        return ["--config", cfg], "eso.bandwidth_rad_s"
+    if name == "force ESO bandwidth 50":
+        cfg.write_text(text.replace("force_bandwidth_rad_s = 4.0", "force_bandwidth_rad_s = 50.0", 1))
+        return ["--config", cfg], "eso.force_bandwidth_rad_s"
+    if name == "LKT step 0.5":
+        cfg.write_text(text.replace("step_s = 0.002", "step_s = 0.5", 1))
+        return ["--config", cfg], "lkt.step_s"
+    if name == "gyro range below the flip rate":
+        cfg.write_text(text.replace("thrust_tilt_compensation_max_deg = 60.0",
+                                    "thrust_tilt_compensation_max_deg = 60.0\ngyro_range_rad_s = 5.0", 1))
+        return ["--config", cfg], "control.gyro_range_rad_s"
+    if name == "missing config":
+        return ["--config", tmp_path / "nope.toml"], "not found"
+    if name == "--out is a file":
+        f = tmp_path / "file"
+        f.write_text("x")
+        return ["--out", f], "--out"
+    raise KeyError(name)
+
+
+CODEGEN_CASES = ["coincident motors", "non-UTF-8 file", "directory as config", "attitude horizon 200",
+                 "ESO bandwidth 600", "force ESO bandwidth 50", "LKT step 0.5",
+                 "gyro range below the flip rate", "missing config", "--out is a file"]
+
+
+@pytest.mark.parametrize("case", CODEGEN_CASES)
+def test_codegen_failure_is_exit_2_naming_the_field_writing_nothing(tmp_path, case):
+    args, key = _codegen_case(tmp_path, case)
+    if "--out" not in args:
+        args = [*args, "--out", tmp_path / "gen"]
+    p = bdq("codegen", *args)
+    assert p.returncode == 2, (case, p.returncode, p.stderr)
+    assert key in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert not (tmp_path / "gen").exists()
+
+
+@pytest.mark.parametrize("args, key", [
+    (["--duration", "1e9"], "--duration"),
+    (["--duration", "nan"], "--duration"),
+    (["--duration", "-1"], "--duration"),
+    (["--mavlink", "garbage"], "--mavlink"),
+    (["--mavlink", "udp:127.0.0.1:99999"], "--mavlink"),
+    (["--mavlink", "udp::14550"], "--mavlink"),
+    (["--mavlink", "/dev/no-such-serial"], "--mavlink"),
+    (["--out", "FILE"], "--out"),
+    (["--out", "FILE/sub"], "--out"),
+])
+def test_sim_bad_argument_is_exit_2_before_flying(tmp_path, args, key):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    args = [str(f) if a == "FILE" else str(f) + "/sub" if a == "FILE/sub" else a for a in args]
+    if "--out" not in args:
+        args += ["--out", str(tmp_path / "o")]
+    p = bdq("sim", "hover", *args, timeout=60)
+    assert p.returncode == 2, (args, p.returncode, p.stderr)
+    assert key in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert not (tmp_path / "o").exists()
+    assert "hover / proposed" not in p.stdout          # it did not fly
+
+
+def test_mavlink_and_out_checks_accept_the_documented_forms(tmp_path):
+    from sim.cli import check_mavlink, check_out_dir
+    for url in ("udp:127.0.0.1:14550", "udpout:localhost:14550", "tcp:10.0.0.2:5760", "tcpin:0.0.0.0:5760"):
+        assert check_mavlink(url) == url
+    assert check_out_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert not (tmp_path / "a").exists()              # checked, not created
+
+
+def test_demo_bad_out_is_exit_2(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    p = bdq("demo", "--out", f, "--experiments", "flip", "--controllers", "proposed")
+    assert p.returncode == 2 and "--out" in p.stderr and "Traceback" not in p.stderr
