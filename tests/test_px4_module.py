@@ -497,7 +497,7 @@ def _nan_cases():
         ("trajectory_setpoint", "yaw", None, ("yaw_sp_rad", "hold")),
         ("trajectory_setpoint", "yawspeed", None, None),
     ] + [("trajectory_setpoint", f, i, None) for f in ("acceleration", "jerk") for i in range(3)] + [
-        ("bdq_command", "flip_axis", i, ("flip_axis", i)) for i in range(2)
+        ("bdq_command", "flip_axis", i, ("flip_axis", "ignored")) for i in range(2)
     ]
 
 
@@ -562,6 +562,9 @@ def test_nan_in_any_field_of_each_input_message(libs, precision):
                     ref[key] = [0.0, 0.0, 0.0]  # velocity not controlled: no feed-forward
                 elif j == "hold":
                     ref[key] = last_yaw  # yaw not controlled: the last yaw setpoint
+                elif j == "ignored":
+                    ref[key] = [1.0, 0.0]  # a bdq_command with a bad field is ignored as a whole
+                    ref["mode_request"] = -1
                 else:
                     vals = list(ref[key])
                     vals[j] = math.nan
@@ -751,3 +754,70 @@ def test_module_cross_compiles_for_cortex_m7(libs, tmp_path):
 def test_build_is_cached(libs):
     again = hb.build_host_module("float")
     assert again == libs["float"]
+
+
+# ------------------------------------------------------------------------------ issue 10: hardening
+FLAG_COMMAND_STALE, FLAG_COMMAND_REJECTED = 256, 512
+FAULT_PARAMS = 128
+
+
+def test_param_ranges_in_the_module_are_module_yaml_s():
+    """BdqControl.cpp clamps each float parameter to module.yaml's min/max (PX4 does not)."""
+    src = (hb.MODULE_DIR / "BdqControl.cpp").read_text()
+    found = dict((m.group(3), (float(m.group(1)), float(m.group(2)))) for m in re.finditer(
+        r"param_in_range\([^,]+,\s*([-0-9.e]+)f,\s*([-0-9.e]+)f,.*?PARAM_RANGE (BDQ_[A-Z_]+)", src, re.S))
+    floats = {p.name: p for p in hb.module_params() if p.is_float and p.name != "BDQ_ESC_TMO"}
+    assert set(found) == set(floats)
+    for name, (lo, hi) in found.items():
+        assert (lo, hi) == (floats[name].min, floats[name].max), name
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_out_of_range_and_nan_parameters_are_clamped(libs, precision):
+    """The issue: BDQ_* values of 5000, NaN, -30 were copied unclamped and flown."""
+    bad = {"BDQ_ESO_BW": 5000.0, "BDQ_FESO_BW": float("nan"), "BDQ_YAW_KP": -30.0, "BDQ_FLIP_ACC": -30.0,
+           "BDQ_FLIP_WFRAC": float("nan"), "BDQ_FLIP_LOCK": 5000.0, "BDQ_YAW_KD": float("inf")}
+    m = module(libs, precision, params=bad)
+    c = reference(precision, None)
+    p = c.params
+    f32 = lambda x: float(np.float32(x))  # noqa: E731
+    p.eso_bandwidth_rad_s, p.force_eso_bandwidth_rad_s, p.yaw_kp_1_s2 = 100.0, f32(4.0), 0.0
+    p.switching.eso_threshold_rad_s2, p.switching.lockout_s = 1.0, 10.0
+    p.switching.motor_speed_fraction = f32(0.9) if precision == "float" else 0.9
+    p.yaw_kd_1_s = f32(8.0) if precision == "float" else 8.0
+    seq = list(hover_sequence(80, seed=9))
+    outs = run_pair(m, c, seq, Seen(precision), "clamped params", exact_status=False)
+    for o in outs:
+        assert np.all(np.isfinite(o[0].motor_cmd_rad_s))
+        assert o[0].status in (STEP_OK, STEP_DEGRADED)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_bdq_command_with_nan_axis_is_ignored_and_does_not_stick(libs, precision):
+    m = module(libs, precision)
+    c = reference(precision, m)
+    seen = Seen(precision)
+    seq = list(hover_sequence(60, seed=4))
+    run_pair(m, c, seq[:20], seen, "before")
+    a = m.step(**dict(seq[20], mode_request=1, flip_axis=(math.nan, 0.0)))
+    b = c.step(**seen(dict(seq[20], mode_request=-1, flip_axis=(1.0, 0.0))))   # ignored as a whole
+    assert_same(a, b, m.w_max, "nan axis")
+    assert m.status().flags & FLAG_COMMAND_REJECTED and not a.bad_input & BAD_SP and a.flip == 0
+    run_pair(m, c, seq[21:], seen, "after")          # every later tick is clean again
+    assert not m.status().flags & FLAG_COMMAND_REJECTED and m.status().step_status == STEP_OK
+
+
+def test_bdq_command_times_out(libs):
+    m = module(libs, "double")
+    seq = list(hover_sequence(700, seed=6))
+    for kw in seq[:10]:
+        m.step(**kw)
+    m.publish_mode_request(-1)      # published once, then never again
+    for k, kw in enumerate(seq[10:]):
+        m.set_time_us(m.t_us + 2000)
+        m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"])
+        m.publish_setpoint(kw["pos_sp_m"], kw["vel_sp_m_s"], kw["yaw_sp_rad"])
+        m.publish_gyro(kw["omega_rad_s"])
+        assert m.run() == 1
+        stale = bool(m.status().flags & FLAG_COMMAND_STALE)
+        assert stale == ((k + 1) * 2000 > 1_000_000), k

@@ -253,7 +253,8 @@ class Px4ModuleInLoop:
             torque_box_N_m=np.array([box[0], box[1], -box[3], -box[2]]), mode=int(s.mode),
             flip=int(s.flip_cause), att_qp_status=int(s.att_qp_status),
             att_qp_iterations=int(s.att_qp_iterations), pos_qp_status=int(s.pos_qp_status),
-            pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input))
+            pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input),
+            fault=int(s.fault))
         # StepOutput may grow fields the module does not publish yet: None for those
         names = [f.name for f in dataclasses.fields(StepOutput)]
         return StepOutput(**{n: values.get(n) for n in names})

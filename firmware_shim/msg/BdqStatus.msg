@@ -41,7 +41,13 @@ uint16 FLAG_NO_SETPOINT = 16      # no trajectory_setpoint yet: holding the posi
 uint16 FLAG_ESC_FEEDBACK = 32     # measured motor speeds (esc_status) used this tick
 uint16 FLAG_WATCHDOG = 64         # tick run by the watchdog (no new gyro sample)
 uint16 FLAG_OUTPUT_REPLACED = 128 # a non-finite motor command was replaced by 0 (never expected)
+uint16 FLAG_COMMAND_STALE = 256   # the last bdq_command is older than 1 s (or from the future): ignored
+uint16 FLAG_COMMAND_REJECTED = 512 # the last bdq_command had a bad field (request, NaN axis): ignored
 uint16 flags
+
+# fault: the controller's BDQ_FAULT_* bits (bdq_controller.h): a state it found broken and
+# re-initialised, a QP without a usable answer (fallback flown), a parameter it clamped
+uint32 fault
 
 float32 dt                      # [s] dt passed to the controller (PX4 clamp [0.000125, 0.02])
 float32 gyro_age                # [s] now - vehicle_angular_velocity.timestamp_sample

@@ -53,6 +53,21 @@ void cast_out(const bdq_real src[N], float (&dst)[N])
 	}
 }
 
+/**
+ * A float BDQ_* parameter clamped to module.yaml's [min, max] (PX4 does not enforce them on
+ * `param set`; tests/test_px4_module.py checks these bounds against module.yaml); NaN or inf:
+ * the config's default. Then the controller clamps once more to what is stable at its rate
+ * (bdq_params_sanitize).
+ */
+bdq_real param_in_range(float v, float lo, float hi, bdq_real fallback)
+{
+	if (!PX4_ISFINITE(v)) {
+		return fallback;
+	}
+
+	return static_cast<bdq_real>(math::constrain(v, lo, hi));
+}
+
 bool all_finite(const bdq_real *v, int n)
 {
 	for (int i = 0; i < n; ++i) {
@@ -100,16 +115,22 @@ bool BdqControl::init()
 
 void BdqControl::parameters_updated()
 {
+	// module.yaml min/max (PARAM_RANGE: name, min, max)
 	_params.eso_enabled = _param_bdq_eso_en.get() ? 1 : 0;
-	_params.eso_bandwidth_rad_s = static_cast<bdq_real>(_param_bdq_eso_bw.get());
-	_params.force_eso_bandwidth_rad_s = static_cast<bdq_real>(_param_bdq_feso_bw.get());
+	_params.eso_bandwidth_rad_s = param_in_range(_param_bdq_eso_bw.get(), 1.0f, 100.0f, // PARAM_RANGE BDQ_ESO_BW
+				      BDQ_ESO_BANDWIDTH_RAD_S);
+	_params.force_eso_bandwidth_rad_s = param_in_range(_param_bdq_feso_bw.get(), 0.0f, 12.0f, // PARAM_RANGE BDQ_FESO_BW
+					    BDQ_ESO_FORCE_BANDWIDTH_RAD_S);
 	_params.switching.enabled = _param_bdq_flip_en.get() ? 1 : 0;
-	_params.switching.eso_threshold_rad_s2 = static_cast<bdq_real>(_param_bdq_flip_acc.get());
-	_params.switching.motor_speed_fraction = static_cast<bdq_real>(_param_bdq_flip_wfrac.get());
-	_params.switching.lockout_s = static_cast<bdq_real>(_param_bdq_flip_lock.get());
+	_params.switching.eso_threshold_rad_s2 = param_in_range(_param_bdq_flip_acc.get(), 1.0f, 1000.0f, // PARAM_RANGE BDQ_FLIP_ACC
+			BDQ_SWITCH_ESO_THRESHOLD_RAD_S2);
+	_params.switching.motor_speed_fraction = param_in_range(_param_bdq_flip_wfrac.get(), 0.1f, 1.0f, // PARAM_RANGE BDQ_FLIP_WFRAC
+			BDQ_SWITCH_MOTOR_FRACTION);
+	_params.switching.lockout_s = param_in_range(_param_bdq_flip_lock.get(), 0.0f, 10.0f, // PARAM_RANGE BDQ_FLIP_LOCK
+				      BDQ_SWITCH_LOCKOUT_S);
 	_params.reversible = _param_bdq_reversible.get() ? 1 : 0;
-	_params.yaw_kp_1_s2 = static_cast<bdq_real>(_param_bdq_yaw_kp.get());
-	_params.yaw_kd_1_s = static_cast<bdq_real>(_param_bdq_yaw_kd.get());
+	_params.yaw_kp_1_s2 = param_in_range(_param_bdq_yaw_kp.get(), 0.0f, 100.0f, BDQ_YAW_KP_1_S2); // PARAM_RANGE BDQ_YAW_KP
+	_params.yaw_kd_1_s = param_in_range(_param_bdq_yaw_kd.get(), 0.0f, 50.0f, BDQ_YAW_KD_1_S); // PARAM_RANGE BDQ_YAW_KD
 	_ctrl.params = _params; // tunables take effect at once; the state is kept
 }
 
@@ -241,7 +262,6 @@ void BdqControl::fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint1
 
 void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags)
 {
-	(void)now;
 
 	if (_have_setpoint) {
 		const trajectory_setpoint_s &t = _trajectory_setpoint;
@@ -297,12 +317,26 @@ void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoin
 	sp.flip_axis[1] = BDQ_R(0.0);
 
 	if (_have_command) {
+		// a command counts for COMMAND_TIMEOUT_US after its timestamp (the controller is
+		// edge-triggered: it acts on the first tick that sees it); older, from the future, or
+		// with a bad field (request outside -1..1, non-finite axis) it is ignored as a whole
+		const bdq_real age = seconds_between(_bdq_command.timestamp, now);
 		const int r = _bdq_command.mode_request;
-		sp.mode_request = (r >= -1 && r <= 1) ? r : -1;
 		const bdq_real axis_frd[2] = {static_cast<bdq_real>(_bdq_command.flip_axis[0]),
 					      static_cast<bdq_real>(_bdq_command.flip_axis[1])
 					     };
-		body_xy_frd_to_flu(axis_frd, sp.flip_axis);
+		const bool fresh = age >= BDQ_R(0.0) && age <= static_cast<bdq_real>(COMMAND_TIMEOUT_US) * BDQ_R(1e-6);
+
+		if (fresh && r >= -1 && r <= 1 && all_finite(axis_frd, 2)) {
+			sp.mode_request = r;
+			body_xy_frd_to_flu(axis_frd, sp.flip_axis);
+
+		} else if (!fresh) {
+			flags |= bdq_status_s::FLAG_COMMAND_STALE;
+
+		} else {
+			flags |= bdq_status_s::FLAG_COMMAND_REJECTED;
+		}
 	}
 }
 
@@ -452,6 +486,7 @@ void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const 
 	s.step_status = step_status;
 	s.armed = armed;
 	s.bad_input = bad_input;
+	s.fault = armed ? out.fault : 0u;
 	s.flags = flags;
 	s.dt = dt;
 	s.gyro_age = static_cast<float>(in.gyro_age_s);

@@ -68,6 +68,8 @@ public:
 	/** Without a new gyro sample for this long, the watchdog runs a (failsafe) tick. */
 	static constexpr uint32_t WATCHDOG_TIMEOUT_US = static_cast<uint32_t>(BDQ_GYRO_TIMEOUT_S * BDQ_R(1e6) + BDQ_R(0.5));
 	/** Period of watchdog ticks once the gyro is lost. */
+	/// a bdq_command older than this is ignored (FLAG_COMMAND_STALE)
+	static constexpr uint32_t COMMAND_TIMEOUT_US = 1000000;
 	static constexpr uint32_t WATCHDOG_PERIOD_US = static_cast<uint32_t>(BDQ_TICK_DT_S * BDQ_R(1e6) + BDQ_R(0.5));
 
 private:

@@ -18,11 +18,13 @@ parameters:
                 long: |
                     Observer bandwidth l of eq. (8) of the paper. About 25 rad/s makes a 1 kg
                     sphere dropped from 1 m read about 50 rad/s^2. Maps to
-                    bdq_params.eso_bandwidth_rad_s.
+                    bdq_params.eso_bandwidth_rad_s. At most 100: the forward-Euler observer
+                    needs l dt <= 0.25 (the controller also clamps l to 0.25 / dt per tick).
+                    Out of range or NaN is clamped (NaN: the default).
             type: float
             unit: rad/s
             min: 1.0
-            max: 200.0
+            max: 100.0
             decimal: 1
             increment: 1.0
             default: 30.0
@@ -32,11 +34,12 @@ parameters:
                 long: |
                     Bandwidth of the translational extended state observer whose external
                     force estimate f_xi feeds the position MPC. 0: off, f_xi = 0 (the paper).
-                    Maps to bdq_params.force_eso_bandwidth_rad_s.
+                    Maps to bdq_params.force_eso_bandwidth_rad_s. At most 12: l dt <= 0.25 at
+                    the 50 Hz position tick (50 crashed the vehicle).
             type: float
             unit: rad/s
             min: 0.0
-            max: 50.0
+            max: 12.0
             decimal: 1
             increment: 0.5
             default: 4.0
