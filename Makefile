@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures fuzz clean
 
 all: build
 
@@ -59,6 +59,13 @@ firmware: $(STAMP)
 
 wcet: build
 	$(PY) -m firmware_shim.build wcet
+
+# libFuzzer + ASan + UBSan over tick sequences and components, double and float (tests/fuzz/):
+# FUZZ_SECONDS per harness binary (4 of them), then coverage of generated/ -> out/fuzz/campaign.json.
+# Needs clang and libclang-rt-14-dev (.ci/run installs them). `make test` runs a 40 s campaign.
+FUZZ_SECONDS ?= 300
+fuzz: $(STAMP)
+	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS)
 
 # Regenerate the small recorded-input fixtures the M7 cost tests replay.
 fixtures: build

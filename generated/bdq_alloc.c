@@ -82,9 +82,15 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
     int i, j;
 
     for (i = 0; i < 4; ++i) {
+        /* beyond these no rotor set gives it: clamped (a request near overflow overflowed the
+         * tilt scaling below to a non-finite speed; fuzzing, issue 10) */
+        const bdq_real u_max = i == 3 ? BDQ_THRUST_ABSURD_N : BDQ_TORQUE_ABSURD_N_M;
         u[i] = u_req[i];
         if (!bdq_isfinite(u[i])) {
             u[i] = BDQ_R(0.0);
+            st = BDQ_DEGRADED;
+        } else if (bdq_fabs(u[i]) > u_max) {
+            u[i] = bdq_clamp(u[i], -u_max, u_max);
             st = BDQ_DEGRADED;
         }
     }

@@ -405,16 +405,18 @@ static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, int 
                 bdq_eso_force_update(&c->force_eso, in->vel_m_s, F, c->since_pos_s,
                                      c->params.force_eso_bandwidth_rad_s);
             }
-            if (!bdq_all_within(c->force_eso.f_hat_N, 3, BDQ_FORCE_ABSURD_N) ||
-                !bdq_all_within(c->force_eso.v_hat_m_s, 3, BDQ_R(4.0) * BDQ_VELOCITY_MAX_M_S)) {
-                bdq_eso_force_init(&c->force_eso, in->vel_m_s);   /* broken: restart, f_xi = 0 */
-                c->pos_fault |= BDQ_FAULT_FORCE_ESO;
-            }
             for (i = 0; i < 3; ++i) {
                 c->f_xi_N[i] = c->force_eso.f_hat_N[i];
             }
         } else {
             c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
+        }
+        /* checked whether it ran or not (it must be sound when switched on) */
+        if (!bdq_all_within(c->force_eso.f_hat_N, 3, BDQ_FORCE_ABSURD_N) ||
+            !bdq_all_within(c->force_eso.v_hat_m_s, 3, BDQ_R(4.0) * BDQ_VELOCITY_MAX_M_S)) {
+            bdq_eso_force_init(&c->force_eso, in->vel_m_s);   /* broken: restart, f_xi = 0 */
+            c->f_xi_N[0] = c->f_xi_N[1] = c->f_xi_N[2] = BDQ_R(0.0);
+            c->pos_fault |= BDQ_FAULT_FORCE_ESO;
         }
         if (flipping || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD) {
             /* R_d of this mode from the force held since the last solve */
