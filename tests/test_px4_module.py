@@ -821,3 +821,16 @@ def test_bdq_command_times_out(libs):
         assert m.run() == 1
         stale = bool(m.status().flags & FLAG_COMMAND_STALE)
         assert stale == ((k + 1) * 2000 > 1_000_000), k
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_trajectory_setpoint_far_outside_the_flight_box_is_held(libs, precision):
+    """The issue: a trajectory_setpoint z of 1e37 flew zero thrust with status OK."""
+    m = module(libs, precision)
+    seq = list(hover_sequence(80, seed=8))
+    for kw in seq[:30]:
+        m.step(**kw)
+    for kw in seq[30:]:
+        a = m.step(**dict(kw, pos_sp_m=(0.0, 0.0, 1e37)))
+        assert a.status == STEP_DEGRADED and a.bad_input == BAD_SP
+        assert 0.8 * 2.3 * 9.81 < a.u_applied[3] < 1.2 * 2.3 * 9.81, a.u_applied   # hover, never zero
