@@ -43,12 +43,12 @@ def _num(tbl: dict, section: str, key: str, lo: float, hi: float, *, lo_open=Fal
     return v
 
 
-def _int(tbl: dict, section: str, key: str, lo: int, hi: int) -> int:
+def _int(tbl: dict, section: str, key: str, lo: int, hi: int, why: str = "") -> int:
     v = _get(tbl, section, key)
     if isinstance(v, bool) or not isinstance(v, int):
         raise ConfigError(f"{section}.{key}: expected an integer, got {v!r}")
     if not lo <= v <= hi:
-        raise ConfigError(f"{section}.{key}: {v} outside allowed range [{lo}, {hi}]")
+        raise ConfigError(f"{section}.{key}: {v} outside allowed range [{lo}, {hi}]" + (f" ({why})" if why else ""))
     return v
 
 
@@ -295,6 +295,8 @@ GRAVITY_M_S2 = 9.81
 # tick's solve as nz^3. Horizon 50 is 200 KB of attitude-QP state and ~125x the cost of the
 # paper's N = 10 (the M7 budget is one 2 ms tick); 200 would be 2.8 MB.
 HORIZON_MAX = 50
+HORIZON_WHY = ("the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
+               "N = 200 would need 2.8 MB")
 # The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
 # range bounds bdq_lkt_generate at run time.
 LKT_STEP_MIN_S = 1e-5
@@ -372,7 +374,7 @@ def _read(doc: dict) -> dict:
     s = "attitude_mpc"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(AttitudeMpcSpec)})
     out[s] = AttitudeMpcSpec(
-        _int(t, s, "horizon", 1, HORIZON_MAX),
+        _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
         _num(t, s, "dt_s", 1e-5, 1.0),
         _vec(t, s, "q_b3", 3, 0.0, 1e9), _vec(t, s, "q_omega", 2, 0.0, 1e9),
         _vec(t, s, "r_torque", 2, 0.0, 1e9, lo_open=True),
@@ -385,7 +387,7 @@ def _read(doc: dict) -> dict:
     s = "position_mpc"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(PositionMpcSpec)})
     out[s] = PositionMpcSpec(
-        _int(t, s, "horizon", 1, HORIZON_MAX),
+        _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
         _num(t, s, "dt_s", 1e-4, 10.0),
         _vec(t, s, "q_pos", 3, 0.0, 1e9), _vec(t, s, "q_vel", 3, 0.0, 1e9),
         _vec(t, s, "r_force", 3, 0.0, 1e9, lo_open=True),
