@@ -119,7 +119,7 @@ bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt)
         /* written so that NaN fails every test */
         if (!(t >= BDQ_R(0.0) && t <= BDQ_R(3.1415927)) || (k > 0 && !(t <= lkt->tilt_rad[k - 1])) ||
             !(bdq_fabs(lkt->sin_tilt[k]) <= BDQ_R(1.0)) || !(bdq_fabs(lkt->cos_tilt[k]) <= BDQ_R(1.0)) ||
-            !(bdq_fabs(lkt->rate_rad_s[k]) <= BDQ_GYRO_RANGE_RAD_S)) {
+            !(bdq_fabs(lkt->rate_rad_s[k]) <= BDQ_R(0.5) * BDQ_GYRO_RANGE_RAD_S)) {
             return BDQ_ERR_ARG;
         }
     }

@@ -138,7 +138,8 @@ bdq_status bdq_controller_init(bdq_controller *c);
 /* Use another LKT (e.g. one made by bdq_lkt_generate); the table must outlive c. BDQ_ERR_ARG
  * (c unchanged) unless 2 <= n <= capacity, step_s is the compiled BDQ_LKT_STEP_S (the attitude
  * MPC's stride assumes it) and every entry is finite: tilt non-increasing in [0, pi], |sin|,
- * |cos| <= 1, |rate| <= BDQ_GYRO_RANGE_RAD_S. */
+ * |cos| <= 1, |rate| <= BDQ_GYRO_RANGE_RAD_S / 2 (as codegen demands of the config's table: a
+ * reference faster than that could not be measured while flown). */
 bdq_status bdq_controller_set_lkt(bdq_controller *c, const bdq_lkt *lkt);
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
                                bdq_output *out);

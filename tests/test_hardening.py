@@ -354,11 +354,15 @@ def test_set_lkt_rejects_bad_tables(C):
     assert st == 0
     c.set_lkt(t)                                      # a good one is taken
     for k, field, v in ((5, "tilt_rad", math.nan), (5, "rate_rad_s", math.nan), (5, "sin_tilt", math.inf),
-                        (3, "tilt_rad", 3.5), (7, "rate_rad_s", 40.0), (8, "tilt_rad", 3.0)):
+                        (3, "tilt_rad", 3.5), (7, "rate_rad_s", 20.0), (8, "tilt_rad", 3.0)):
         st, _, t = C.lkt_generate(34.0, 0.002, 0.002)
         getattr(t, field)[k] = v
         with pytest.raises(ValueError):
             c.set_lkt(t)
+    st, _, t = C.lkt_generate(8000.0, 0.002, 0.002)    # peaks at 158 rad/s: beyond half the gyro range
+    assert st == 0
+    with pytest.raises(ValueError):
+        c.set_lkt(t)
     st, _, t = C.lkt_generate(34.0, 0.002, 0.001)     # a valid table of another step
     assert st == 0
     with pytest.raises(ValueError):

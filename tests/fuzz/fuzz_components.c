@@ -4,7 +4,8 @@
  * Input: byte 0 selects the component (% 8), the rest is read with fz_value (fuzz_common.h).
  * Properties: no sanitizer report; the QP's z is finite for finite bounds and within them
  * unless BAD_INPUT; bounded ESO inputs give a finite state for every gain and dt <= 1 s; a table
- * bdq_lkt_generate accepts passes bdq_controller_set_lkt, a poisoned one does not; the
+ * bdq_lkt_generate accepts passes bdq_controller_set_lkt (if its step is the compiled one and
+ * its peak rate within half the gyro range), a poisoned one does not; the
  * allocator's speeds are finite and within max for a finite request. */
 #include "fuzz_common.h"
 
@@ -118,7 +119,14 @@ static void fz_lkt(fz_reader *r)
     (void)bdq_controller_init(&fz_ctl);
     if (st == BDQ_OK) {
         const int same_step = fabs((double)(fz_table.step_s - BDQ_LKT_STEP_S)) <= 1e-6 * (double)BDQ_LKT_STEP_S;
-        if (same_step && bdq_controller_set_lkt(&fz_ctl, &fz_table) != BDQ_OK) {
+        double peak = 0.0;
+        int j;
+        for (j = 0; j < fz_table.n; ++j) {
+            peak = fabs((double)fz_table.rate_rad_s[j]) > peak ? fabs((double)fz_table.rate_rad_s[j]) : peak;
+        }
+        /* the controller takes it unless its peak rate exceeds half the gyro range (a finding:
+         * r = 8000 peaks at 158 rad/s) */
+        if (same_step && peak <= 0.5 * (double)BDQ_GYRO_RANGE_RAD_S && bdq_controller_set_lkt(&fz_ctl, &fz_table) != BDQ_OK) {
             fz_fail("set_lkt rejected a table bdq_lkt_generate made", 0);
         }
         if (fz_u8(r) & 1) {   /* poison one entry: must be rejected if non-finite */
