@@ -439,6 +439,12 @@ def _cross_checks(c: ControllerConfig) -> None:
                               f"accel_max_body_m_s2[{i}]")
     if lkt.h0_s < lkt.step_s * (1.0 - 1e-12):
         raise ConfigError(f"lkt.h0_s: {lkt.h0_s} must be >= lkt.step_s ({lkt.step_s}) for fhan to settle")
+    d = np.array(c.vehicle.motor_positions_m)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            if np.linalg.norm(d[i] - d[j]) < 0.01:
+                raise ConfigError(f"vehicle.motor_positions_m: motors {i + 1} and {j + 1} are closer than "
+                                  f"1 cm (coincident)")
     M = c.allocation_matrix()
     if abs(np.linalg.det(M)) < 1e-9:
         raise ConfigError("vehicle.motor_positions_m: allocation matrix M of eq. (6) is singular "
@@ -459,12 +465,6 @@ def _cross_checks(c: ControllerConfig) -> None:
         raise ConfigError(f"eso.force_bandwidth_rad_s: {c.eso.force_bandwidth_rad_s} x the position tick "
                           f"{pos.dt_s} s exceeds {OBSERVER_GAIN_STEP_MAX} (allowed range [0, "
                           f"{OBSERVER_GAIN_STEP_MAX / pos.dt_s:g}] rad/s)")
-    d = np.array(c.vehicle.motor_positions_m)
-    for i in range(4):
-        for j in range(i + 1, 4):
-            if np.linalg.norm(d[i] - d[j]) < 0.01:
-                raise ConfigError(f"vehicle.motor_positions_m: motors {i + 1} and {j + 1} are closer than "
-                                  f"1 cm (coincident)")
     # the fastest rate the vehicle flies on purpose (the LKT's peak) must be well inside the gyro range
     from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
     table = lkt_generate(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)

@@ -124,7 +124,7 @@ def _codegen_case(tmp_path, name):
         text = text.replace("[-0.14849242404917498, 0.14849242404917498, 0.0],",
                             "[0.14849242404917498, -0.14849242404917498, 0.0],", 1)
         cfg.write_text(text)
-        return ["--config", cfg], "vehicle.motor_positions_m"
+        return ["--config", cfg], "coincident"
     if name == "non-UTF-8 file":
         cfg.write_bytes(text.encode() + b"\n# \xff\xfe caf\xe9\n")
         return ["--config", cfg], "not UTF-8"
