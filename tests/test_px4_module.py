@@ -766,7 +766,7 @@ def test_param_ranges_in_the_module_are_module_yaml_s():
     src = (hb.MODULE_DIR / "BdqControl.cpp").read_text()
     found = dict((m.group(3), (float(m.group(1)), float(m.group(2)))) for m in re.finditer(
         r"param_in_range\([^,]+,\s*([-0-9.e]+)f,\s*([-0-9.e]+)f,.*?PARAM_RANGE (BDQ_[A-Z_]+)", src, re.S))
-    floats = {p.name: p for p in hb.module_params() if p.is_float and p.name != "BDQ_ESC_TMO"}
+    floats = {p.name: p for p in hb.module_params() if p.is_float}
     assert set(found) == set(floats)
     for name, (lo, hi) in found.items():
         assert (lo, hi) == (floats[name].min, floats[name].max), name

@@ -144,7 +144,8 @@ void BdqControl::reset_controller()
 
 bool BdqControl::fill_motor_speeds(hrt_abstime now, bdq_input &in)
 {
-	const int32_t mode = _param_bdq_esc_fb.get();
+	const int32_t mode = math::constrain(_param_bdq_esc_fb.get(), static_cast<int32_t>(0), static_cast<int32_t>(2)); // module.yaml enum 0..2
+	const bdq_real esc_timeout_s = param_in_range(_param_bdq_esc_tmo.get(), 0.001f, 1.0f, BDQ_R(0.02)); // PARAM_RANGE BDQ_ESC_TMO
 
 	if (mode == 0 || _esc_status.timestamp == 0) {
 		return false;
@@ -152,7 +153,7 @@ bool BdqControl::fill_motor_speeds(hrt_abstime now, bdq_input &in)
 
 	const bdq_real age = seconds_between(_esc_status.timestamp, now);
 
-	if (!(age >= BDQ_R(0.0) && age <= static_cast<bdq_real>(_param_bdq_esc_tmo.get()))) {
+	if (!(age >= BDQ_R(0.0) && age <= esc_timeout_s)) {
 		return false;
 	}
 
