@@ -187,9 +187,12 @@ class StepOutput:
     pos_solved: bool
     bad_input: int
     ground: int = 0              # BDQ_GROUND_*: 0 flying, 1 landed, 2 takeoff
+    fault: int = 0               # BDQ_FAULT_* bits
 
 
 BAD_INPUT_BITS = {"dt": 1, "gyro": 2, "attitude": 4, "position": 8, "setpoint": 16, "motor_speed": 32}
+FAULT_BITS = {"eso": 1, "force_eso": 2, "motor_lag": 4, "state": 8, "att_qp": 16, "pos_qp": 32,
+              "qp_max_iter": 64, "params": 128}
 LANDED_UNKNOWN, LANDED_YES, LANDED_NO = 0, 1, 2       # bdq_input.landed
 GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF = 0, 1, 2  # bdq_output.ground
 
@@ -256,4 +259,4 @@ class Controller(_C):
             torque_box_N_m=u(o.torque_box_N_m, 4), mode=o.mode, flip=o.flip,
             att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
             pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
-            pos_solved=bool(o.pos_solved), bad_input=o.bad_input, ground=o.ground)
+            pos_solved=bool(o.pos_solved), bad_input=o.bad_input, ground=o.ground, fault=o.fault)

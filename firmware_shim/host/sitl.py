@@ -267,7 +267,7 @@ class Px4ModuleInLoop:
             flip=int(s.flip_cause), att_qp_status=int(s.att_qp_status),
             att_qp_iterations=int(s.att_qp_iterations), pos_qp_status=int(s.pos_qp_status),
             pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input),
-            ground=int(s.ground))
+            ground=int(s.ground), fault=int(s.fault))
         # StepOutput may grow fields the module does not publish yet: None for those
         names = [f.name for f in dataclasses.fields(StepOutput)]
         return StepOutput(**{n: values.get(n) for n in names})

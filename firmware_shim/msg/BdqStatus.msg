@@ -44,6 +44,8 @@ uint16 FLAG_OUTPUT_REPLACED = 128 # a non-finite motor command was replaced by 0
 uint16 FLAG_NOT_IN_CHARGE = 256   # armed, but vehicle_control_mode gives the actuators to PX4's own controllers
 uint16 FLAG_NOT_READY = 512       # armed with stale gyro/attitude or a failing controller: refused to fly
 uint16 FLAG_LAND_DETECTOR = 1024  # vehicle_land_detected received: its verdict is the controller's landed input
+uint16 FLAG_COMMAND_STALE = 2048   # the last bdq_command is older than 1 s (or from the future): ignored
+uint16 FLAG_COMMAND_REJECTED = 4096 # the last bdq_command had a bad field (request, NaN axis): ignored
 uint16 flags
 
 uint8 GROUND_FLYING = 0
@@ -51,6 +53,10 @@ uint8 GROUND_LANDED = 1         # on the ground: idle spin, observers reset
 uint8 GROUND_TAKEOFF = 2        # collective ramping up from idle
 uint8 ground                    # the controller's ground state (bdq_output.ground)
 bool ready                      # the controller may fly now: fresh gyro and attitude, no failsafe
+
+# fault: the controller's BDQ_FAULT_* bits (bdq_controller.h): a state it found broken and
+# re-initialised, a QP without a usable answer (fallback flown), a parameter it clamped
+uint32 fault
 
 float32 dt                      # [s] dt passed to the controller (PX4 clamp [0.000125, 0.02])
 float32 gyro_age                # [s] now - vehicle_angular_velocity.timestamp_sample
