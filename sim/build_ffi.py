@@ -29,7 +29,7 @@ BUILD_DIR = toolchain.BUILD_DIR / "cffi"
 # includes, run through the C preprocessor with the precision's BDQ_REAL_IS_FLOAT and empty
 # stand-ins for the system headers (cffi knows the <stdint.h> types), minus the bodies of the
 # static inline helpers; every object-like BDQ_* macro of the headers that is an integer
-# constant becomes `#define NAME ...` (lib.NAME).
+# constant becomes `#define NAME ...` (lib.NAME), every real constant `static const double NAME`.
 HEADER = "bdq_controller.h"
 CC = "cc"
 _SYSTEM_HEADERS = ("math.h", "stdint.h", "stddef.h")
@@ -64,19 +64,28 @@ def _strip_function_bodies(text: str) -> str:
     return "".join(out)
 
 
-def _integer_macros(generated: Path, is_float: int) -> list[str]:
+_REAL_EXPR = re.compile(r"^(?:\s|[()+\-*/]|(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[fF]?)+$")
+
+
+def _constant_macros(generated: Path, is_float: int) -> tuple[list[str], list[str]]:
+    """(integer, real) object-like BDQ_* macros of the headers whose value is a constant
+    expression: integers become `#define NAME ...`, reals `static const double NAME;`."""
     names = sorted({n for h in sorted(generated.glob("bdq_*.h")) for n in _MACRO.findall(h.read_text())})
     probe = f'#include "{HEADER}"\n' + "".join(f"@@{i}@@ {n}\n" for i, n in enumerate(names))
     found = re.findall(r"^@@(\d+)@@ (.*)$", _preprocess(probe, generated, is_float), re.M)
     values = {names[int(i)]: v.strip() for i, v in found}
-    return [n for n in names if n in values and _INT_EXPR.match(values[n])]
+    ints = [n for n in names if n in values and _INT_EXPR.match(values[n])]
+    reals = [n for n in names if n in values and n not in ints and _REAL_EXPR.match(values[n])
+             and any(ch.isdigit() for ch in values[n])]
+    return ints, reals
 
 
 def cdef(precision: str, generated: Path = GENERATED) -> str:
     """The cffi declarations of the public C API of generated/ for that precision."""
     is_float = VARIANTS[precision][2]
     decls = _strip_function_bodies(_preprocess(f'#include "{HEADER}"\n', generated, is_float))
-    macros = "".join(f"#define {n} ...\n" for n in _integer_macros(generated, is_float))
+    ints, reals = _constant_macros(generated, is_float)
+    macros = "".join(f"#define {n} ...\n" for n in ints) + "".join(f"static const double {n};\n" for n in reals)
     return decls + "\n" + macros
 
 

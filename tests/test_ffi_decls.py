@@ -50,7 +50,13 @@ def test_a_header_change_reaches_the_wrapper(tmp_path):
     assert "new_field_s" not in build_ffi.cdef("double")     # the real headers are untouched
 
 
-def test_float_constants_are_not_declared_as_integers():
+def test_float_constants_are_declared_as_reals_not_integers():
     decl = build_ffi.cdef("double")
     assert "#define BDQ_ATT_NZ ..." in decl and "#define BDQ_BAD_DT ..." in decl
-    assert "BDQ_MASS_KG" not in decl and "BDQ_TICK_DT_S" not in decl
+    assert "#define BDQ_MASS_KG" not in decl and "#define BDQ_TICK_DT_S" not in decl
+    assert "static const double BDQ_MASS_KG;" in decl and "static const double BDQ_TICK_DT_S;" in decl
+    from sim.controller import Controller
+    from codegen.config import load
+    cfg = load()
+    lib = Controller().lib       # the value is the C compiler's, not a parse of the header
+    assert lib.BDQ_MASS_KG == cfg.vehicle.mass_kg and lib.BDQ_TICK_DT_S == cfg.control.dt_s
