@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv codegen codegen-check build test demo bench bench-quick bench-sim firmware wcet fixtures clean
+.PHONY: all venv codegen codegen-check build test demo bench bench-deps bench-quick bench-sim firmware wcet fixtures clean
 
 all: build
 
@@ -42,11 +42,17 @@ test: codegen-check build
 demo: codegen build
 	$(BDQ) demo --out out/demo
 
-bench: build
+# Install step of the benchmark's peers (DAQP sources from its PyPI sdist, qpOASES and HPIPM
+# wheels, into .cache/peers; cached, so a second run does nothing). Tests that need them skip
+# with this instruction when they are absent; .ci/run runs it.
+bench-deps: $(STAMP)
+	$(PY) -m bench.peers --deps
+
+bench: build bench-deps
 	$(BDQ) bench
 
 # A smoke run of the benchmark (~1 min): a few QPs per solver, no timing claims.
-bench-quick: build
+bench-quick: build bench-deps
 	$(BDQ) bench --quick
 
 # Simulation speed (plant step, log append, realtime factor of `bdq sim flips`):

@@ -5,9 +5,13 @@ controller's own QPs: the attitude and position MPCs at N = 10, 20, 40, recorded
 (flip, 1 m and 2 m impacts) and condensed from >= 1000 random parameter sets (bench/problems.py).
 Every solver gets the same numbers (bench/qpdata format, .cache/bench/qpsets), every answer is
 checked against the verified reference (bench/reference.py). Host: one C harness per solver
-(gcc -O2), all timed in the same run, interleaved in rounds, warm and cold, with the reference
-loop; our condensing timed as its own column. Emulated Cortex-M7: ours and DAQP with the same
-flags, double and float, instruction counts on windows of the closed-loop sets.
+(gcc -O2) as a shared object, all loaded into one driver process and interleaved per QP
+(bench/csrc/bench_multi.c), with the same start policy for all (warm: the previous solution
+shifted by one stage, resets where the controller resets; cold); best-of-N and single-shot
+statistics, split into constrained and unconstrained QPs; a flags-sensitivity row (ours and DAQP
+at -O2, -O3 and DAQP's own flags); our condensing timed as its own column. Emulated Cortex-M7:
+ours and DAQP with the same flags, double and float, instruction counts on windows of the
+closed-loop sets; the controller's whole tick and its parts (firmware_shim/m7/wcet.py).
 
 Writes bench/results.json, bench/RESULTS.md and bench/*.png (``--out`` elsewhere).
 """
@@ -43,6 +47,7 @@ class Plan:
     m7_window: dict                  # problem -> (t0_s, T_s) per scenario run
     profile: bool = True
     solvers: tuple = ()
+    flags_cases: list = field(default_factory=list)
 
 
 PROTO_CASES = (("attitude", 20), ("position", 20))
@@ -53,10 +58,21 @@ def make_plan(quick: bool) -> Plan:
     solvers = ("bdq",) + tuple(peers.SOLVERS)
     if quick:
         return Plan(True, [("attitude", 10), ("attitude", 20), ("position", 20)], 100, 2.0, 1, 2.0,
-                    [("attitude", 20)], {"attitude": (0.95, 0.2), "position": (0.9, 1.0)}, True, solvers)
+                    [("attitude", 20)], {"attitude": (0.95, 0.2), "position": (0.9, 1.0)}, True, solvers,
+                    [("attitude", 10)])
     cases = [(p, N) for p in ("attitude", "position") for N in (10, 20, 40)]
-    return Plan(False, cases, 1000, None, 3, 3.0, list(cases),
-                {"attitude": (0.9, 0.8), "position": (0.9, 3.0)}, True, solvers)
+    return Plan(False, cases, 1000, None, 5, 3.0, list(cases),
+                {"attitude": (0.9, 0.8), "position": (0.9, 3.0)}, True, solvers,
+                [("attitude", 10), ("position", 20)])
+
+
+# The flags-sensitivity row: ours and DAQP each built with every one of these (host, gcc)
+FLAG_SETS = {
+    "-O2": ["-O2"],
+    "-O3": ["-O3"],
+    "DAQP's own": ["-O3", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"],  # daqp setup.py
+    "ours (-O2 -ffp-contract=off)": ["-O2", "-ffp-contract=off"],   # sim/build_ffi.py, the PX4 module
+}
 
 
 def _log(msg: str, t0: float) -> None:
@@ -153,13 +169,13 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
         for kind in ("closed_loop", "random"):
             path = sets[(prob, N, kind)]
             qps = load_qpset(path)
-            side = ours.side_file(path, qps)
+            ref = load_or_compute_reference(path, qps)
             meta[(prob, N, kind)] = {"K": qps.K, "n": qps.n, "qpset": path.name, "meta": qps.meta,
-                                     "digest": qps.digest()}
+                                     "digest": qps.digest(),
+                                     "constrained": int(peers.constrained_mask(ref).sum())}
             for start in (("warm", "cold") if kind == "closed_loop" else ("cold",)):
                 res = peers.run_peers(plan.solvers, path, start, rounds=plan.rounds, qps=qps,
-                                      extra_builds={"bdq": b}, extra_args={"bdq": [side]},
-                                      max_pass_s=plan.max_pass_s)
+                                      extra_builds={"bdq": b})
                 host[(prob, N, kind, start)] = res
                 per_qp[(prob, N, kind, start)] = {s: r["t_us_per_qp"] for s, r in res.items() if "skipped" not in r}
                 bd, dq = res["bdq"], res.get("daqp", {})
@@ -168,6 +184,27 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
                      f"{dq.get('host_us', {}).get('median', float('nan')):.2f}/"
                      f"{dq.get('host_us', {}).get('max', float('nan')):.1f} us (median/max)", t0)
             del qps
+
+    # ---- 3b. flags sensitivity: ours and DAQP at each flag set, one interleaved run ----
+    flags_res = {}
+    for prob, N in plan.flags_cases:
+        v = vars_[(prob, N)]
+        path = sets[(prob, N, "closed_loop")]
+        qps = load_qpset(path)
+        builds = {}
+        for tag, fl in FLAG_SETS.items():
+            builds[f"bdq {tag}"] = ours.build_bdq(v, prob, flags=fl)
+            try:
+                builds[f"daqp {tag}"] = peers.build_daqp(qps.n, fl)
+            except peers.PeerUnavailable as e:
+                _log(f"flags row: DAQP unavailable: {str(e)[:200]}", t0)
+        res = peers.run_peers(list(builds), path, "warm", rounds=plan.rounds, qps=qps, extra_builds=builds)
+        flags_res[(prob, N)] = {s: {k: r[k] for k in ("host_us", "host_us_single", "split", "wrong_solutions",
+                                                      "failures", "build")}
+                                for s, r in res.items() if "skipped" not in r}
+        _log(f"flags {prob} N={N}: " + ", ".join(f"{s} {r['host_us']['median']:.2f}" for s, r in res.items()
+                                               if "skipped" not in r), t0)
+        del qps
 
     # ---- 4. our condensing (random parameter sets), host ----
     condense = {}
@@ -189,11 +226,9 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
         for kind in ("closed_loop", "random"):
             path = sets[(prob, N, kind)]
             qps = load_qpset(path)
-            side = ours.side_file(path, qps)
             for start in (("warm", "cold") if kind == "closed_loop" else ("cold",)):
                 res = peers.run_peers(["bdq", "proto", "daqp"], path, start, rounds=plan.rounds, qps=qps,
-                                      extra_builds={"bdq": b, "proto": br},
-                                      extra_args={"bdq": [side], "proto": [side]})
+                                      extra_builds={"bdq": b, "proto": br})
                 a, p_ = res["bdq"], res["proto"]
                 d = {s: {k: r[k] for k in ("host_us", "host_us_round_median", "iterations", "max_abs_err",
                                            "wrong_solutions", "failures", "rounds")}
@@ -211,6 +246,7 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     # ---- 5. emulated Cortex-M7: ours and DAQP on windows of the closed-loop sets ----
     m7res = {}
     m7_skip = m7mod.available() if plan.m7_cases else "not requested"
+    ref_n_active = {}
     if plan.m7_cases and m7_skip is None:
         jobs = []
         for prob, N in plan.m7_cases:
@@ -220,16 +256,16 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             idx = m7mod.window_subset(ex_, *plan.m7_window[prob])
             sub = qps.subset(idx)
             ref = load_or_compute_reference(path, qps)
+            ref_n_active[(prob, N)] = np.asarray(ref["n_active"])
             starts = np.r_[True, np.diff(idx) != 1]
             reset_bdq = (ex_["reset"][idx].astype(bool) | starts).astype(np.int32)
-            reset_daqp = starts.astype(np.int32)
             z_init = ex_["z_init"][0]
             m7_solvers = ("bdq", "daqp") + (("proto",) if (prob, N) in proto_src else ())
             for solver in m7_solvers:
                 for prec in ("double", "float"):
                     for start in ("warm", "cold"):
-                        jobs.append((prob, N, solver, prec, start, sub,
-                                     reset_daqp if solver == "daqp" else reset_bdq, z_init,
+                        # the same start policy for both (resets where the controller resets)
+                        jobs.append((prob, N, solver, prec, start, sub, reset_bdq, z_init,
                                      ref["z"][idx], ref["ok"][idx], idx))
             del qps
 
@@ -243,8 +279,13 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             err = np.max(np.abs(r["z"] - zref), axis=1)
             err = np.where(okref, err, np.nan)
             e_s = err[r["success"] & okref]
+            cons = ref_n_active[(prob, N)][idx] > 0
             return (prob, N, solver, prec, start), {
                 "K": int(sub.K), "instructions": _stats2(r["counts"]),
+                "window": {"t0_s": plan.m7_window[prob][0], "T_s": plan.m7_window[prob][1]},
+                "split": {"constrained": _stats2(r["counts"][cons]) if cons.any() else None,
+                          "unconstrained": _stats2(r["counts"][~cons]) if (~cons).any() else None,
+                          "K_constrained": int(cons.sum())},
                 "instructions_p99": float(np.percentile(r["counts"], 99)),
                 "iterations": _stats2(r["iter"]), "max_abs_err": float(np.max(e_s, initial=0.0)),
                 "failures": int(np.sum(~r["success"])), "text_bytes": r["text"], "run_s": r["run_s"],
@@ -283,6 +324,17 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
                 profile[(prob, N)] = {"error": f"{type(e).__name__}: {e}"}
                 _log(f"profile {prob} N={N} failed: {e}", t0)
 
+    # ---- 7. the whole controller tick and its parts on the M7 (recorded scenarios, float) ----
+    tick = {}
+    if m7_skip is None and plan.m7_cases:
+        try:
+            tick = tick_counts()
+            _log(f"M7 tick (float): " + ", ".join(f"{k} {v['median']:.0f}/{v['max']}" for k, v in tick["parts"].items()),
+                 t0)
+        except Exception as e:  # noqa: BLE001 - the tick counts are an extra
+            tick = {"error": f"{type(e).__name__}: {e}"}
+            _log(f"M7 tick counts failed: {e}", t0)
+
     wall = time.perf_counter() - t0
     try:
         machine["loadavg_end"] = list(os.getloadavg())
@@ -290,7 +342,7 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
         pass
     rows = _rows(plan, host, condense, m7res, meta)
     doc = {"rows": rows, "plan": plan, "proto": proto_res, "proto_names": proto_names, "machine": machine, "wall_s": wall, "host": host, "m7": m7res,
-           "condense": condense, "profile": profile, "meta": meta, "per_qp": per_qp, "m7_skip": m7_skip,
+           "condense": condense, "profile": profile, "flags": flags_res, "flag_sets": FLAG_SETS, "tick": tick, "meta": meta, "per_qp": per_qp, "m7_skip": m7_skip,
            "variants": {f"{p}_N{N}": variants.describe(v) for (p, N), v in vars_.items()},
            "versions": _versions(host), "sets": {f"{k[0]}_N{k[1]}_{k[2]}": str(v) for k, v in sets.items()}}
     from . import report
@@ -300,6 +352,20 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     _log(f"done in {wall:.0f} s: " + ", ".join(str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
                                              for p in written), t0)
     return doc
+
+
+def tick_counts() -> dict:
+    """Instruction counts of the controller's tick and its parts on the emulated M7 (float, -O2,
+    newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
+    from 1 m and 2 m from t = 0 through their costliest ticks)."""
+    from firmware_shim.m7 import wcet
+    rep = wcet.run_replay(wcet.load_fixture(), "float", wcet.COUNTED, "m7")
+    parts = {}
+    for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
+        x = np.asarray(rep.counts[comp])
+        x = x[x > 0]
+        parts[comp] = {"median": float(np.median(x)), "max": int(np.max(x)), "K": int(x.size)}
+    return {"parts": parts, "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
 
 
 def _doc_path() -> Path:

@@ -45,7 +45,8 @@ def _stage_data(qps: QPSet, reset: np.ndarray | None, z_init: np.ndarray | None,
     reset = np.ones(K, dtype=np.int32) if reset is None else np.asarray(reset, dtype=np.int32)
     z_init = np.zeros(n) if z_init is None else np.asarray(z_init, dtype=np.float64)
     with open(sp, "wb") as f:
-        f.write(np.array([K, n, int(warm), 0], dtype="<i4").tobytes())
+        N = int(qps.meta.get("N", 0)) or 1
+        f.write(np.array([K, n, int(warm), n // N if n % N == 0 else 1], dtype="<i4").tobytes())
         f.write(z_init.astype("<f8").tobytes())
         f.write(reset.astype("<i4").tobytes())
     return data, sp

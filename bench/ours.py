@@ -1,7 +1,7 @@
 """Our solver and condensing in C harnesses (the same harness frame and flags as the peers).
 
     build_bdq(variant, problem)            -> build dict for peers.run_peers(extra_builds=...)
-    side_file(qpset_path)                  -> the warm-start resets of a closed-loop set
+    side_file(qpset_path, qps)             -> the start policy's resets of a set (peers.side_file)
     run_condense(variant, problem, path)   -> condensing time per call, checked against the set
 """
 from __future__ import annotations
@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .peers import CACHE, CC, CFLAGS, CSRC, _common_deps, _finish, _cached, _hash, _lock, _ref_obj, _run
-from .problems import PFX, extra_path, load_extra
+from .peers import (CACHE, CC, CFLAGS, CSRC, _common_deps, _finish, _cached, _flags_tag, _hash, _link_so,
+                    _lock, _run, side_file)
+from .problems import PFX, load_extra
 from .qpdata import QPSet
 from .variants import Variant
 
@@ -26,14 +27,17 @@ def _gen_sources(v: Variant, names) -> list[Path]:
     return [v.gen_dir / n for n in names]
 
 
-def build_bdq(v: Variant, problem: str, qp_source: Path | None = None, tag: str = "bdq") -> dict:
-    """Harness for bdq_qp_<problem>_solve of the variant (qp_source: a prototype replacing
-    generated bdq_qp.c with the same API)."""
+def build_bdq(v: Variant, problem: str, qp_source: Path | None = None, tag: str = "bdq", flags=None,
+              precision: str = "double") -> dict:
+    """Harness (shared object) for bdq_qp_<problem>_solve of the variant (qp_source: a prototype
+    replacing generated bdq_qp.c with the same API; flags: instead of CFLAGS)."""
+    flags = list(flags or CFLAGS)
     qp_c = qp_source or (v.gen_dir / "bdq_qp.c")
     hdrs = sorted(v.gen_dir.glob("*.h"))
     macro = "-DBQ_ATT=1" if problem == "attitude" else "-DBQ_POS=1"
-    key = _hash(CSRC_BDQ, qp_c, *hdrs, *_common_deps(), macro, "v1")
-    bdir = CACHE / "build" / f"{tag}-{problem}-N{v.N(problem)}-{key}"
+    real = f"-DBDQ_REAL_IS_FLOAT={int(precision == 'float')}"
+    key = _hash(CSRC_BDQ, qp_c, *hdrs, *_common_deps(flags), macro, real, "v2")
+    bdir = CACHE / "build" / f"{tag}{_flags_tag(flags)}-{problem}-N{v.N(problem)}-{key}"
     if (c := _cached(bdir)):
         return c
     with _lock(f"build-{tag}-{key}"):
@@ -41,38 +45,11 @@ def build_bdq(v: Variant, problem: str, qp_source: Path | None = None, tag: str 
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
-        _run([CC, *CFLAGS, macro, "-DBDQ_REAL_IS_FLOAT=0", "-I", v.gen_dir, "-I", CSRC, CSRC_BDQ, qp_c,
-              _ref_obj(), "-lm", "-o", bdir / "harness"])
+        _link_so(CC, flags, [CSRC_BDQ, qp_c], bdir / "solver.so", [macro, real, "-I", v.gen_dir, "-I", CSRC])
         return _finish(bdir, {"solver": tag, "version": f"bdq_qp_{PFX[problem]}_solve ({v.name}, "
-                              f"{'prototype ' + qp_c.name if qp_source else 'generated'}, double)",
+                              f"{'prototype ' + qp_c.name if qp_source else 'generated'}, {precision})",
                               "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": CFLAGS, "dir": str(bdir)})
-
-
-def side_file(qpset_path: Path, qps: QPSet) -> Path:
-    """int32 K, n; float64 z_init[n]; int32 reset[K] (bench/csrc/h_bdq.c)."""
-    out = CACHE / "bin" / f"{qps.digest()}-side.bin"
-    if out.exists():
-        return out
-    K, n = qps.K, qps.n
-    ex_p = extra_path(qpset_path)
-    if ex_p.exists() and "reset" in (ex := load_extra(qpset_path)):
-        reset = ex["reset"].astype(np.int32)
-        zi = ex["z_init"]
-        if not np.all(zi == zi[0]):
-            raise ValueError("runs start from different controller states")
-        z_init = zi[0]
-    else:
-        reset = np.ones(K, dtype=np.int32)       # independent QPs
-        z_init = np.zeros(n)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<2i", K, n))
-        f.write(np.asarray(z_init, dtype="<f8").tobytes())
-        f.write(reset.astype("<i4").tobytes())
-    os.replace(tmp, out)
-    return out
+                              "flags": flags, "dir": str(bdir)})
 
 
 # ------------------------------------------------------------------------------- condensing
@@ -81,17 +58,17 @@ def build_condense(v: Variant, problem: str) -> dict:
     cs = _gen_sources(v, ["bdq_condense.c", "bdq_models.c"])
     hdrs = sorted(v.gen_dir.glob("*.h"))
     macro = "-DBQ_ATT=1" if problem == "attitude" else "-DBQ_POS=1"
-    key = _hash(src, *cs, *hdrs, *_common_deps(), macro, "v1")
+    key = _hash(src, *cs, *hdrs, *_common_deps(), CSRC / "bench_ref.c", macro, "v2")
     bdir = CACHE / "build" / f"bdq_condense-{problem}-N{v.N(problem)}-{key}"
-    if (c := _cached(bdir)):
+    if (c := _cached(bdir, "harness")):
         return c
     with _lock(f"build-cond-{key}"):
-        if (c := _cached(bdir)):
+        if (c := _cached(bdir, "harness")):
             return c
         bdir.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         _run([CC, *CFLAGS, macro, "-DBDQ_REAL_IS_FLOAT=0", "-I", v.gen_dir, "-I", CSRC, src, *cs,
-              _ref_obj(), "-lm", "-o", bdir / "harness"])
+              CSRC / "bench_ref.c", "-lm", "-o", bdir / "harness"])
         return _finish(bdir, {"solver": "bdq_condense", "version": f"bdq_{PFX[problem]}_condense ({v.name})",
                               "build_s": time.perf_counter() - t0, "cached": False, "flags": CFLAGS,
                               "dir": str(bdir)})

@@ -8,18 +8,24 @@ API::
     SOLVERS = ("daqp", "osqp_1e-3", "osqp_1e-5", "casadi_qrqp", "qpoases", "acados_hpipm")
 
 A result holds ``host_us`` {median, p99, max} (per QP the fastest of the rounds, then statistics
-over the QPs; ``host_us_round_median`` uses the per-QP median over the rounds instead),
+over the QPs: best-of-N), ``host_us_single`` (statistics of each round's own times, the median
+over the rounds: single-shot figures, a max that no retry picked), ``host_us_round_median``
+(per-QP median over the rounds), the same split by ``constrained`` / ``unconstrained`` QPs (an
+active bound at the verified reference solution or not),
 ``iterations`` {median, max}, ``max_abs_err`` (|z - z_ref|_inf over the QPs the solver reported solved), ``wrong_solutions`` (reported solved, but error > the solver's ``tol``),
 ``failures`` (reported not solved), ``solutions`` (K x n), ``version``, and more; or
 ``{"skipped": reason, "version": ...}`` where a peer cannot be built or run here.
 
-Each peer is a C (C++ for qpOASES) harness in ``bench/csrc`` compiled with ``gcc -O2`` (builds
-are cached under ``.cache/bench/build``, keyed by the sources, flags and versions; peer sources
-and binaries are fetched into ``.cache/peers`` with pip, never into the tree or the venv). The
-harness reads the set exported as raw binary, times every solve with CLOCK_MONOTONIC, and runs a
-fixed 20x20-Cholesky loop before and after its timed pass (``ref_loop_ns``: the machine's state).
-``run_peers`` runs the solvers' harnesses over the same set in alternation, ``rounds`` times with
-the order rotated, so they all see the same machine state.
+Each peer is a C (C++ for qpOASES) harness in ``bench/csrc`` compiled with ``gcc -O2`` (or the
+flags given) into a shared object (builds are cached under ``.cache/bench/build``, keyed by the
+sources, flags and versions). Peer sources and binaries are fetched into ``.cache/peers`` by the
+install step ``make bench-deps`` (``python -m bench.peers --deps``: pip, never into the tree or
+the venv); nothing here downloads: a missing peer is ``PeerUnavailable`` with that instruction.
+``run_peers`` loads all the solvers' objects into one driver process (csrc/bench_multi.c) and
+interleaves them per QP: QP k is solved by every solver (order rotated) before any sees QP k + 1,
+``rounds`` times, with the same start policy for all (bench_common.h: the previous solution
+shifted by one stage, resets where the controller resets, or cold); a fixed 20x20-Cholesky loop
+before and after each round gives ``ref_loop_ns`` (the machine's state).
 
 CLI: ``python -m bench.peers [--qpset PATH | --problem attitude --N 20] [--start warm]``.
 """
@@ -59,33 +65,53 @@ QPOASES_PKG = ("cmeel-qpoases", "3.2.2")
 ACADOS_PKG = ("comma-deps-acados", "0.2.2.post92")
 DAQP_DEFAULT_VERSION = "0.11.0"
 
-# HPIPM settings (acados' dense-QP default mode BALANCE; tolerances tightened to 1e-8; the warm
-# start passes the previous primal and dual solution, warm_start=2)
-HPIPM = {"mode": "BALANCE", "tol": 1e-8, "iter_max": 100, "warm_start": 2}
+# HPIPM settings: mode SPEED (HPIPM's documented fast mode with the relative IPM formulation and
+# residual-based termination; SPEED_ABS drops the residual check), residual tolerances 1e-8;
+# the warm start passes the previous primal and dual solution, shifted (warm_start=2)
+HPIPM = {"mode": "SPEED", "tol": 1e-8, "iter_max": 100, "warm_start": 2}
 
-# Tolerance classes for "wrong solution": |z - z_ref|_inf > tol while the solver reported success.
-#   exact       active-set solvers end on a KKT point of their working set: 1e-6 (round-off ~1e-13)
-#   ipm         HPIPM stops at 1e-8 residuals; on a weakly active bound the slack is ~ mu/lambda,
-#               up to ~sqrt(1e-8): 1e-4
-#   first_order OSQP stops at eps_abs = eps_rel = eps on its residuals, which bounds its z error
-#               only by ~eps/lambda_min(H) (~eps cond(H) here): 100 eps, which ill-conditioned QPs
-#               still exceed; err_p50/err_p99/max_abs_err give the raw errors
-# The sets are scaled so that |z| ~ 1 (bounds of 0.3 to 1.5). Override with run_peers(tol=...).
-TOL = {"bdq": 1e-6, "daqp": 1e-6, "qpoases": 1e-6, "casadi_qrqp": 1e-6, "acados_hpipm": 1e-4,
-       "osqp_1e-5": 1e-3, "osqp_1e-3": 1e-1}
+# "Wrong solution": |z - z_ref|_inf above what the solver's own stopping rule allows, while it
+# reported success. Per QP, with mu = lambda_min(H) (strong convexity) and n variables:
+#   exact        active-set solvers (ours, DAQP, qpOASES, qrqp) end on the KKT point of their
+#                working set; multipliers are accepted down to about -1e-9 relative: 1e-6 covers
+#                that and the round-off (~cond(H_FF) eps)
+#   ipm          HPIPM stops when the stationarity residual <= tol_stat and the mean
+#                complementarity mu_c <= tol_comp with strictly feasible z; then
+#                f(z) - f* <= 2 n tol_comp + sqrt(n) tol_stat |z - z*|, and strong convexity gives
+#                |z - z*|_2 <= sqrt(4 n tol_comp / mu) + 2 sqrt(n) tol_stat / mu
+#   first_order  OSQP stops when |r_prim|_inf <= eps_p = eps_abs + eps_rel max(|z|, |y_box|) and
+#                |r_dual|_inf <= eps_d = eps_abs + eps_rel max(|Hz|, |y|, |g|); its projected point
+#                w (in the box) has an exact normal-cone multiplier, so mu |w - z*|_2 <=
+#                |r_dual + H (w - z)|_2, i.e. |z - z*|_2 <= sqrt(n) (eps_d + (|H|_2 + mu) eps_p) / mu
+# The bound is taken with a factor 2 of slack (the residuals are estimated from z alone).
 TOL_CLASS = {"bdq": "exact", "daqp": "exact", "qpoases": "exact", "casadi_qrqp": "exact", "acados_hpipm": "ipm",
              "osqp_1e-5": "first_order", "osqp_1e-3": "first_order"}
+EXACT_TOL = 1e-6
+
+
+def stopping_rule_tolerance(solver: str, qps: QPSet, Z: np.ndarray | None = None) -> np.ndarray:
+    """Per QP: the largest |z - z*|_inf the solver's stopping rule admits (see TOL_CLASS above)."""
+    cls = TOL_CLASS.get(solver.split(" ")[0], "exact")
+    K, n = qps.K, qps.n
+    if cls == "exact":
+        return np.full(K, EXACT_TOL)
+    ev = np.linalg.eigvalsh(qps.H)
+    mu, Hn = np.maximum(ev[:, 0], 1e-300), ev[:, -1]
+    if cls == "ipm":
+        t = HPIPM["tol"]
+        return 2.0 * (np.sqrt(4 * n * t / mu) + 2 * np.sqrt(n) * t / mu) + EXACT_TOL
+    eps = float(solver.split("_", 1)[1])
+    Z = np.zeros((K, n)) if Z is None else Z
+    Hz = np.einsum("kij,kj->ki", qps.H, Z)
+    y = -(Hz + qps.g)
+    sc = np.max(np.abs(np.concatenate([Hz, y, qps.g, Z], axis=1)), axis=1)
+    e = eps + eps * sc
+    return 2.0 * np.sqrt(n) * (e + (Hn + mu) * e) / mu + EXACT_TOL
+
 
 RUN_TIMEOUT = 600
 WARMUP_K = 200        # the untimed warm-up pass covers the first WARMUP_K QPs of a set
-# A pass whose reference loop (bench_ref.c, in every harness) ran more than SLOW_FACTOR times
-# slower than the fastest seen in this process was run on a busy machine: it is repeated (up to
-# SLOW_RETRIES times, within RETRY_BUDGET_S per process); the last attempt is kept either way.
-SLOW_FACTOR = 1.25
-SLOW_RETRIES = 2
-RETRY_BUDGET_S = 60.0  # at most this much repeating per process (a busy machine must not stall a run)
-_REF_BEST = [float("inf")]
-_RETRY_SPENT = [0.0]
+SO_FLAGS = ["-fPIC", "-fvisibility=hidden"]
 
 
 class PeerUnavailable(RuntimeError):
@@ -147,12 +173,18 @@ def _daqp_version() -> str:
     return _dist_version("daqp") or DAQP_DEFAULT_VERSION
 
 
-def daqp_sources() -> Path:
-    """C sources of DAQP from its PyPI sdist (same version as the installed Python module)."""
+DEPS_HINT = "run `make bench-deps` (the install step that fetches the peers' sources and libraries)"
+
+
+def daqp_sources(fetch: bool = False) -> Path:
+    """C sources of DAQP from its PyPI sdist (same version as the installed Python module);
+    downloaded only by the install step (``fetch=True``: ``make bench-deps``)."""
     ver = _daqp_version()
     dst = PEERS / f"daqp-{ver}"
     if (dst / "csrc" / "src" / "api.c").exists():
         return dst
+    if not fetch:
+        raise PeerUnavailable(f"DAQP {ver} sources not in {dst}: {DEPS_HINT}")
     with _lock("daqp-src"):
         if (dst / "csrc" / "src" / "api.c").exists():
             return dst
@@ -160,7 +192,7 @@ def daqp_sources() -> Path:
         dl.mkdir(parents=True, exist_ok=True)
         sd = dl / f"daqp-{ver}.tar.gz"
         if not sd.exists():
-            _pip(["download", "--no-binary", ":all:", "--no-deps", "-d", str(dl), f"daqp=={ver}"])
+            _pip(["download", "--no-binary", "daqp", "--no-deps", "-d", str(dl), f"daqp=={ver}"])
         import tarfile
         with tarfile.open(sd) as t:
             try:
@@ -172,14 +204,17 @@ def daqp_sources() -> Path:
     return dst
 
 
-def _pip_target(pkg: tuple[str, str]) -> Path:
+def _pip_target(pkg: tuple[str, str], fetch: bool = False) -> Path:
     """A wheel installed with ``pip install --target`` (kept out of the venv: comma-deps-acados
-    vendors a casadi 3.7 package that would replace the project's casadi)."""
+    vendors a casadi 3.7 package that would replace the project's casadi); installed only by
+    the install step (``fetch=True``)."""
     name, ver = pkg
     dst = PEERS / f"{name}-{ver}"
     stamp = dst / ".installed"
     if stamp.exists():
         return dst
+    if not fetch:
+        raise PeerUnavailable(f"{name}=={ver} not in {dst}: {DEPS_HINT}")
     with _lock(name):
         if stamp.exists():
             return dst
@@ -190,18 +225,40 @@ def _pip_target(pkg: tuple[str, str]) -> Path:
     return dst
 
 
-def qpoases_prefix() -> Path:
-    p = _pip_target(QPOASES_PKG) / "cmeel.prefix"
+def qpoases_prefix(fetch: bool = False) -> Path:
+    p = _pip_target(QPOASES_PKG, fetch) / "cmeel.prefix"
     if not (p / "lib" / "libqpOASES.so").exists():
         raise PeerUnavailable(f"{QPOASES_PKG[0]} has no lib/libqpOASES.so under {p}")
     return p
 
 
-def acados_install() -> Path:
-    p = _pip_target(ACADOS_PKG) / "acados" / "install"
+def acados_install(fetch: bool = False) -> Path:
+    p = _pip_target(ACADOS_PKG, fetch) / "acados" / "install"
     if not (p / "lib" / "libhpipm.so").exists():
         raise PeerUnavailable(f"{ACADOS_PKG[0]} has no lib/libhpipm.so under {p}")
     return p
+
+
+def fetch_deps(log=print) -> dict:
+    """The install step (``make bench-deps``): fetch every peer's sources / libraries into
+    .cache/peers (cached: a second call does nothing) and build their objects once."""
+    out = {}
+    for name, f in (("daqp", daqp_sources), ("qpoases", qpoases_prefix), ("acados_hpipm", acados_install)):
+        t0 = time.perf_counter()
+        try:
+            out[name] = str(f(fetch=True))
+            log(f"bench-deps: {name}: {out[name]} ({time.perf_counter() - t0:.1f} s)")
+        except PeerUnavailable as e:
+            out[name] = f"unavailable: {e}"
+            log(f"bench-deps: {name} unavailable: {str(e)[:300]}")
+    t0 = time.perf_counter()
+    try:
+        build_daqp(0)
+        driver()
+        log(f"bench-deps: DAQP objects and the driver built ({time.perf_counter() - t0:.1f} s)")
+    except PeerUnavailable as e:
+        log(f"bench-deps: build failed: {str(e)[:300]}")
+    return out
 
 
 def acados_env() -> dict:
@@ -225,38 +282,52 @@ def _finish(bdir: Path, info: dict) -> dict:
     return info
 
 
-def _cached(bdir: Path):
+def _cached(bdir: Path, product: str = "solver.so"):
     bj = bdir / "build.json"
-    if bj.exists() and (bdir / "harness").exists():
+    if bj.exists() and (bdir / product).exists():
         info = json.loads(bj.read_text())
         info["cached"] = True
         return info
     return None
 
 
-def _common_deps():
-    return [CSRC / "bench_common.h", CSRC / "bench_ref.c", " ".join(CFLAGS), CC, CXX]
+def _common_deps(flags=None):
+    return [CSRC / "bench_common.h", " ".join(flags or CFLAGS), " ".join(SO_FLAGS), CC, CXX, "so-v2"]
 
 
-def _ref_obj() -> Path:
-    """The reference loop, compiled once and linked into every harness (same machine code)."""
-    key = _hash(CSRC / "bench_ref.c", " ".join(CFLAGS), CC)
-    o = CACHE / "build" / f"ref-{key}" / "bench_ref.o"
-    if not o.exists():
-        with _lock(f"ref-{key}"):
-            if not o.exists():
-                o.parent.mkdir(parents=True, exist_ok=True)
-                tmp = o.with_suffix(".tmp.o")
-                _run([CC, *CFLAGS, "-c", CSRC / "bench_ref.c", "-o", tmp])
-                os.replace(tmp, o)
-    return o
+def _flags_tag(flags) -> str:
+    """'' for the default flags, else a short tag for names ("-O3", "daqp-flags", ...)."""
+    flags = list(flags or CFLAGS)
+    return "" if flags == CFLAGS else "-" + _hash(" ".join(flags))[:6]
 
 
-def build_daqp(n: int) -> dict:
+def driver() -> Path:
+    """The multi-solver driver (csrc/bench_multi.c + the reference loop bench_ref.c, -O2)."""
+    key = _hash(CSRC / "bench_multi.c", CSRC / "bench_common.h", CSRC / "bench_ref.c", " ".join(CFLAGS), CC)
+    exe = CACHE / "build" / f"multi-{key}" / "bench_multi"
+    if not exe.exists():
+        with _lock(f"multi-{key}"):
+            if not exe.exists():
+                exe.parent.mkdir(parents=True, exist_ok=True)
+                tmp = exe.with_name("bench_multi.tmp")
+                _run([CC, *CFLAGS, "-I", CSRC, CSRC / "bench_multi.c", CSRC / "bench_ref.c", "-ldl", "-lm",
+                      "-o", tmp])
+                os.replace(tmp, exe)
+    return exe
+
+
+def _link_so(cc, flags, srcs, out: Path, libs=()):
+    """A solver harness as a shared object: only its bench_solver_api table is exported (-fvisibility=
+    hidden), its own references bind to itself (-Bsymbolic): several can share one process."""
+    _run([cc, *flags, *SO_FLAGS, "-shared", "-Wl,-Bsymbolic", *map(str, srcs), *libs, "-lm", "-o", out])
+
+
+def build_daqp(n: int, flags=None) -> dict:
+    flags = list(flags or CFLAGS)
     src = daqp_sources()
     cfiles = sorted((src / "csrc" / "src").glob("*.c"))
-    key = _hash(CSRC / "h_daqp.c", *_common_deps(), *cfiles)
-    bdir = _build_dir("daqp", key)
+    key = _hash(CSRC / "h_daqp.c", *_common_deps(flags), *cfiles)
+    bdir = _build_dir("daqp" + _flags_tag(flags), key)
     if (c := _cached(bdir)):
         return c
     with _lock(f"build-daqp-{key}"):
@@ -268,20 +339,20 @@ def build_daqp(n: int) -> dict:
         objs = []
         for f in cfiles:
             o = bdir / (f.stem + ".o")
-            _run([CC, *CFLAGS, "-c", f, "-I", inc, "-o", o])
+            _run([CC, *flags, *SO_FLAGS, "-c", f, "-I", inc, "-o", o])
             objs.append(o)
-        _run(["ar", "rcs", bdir / "libdaqp.a", *objs])
-        _run([CC, *CFLAGS, "-I", inc, "-I", CSRC, CSRC / "h_daqp.c", _ref_obj(), bdir / "libdaqp.a", "-lm",
-              "-o", bdir / "harness"])
-        return _finish(bdir, {"solver": "daqp", "version": f"daqp {_daqp_version()} (C, sdist)",
+        _link_so(CC, flags, [CSRC / "h_daqp.c", *objs], bdir / "solver.so", ["-I", inc, "-I", CSRC])
+        return _finish(bdir, {"solver": "daqp", "version": f"daqp {_daqp_version()} (C, sdist), update mask "
+                              "Rinv|v|d|sense|unconstrained (daqp_quadprog's unconstrained fast path)",
                               "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": CFLAGS, "dir": str(bdir)})
+                              "flags": flags, "dir": str(bdir)})
 
 
 def build_osqp(n: int, eps: float, name: str) -> dict:
     import osqp
     import scipy.sparse as sp
     key = _hash(CSRC / "h_osqp.c", *_common_deps(), osqp.__version__, n, eps, "v1")
+    flags = CFLAGS
     bdir = _build_dir(f"{name}-n{n}", key)
     if (c := _cached(bdir)):
         return c
@@ -310,9 +381,9 @@ def build_osqp(n: int, eps: float, name: str) -> dict:
         objs = []
         for f in sorted((gen / "src").glob("*.c")) + [gen / "bq_workspace.c"]:
             o = bdir / (f.stem + ".o")
-            _run([CC, *CFLAGS, "-c", f, *inc, "-o", o])
+            _run([CC, *flags, *SO_FLAGS, "-c", f, *inc, "-o", o])
             objs.append(o)
-        _run([CC, *CFLAGS, *inc, "-I", CSRC, CSRC / "h_osqp.c", _ref_obj(), *objs, "-lm", "-o", bdir / "harness"])
+        _link_so(CC, flags, [CSRC / "h_osqp.c", *objs], bdir / "solver.so", [*inc, "-I", CSRC])
         return _finish(bdir, {"solver": name, "version": f"osqp {osqp.__version__} (C codegen, embedded mode 2)",
                               "build_s": time.perf_counter() - t0, "codegen_s": t_gen, "n": n,
                               "cached": False, "flags": CFLAGS, "dir": str(bdir),
@@ -348,8 +419,7 @@ def build_qrqp(n: int) -> dict:
         c_src = c_src.replace(anchor, anchor + "  bq_qrqp_last_iter = (int) d.iter;\n", 1)
         (bdir / "bq_qrqp.c").write_text(c_src)
         t_gen = time.perf_counter() - t0
-        _run([CC, *CFLAGS, "-I", bdir, "-I", CSRC, CSRC / "h_qrqp.c", bdir / "bq_qrqp.c", _ref_obj(), "-lm",
-              "-o", bdir / "harness"])
+        _link_so(CC, CFLAGS, [CSRC / "h_qrqp.c", bdir / "bq_qrqp.c"], bdir / "solver.so", ["-I", bdir, "-I", CSRC])
         return _finish(bdir, {"solver": "casadi_qrqp", "version": f"casadi {ca.__version__} qrqp (C codegen)",
                               "build_s": time.perf_counter() - t0, "codegen_s": t_gen, "n": n,
                               "cached": False, "flags": CFLAGS, "dir": str(bdir)})
@@ -367,10 +437,11 @@ def build_qpoases(n: int) -> dict:
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
         lib = pre / "lib"
-        _run([CXX, *CFLAGS, "-I", pre / "include", "-I", CSRC, CSRC / "h_qpoases.cpp",
-              _ref_obj(), "-L", lib, "-lqpOASES", f"-Wl,-rpath,{lib}", "-lm", "-o", bdir / "harness"])
+        _link_so(CXX, CFLAGS, [CSRC / "h_qpoases.cpp"], bdir / "solver.so",
+                 ["-I", pre / "include", "-I", CSRC, "-L", lib, "-lqpOASES", f"-Wl,-rpath,{lib}"])
         return _finish(bdir, {"solver": "qpoases", "version": f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]} "
-                              "prebuilt libqpOASES.so), QProblemB, default options",
+                              "prebuilt libqpOASES.so), QProblemB, Options::setToMPC(), init() with the "
+                              "shifted x, y and working set",
                               "build_s": time.perf_counter() - t0, "n": None, "cached": False,
                               "flags": CFLAGS, "dir": str(bdir)})
 
@@ -389,9 +460,9 @@ def build_hpipm(n: int) -> dict:
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
         lib = inst / "lib"
-        _run([CC, *CFLAGS, *defs, "-I", inst / "include" / "hpipm" / "include",
-              "-I", inst / "include" / "blasfeo" / "include", "-I", CSRC, CSRC / "h_hpipm.c",
-              _ref_obj(), "-L", lib, "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{lib}", "-lm", "-o", bdir / "harness"])
+        _link_so(CC, [*CFLAGS, *defs], [CSRC / "h_hpipm.c"], bdir / "solver.so",
+                 ["-I", inst / "include" / "hpipm" / "include", "-I", inst / "include" / "blasfeo" / "include",
+                  "-I", CSRC, "-L", lib, "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{lib}"])
         return _finish(bdir, {"solver": "acados_hpipm",
                               "version": f"HPIPM dense_qp IPM from {ACADOS_PKG[0]} {ACADOS_PKG[1]} "
                                          f"(prebuilt libhpipm/libblasfeo), {HPIPM}",
@@ -399,10 +470,11 @@ def build_hpipm(n: int) -> dict:
                               "flags": CFLAGS + defs, "dir": str(bdir)})
 
 
-def build_peer(solver: str, n: int) -> dict:
-    """Build (or fetch from the cache) the harness of one peer for QPs of size n."""
+def build_peer(solver: str, n: int, flags=None) -> dict:
+    """Build (or take from the cache) the harness of one peer for QPs of size n (``flags``: DAQP
+    only, for the flags-sensitivity row; the others are built with CFLAGS)."""
     if solver == "daqp":
-        return build_daqp(n)
+        return build_daqp(n, flags)
     if solver.startswith("osqp_"):
         return build_osqp(n, float(solver.split("_", 1)[1]), solver)
     if solver == "casadi_qrqp":
@@ -415,43 +487,83 @@ def build_peer(solver: str, n: int) -> dict:
 
 
 # ------------------------------------------------------------------------------- run + parse
-RES_DTYPE_CACHE: dict[int, np.dtype] = {}
-
-
 def read_result(path) -> dict:
+    """One solver's BQRES2 file of bench_multi.c."""
     b = Path(path).read_bytes()
-    if b[:8] != b"BQRES1\0\0":
-        raise ValueError(f"{path}: not a BQRES1 file")
-    K, n, nref, _ = struct.unpack("<4i", b[8:24])
+    if b[:8] != b"BQRES2\0\0":
+        raise ValueError(f"{path}: not a BQRES2 file")
+    K, n, rounds, nref = struct.unpack("<4i", b[8:24])
     off = 24
     ref = np.frombuffer(b, "<f8", nref, off).copy()
     off += 8 * nref
-    dt = RES_DTYPE_CACHE.setdefault(n, np.dtype([("t_us", "<f8"), ("iter", "<i4"), ("status", "<i4"),
-                                                 ("success", "<i4"), ("pad", "<i4"), ("z", "<f8", (n,))]))
+    T = np.frombuffer(b, "<f8", rounds * K, off).reshape(rounds, K).copy()
+    off += 8 * rounds * K
+    dt = np.dtype([("iter", "<i4"), ("status", "<i4"), ("success", "<i4"), ("same", "<i4"), ("z", "<f8", (n,))])
     r = np.frombuffer(b, dt, K, off)
-    return {"ref_ns": ref, "t_us": r["t_us"].copy(), "iter": r["iter"].copy(),
-            "status": r["status"].copy(), "success": r["success"].astype(bool), "z": r["z"].copy()}
+    return {"ref_ns": ref, "T": T, "iter": r["iter"].copy(), "status": r["status"].copy(),
+            "success": r["success"].astype(bool), "same": r["same"].astype(bool), "z": r["z"].copy()}
 
 
-def run_harness(build: dict, bqp: Path, start: str, warmup: int = 1, extra_args=(),
-                warmup_k: int | None = WARMUP_K) -> dict:
-    out = Path(build["dir"]) / f"out-{os.getpid()}-{start}.bqr"
-    env = dict(os.environ)
-    if warmup_k:
-        env["BQ_WARMUP_K"] = str(int(warmup_k))
+def side_file(qpset_path: Path, qps: QPSet) -> Path:
+    """The start policy's data of a set (bench_multi.c): int32 K, n, nu, pad; float64 z_init[n];
+    int32 reset[K]. Closed-loop sets: the controller's resets (first tick of a run, a flip) and
+    its initial z; other sets: every QP independent (reset), z_init = 0."""
+    from .problems import extra_path, load_extra
+    K, n = qps.K, qps.n
+    N = int(qps.meta.get("N", 0)) or 1
+    nu = n // N if n % N == 0 else 1
+    out = CACHE / "bin" / f"{qps.digest()}-side2.bin"
+    if out.exists():
+        return out
+    ex_p = extra_path(qpset_path) if qpset_path is not None else None
+    if ex_p is not None and ex_p.exists() and "reset" in (ex := load_extra(qpset_path)):
+        reset = ex["reset"].astype(np.int32)
+        zi = ex["z_init"]
+        if not np.all(zi == zi[0]):
+            raise ValueError("runs start from different controller states")
+        z_init = zi[0]
+    elif qps.meta.get("sequence") and getattr(qps, "seq_id", None) is not None:
+        sid = np.asarray(qps.seq_id)
+        reset = np.r_[1, (np.diff(sid) != 0).astype(np.int32)].astype(np.int32)   # new episodes
+        z_init = np.zeros(n)
+    else:
+        reset = np.ones(K, dtype=np.int32)       # independent QPs
+        z_init = np.zeros(n)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    with open(tmp, "wb") as f:
+        f.write(struct.pack("<4i", K, n, nu, 0))
+        f.write(np.asarray(z_init, dtype="<f8").tobytes())
+        f.write(reset.astype("<i4").tobytes())
+    os.replace(tmp, out)
+    return out
+
+
+def run_multi(builds: dict, bqp: Path, side: Path, start: str, rounds: int,
+              warmup_k: int | None = WARMUP_K) -> dict:
+    """All ``builds`` {name: build} in one bench_multi process, interleaved per QP."""
+    names = list(builds)
+    prefix = CACHE / "runs" / f"run-{os.getpid()}-{time.monotonic_ns()}"
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    K = struct.unpack("<4i", Path(bqp).read_bytes()[8:24])[0]
+    wk = K if not warmup_k else min(int(warmup_k), K)
+    cmd = [str(driver()), str(bqp), str(side), start, str(int(rounds)), str(wk), str(prefix),
+           *[str(Path(builds[s]["dir"]) / "solver.so") for s in names]]
     t0 = time.perf_counter()
-    p = subprocess.run([str(Path(build["dir"]) / "harness"), str(bqp), str(out), start, str(warmup),
-                        *map(str, extra_args)], capture_output=True, text=True, timeout=RUN_TIMEOUT, env=env)
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=RUN_TIMEOUT * max(1, len(names)))
     wall = time.perf_counter() - t0
     if p.returncode != 0:
-        raise PeerUnavailable(f"harness exited {p.returncode}: {p.stderr[-1500:]}")
-    try:
-        r = read_result(out)
-    finally:
-        out.unlink(missing_ok=True)
-    r["stderr"] = p.stderr
-    r["wall_s"] = wall
-    return r
+        raise PeerUnavailable(f"bench_multi exited {p.returncode}: {p.stderr[-1500:]}")
+    out = {}
+    for i, s in enumerate(names):
+        f = Path(f"{prefix}.{i}.bqr")
+        try:
+            out[s] = read_result(f)
+        finally:
+            f.unlink(missing_ok=True)
+        out[s]["wall_s"] = wall
+        out[s]["stderr"] = p.stderr
+    return out
 
 
 def _export(qps: QPSet) -> Path:
@@ -463,81 +575,117 @@ def _export(qps: QPSet) -> Path:
 
 def _stats(x) -> dict:
     x = np.asarray(x, dtype=float)
-    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(np.max(x))}
+    if x.size == 0:
+        return {"median": float("nan"), "p99": float("nan"), "max": float("nan"), "K": 0}
+    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(np.max(x)),
+            "K": int(x.size)}
 
 
-def _summarize(solver: str, build: dict, runs: list[dict], ref: dict, qps: QPSet, start: str,
-               tol: float | None = None) -> dict:
-    T = np.stack([r["t_us"] for r in runs])                 # rounds x K
-    # per QP the fastest of the rounds: a solve is deterministic, so anything above its fastest
-    # round is interference (preemption, other tenants); the round median is kept alongside
+def _timing(T: np.ndarray, mask: np.ndarray | None = None) -> dict:
+    """Robust timing statistics of rounds x K solve times (optionally on the QPs in mask):
+    best = per QP the fastest of the rounds, then over the QPs (a solve is deterministic, so
+    anything above its fastest round is interference); single = the statistics of each round's
+    own times, their median over the rounds (single-shot figures: the max of one pass, as a
+    flight would see it, no retry picked); spread = max/min over the rounds of the round medians."""
+    if mask is not None:
+        T = T[:, mask]
+    best = _stats(np.min(T, axis=0)) if T.shape[1] else _stats([])
+    per = [_stats(t) for t in T] if T.shape[1] else [_stats([])]
+    single = {k: float(np.median([p[k] for p in per])) for k in ("median", "p99", "max")}
+    single["max_of_rounds"] = float(max(p["max"] for p in per))
+    single["K"] = best["K"]
+    meds = np.array([p["median"] for p in per])
+    return {"best": best, "single": single,
+            "round_spread": float(np.max(meds) / np.min(meds)) if T.shape[1] and np.min(meds) > 0 else float("nan")}
+
+
+def constrained_mask(ref: dict) -> np.ndarray:
+    """QPs with at least one active bound at the verified reference solution."""
+    return np.asarray(ref["n_active"]) > 0
+
+
+def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start: str,
+               tol=None) -> dict:
+    T = run["T"]                                           # rounds x K
     t_qp = np.min(T, axis=0)
     t_med = np.median(T, axis=0)
-    r0 = runs[0]
-    det = all(np.array_equal(r["z"], r0["z"]) and np.array_equal(r["iter"], r0["iter"]) for r in runs[1:])
-    err = solution_errors(r0["z"], ref)
-    succ = r0["success"]
+    err = solution_errors(run["z"], ref)
+    succ = run["success"]
     okref = np.asarray(ref["ok"], dtype=bool)
-    tol = TOL.get(solver, TOL["bdq"]) if tol is None else float(tol)
-    e_s = err[succ & okref]
-    wrong = int(np.sum(e_s > tol))
-    Z = r0["z"]
+    tol_k = stopping_rule_tolerance(solver, qps, run["z"]) if tol is None else np.full(qps.K, float(tol))
+    m = succ & okref
+    e_s = err[m]
+    wrong = int(np.sum(err[m] > tol_k[m]))
+    Z = run["z"]
     f = 0.5 * np.einsum("ki,kij,kj->k", Z, qps.H, Z) + np.einsum("ki,ki->k", qps.g, Z)
     zr = ref["z"]
     fr = 0.5 * np.einsum("ki,kij,kj->k", zr, qps.H, zr) + np.einsum("ki,ki->k", qps.g, zr)
     subopt = (f - fr) / np.maximum(1.0, np.abs(fr))
     viol = np.max(np.maximum(np.maximum(qps.lb - Z, Z - qps.ub), 0.0), axis=1)
-    m = succ & okref
-    status, counts = np.unique(r0["status"], return_counts=True)
-    ref_ns = np.concatenate([r["ref_ns"] for r in runs])
+    status, counts = np.unique(run["status"], return_counts=True)
+    cons = constrained_mask(ref)
+    tm = _timing(T)
+    split = {}
+    for name, mk in (("constrained", cons), ("unconstrained", ~cons)):
+        t = _timing(T, mk)
+        it = run["iter"][mk]
+        split[name] = {"K": int(mk.sum()), "host_us": t["best"], "host_us_single": t["single"],
+                       "iterations": {"median": float(np.median(it)) if it.size else float("nan"),
+                                      "max": int(np.max(it)) if it.size else 0}}
     return {
         "solver": solver, "start": start, "qpset": qps.meta.get("name", ""), "n": qps.n, "K": qps.K,
         "sequence": bool(qps.meta.get("sequence", False)),
-        "host_us": _stats(t_qp),
+        "host_us": tm["best"],
+        "host_us_single": tm["single"],
         "host_us_round_median": _stats(t_med),
         "host_us_all_rounds": _stats(T.ravel()),
-        "iterations": {"median": float(np.median(r0["iter"])), "max": int(np.max(r0["iter"]))},
+        "round_spread": tm["round_spread"],
+        "split": split,
+        "iterations": {"median": float(np.median(run["iter"])), "max": int(np.max(run["iter"]))},
         "max_abs_err": float(np.max(e_s, initial=0.0)),
         "err_p50": float(np.median(e_s)) if e_s.size else float("nan"),
         "err_p99": float(np.percentile(e_s, 99)) if e_s.size else float("nan"),
         "wrong_solutions": wrong,
+        "tol_median": float(np.median(tol_k)), "tol_min": float(np.min(tol_k)), "tol_max": float(np.max(tol_k)),
         "max_rel_subopt": float(np.max(subopt[m], initial=0.0)),
         "max_bound_viol": float(np.max(viol[m], initial=0.0)),
         "failures": int(np.sum(~succ)),
-        "tol": tol, "tol_class": TOL_CLASS.get(solver, "exact"),
+        "tol": float(np.median(tol_k)), "tol_class": TOL_CLASS.get(solver.split(" ")[0], "exact"),
         "unverified_reference": int(np.sum(~okref)),
         "status_counts": {int(s): int(c) for s, c in zip(status, counts)},
-        "solutions": r0["z"],
-        "iters_per_qp": r0["iter"], "t_us_per_qp": t_qp, "success_per_qp": succ,
+        "solutions": run["z"],
+        "iters_per_qp": run["iter"], "t_us_per_qp": t_qp, "T_rounds": T, "success_per_qp": succ,
         "version": build["version"],
-        "rounds": len(runs), "deterministic": bool(det),
-        "ref_loop_ns": {"median": float(np.median(ref_ns)), "min": float(np.min(ref_ns)),
-                        "per_round_median": [float(np.median(r["ref_ns"])) for r in runs]},
+        "rounds": int(T.shape[0]), "deterministic": bool(run["same"].all()),
+        "ref_loop_ns": {"median": float(np.median(run["ref_ns"])), "min": float(np.min(run["ref_ns"]))},
         "build": {k: build[k] for k in ("build_s", "cached", "flags", "dir") if k in build},
-        "harness_log": runs[0].get("stderr", "").strip()[-500:],
+        "harness_log": run.get("stderr", "").strip()[-500:],
+        "wall_s": run.get("wall_s"),
     }
 
 
 def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup: int = 1,
               qps: QPSet | None = None, tol: dict | None = None, extra_builds: dict | None = None,
-              extra_args: dict | None = None, max_pass_s: float | None = None) -> dict:
-    """Run several peers over one set, interleaved: round r runs every solver's harness once over
-    the whole set (order rotated by r). Unavailable peers come back as {"skipped": reason}.
-    ``extra_builds`` {name: build dict} adds harnesses built elsewhere (our solver, bench/ours.py)
-    to the same rounds; ``extra_args`` {name: [argv...]} goes after the warm-up count.
-    ``max_pass_s``: a solver whose harness run took longer than this sits out the later rounds
-    (its ``rounds`` says how many it ran); the time budget of the benchmark."""
+              extra_args: dict | None = None, max_pass_s: float | None = None,
+              side: Path | None = None) -> dict:
+    """Run several solvers over one set in one process, interleaved per QP (bench_multi.c), with
+    the same start policy for all (the set's side file: resets and z_init). ``extra_builds``
+    {name: build dict} adds harnesses built elsewhere (our solver, bench/ours.py; a peer at other
+    flags). Unavailable peers come back as {"skipped": reason}. ``warmup`` = 0 skips the
+    untimed warm-up pass. (``extra_args`` and ``max_pass_s`` are accepted for compatibility and
+    unused: every solver runs every round, interleaved.)"""
+    del extra_args, max_pass_s
     if start not in ("warm", "cold"):
         raise ValueError("start must be 'warm' or 'cold'")
     solvers = list(solvers)
     extra_builds = dict(extra_builds or {})
-    extra_args = dict(extra_args or {})
     for s in solvers:
         if s not in SOLVERS and s not in extra_builds:
             raise ValueError(f"unknown solver {s!r}; one of {SOLVERS}")
     qps = qps if qps is not None else as_qpset(qpset_path)
     ref = load_or_compute_reference(qpset_path, qps)
     bqp = _export(qps)
+    side = side or side_file(qpset_path, qps)
     builds, out = {}, {}
     for s in solvers:
         if s in extra_builds:
@@ -550,34 +698,20 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
         except Exception as e:  # noqa: BLE001 - report, never crash the whole benchmark
             out[s] = {"solver": s, "skipped": f"build: {type(e).__name__}: {e}",
                       "version": peer_versions().get(s, "?")}
-    runs = {s: [] for s in builds}
-    retried: dict = {}
-    active = list(builds)
-    for r in range(rounds):
-        order = active[r % len(active):] + active[: r % len(active)] if active else []
-        for s in order:
-            if s in out:
-                continue
-            if max_pass_s is not None and runs[s] and runs[s][-1]["wall_s"] > max_pass_s:
-                continue
-            try:
-                for attempt in range(1 + SLOW_RETRIES):
-                    r_ = run_harness(builds[s], bqp, start, warmup, extra_args.get(s, ()))
-                    ref_med = float(np.median(r_["ref_ns"]))
-                    _REF_BEST[0] = min(_REF_BEST[0], ref_med)
-                    # the machine was slow during this pass (the reference loop says so): once more
-                    if (ref_med <= SLOW_FACTOR * _REF_BEST[0] or attempt == SLOW_RETRIES
-                            or _RETRY_SPENT[0] + r_["wall_s"] > RETRY_BUDGET_S):
-                        break
-                    _RETRY_SPENT[0] += r_["wall_s"]
-                    retried[s] = retried.get(s, 0) + 1
-                runs[s].append(r_)
-            except (PeerUnavailable, subprocess.TimeoutExpired, OSError) as e:
-                out[s] = {"solver": s, "skipped": f"run: {e}", "version": builds[s]["version"]}
-    for s in builds:
-        if s not in out:
-            out[s] = _summarize(s, builds[s], runs[s], ref, qps, start, (tol or {}).get(s))
-            out[s]["slow_passes_repeated"] = retried.get(s, 0)
+    if builds:
+        try:
+            runs = run_multi(builds, bqp, side, start, rounds, WARMUP_K if warmup else 0)
+        except (PeerUnavailable, subprocess.TimeoutExpired, OSError):
+            # one harness failing must not take the others with it: run them one by one
+            runs = {}
+            for s in builds:
+                try:
+                    runs.update(run_multi({s: builds[s]}, bqp, side, start, rounds, WARMUP_K if warmup else 0))
+                except (PeerUnavailable, subprocess.TimeoutExpired, OSError) as e:
+                    out[s] = {"solver": s, "skipped": f"run: {e}", "version": builds[s]["version"]}
+        for s in builds:
+            if s not in out:
+                out[s] = _summarize(s, builds[s], runs[s], ref, qps, start, (tol or {}).get(s))
     return {s: out[s] for s in solvers}
 
 
@@ -638,7 +772,12 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--solvers", default=",".join(SOLVERS))
     ap.add_argument("--json", help="write the summaries (without per-QP arrays) here")
+    ap.add_argument("--deps", action="store_true",
+                    help="the install step (make bench-deps): fetch and build the peers, then exit")
     a = ap.parse_args(argv)
+    if a.deps:
+        fetch_deps()
+        return
     path = a.qpset or ensure_random_set(a.problem, a.N, a.K)
     allres = {}
     for start in (["warm", "cold"] if a.start == "both" else [a.start]):

@@ -65,9 +65,7 @@ def test_our_harness_reproduces_the_controller(default, closed_loop, prob):
     qps = load_qpset(path)
     ex = problems.load_extra(path)
     b = ours.build_bdq(default, prob)
-    side = ours.side_file(path, qps)
-    res = peers.run_peers(["bdq"], path, "warm", rounds=1, qps=qps, extra_builds={"bdq": b},
-                          extra_args={"bdq": [side]})["bdq"]
+    res = peers.run_peers(["bdq"], path, "warm", rounds=1, qps=qps, extra_builds={"bdq": b})["bdq"]
     assert np.array_equal(res["solutions"], ex["ctl_z"])
     assert np.array_equal(res["iters_per_qp"], ex["ctl_iter"])
     assert res["wrong_solutions"] == 0 and res["failures"] == 0 and res["max_abs_err"] < 1e-8
@@ -94,6 +92,10 @@ def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
     why = m7.available()
     if why:
         pytest.skip(why)
+    try:
+        peers.daqp_sources()
+    except peers.PeerUnavailable as e:
+        pytest.skip(str(e))
     path = closed_loop["attitude"]
     qps = load_qpset(path)
     ex = problems.load_extra(path)
@@ -116,11 +118,10 @@ def test_prototype_other_order_same_iterations(default, closed_loop):
     assert name in ("bdq_fwd", "bdq_rev") and src.exists()
     path = closed_loop["attitude"]
     qps = load_qpset(path)
-    side = ours.side_file(path, qps)
     b = ours.build_bdq(default, "attitude")
     bp = ours.build_bdq(default, "attitude", qp_source=src, tag=name)
     res = peers.run_peers(["bdq", "proto"], path, "warm", rounds=1, qps=qps,
-                          extra_builds={"bdq": b, "proto": bp}, extra_args={"bdq": [side], "proto": [side]})
+                          extra_builds={"bdq": b, "proto": bp})
     assert np.array_equal(res["bdq"]["iters_per_qp"], res["proto"]["iters_per_qp"])
     assert np.max(np.abs(res["bdq"]["solutions"] - res["proto"]["solutions"])) < 1e-12
     assert res["proto"]["wrong_solutions"] == 0 and res["proto"]["failures"] == 0

@@ -106,4 +106,4 @@ def test_peer_matches_reference(results, solver, start):
     assert r["version"]
     assert r["failures"] == 0, r["status_counts"]
     assert r["wrong_solutions"] == 0, (r["max_abs_err"], r["tol"])
-    assert r["max_abs_err"] <= r["tol"]
+    assert r["max_abs_err"] <= r["tol_max"]

@@ -8,8 +8,18 @@
  *        then H[K][nz*nz], g[K][nz] of an untimed pass (checked against the QP set).
  * One untimed pass (each set into its own H, g: the check, and the warm-up), then `passes` timed
  * passes over all sets into one H, g buffer (as the controller's MPC struct holds one). */
+#define BQ_MULTI_DRIVER 1      /* bench_common.h types only: this harness has its own main */
 #include "bench_common.h"
 #include "bdq_condense.h"
+
+#define REF_SAMPLES 64
+void bench_ref_loop(double *out_ns, int samples);
+
+static double now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
 
 #if defined(BQ_ATT)
 #define BQ_NX BDQ_ATT_NX
@@ -32,18 +42,6 @@ typedef bdq_pos_condense_work bq_cwork;
 static bq_cwork cw;
 static double H1[BQ_NZ * BQ_NZ], g1[BQ_NZ];
 
-/* unused hooks of bench_common.h */
-static const char *solver_name(void) { return "bdq_condense"; }
-static int solver_init(int n, int warm) { (void)n; (void)warm; return 0; }
-static void solver_reset(void) {}
-static void solver_prepare(const double *H, const double *g, const double *lb, const double *ub) {
-    (void)H; (void)g; (void)lb; (void)ub;
-}
-static void solver_solve(const double *H, const double *g, const double *lb, const double *ub,
-                         double *z, solve_info_t *info) {
-    (void)H; (void)g; (void)lb; (void)ub; (void)z; (void)info;
-}
-
 int main(int argc, char **argv) {
     FILE *f;
     char magic[8];
@@ -51,7 +49,6 @@ int main(int argc, char **argv) {
     int K, k, p, passes = 3;
     size_t rec;
     double *par, *t_us, *Hs, *gs, ref_ns[2 * REF_SAMPLES];
-    (void)harness_main;
     if (argc < 3) { fprintf(stderr, "usage: %s IN.bcp OUT.bcr [passes]\n", argv[0]); return 2; }
     if (argc > 3) passes = atoi(argv[3]);
     f = fopen(argv[1], "rb");

@@ -1,23 +1,31 @@
 /* DAQP (C library from the PyPI sdist) through its workspace API: box constraints as simple
- * bounds (ms = m = n, no A). Each QP: daqp_update_ldp(H, f, bounds) + daqp_solve.
- * warm: the previous solve's constraint states (work.sense) seed the working set;
- * cold: all states cleared (no allocation in either mode: the workspace is set up once). */
+ * bounds (ms = m = n, no A). Each QP: daqp_update_ldp(H, f, bounds) + daqp_solve, with the
+ * update mask of DAQP's own one-shot solve (daqp_quadprog: DAQP_UPDATE_unconstrained, the
+ * fast path that returns -H^-1 f without inverting the Cholesky factor when it is feasible
+ * and the working set is empty) plus the parts that change with every MPC QP (Rinv: a new H,
+ * v: a new f, d: new bounds, sense: the start's working set).
+ * Start (bench_common.h): shift = the previous constraint states (work.sense) shifted by one
+ * stage; reset / cold = all states cleared. No allocation: the workspace is set up once. */
 #include "bench_common.h"
 #include "api.h"
 #include "utils.h"
 #include "constants.h"
 
+#define BQ_DAQP_MASK (DAQP_UPDATE_Rinv | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense | \
+                      DAQP_UPDATE_unconstrained)
+
 static DAQPWorkspace work;
 static DAQPProblem qp;
 static double *Hb, *fb, *bub, *blb, *lam;
 static int *sense0;
-static int g_n, g_warm;
+static int g_n, g_nu;
 
 static const char *solver_name(void) { return "daqp"; }
 
-static int solver_init(int n, int warm) {
+static int solver_init(int n, int nu, int warm) {
     int i, flag;
-    g_n = n; g_warm = warm;
+    (void)warm;
+    g_n = n; g_nu = nu;
     Hb = calloc((size_t)n * n, sizeof(double));
     fb = calloc(n, sizeof(double));
     bub = calloc(n, sizeof(double));
@@ -44,20 +52,27 @@ static void solver_prepare(const double *H, const double *g, const double *lb, c
     (void)H; (void)g; (void)lb; (void)ub;
 }
 
+static void solver_start(int how, const double *z_init) {
+    int i;
+    (void)z_init;                                 /* DAQP takes a working set, not a primal point */
+    if (how == BQ_START_SHIFT) {
+        for (i = 0; i + g_nu < g_n; i++) sense0[i] = work.sense[i + g_nu];
+        for (; i < g_n; i++) sense0[i] = work.sense[i];
+        /* keep only the active/lower flags of simple bounds (DAQP's own state bits) */
+        for (i = 0; i < g_n; i++) sense0[i] &= (DAQP_ACTIVE | DAQP_LOWER);
+    } else {
+        memset(sense0, 0, sizeof(int) * g_n);
+    }
+    qp.sense = sense0;
+}
+
 static void solver_solve(const double *H, const double *g, const double *lb, const double *ub,
                          double *z, solve_info_t *info) {
     DAQPResult res;
     int flag;
     /* DAQP reads the problem through pointers (no copy): hand it the new data */
     qp.H = (double *)H; qp.f = (double *)g; qp.blower = (double *)lb; qp.bupper = (double *)ub;
-    if (g_warm) {
-        qp.sense = work.sense;                   /* keep the previous constraint states */
-    } else {
-        memset(sense0, 0, sizeof(int) * g_n);
-        qp.sense = sense0;
-    }
-    flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
-                           &work, &qp);
+    flag = daqp_update_ldp(BQ_DAQP_MASK, &work, &qp);
     if (flag < 0) { info->status = flag; info->success = 0; info->iter = 0; return; }
     memset(&res, 0, sizeof(res));
     res.x = z; res.lam = lam;
@@ -67,4 +82,4 @@ static void solver_solve(const double *H, const double *g, const double *lb, con
     info->success = res.exitflag > 0;
 }
 
-int main(int argc, char **argv) { return harness_main(argc, argv); }
+BQ_EXPORT_SOLVER

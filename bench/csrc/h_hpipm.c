@@ -3,8 +3,10 @@
  * ne = ng = 0. Each QP: d_dense_qp_set_all (copies H, g, bounds into BLASFEO storage) +
  * d_dense_qp_ipm_solve. Mode and tolerances come from -D flags set by bench/peers.py
  * (HPIPM_MODE, HPIPM_TOL, HPIPM_ITER_MAX); memory is allocated once.
- * warm: arg warm_start = HPIPM_WARM (1: previous primal, 2: primal + dual) from the previous
- * solution kept in the sol struct; cold: warm_start = 0. */
+ * Start (bench_common.h): shift = arg warm_start = HPIPM_WARM (1: primal, 2: primal + dual and
+ * slacks) from the previous solution in the sol struct, shifted by one stage; reset = the sol
+ * struct cleared, v = z_init, HPIPM's own initialisation of the duals (warm_start = 1);
+ * cold = warm_start = 0 (HPIPM's cold initialisation). */
 #include "bench_common.h"
 #include "hpipm_d_dense_qp.h"
 #include "hpipm_d_dense_qp_dim.h"
@@ -12,6 +14,7 @@
 #include "hpipm_d_dense_qp_ipm.h"
 #include "hpipm_common.h"
 #include "blasfeo_processor_features.h"
+#include "blasfeo_common.h"
 
 #ifndef HPIPM_MODE
 #define HPIPM_MODE BALANCE
@@ -31,7 +34,8 @@ static struct d_dense_qp qp;
 static struct d_dense_qp_sol sol;
 static struct d_dense_qp_ipm_arg arg;
 static struct d_dense_qp_ipm_ws ws;
-static int g_n, g_warm, *idxb;
+static int g_n, g_nu, g_ws_warm, *idxb;
+static void *sol_mem;
 static double *lbb, *ubb;
 
 static const char *solver_name(void) { return "acados_hpipm"; }
@@ -43,14 +47,16 @@ static void *xalloc(hpipm_size_t sz) {
     return p;
 }
 
-static int solver_init(int n, int warm) {
+static int solver_init(int n, int nu, int warm) {
     int i, iter_max = HPIPM_ITER_MAX, ws_flag;
     double tol = HPIPM_TOL;
-    g_n = n; g_warm = warm;
+    g_n = n; g_nu = nu;
+    g_ws_warm = warm ? HPIPM_WARM : 0;
     d_dense_qp_dim_create(&dim, xalloc(d_dense_qp_dim_memsize()));
     d_dense_qp_dim_set_all(n, 0, n, 0, 0, 0, &dim);
     d_dense_qp_create(&dim, &qp, xalloc(d_dense_qp_memsize(&dim)));
-    d_dense_qp_sol_create(&dim, &sol, xalloc(d_dense_qp_sol_memsize(&dim)));
+    sol_mem = xalloc(d_dense_qp_sol_memsize(&dim));
+    d_dense_qp_sol_create(&dim, &sol, sol_mem);
     d_dense_qp_ipm_arg_create(&dim, &arg, xalloc(d_dense_qp_ipm_arg_memsize(&dim)));
     d_dense_qp_ipm_arg_set_default(HPIPM_MODE, &arg);
     d_dense_qp_ipm_arg_set_iter_max(&iter_max, &arg);
@@ -58,7 +64,7 @@ static int solver_init(int n, int warm) {
     d_dense_qp_ipm_arg_set_tol_eq(&tol, &arg);
     d_dense_qp_ipm_arg_set_tol_ineq(&tol, &arg);
     d_dense_qp_ipm_arg_set_tol_comp(&tol, &arg);
-    ws_flag = warm ? HPIPM_WARM : 0;
+    ws_flag = g_ws_warm;
     d_dense_qp_ipm_arg_set_warm_start(&ws_flag, &arg);
     d_dense_qp_ipm_ws_create(&dim, &arg, &ws, xalloc(d_dense_qp_ipm_ws_memsize(&dim, &arg)));
     idxb = calloc(n, sizeof(int));
@@ -77,7 +83,31 @@ static int solver_init(int n, int warm) {
 
 static void solver_reset(void) {
     /* a fresh solution struct: no trace of the previous pass */
-    d_dense_qp_sol_create(&dim, &sol, xalloc(d_dense_qp_sol_memsize(&dim)));
+    memset(sol_mem, 0, d_dense_qp_sol_memsize(&dim));
+    d_dense_qp_sol_create(&dim, &sol, sol_mem);
+}
+
+/* the bound-related vectors of the sol struct are [lb (nb), ub (nb)] for nb = n, ng = ns = 0 */
+static void shift_halves(double *x) {
+    BQ_SHIFT(x, g_n, g_nu);
+    BQ_SHIFT(x + g_n, g_n, g_nu);
+}
+
+static void solver_start(int how, const double *z_init) {
+    int ws;
+    if (how == BQ_START_SHIFT) {
+        BQ_SHIFT(sol.v->pa, g_n, g_nu);
+        shift_halves(sol.lam->pa);
+        shift_halves(sol.t->pa);
+        ws = g_ws_warm;
+    } else if (how == BQ_START_RESET) {
+        solver_reset();
+        memcpy(sol.v->pa, z_init, sizeof(double) * g_n);
+        ws = 1;
+    } else {
+        ws = 0;
+    }
+    d_dense_qp_ipm_arg_set_warm_start(&ws, &arg);
 }
 
 static void solver_prepare(const double *H, const double *g, const double *lb, const double *ub) {
@@ -102,4 +132,4 @@ static void solver_solve(const double *H, const double *g, const double *lb, con
     info->success = status == SUCCESS;
 }
 
-int main(int argc, char **argv) { return harness_main(argc, argv); }
+BQ_EXPORT_SOLVER

@@ -2,29 +2,33 @@
  * 'matrices' = embedded mode 2). Box QP as A = I, l = lb, u = ub; P = upper triangle of the
  * dense H, generated with a dense pattern. Each QP: osqp_update_data_mat(P values) (which
  * re-scales and refactors the KKT matrix) + osqp_update_data_vec(q, l, u) + osqp_solve.
- * warm: OSQP's own warm start (previous x, y; rho as adapted); cold: osqp_cold_start and rho
- * back to its initial value before each QP (untimed). Tolerances and all other settings are
- * fixed at generation (bench/peers.py), see the generated workspace. */
+ * Start (bench_common.h): shift = osqp_warm_start with the previous x and y shifted by one stage
+ * (rho as adapted); reset = cold start, rho back to its initial value, x = z_init;
+ * cold = cold start (x = 0, y = 0), rho back to its initial value. Tolerances and all other
+ * settings are fixed at generation (bench/peers.py), see the generated workspace. */
 #include "bench_common.h"
 #include "osqp.h"
 #include "bq_workspace.h"
 
-static int g_n, g_warm;
-static OSQPFloat *Px, *qb, *lb_b, *ub_b;
+static int g_n, g_nu;
+static OSQPFloat *Px, *qb, *lb_b, *ub_b, *xs, *ys;
 static OSQPInt nnzP;
 static OSQPFloat rho0;
 
 static const char *solver_name(void) { return "osqp"; }
 
-static int solver_init(int n, int warm) {
-    g_n = n; g_warm = warm;
+static int solver_init(int n, int nu, int warm) {
+    (void)warm;
+    g_n = n; g_nu = nu;
     nnzP = (OSQPInt)n * (n + 1) / 2;
     Px = calloc(nnzP, sizeof(OSQPFloat));
     qb = calloc(n, sizeof(OSQPFloat));
     lb_b = calloc(n, sizeof(OSQPFloat));
     ub_b = calloc(n, sizeof(OSQPFloat));
-    rho0 = bq_solver.settings->rho;
+    xs = calloc(n, sizeof(OSQPFloat));
+    ys = calloc(n, sizeof(OSQPFloat));
     if (bq_solver.work == NULL || bq_solver.settings == NULL) return 1;
+    rho0 = bq_solver.settings->rho;
     return 0;
 }
 
@@ -42,7 +46,24 @@ static void solver_prepare(const double *H, const double *g, const double *lb, c
         lb_b[i] = lb[i] <= -1e20 ? -OSQP_INFTY : lb[i];
         ub_b[i] = ub[i] >= 1e20 ? OSQP_INFTY : ub[i];
     }
-    if (!g_warm) solver_reset();
+}
+
+static void solver_start(int how, const double *z_init) {
+    int i;
+    if (how == BQ_START_SHIFT) {
+        for (i = 0; i < g_n; i++) {
+            const int j = i + g_nu < g_n ? i + g_nu : i;
+            xs[i] = bq_solver.solution->x[j];
+            ys[i] = bq_solver.solution->y[j];
+        }
+        osqp_warm_start(&bq_solver, xs, ys);
+    } else {
+        solver_reset();
+        if (how == BQ_START_RESET) {
+            for (i = 0; i < g_n; i++) xs[i] = z_init[i];
+            osqp_warm_start(&bq_solver, xs, OSQP_NULL);
+        }
+    }
 }
 
 static void solver_solve(const double *H, const double *g, const double *lb, const double *ub,
@@ -59,4 +80,4 @@ static void solver_solve(const double *H, const double *g, const double *lb, con
     info->success = (!flag && bq_solver.info->status_val == OSQP_SOLVED);
 }
 
-int main(int argc, char **argv) { return harness_main(argc, argv); }
+BQ_EXPORT_SOLVER

@@ -1,14 +1,16 @@
 /* Emulated Cortex-M7 driver (firmware_shim/m7): counts the instructions of each box-QP solve of a
  * recorded set, for our solver (BQ_SOLVER_BDQ: bdq_qp_<problem>_solve) or DAQP (BQ_SOLVER_DAQP:
- * daqp_update_ldp + daqp_solve, as bench/csrc/h_daqp.c does on the host), in double or float
+ * daqp_update_ldp + daqp_solve with the update mask of bench/csrc/h_daqp.c, including
+ * DAQP_UPDATE_unconstrained), in double or float
  * (BDQ_M7_PRECISION_FLOAT: -DBDQ_REAL_IS_FLOAT / -DDAQP_SINGLE_PRECISION given by the caller).
  *
  * The QPs are read from BQ_DATA (the BQPSET1 file of bench/qpdata.export_bin) one at a time
  * through semihosting file I/O (untimed), converted to the solver's real type, then solved inside
- * one count region. Warm: ours shifts z, W by one stage (bdq_<problem>_mpc_solve) and restarts
- * from z_init, W = 0 where BQ_SIDE marks a reset; DAQP keeps its constraint states (work.sense).
- * Cold: W = 0 / all states cleared.
- * BQ_SIDE (read at start): int32 K, n, warm (0/1), pad; float64 z_init[n]; int32 reset[K].
+ * one count region. The start policy is the host benchmark's (bench_common.h), the same for
+ * both: warm = the previous working set (ours: z and W; DAQP: work.sense) shifted by one stage
+ * of BQ_NU variables, and a restart (ours: z = z_init, W = 0; DAQP: all states cleared) where
+ * BQ_SIDE marks a reset; cold = W = 0 / all states cleared for every QP.
+ * BQ_SIDE (read at start): int32 K, n, warm (0/1), nu; float64 z_init[n]; int32 reset[K].
  * Output per QP:  @@bdq_count s <instructions> <ticks>;  "r <k> <iterations> <status> <success>";
  *                 @@bdq_f64|f32 z <n> <bits>...                                                  */
 #include <stdint.h>
@@ -100,7 +102,7 @@ static double rec[NMAX * NMAX + 3 * NMAX];
 static real_t H[NMAX * NMAX], g[NMAX], lb[NMAX], ub[NMAX], z[NMAX];
 static int32_t reset_flags[20000];
 static real_t z_init[NMAX];
-static int warm;
+static int warm, nu;
 
 #if defined(BQ_SOLVER_BDQ)
 static bq_work work;
@@ -110,6 +112,8 @@ static DAQPWorkspace work;
 static DAQPProblem qp;
 static real_t lam[NMAX];
 static int sense0[NMAX];
+#define BQ_DAQP_MASK (DAQP_UPDATE_Rinv | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense | \
+                      DAQP_UPDATE_unconstrained)
 #endif
 
 int main(void) {
@@ -128,6 +132,7 @@ int main(void) {
         if (sfd < 0) fail("open side");
         if (f_read(sfd, sh, 16) || sh[0] != K || sh[1] != n || K > 20000) fail("bad side header");
         warm = sh[2] != 0;
+        nu = sh[3];
         if (f_read(sfd, zi, (uint32_t)(8 * n)) || f_read(sfd, reset_flags, (uint32_t)(4 * K))) fail("short side");
         f_close(sfd);
         for (i = 0; i < n; i++) z_init[i] = (real_t)zi[i];
@@ -173,14 +178,14 @@ int main(void) {
             int flag;
             bdq_m7_count_begin();
             qp.H = H; qp.f = g; qp.blower = lb; qp.bupper = ub;
-            if (warm) {
-                qp.sense = work.sense;
+            if (warm && k > 0 && !reset_flags[k]) {
+                for (i = 0; i + nu < n; i++) sense0[i] = work.sense[i + nu] & (DAQP_ACTIVE | DAQP_LOWER);
+                for (; i < n; i++) sense0[i] = work.sense[i] & (DAQP_ACTIVE | DAQP_LOWER);
             } else {
                 memset(sense0, 0, sizeof(int) * (size_t)n);
-                qp.sense = sense0;
             }
-            flag = daqp_update_ldp(DAQP_UPDATE_Rinv | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense,
-                                   &work, &qp);
+            qp.sense = sense0;
+            flag = daqp_update_ldp(BQ_DAQP_MASK, &work, &qp);
             if (flag >= 0) {
                 memset(&res, 0, sizeof(res));
                 res.x = z; res.lam = lam;
