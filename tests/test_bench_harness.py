@@ -112,10 +112,10 @@ def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
 
 
 def test_prototype_other_order_same_iterations(default, closed_loop):
-    """bench/proto.py: the generated solver with the other Cholesky order takes the same iterations."""
+    """bench/proto.py: the generated solver without factor updates takes the same iterations."""
     from bench import proto
     name, src = proto.proto_source(default)
-    assert name in ("bdq_fwd", "bdq_rev") and src.exists()
+    assert name == "bdq_refactor" and src.exists()
     path = closed_loop["attitude"]
     qps = load_qpset(path)
     b = ours.build_bdq(default, "attitude")

@@ -8,7 +8,7 @@ controller as the PX4 module does (position_external = 1, the position tick call
 BDQ_POS_EVERY_N_TICKS ticks before that tick's step) bare-metal on qemu's mps2-an500 with the
 exact instruction counter (firmware_shim/m7/harness.py).
 
-  * the whole attitude tick (bdq_controller_step) of the default config: <= 150,000
+  * the whole attitude tick (bdq_controller_step) of the default config: <= TICK_BUDGET
     instructions at its worst recorded tick, in float (how PX4 flies);
   * the position tick (bdq_controller_position_update): <= POS_MPC_BUDGET;
   * every component is counted (ESO, LKT, attitude MPC, allocation inside the step; the
@@ -41,12 +41,16 @@ if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the M7 harness cannot run: {_missing}")
 pytestmark = pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")
 
-TICK_BUDGET = wcet.TICK_BUDGET  # 150,000 instructions: DESIGN.md section 8, the attitude tick
-# The position tick: 1.3 x the worst measured over every tick of the four recordings (float,
-# -O2, newlib): 861,484 instructions at impact_2m tick 510, 3 ticks after the compliant
-# flip (1.8 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own work item).
-POS_MPC_MEASURED = 861_484
-POS_MPC_BUDGET = 1_120_000
+# The attitude tick: DESIGN.md section 8 allows 150,000 instructions (wcet.TICK_BUDGET); the
+# test holds it to 1.3 x the worst measured over every tick of the four recordings (float, -O2,
+# newlib) since the QP solver's factor updates (issue 12): 69,667 (was 82,124), so a change
+# that costs a third more fails here. The position tick likewise: 497,730 (was 861,484 before
+# the factor updates; 1.0 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own
+# work item).
+TICK_MEASURED = 69_667
+TICK_BUDGET = min(wcet.TICK_BUDGET, 90_000)
+POS_MPC_MEASURED = 497_730
+POS_MPC_BUDGET = 650_000
 
 
 def _say(capsys, msg: str) -> None:
