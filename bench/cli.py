@@ -50,7 +50,8 @@ class Plan:
     flags_cases: list = field(default_factory=list)
 
 
-PROTO_CASES = (("attitude", 20), ("position", 20))
+PROTO_CASES = (("attitude", 10), ("position", 20))
+DEFAULT_CASES = (("attitude", 10), ("position", 20))
 
 
 def make_plan(quick: bool) -> Plan:
@@ -61,7 +62,7 @@ def make_plan(quick: bool) -> Plan:
                     [("attitude", 20)], {"attitude": (0.95, 0.2), "position": (0.9, 1.0)}, True, solvers,
                     [("attitude", 10)])
     cases = [(p, N) for p in ("attitude", "position") for N in (10, 20, 40)]
-    return Plan(False, cases, 1000, None, 5, 3.0, list(cases),
+    return Plan(False, cases, 1000, None, 3, 3.0, list(cases),
                 {"attitude": (0.9, 0.8), "position": (0.9, 3.0)}, True, solvers,
                 [("attitude", 10), ("position", 20)])
 
@@ -263,7 +264,8 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             m7_solvers = ("bdq", "daqp") + (("proto",) if (prob, N) in proto_src else ())
             for solver in m7_solvers:
                 for prec in ("double", "float"):
-                    for start in ("warm", "cold"):
+                    # cold on the M7 only in float at the default horizons (the time budget)
+                    for start in ("warm", "cold") if prec == "float" and (prob, N) in DEFAULT_CASES else ("warm",):
                         # the same start policy for both (resets where the controller resets)
                         jobs.append((prob, N, solver, prec, start, sub, reset_bdq, z_init,
                                      ref["z"][idx], ref["ok"][idx], idx))
@@ -312,7 +314,7 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     profile = {}
     if plan.profile and m7_skip is None and plan.m7_cases:
         from . import profile as prof
-        for prob, N in [c for c in plan.m7_cases if c == ("attitude", 20) or c == ("position", 20)]:
+        for prob, N in [c for c in plan.m7_cases if c in DEFAULT_CASES]:
             path = sets[(prob, N, "closed_loop")]
             qps = load_qpset(path)
             ex_ = problems.load_extra(path)
@@ -392,6 +394,7 @@ def render_last(out_dir: Path) -> list:
     from . import report
     with open(_doc_path(), "rb") as f:
         doc = pickle.load(f)
+    doc["rows"] = _rows(doc["plan"], doc["host"], doc["condense"], doc["m7"], doc["meta"])
     return report.write_all(doc, Path(out_dir))
 
 
@@ -440,7 +443,8 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
                             "wrong_solutions": None, "iterations": None, "skipped": r["skipped"]})
                 rows.append(row)
                 continue
-            row.update({"host_us": r["host_us"], "m7_instructions": None,
+            row.update({"host_us": r["host_us"], "host_us_single": r.get("host_us_single"),
+                        "split": r.get("split"), "round_spread": r.get("round_spread"), "m7_instructions": None,
                         "max_abs_err": r["max_abs_err"], "wrong_solutions": r["wrong_solutions"],
                         "iterations": {"median": r["iterations"]["median"], "max": r["iterations"]["max"]},
                         "failures": r["failures"], "tol": r["tol"], "rounds": r["rounds"],
@@ -455,9 +459,9 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
                         continue
                     key = "m7_instructions" if prec == "double" else "m7_instructions_float"
                     row[key] = m["instructions"]
-                    row.setdefault("m7", {})[prec] = {k: m[k] for k in ("K", "instructions", "instructions_p99",
-                                                                        "iterations", "max_abs_err", "failures",
-                                                                        "text_bytes")}
+                    row.setdefault("m7", {})[prec] = {k: m.get(k) for k in ("K", "instructions", "instructions_p99",
+                                                                            "iterations", "max_abs_err", "failures",
+                                                                            "text_bytes", "window", "split")}
             if s == "bdq" and (prob, N) in condense:
                 c = condense[(prob, N)]
                 row["condense_us"] = c["host_us"]

@@ -3,7 +3,7 @@
  * is compiled exactly as it is), and for each QP of a closed-loop window counts:
  *   tot   bdq_qp_<p>_solve, warm-started as the controller does (shift z, W; reset where marked)
  *   it1   the same solve from the same start stopped after its first iteration (max_iter = 1)
- *   fac   one Cholesky of the final free block from scratch (bdq_qp_<p>_factor, start 0)
+ *   fac   one Cholesky of the final free block from scratch (bdq_qp_<p>_sync with no factor)
  *   bs    one forward/back substitution with that factor
  *   grad  one gradient H z + g
  *   chk   the input validation the solve starts with (the same loops)
@@ -20,20 +20,18 @@
 #define BQ_NU BDQ_ATT_NU
 #define BQ_MAXIT BDQ_ATT_MAX_ITER
 #define P_SOLVE bdq_qp_att_solve
-#define P_FACTOR bdq_qp_att_factor
 #define P_BACKSOLVE bdq_qp_att_backsolve
 #define P_GRADIENT bdq_qp_att_gradient
-#define P_FREELIST bdq_qp_att_free_list
+#define P_SYNC bdq_qp_att_sync
 typedef bdq_qp_att_work bq_work;
 #else
 #define BQ_NZ BDQ_POS_NZ
 #define BQ_NU BDQ_POS_NU
 #define BQ_MAXIT BDQ_POS_MAX_ITER
 #define P_SOLVE bdq_qp_pos_solve
-#define P_FACTOR bdq_qp_pos_factor
 #define P_BACKSOLVE bdq_qp_pos_backsolve
 #define P_GRADIENT bdq_qp_pos_gradient
-#define P_FREELIST bdq_qp_pos_free_list
+#define P_SYNC bdq_qp_pos_sync
 typedef bdq_qp_pos_work bq_work;
 #endif
 #define N BQ_NZ
@@ -71,15 +69,18 @@ static int check_inputs(void) {     /* the solve's own prologue, as a separate l
         if (!bdq_isfinite(g[i]) || !bdq_isfinite(lb[i]) || !bdq_isfinite(ub[i]) || lb[i] > ub[i]) return 1;
         if (bdq_fabs(g[i]) > gmax) gmax = bdq_fabs(g[i]);
     }
-    for (i = 0; i < N * N; ++i) {
-        if (!bdq_isfinite(H[i])) return 1;
+    {
+        bdq_real h0 = BDQ_R(0.0), h1 = BDQ_R(0.0);
+        for (i = 0; i + 2 <= N * N; i += 2) { h0 += H[i] - H[i]; h1 += H[i + 1] - H[i + 1]; }
+        for (; i < N * N; ++i) h0 += H[i] - H[i];
+        if (!bdq_isfinite(h0 + h1)) return 1;
     }
     sink = gmax;
     return 0;
 }
 
 int main(void) {
-    int fd, sfd, k, i, K, n, it, it1, nf, keep;
+    int fd, sfd, k, i, K, n, it, it1, nf;
     int32_t hdr[4];
     char magic[8];
     uint32_t c;
@@ -115,10 +116,10 @@ int main(void) {
         c = bdq_m7_count_end();
         bdq_m7_count_report("tot", c);
         work2.nf = -1;
-        nf = P_FREELIST(&work2, W, &keep);
         bdq_m7_count_begin();
-        (void)P_FACTOR(H, &work2, nf, 0);
+        (void)P_SYNC(H, &work2, W);
         c = bdq_m7_count_end();
+        nf = work2.nf < 0 ? 0 : work2.nf;
         bdq_m7_count_report("fac", c);
         for (i = 0; i < nf; ++i) scratch[i] = g[work2.free_idx[i]];
         bdq_m7_count_begin();
