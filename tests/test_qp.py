@@ -110,3 +110,27 @@ def test_all_bounds_active_then_free(C):
     g2 = -H @ np.zeros(n)                              # now the optimum is interior (z = 0)
     st, z, W, _ = C.qp_solve("pos", H, g2, lb, ub, z0=z, W0=W)
     assert st == 0 and np.all(W == 0) and np.allclose(z, 0, atol=1e-12)
+
+
+@pytest.mark.parametrize("problem", ["att", "pos"])
+def test_factor_updates_from_wrong_warm_sets_vs_daqp(C, problem):
+    """Warm starts from random (mostly wrong) working sets: the iterations both free bounded
+    variables (rows appended to the factor) and bound free ones (rows deleted by rank-1 updates)
+    several at a time; the result must still be the exact minimiser (DAQP, KKT)."""
+    n = C.dims[problem][3]
+    rng = np.random.default_rng(21)
+    worst, multi = 0.0, 0
+    for _ in range(200):
+        H, g, lb, ub = _random_qp(rng, n, cond=10 ** rng.uniform(1, 5), active_frac=rng.uniform(0.2, 0.8))
+        W0 = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=n, p=[0.25, 0.5, 0.25])
+        z0 = np.clip(rng.standard_normal(n), lb, ub)
+        st, z, W, it = C.qp_solve(problem, H, g, lb, ub, z0=z0, W0=W0, max_iter=10 * n)
+        assert st == 0
+        multi += it > 2
+        zr, _, flag, _ = daqp.solve(H, g, np.zeros((0, n)), ub, lb, primal_tol=1e-12)
+        assert flag == 1
+        worst = max(worst, np.max(np.abs(z - zr)) / (1 + np.max(np.abs(zr))))
+        grad = H @ z + g
+        assert np.max(np.abs(grad[W == 0]), initial=0) <= 1e-8 * (1 + np.max(np.abs(g)))
+    assert multi > 20          # the update path was exercised
+    assert worst < 1e-9
