@@ -59,6 +59,7 @@ def profile_m7(v: Variant, problem: str, sub: QPSet, extra: dict, idx: np.ndarra
             "per_extra_iteration_median": float(np.median(per)),
             "fac_median": float(np.median(c["fac"][multi])),
             "per_extra_over_fac_median": float(np.median(per / np.maximum(c["fac"][multi], 1.0)))}
+    out["max"] = {k: float(np.max(x)) for k, x in c.items()}
     worst = int(np.argmax(c["tot"]))
     out["worst"] = {"k": worst, "tot": float(c["tot"][worst]), "iterations": int(it[worst]),
                     "fac_final": float(c["fac"][worst]), "nf_final": int(nf[worst])}

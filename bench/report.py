@@ -380,6 +380,8 @@ def _numbers(doc) -> dict:
         b = _row(rows, problem=prob, N=N, set="closed_loop", solver="bdq", start="warm")
         d = _row(rows, problem=prob, N=N, set="closed_loop", solver="daqp", start="warm")
         k = f"{prob[:3]}{N}"
+        if b and d and b.get("iterations") and d.get("iterations"):
+            n[f"{k}_bdq_itmax"], n[f"{k}_daqp_itmax"] = b["iterations"]["max"], d["iterations"]["max"]
         if b and d and b.get("host_us") and d.get("host_us"):
             n[f"{k}_host_med"] = _f(b["host_us"]["median"] / d["host_us"]["median"])
             n[f"{k}_host_max"] = _f(b["host_us"]["max"] / d["host_us"]["max"])
@@ -398,6 +400,23 @@ def _numbers(doc) -> dict:
             b, d = res.get(f"bdq {tag}"), res.get(f"daqp {tag}")
             if b and d:
                 n[f"flags_{prob[:3]}{N}_{tag.split()[0].strip('-').lower()}_med"] = _f(b["host_us"]["median"] / d["host_us"]["median"])
+    for (prob, N), p in (doc.get("profile") or {}).items():
+        if "max" not in p:
+            continue
+        try:
+            from firmware_shim.m7.wcet import _define
+            cap = _define("BDQ_ATT_MAX_ITER" if prob == "attitude" else "BDQ_POS_MAX_ITER")
+        except Exception:  # noqa: BLE001
+            cap = None
+        mx = p["max"]
+        per = mx["fac"] + mx["bs"] + mx["grad"]
+        k = f"{prob[:3]}{N}"
+        n[f"bound_{k}_it1"], n[f"bound_{k}_per"] = f"{mx['it1']:.0f}", f"{per:.0f}"
+        n[f"bound_{k}_worst_it"] = f"{p['worst']['iterations']}"
+        if cap:
+            n[f"bound_{k}_cap"] = f"{cap}"
+            n[f"bound_{k}"] = f"{mx['it1'] + (cap - 1) * per:.0f}"
+            n[f"bound_{k}_cap6"] = f"{mx['it1'] + 5 * per:.0f}"
     t = (doc.get("tick") or {}).get("parts") or {}
     for k, v in t.items():
         n[f"tick_{k}_med"], n[f"tick_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
