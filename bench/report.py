@@ -399,7 +399,8 @@ def _numbers(doc) -> dict:
         for tag in (doc.get("flag_sets") or {}):
             b, d = res.get(f"bdq {tag}"), res.get(f"daqp {tag}")
             if b and d:
-                n[f"flags_{prob[:3]}{N}_{tag.split()[0].strip('-').lower()}_med"] = _f(b["host_us"]["median"] / d["host_us"]["median"])
+                slug = {"-O2": "o2", "-O3": "o3", "DAQP's own": "daqp"}.get(tag, "ours")
+                n[f"flags_{prob[:3]}{N}_{slug}_med"] = _f(b["host_us"]["median"] / d["host_us"]["median"])
     for (prob, N), p in (doc.get("profile") or {}).items():
         if "max" not in p:
             continue
