@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast peers demo bench bench-quick bench-sim bench-plants sweeps firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps firmware wcet fixtures fuzz clean
 
 all: build
 
@@ -52,7 +52,7 @@ build: $(STAMP)
 
 # test regenerates into a temporary folder and compares (codegen-check) instead of overwriting
 # generated/, so a stale generated/ fails here rather than being silently refreshed.
-test: codegen-check build peers
+test: codegen-check build bench-deps
 	$(PY) -m pytest -q
 
 # The fast tier (a few minutes): Python + the cffi build, no cross toolchain, no C++ module
@@ -60,19 +60,20 @@ test: codegen-check build peers
 test-fast: build
 	$(PY) -m pytest -q -m "not toolchain and not slow and not network"
 
-# Install step of the peer solvers the benchmark tests compare against (pip into .cache/peers;
-# the only network access, so that no test reaches the network).
-peers: $(STAMP)
-	$(PY) -c "from bench import peers; peers.daqp_sources(); peers.qpoases_prefix(); peers.acados_install()"
-
 demo: codegen build
 	$(BDQ) demo --out out/demo
 
-bench: build
+# Install step of the benchmark's peers (DAQP sources from its PyPI sdist, qpOASES and HPIPM
+# wheels, into .cache/peers; cached, so a second run does nothing). Tests that need them skip
+# with this instruction when they are absent; .ci/run runs it.
+bench-deps: $(STAMP)
+	$(PY) -m bench.peers --deps
+
+bench: build bench-deps
 	$(BDQ) bench
 
 # A smoke run of the benchmark (~1 min): a few QPs per solver, no timing claims.
-bench-quick: build
+bench-quick: build bench-deps
 	$(BDQ) bench --quick
 
 # Simulation speed (plant step, log append, realtime factor of `bdq sim flips` for the Python,

@@ -7,7 +7,7 @@ import pytest
 
 from codegen import config, ocp
 
-# No test reaches the network: bench/peers.py fetches nothing under the tests (`make peers`, an
+# No test reaches the network: bench/peers.py fetches nothing under the tests (`make bench-deps`, an
 # install step run by `make test`, does); a peer that is not there is reported as unavailable.
 os.environ["BDQ_NO_DOWNLOAD"] = "1"
 
