@@ -27,34 +27,187 @@ static bdq_real bdq_qp_dot(const bdq_real *a, const bdq_real *b, int n)
 
 /* ======================= n = 20 (attitude MPC (eqs. 13-15)) ======================= */
 
-/* Cholesky of H restricted to the free indices (lower triangle, stride n), from row `start`
- * on: rows before it depend only on the free indices before it, which the caller checked are
- * unchanged since the last factorisation of this H. 0 ok, -1 not PD. */
-static int bdq_qp_att_factor(const bdq_real *H, bdq_qp_att_work *w, int nf, int start)
+/* Row r of the Cholesky factor of H restricted to the free list (lower triangle, stride n),
+ * the rows before it being final: L[r][j] for j < r and the diagonal (its inverse in dinv).
+ * 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_row(const bdq_real *H, bdq_qp_att_work *w, int r)
 {
-    int i, j;
-    for (j = 0; j < start; ++j) {       /* finish the kept columns for the new rows */
-        const bdq_real inv = BDQ_R(1.0) / w->L[j * 20 + j];
-        for (i = start; i < nf; ++i) {
-            bdq_real *Li = &w->L[i * 20];
-            Li[j] = (H[w->free_idx[i] * 20 + w->free_idx[j]] - bdq_qp_dot(Li, &w->L[j * 20], j)) * inv;
+    const bdq_real *Hr = &H[w->free_idx[r] * 20];
+    bdq_real *Lr = &w->L[r * 20];
+    bdq_real s;
+    int j;
+    for (j = 0; j < r; ++j) {
+        Lr[j] = (Hr[w->free_idx[j]] - bdq_qp_dot(Lr, &w->L[j * 20], j)) * w->dinv[j];
+    }
+    s = Hr[w->free_idx[r]] - bdq_qp_dot(Lr, Lr, r);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    Lr[r] = bdq_sqrt(s);
+    w->dinv[r] = BDQ_R(1.0) / Lr[r];
+    return 0;
+}
+
+/* Rows r and r + 1 of the factor at once (the rows before r being final): the dot products
+ * of both rows with row j of L share its loads, and run inline (no call per entry): the
+ * factorisation from scratch costs about 30 % fewer instructions than row by row on the
+ * Cortex-M7 (measured: bench/RESULTS.md). 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_pair(const bdq_real *H, bdq_qp_att_work *w, int r)
+{
+    const bdq_real *Ha = &H[w->free_idx[r] * 20], *Hb = &H[w->free_idx[r + 1] * 20];
+    bdq_real *La = &w->L[r * 20], *Lb = &w->L[(r + 1) * 20];
+    bdq_real s;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 20];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), b0 = BDQ_R(0.0), b1 = BDQ_R(0.0);
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += La[k] * l0;
+            a1 += La[k + 1] * l1;
+            b0 += Lb[k] * l0;
+            b1 += Lb[k + 1] * l1;
+        }
+        if (k < j) {
+            a0 += La[k] * Lj[k];
+            b0 += Lb[k] * Lj[k];
+        }
+        La[j] = (Ha[fj] - (a0 + a1)) * w->dinv[j];
+        Lb[j] = (Hb[fj] - (b0 + b1)) * w->dinv[j];
+    }
+    s = Ha[w->free_idx[r]] - bdq_qp_dot(La, La, r);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    La[r] = bdq_sqrt(s);
+    w->dinv[r] = BDQ_R(1.0) / La[r];
+    Lb[r] = (Hb[w->free_idx[r]] - bdq_qp_dot(Lb, La, r)) * w->dinv[r];
+    s = Hb[w->free_idx[r + 1]] - bdq_qp_dot(Lb, Lb, r + 1);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    Lb[r + 1] = bdq_sqrt(s);
+    w->dinv[r + 1] = BDQ_R(1.0) / Lb[r + 1];
+    return 0;
+}
+
+/* Remove free position p from the factor: the rows below it keep their first p entries; the
+ * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
+ * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
+ * squeezed out. O((nf - p) nf). */
+static void bdq_qp_att_delete(bdq_qp_att_work *w, int p)
+{
+    const int nf = w->nf;
+    bdq_real x[20];
+    int i, k;
+    for (i = p + 1; i < nf; ++i) {
+        x[i] = w->L[i * 20 + p];
+    }
+    for (k = p + 1; k < nf; ++k) {
+        bdq_real *Lk = &w->L[k * 20];
+        const bdq_real a = Lk[k], b = x[k];
+        const bdq_real r = bdq_sqrt(a * a + b * b);
+        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        Lk[k] = r;
+        w->dinv[k] = BDQ_R(1.0) / r;
+        for (i = k + 1; i < nf; ++i) {
+            bdq_real *Lik = &w->L[i * 20 + k];
+            const bdq_real l = (*Lik + sn * x[i]) * ci;
+            *Lik = l;
+            x[i] = c * x[i] - sn * l;
         }
     }
-    for (j = start; j < nf; ++j) {
-        const int fj = w->free_idx[j];
-        bdq_real *Lj = &w->L[j * 20];
-        const bdq_real s = H[fj * 20 + fj] - bdq_qp_dot(Lj, Lj, j);
-        bdq_real inv;
-        if (!(s > BDQ_R(0.0))) {
+    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+        const bdq_real *src = &w->L[i * 20];
+        bdq_real *dst = &w->L[(i - 1) * 20];
+        for (k = 0; k < p; ++k) {
+            dst[k] = src[k];
+        }
+        for (k = p + 1; k <= i; ++k) {
+            dst[k - 1] = src[k];
+        }
+        w->dinv[i - 1] = w->dinv[i];
+        w->free_idx[i - 1] = w->free_idx[i];
+    }
+    w->nf = nf - 1;
+}
+
+/* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
+ * or where updating would cost more than refactorising, the free list is rebuilt from the last
+ * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
+ * which then sit at the end of the factor) and factorised; otherwise the bounds that became
+ * active are deleted from the factor (rank-1 updates) and the variables that became free are
+ * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
+static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed char *W)
+{
+    int i, p, nf = w->nf, na = 0;
+    if (nf >= 0) {
+        long upd = 0, nnew = nf;
+        int changes = 0;
+        for (p = 0; p < nf; ++p) {
+            if (W[w->free_idx[p]] != 0) {
+                upd += 3L * (nf - p) * nf;
+                --nnew;
+                ++changes;
+            }
+        }
+        for (i = 0; i < 20; ++i) {
+            if (W[i] == 0 && !w->in_free[i]) {
+                ++nnew;
+                upd += nnew * nnew;
+                ++changes;
+            }
+        }
+        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+            for (p = nf - 1; p >= 0; --p) {
+                if (W[w->free_idx[p]] != 0) {
+                    w->in_free[w->free_idx[p]] = 0;
+                    bdq_qp_att_delete(w, p);
+                }
+            }
+            for (i = 20 - 1; i >= 0; --i) {
+                if (W[i] == 0 && !w->in_free[i]) {
+                    w->free_idx[w->nf] = i;
+                    if (bdq_qp_att_factor_row(H, w, w->nf) != 0) {
+                        w->nf = -1;
+                        return -1;
+                    }
+                    w->in_free[i] = 1;
+                    ++w->nf;
+                }
+            }
+            for (i = 20 - 1; i >= 0; --i) {
+                if (W[i] != 0) {
+                    w->active_idx[na++] = i;
+                }
+            }
+            w->na = na;
+            return 0;
+        }
+    }
+    nf = 0;
+    for (i = 20 - 1; i >= 0; --i) {
+        w->in_free[i] = W[i] == 0;
+        if (W[i] == 0) {
+            w->free_idx[nf++] = i;
+        } else {
+            w->active_idx[na++] = i;
+        }
+    }
+    w->na = na;
+    for (p = 0; p + 2 <= nf; p += 2) {
+        if (bdq_qp_att_factor_pair(H, w, p) != 0) {
+            w->nf = -1;
             return -1;
         }
-        Lj[j] = bdq_sqrt(s);
-        inv = BDQ_R(1.0) / Lj[j];
-        for (i = j + 1; i < nf; ++i) {
-            bdq_real *Li = &w->L[i * 20];
-            Li[j] = (H[w->free_idx[i] * 20 + fj] - bdq_qp_dot(Li, Lj, j)) * inv;
-        }
     }
+    if (p < nf && bdq_qp_att_factor_row(H, w, p) != 0) {
+        w->nf = -1;
+        return -1;
+    }
+    w->nf = nf;
     return 0;
 }
 
@@ -64,11 +217,11 @@ static void bdq_qp_att_backsolve(const bdq_qp_att_work *w, int nf, bdq_real *b)
     int i, k;
     for (i = 0; i < nf; ++i) {            /* L y = b: rows of L */
         const bdq_real *Li = &w->L[i * 20];
-        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) / Li[i];
+        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) * w->dinv[i];
     }
     for (i = nf - 1; i >= 0; --i) {       /* L' x = y: columns of L' = rows of L */
         const bdq_real *Li = &w->L[i * 20];
-        const bdq_real xi = b[i] / Li[i];
+        const bdq_real xi = b[i] * w->dinv[i];
         b[i] = xi;
         for (k = 0; k < i; ++k) {
             b[k] -= Li[k] * xi;
@@ -83,39 +236,6 @@ static void bdq_qp_att_gradient(const bdq_real *H, const bdq_real *g, const bdq_
     for (i = 0; i < 20; ++i) {
         grad[i] = g[i] + bdq_qp_dot(&H[i * 20], z, 20);
     }
-}
-
-/* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
- * unchanged from the previous list (the factor rows that can be kept for the same H).
- * The list runs from the last variable to the first: in an MPC the bounds that switch are
- * mostly those of the early stages, which then sit at the end of the factor, so a change
- * refactorises only the tail (measured on the closed-loop QPs: worst case -24 % attitude,
- * -29 % position, bench/RESULTS.md). */
-static int bdq_qp_att_free_list(bdq_qp_att_work *w, const signed char *W, int *same_prefix)
-{
-    int i, nf = 0, na = 0, same = -1;
-    for (i = 20 - 1; i >= 0; --i) {
-        if (W[i] == 0) {
-            if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
-                same = nf;
-            }
-            w->free_idx[nf++] = i;
-        } else {
-            w->active_idx[na++] = i;
-        }
-    }
-    if (same < 0) {   /* every free index unchanged: all of the shorter list is kept */
-        same = nf < w->nf ? nf : w->nf;
-    }
-    if (same < 0) {   /* no factorisation to keep */
-        same = 0;
-    }
-    w->nf = nf;
-    w->na = na;
-    if (same_prefix) {
-        *same_prefix = same;
-    }
-    return nf;
 }
 
 /* Every return of a solution passes here: a non-finite iterate (data near overflow, e.g. g
@@ -171,8 +291,19 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             W[i] = 0;
         }
     }
-    for (i = 0; i < 400; ++i) {
-        if (!bdq_isfinite(H[i])) {
+    {
+        /* H finite: x - x is 0 for a finite x and NaN for an infinite or NaN one, so the sum is 0
+         * (finite) exactly when every entry is finite (no overflow whatever the magnitudes); 3 instead
+         * of 7 instructions per entry on the Cortex-M7 */
+        bdq_real h0 = BDQ_R(0.0), h1 = BDQ_R(0.0);
+        for (i = 0; i + 2 <= 400; i += 2) {
+            h0 += H[i] - H[i];
+            h1 += H[i + 1] - H[i + 1];
+        }
+        for (; i < 400; ++i) {
+            h0 += H[i] - H[i];
+        }
+        if (!bdq_isfinite(h0 + h1)) {
             for (k = 0; k < 20; ++k) {
                 z[k] = bdq_clamp(BDQ_R(0.0), lb[k], ub[k]);
                 W[k] = 0;
@@ -194,14 +325,10 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 z[i] = ub[i];
             }
         }
-        {
-            int keep;
-            nf = bdq_qp_att_free_list(w, W, &keep);
-            if (bdq_qp_att_factor(H, w, nf, keep) != 0) {
-                w->nf = -1;
-                break;   /* cannot happen for SPD H; the primal phase reports it */
-            }
+        if (bdq_qp_att_sync(H, w, W) != 0) {
+            break;   /* cannot happen for SPD H; the primal phase reports it */
         }
+        nf = w->nf;
         for (k = 0; k < nf; ++k) {           /* rhs = -(g_F + H_FA z_A) */
             const int fi = w->free_idx[k];
             const bdq_real *Hi = &H[fi * 20];
@@ -215,7 +342,10 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         for (k = 0; k < nf; ++k) {
             z[w->free_idx[k]] = w->p[k];
         }
-        bdq_qp_att_gradient(H, g, z, w->grad);
+        for (k = 0; k < w->na; ++k) {         /* multipliers of the active bounds only */
+            i = w->active_idx[k];
+            w->grad[i] = g[i] + bdq_qp_dot(&H[i * 20], z, 20);
+        }
         for (i = 0; i < 20; ++i) {
             signed char Wn = W[i];
             if (!(lb[i] < ub[i])) {
@@ -298,17 +428,13 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 W[rel] = 0;
                 at_face_minimum = 0;
             }
-            {
-                int keep;
-                nf = bdq_qp_att_free_list(w, W, &keep);
-                if (bdq_qp_att_factor(H, w, nf, keep) != 0) {
-                    w->nf = -1;
-                    if (iterations) {
-                        *iterations = it;
-                    }
-                    return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
+            if (bdq_qp_att_sync(H, w, W) != 0) {
+                if (iterations) {
+                    *iterations = it;
                 }
+                return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
             }
+            nf = w->nf;
             for (k = 0; k < nf; ++k) {
                 w->p[k] = -w->grad[w->free_idx[k]];
             }
@@ -355,34 +481,187 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
 
-/* Cholesky of H restricted to the free indices (lower triangle, stride n), from row `start`
- * on: rows before it depend only on the free indices before it, which the caller checked are
- * unchanged since the last factorisation of this H. 0 ok, -1 not PD. */
-static int bdq_qp_pos_factor(const bdq_real *H, bdq_qp_pos_work *w, int nf, int start)
+/* Row r of the Cholesky factor of H restricted to the free list (lower triangle, stride n),
+ * the rows before it being final: L[r][j] for j < r and the diagonal (its inverse in dinv).
+ * 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_row(const bdq_real *H, bdq_qp_pos_work *w, int r)
 {
-    int i, j;
-    for (j = 0; j < start; ++j) {       /* finish the kept columns for the new rows */
-        const bdq_real inv = BDQ_R(1.0) / w->L[j * 60 + j];
-        for (i = start; i < nf; ++i) {
-            bdq_real *Li = &w->L[i * 60];
-            Li[j] = (H[w->free_idx[i] * 60 + w->free_idx[j]] - bdq_qp_dot(Li, &w->L[j * 60], j)) * inv;
+    const bdq_real *Hr = &H[w->free_idx[r] * 60];
+    bdq_real *Lr = &w->L[r * 60];
+    bdq_real s;
+    int j;
+    for (j = 0; j < r; ++j) {
+        Lr[j] = (Hr[w->free_idx[j]] - bdq_qp_dot(Lr, &w->L[j * 60], j)) * w->dinv[j];
+    }
+    s = Hr[w->free_idx[r]] - bdq_qp_dot(Lr, Lr, r);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    Lr[r] = bdq_sqrt(s);
+    w->dinv[r] = BDQ_R(1.0) / Lr[r];
+    return 0;
+}
+
+/* Rows r and r + 1 of the factor at once (the rows before r being final): the dot products
+ * of both rows with row j of L share its loads, and run inline (no call per entry): the
+ * factorisation from scratch costs about 30 % fewer instructions than row by row on the
+ * Cortex-M7 (measured: bench/RESULTS.md). 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_pair(const bdq_real *H, bdq_qp_pos_work *w, int r)
+{
+    const bdq_real *Ha = &H[w->free_idx[r] * 60], *Hb = &H[w->free_idx[r + 1] * 60];
+    bdq_real *La = &w->L[r * 60], *Lb = &w->L[(r + 1) * 60];
+    bdq_real s;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 60];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), b0 = BDQ_R(0.0), b1 = BDQ_R(0.0);
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += La[k] * l0;
+            a1 += La[k + 1] * l1;
+            b0 += Lb[k] * l0;
+            b1 += Lb[k + 1] * l1;
+        }
+        if (k < j) {
+            a0 += La[k] * Lj[k];
+            b0 += Lb[k] * Lj[k];
+        }
+        La[j] = (Ha[fj] - (a0 + a1)) * w->dinv[j];
+        Lb[j] = (Hb[fj] - (b0 + b1)) * w->dinv[j];
+    }
+    s = Ha[w->free_idx[r]] - bdq_qp_dot(La, La, r);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    La[r] = bdq_sqrt(s);
+    w->dinv[r] = BDQ_R(1.0) / La[r];
+    Lb[r] = (Hb[w->free_idx[r]] - bdq_qp_dot(Lb, La, r)) * w->dinv[r];
+    s = Hb[w->free_idx[r + 1]] - bdq_qp_dot(Lb, Lb, r + 1);
+    if (!(s > BDQ_R(0.0))) {
+        return -1;
+    }
+    Lb[r + 1] = bdq_sqrt(s);
+    w->dinv[r + 1] = BDQ_R(1.0) / Lb[r + 1];
+    return 0;
+}
+
+/* Remove free position p from the factor: the rows below it keep their first p entries; the
+ * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
+ * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
+ * squeezed out. O((nf - p) nf). */
+static void bdq_qp_pos_delete(bdq_qp_pos_work *w, int p)
+{
+    const int nf = w->nf;
+    bdq_real x[60];
+    int i, k;
+    for (i = p + 1; i < nf; ++i) {
+        x[i] = w->L[i * 60 + p];
+    }
+    for (k = p + 1; k < nf; ++k) {
+        bdq_real *Lk = &w->L[k * 60];
+        const bdq_real a = Lk[k], b = x[k];
+        const bdq_real r = bdq_sqrt(a * a + b * b);
+        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        Lk[k] = r;
+        w->dinv[k] = BDQ_R(1.0) / r;
+        for (i = k + 1; i < nf; ++i) {
+            bdq_real *Lik = &w->L[i * 60 + k];
+            const bdq_real l = (*Lik + sn * x[i]) * ci;
+            *Lik = l;
+            x[i] = c * x[i] - sn * l;
         }
     }
-    for (j = start; j < nf; ++j) {
-        const int fj = w->free_idx[j];
-        bdq_real *Lj = &w->L[j * 60];
-        const bdq_real s = H[fj * 60 + fj] - bdq_qp_dot(Lj, Lj, j);
-        bdq_real inv;
-        if (!(s > BDQ_R(0.0))) {
+    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+        const bdq_real *src = &w->L[i * 60];
+        bdq_real *dst = &w->L[(i - 1) * 60];
+        for (k = 0; k < p; ++k) {
+            dst[k] = src[k];
+        }
+        for (k = p + 1; k <= i; ++k) {
+            dst[k - 1] = src[k];
+        }
+        w->dinv[i - 1] = w->dinv[i];
+        w->free_idx[i - 1] = w->free_idx[i];
+    }
+    w->nf = nf - 1;
+}
+
+/* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
+ * or where updating would cost more than refactorising, the free list is rebuilt from the last
+ * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
+ * which then sit at the end of the factor) and factorised; otherwise the bounds that became
+ * active are deleted from the factor (rank-1 updates) and the variables that became free are
+ * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
+static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed char *W)
+{
+    int i, p, nf = w->nf, na = 0;
+    if (nf >= 0) {
+        long upd = 0, nnew = nf;
+        int changes = 0;
+        for (p = 0; p < nf; ++p) {
+            if (W[w->free_idx[p]] != 0) {
+                upd += 3L * (nf - p) * nf;
+                --nnew;
+                ++changes;
+            }
+        }
+        for (i = 0; i < 60; ++i) {
+            if (W[i] == 0 && !w->in_free[i]) {
+                ++nnew;
+                upd += nnew * nnew;
+                ++changes;
+            }
+        }
+        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+            for (p = nf - 1; p >= 0; --p) {
+                if (W[w->free_idx[p]] != 0) {
+                    w->in_free[w->free_idx[p]] = 0;
+                    bdq_qp_pos_delete(w, p);
+                }
+            }
+            for (i = 60 - 1; i >= 0; --i) {
+                if (W[i] == 0 && !w->in_free[i]) {
+                    w->free_idx[w->nf] = i;
+                    if (bdq_qp_pos_factor_row(H, w, w->nf) != 0) {
+                        w->nf = -1;
+                        return -1;
+                    }
+                    w->in_free[i] = 1;
+                    ++w->nf;
+                }
+            }
+            for (i = 60 - 1; i >= 0; --i) {
+                if (W[i] != 0) {
+                    w->active_idx[na++] = i;
+                }
+            }
+            w->na = na;
+            return 0;
+        }
+    }
+    nf = 0;
+    for (i = 60 - 1; i >= 0; --i) {
+        w->in_free[i] = W[i] == 0;
+        if (W[i] == 0) {
+            w->free_idx[nf++] = i;
+        } else {
+            w->active_idx[na++] = i;
+        }
+    }
+    w->na = na;
+    for (p = 0; p + 2 <= nf; p += 2) {
+        if (bdq_qp_pos_factor_pair(H, w, p) != 0) {
+            w->nf = -1;
             return -1;
         }
-        Lj[j] = bdq_sqrt(s);
-        inv = BDQ_R(1.0) / Lj[j];
-        for (i = j + 1; i < nf; ++i) {
-            bdq_real *Li = &w->L[i * 60];
-            Li[j] = (H[w->free_idx[i] * 60 + fj] - bdq_qp_dot(Li, Lj, j)) * inv;
-        }
     }
+    if (p < nf && bdq_qp_pos_factor_row(H, w, p) != 0) {
+        w->nf = -1;
+        return -1;
+    }
+    w->nf = nf;
     return 0;
 }
 
@@ -392,11 +671,11 @@ static void bdq_qp_pos_backsolve(const bdq_qp_pos_work *w, int nf, bdq_real *b)
     int i, k;
     for (i = 0; i < nf; ++i) {            /* L y = b: rows of L */
         const bdq_real *Li = &w->L[i * 60];
-        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) / Li[i];
+        b[i] = (b[i] - bdq_qp_dot(Li, b, i)) * w->dinv[i];
     }
     for (i = nf - 1; i >= 0; --i) {       /* L' x = y: columns of L' = rows of L */
         const bdq_real *Li = &w->L[i * 60];
-        const bdq_real xi = b[i] / Li[i];
+        const bdq_real xi = b[i] * w->dinv[i];
         b[i] = xi;
         for (k = 0; k < i; ++k) {
             b[k] -= Li[k] * xi;
@@ -411,39 +690,6 @@ static void bdq_qp_pos_gradient(const bdq_real *H, const bdq_real *g, const bdq_
     for (i = 0; i < 60; ++i) {
         grad[i] = g[i] + bdq_qp_dot(&H[i * 60], z, 60);
     }
-}
-
-/* Rebuild the free and active index lists; *same_prefix = how many leading free indices are
- * unchanged from the previous list (the factor rows that can be kept for the same H).
- * The list runs from the last variable to the first: in an MPC the bounds that switch are
- * mostly those of the early stages, which then sit at the end of the factor, so a change
- * refactorises only the tail (measured on the closed-loop QPs: worst case -24 % attitude,
- * -29 % position, bench/RESULTS.md). */
-static int bdq_qp_pos_free_list(bdq_qp_pos_work *w, const signed char *W, int *same_prefix)
-{
-    int i, nf = 0, na = 0, same = -1;
-    for (i = 60 - 1; i >= 0; --i) {
-        if (W[i] == 0) {
-            if (same < 0 && (nf >= w->nf || w->free_idx[nf] != i)) {
-                same = nf;
-            }
-            w->free_idx[nf++] = i;
-        } else {
-            w->active_idx[na++] = i;
-        }
-    }
-    if (same < 0) {   /* every free index unchanged: all of the shorter list is kept */
-        same = nf < w->nf ? nf : w->nf;
-    }
-    if (same < 0) {   /* no factorisation to keep */
-        same = 0;
-    }
-    w->nf = nf;
-    w->na = na;
-    if (same_prefix) {
-        *same_prefix = same;
-    }
-    return nf;
 }
 
 /* Every return of a solution passes here: a non-finite iterate (data near overflow, e.g. g
@@ -499,8 +745,19 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
             W[i] = 0;
         }
     }
-    for (i = 0; i < 3600; ++i) {
-        if (!bdq_isfinite(H[i])) {
+    {
+        /* H finite: x - x is 0 for a finite x and NaN for an infinite or NaN one, so the sum is 0
+         * (finite) exactly when every entry is finite (no overflow whatever the magnitudes); 3 instead
+         * of 7 instructions per entry on the Cortex-M7 */
+        bdq_real h0 = BDQ_R(0.0), h1 = BDQ_R(0.0);
+        for (i = 0; i + 2 <= 3600; i += 2) {
+            h0 += H[i] - H[i];
+            h1 += H[i + 1] - H[i + 1];
+        }
+        for (; i < 3600; ++i) {
+            h0 += H[i] - H[i];
+        }
+        if (!bdq_isfinite(h0 + h1)) {
             for (k = 0; k < 60; ++k) {
                 z[k] = bdq_clamp(BDQ_R(0.0), lb[k], ub[k]);
                 W[k] = 0;
@@ -522,14 +779,10 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 z[i] = ub[i];
             }
         }
-        {
-            int keep;
-            nf = bdq_qp_pos_free_list(w, W, &keep);
-            if (bdq_qp_pos_factor(H, w, nf, keep) != 0) {
-                w->nf = -1;
-                break;   /* cannot happen for SPD H; the primal phase reports it */
-            }
+        if (bdq_qp_pos_sync(H, w, W) != 0) {
+            break;   /* cannot happen for SPD H; the primal phase reports it */
         }
+        nf = w->nf;
         for (k = 0; k < nf; ++k) {           /* rhs = -(g_F + H_FA z_A) */
             const int fi = w->free_idx[k];
             const bdq_real *Hi = &H[fi * 60];
@@ -543,7 +796,10 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         for (k = 0; k < nf; ++k) {
             z[w->free_idx[k]] = w->p[k];
         }
-        bdq_qp_pos_gradient(H, g, z, w->grad);
+        for (k = 0; k < w->na; ++k) {         /* multipliers of the active bounds only */
+            i = w->active_idx[k];
+            w->grad[i] = g[i] + bdq_qp_dot(&H[i * 60], z, 60);
+        }
         for (i = 0; i < 60; ++i) {
             signed char Wn = W[i];
             if (!(lb[i] < ub[i])) {
@@ -626,17 +882,13 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                 W[rel] = 0;
                 at_face_minimum = 0;
             }
-            {
-                int keep;
-                nf = bdq_qp_pos_free_list(w, W, &keep);
-                if (bdq_qp_pos_factor(H, w, nf, keep) != 0) {
-                    w->nf = -1;
-                    if (iterations) {
-                        *iterations = it;
-                    }
-                    return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
+            if (bdq_qp_pos_sync(H, w, W) != 0) {
+                if (iterations) {
+                    *iterations = it;
                 }
+                return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_NOT_CONVEX);
             }
+            nf = w->nf;
             for (k = 0; k < nf; ++k) {
                 w->p[k] = -w->grad[w->free_idx[k]];
             }
