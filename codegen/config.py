@@ -155,12 +155,13 @@ class AttitudeMpcSpec:
     dt_s: float
     q_b3: tuple
     q_omega: tuple
-    r_torque: tuple
+    r_accel: tuple                # weight on the angular acceleration the torque gives: R = r_accel / I_ii^2
     p_b3: tuple
     p_omega: tuple
-    torque_max_N_m: tuple
+    torque_max_fraction: float    # eq. (14): this fraction of the rotors' bidirectional torque envelope
     torque_floor_fraction: float  # eq. (14) per tick: the rotor envelope at T_d, at least this x max
-    envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (not in flips)
+    envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (0: never)
+    collective_keep_fraction: float  # else: the box the rotors give keeping min(T_d, this x m g) (0: fixed box)
     max_iterations: int
 
 
@@ -170,11 +171,11 @@ class PositionMpcSpec:
     dt_s: float
     q_pos: tuple
     q_vel: tuple
-    r_force: tuple
+    r_accel: tuple                # weight on the acceleration the force gives: R = r_accel / m^2
     p_pos: tuple
     p_vel: tuple
-    accel_min_body_m_s2: tuple
-    accel_max_body_m_s2: tuple
+    accel_max_body_xy_m_s2: tuple  # eq. (10) in body x, y: +-this
+    collective_fraction: float    # eq. (10) in body z: this fraction of what the four rotors give
     bound_frame_max_tilt_deg: float  # above this tilt error, (10) uses R_d instead of R
     max_iterations: int
 
@@ -186,10 +187,17 @@ class YawSpec:
     torque_max_N_m: float
 
 
+SWITCHING_RULES = ("paper", "authority")
+
+
 @dataclass(frozen=True)
 class SwitchingSpec:
-    eso_threshold_rad_s2: float
-    motor_speed_fraction: float
+    rule: str                       # "paper" | "authority"
+    eso_threshold_fraction: float   # paper: ESO tilt acceleration above this x the vehicle's authority
+    motor_speed_fraction: float     # ... AND a motor above this x max speed
+    authority_fraction: float       # authority: the usable fraction of the torque at the commanded collective
+    authority_tilt_limit_deg: float  # ... flip when the tilt is predicted to pass this (or cannot be stopped)
+    authority_window_s: float       # ... held this long
     lockout_s: float
     enabled: bool
 
@@ -243,6 +251,46 @@ class ControllerConfig:
         if not self.rotor.reversible:
             return 0.0
         return self.rotor.thrust_coeff_neg_N_s2 * self.rotor.max_speed_rad_s ** 2
+
+    def tilt_torque_envelope_N_m(self) -> np.ndarray:
+        """(tau_x, tau_y) the rotors can give at all, either sign (the smaller of the two), any
+        collective: max over h_i in [-h_neg, h_pos] of sum_i M[axis, i] h_i. Each rotor at the
+        end of its range that its lever arm picks (the optimum of that LP is at a vertex)."""
+        M = self.allocation_matrix()
+        hi, lo = self.max_thrust_pos_N(), -self.max_thrust_neg_N()
+        out = []
+        for ax in range(2):
+            row = M[ax]
+            up = float(np.sum(np.where(row > 0, row * hi, row * lo)))
+            down = float(-np.sum(np.where(row > 0, row * lo, row * hi)))
+            out.append(min(up, down))
+        return np.array(out)
+
+    def tilt_torque_max_N_m(self) -> np.ndarray:
+        """The torque box (14): attitude_mpc.torque_max_fraction of the envelope."""
+        return self.attitude_mpc.torque_max_fraction * self.tilt_torque_envelope_N_m()
+
+    def tilt_accel_authority_rad_s2(self) -> float:
+        """The smaller of the two tilt axes' angular acceleration at the full envelope."""
+        env = self.tilt_torque_envelope_N_m()
+        J = self.vehicle.inertia
+        return float(min(env[0] / J[0, 0], env[1] / J[1, 1]))
+
+    def eso_threshold_rad_s2(self) -> float:
+        """The paper rule's ESO threshold in rad/s^2 on this vehicle."""
+        return self.switching.eso_threshold_fraction * self.tilt_accel_authority_rad_s2()
+
+    def collective_range_N(self) -> tuple[float, float]:
+        """Body-z force bounds of eq. (10): collective_fraction of the four rotors' range."""
+        f = self.position_mpc.collective_fraction
+        return -4.0 * f * self.max_thrust_neg_N(), 4.0 * f * self.max_thrust_pos_N()
+
+    def position_force_bounds_N(self) -> tuple[tuple, tuple]:
+        """Body-frame force bounds (10): m a_xy and the collective range."""
+        m = self.vehicle.mass_kg
+        ax, ay = self.position_mpc.accel_max_body_xy_m_s2
+        lo_z, hi_z = self.collective_range_N()
+        return (-m * ax, -m * ay, lo_z), (m * ax, m * ay, hi_z)
 
     def codegen_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -322,11 +370,12 @@ def _read(doc: dict) -> dict:
         _int(t, s, "horizon", 1, 200),
         _num(t, s, "dt_s", 1e-5, 1.0),
         _vec(t, s, "q_b3", 3, 0.0, 1e9), _vec(t, s, "q_omega", 2, 0.0, 1e9),
-        _vec(t, s, "r_torque", 2, 0.0, 1e9, lo_open=True),
+        _vec(t, s, "r_accel", 2, 0.0, 1e9, lo_open=True),
         _vec(t, s, "p_b3", 3, 0.0, 1e9), _vec(t, s, "p_omega", 2, 0.0, 1e9),
-        _vec(t, s, "torque_max_N_m", 2, 0.0, 1e4, lo_open=True),
+        _num(t, s, "torque_max_fraction", 0.0, 1.0, lo_open=True),
         _num(t, s, "torque_floor_fraction", 0.0, 1.0),
         _num(t, s, "envelope_below_tilt_deg", 0.0, 180.0),
+        _num(t, s, "collective_keep_fraction", 0.0, 1.0),
         _int(t, s, "max_iterations", 1, 10000))
 
     s = "position_mpc"; t = _section(doc, s)
@@ -335,10 +384,10 @@ def _read(doc: dict) -> dict:
         _int(t, s, "horizon", 1, 200),
         _num(t, s, "dt_s", 1e-4, 10.0),
         _vec(t, s, "q_pos", 3, 0.0, 1e9), _vec(t, s, "q_vel", 3, 0.0, 1e9),
-        _vec(t, s, "r_force", 3, 0.0, 1e9, lo_open=True),
+        _vec(t, s, "r_accel", 3, 0.0, 1e9, lo_open=True),
         _vec(t, s, "p_pos", 3, 0.0, 1e9), _vec(t, s, "p_vel", 3, 0.0, 1e9),
-        _vec(t, s, "accel_min_body_m_s2", 3, -1000.0, 1000.0),
-        _vec(t, s, "accel_max_body_m_s2", 3, -1000.0, 1000.0),
+        _vec(t, s, "accel_max_body_xy_m_s2", 2, 0.0, 1000.0, lo_open=True),
+        _num(t, s, "collective_fraction", 0.0, 1.0, lo_open=True),
         _num(t, s, "bound_frame_max_tilt_deg", 0.0, 180.0),
         _int(t, s, "max_iterations", 1, 10000))
 
@@ -349,9 +398,16 @@ def _read(doc: dict) -> dict:
 
     s = "switching"; t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(SwitchingSpec)})
+    rule = _get(t, s, "rule")
+    if rule not in SWITCHING_RULES:
+        raise ConfigError(f"{s}.rule: {rule!r} is not one of {', '.join(SWITCHING_RULES)}")
     out[s] = SwitchingSpec(
-        _num(t, s, "eso_threshold_rad_s2", 0.0, 1e6, lo_open=True),
+        rule,
+        _num(t, s, "eso_threshold_fraction", 0.0, 100.0, lo_open=True),
         _num(t, s, "motor_speed_fraction", 0.0, 1.0, lo_open=True),
+        _num(t, s, "authority_fraction", 0.0, 1.0, lo_open=True),
+        _num(t, s, "authority_tilt_limit_deg", 0.0, 180.0, lo_open=True),
+        _num(t, s, "authority_window_s", 0.0, 1.0),
         _num(t, s, "lockout_s", 0.0, 100.0),
         _bool(t, s, "enabled"))
 
@@ -378,10 +434,6 @@ def _cross_checks(c: ControllerConfig) -> None:
     if abs(pos.dt_s - pos_period) > 1e-12 * max(1.0, pos_period):
         raise ConfigError(f"position_mpc.dt_s: {pos.dt_s} must equal control.position_every_n_ticks / "
                           f"control.attitude_rate_hz = {pos_period}")
-    for i in range(3):
-        if pos.accel_min_body_m_s2[i] >= pos.accel_max_body_m_s2[i]:
-            raise ConfigError(f"position_mpc.accel_min_body_m_s2: entry {i} must be below "
-                              f"accel_max_body_m_s2[{i}]")
     if lkt.h0_s < lkt.step_s * (1.0 - 1e-12):
         raise ConfigError(f"lkt.h0_s: {lkt.h0_s} must be >= lkt.step_s ({lkt.step_s}) for fhan to settle")
     M = c.allocation_matrix()
@@ -390,9 +442,12 @@ def _cross_checks(c: ControllerConfig) -> None:
                           "(check positions and vehicle.motor_spin)")
     if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
-    if pos.accel_min_body_m_s2[2] < 0 and not c.rotor.reversible:
-        raise ConfigError("position_mpc.accel_min_body_m_s2: body-z entry must be >= 0 when "
-                          "rotor.reversible is false")
+    if c.collective_range_N()[1] <= c.vehicle.mass_kg * GRAVITY_M_S2:
+        raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift "
+                          "vehicle.mass_kg")
+    if lkt.r_rad_s2 > c.tilt_accel_authority_rad_s2():
+        raise ConfigError(f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "
+                          f"({c.tilt_accel_authority_rad_s2():.1f} rad/s^2 at the full torque envelope)")
     # the LKT must reach the end of a full flip within its capacity
     from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
     n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)

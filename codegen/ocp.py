@@ -28,6 +28,7 @@ Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
     x = (p, v), u = f_b = R0^T u_tran (force in the body frame at the solve time),
     a = (R0 f_b + f_xi)/m + g,  p+ = p + dt v + dt^2/2 a,  v+ = v + dt a,
     m a_min <= f_b <= m a_max                                   (eq. 10, exactly)
+  (x, y: +-accel_max_body_xy_m_s2; z: collective_fraction of the rotors' range)
     L_k = |p_ref - p|^2_Qp + |v_ref - v|^2_Qv + |R0 f_b - u_ff|^2_Qut,  u_ff = m g e_z - f_xi
   (weighting the deviation from the hover force removes the offset the bare |u_tran|^2 gives).
 """
@@ -199,7 +200,11 @@ def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
     dt = a.dt_s
     I = ca.DM(cfg.vehicle.inertia)
     Iinv = ca.DM(np.linalg.inv(cfg.vehicle.inertia))
-    Qb, Qw, Ru = _weights(a.q_b3), _weights(a.q_omega), _weights(a.r_torque)
+    # the input weight is on the angular acceleration the torque gives (|I^-1 u|^2 r_accel): the
+    # same weights give the same closed loop on any inertia
+    J = np.asarray(cfg.vehicle.inertia)
+    Qb, Qw = _weights(a.q_b3), _weights(a.q_omega)
+    Ru = _weights([a.r_accel[i] / J[i, i] ** 2 for i in range(2)])
     Pb, Pw = _weights(a.p_b3), _weights(a.p_omega)
     # motor lag: the torque acting follows the command through exp(-dt / T_m) per stage
     lag = float(np.exp(-dt / cfg.rotor.time_constant_s)) if cfg.rotor.time_constant_s > 0 else 0.0
@@ -221,7 +226,8 @@ def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
     args = [x, u, th, P]
     return LtvOcp(
         name="att", nx=7, nu=2, horizon=a.horizon, n_stage_param=5, n_solve_param=8, dt_s=dt,
-        u_lb=tuple(-t for t in a.torque_max_N_m), u_ub=tuple(a.torque_max_N_m),
+        u_lb=tuple(-float(t) for t in cfg.tilt_torque_max_N_m()),
+        u_ub=tuple(float(t) for t in cfg.tilt_torque_max_N_m()),
         dynamics=ca.Function("att_f", args, [x_next]),
         stage_cost=ca.Function("att_L", args, [L]),
         terminal_cost=ca.Function("att_LN", [x, th, P], [LN]),
@@ -233,7 +239,8 @@ def position_ocp(cfg: ControllerConfig) -> LtvOcp:
     dt = c.dt_s
     m = cfg.vehicle.mass_kg
     g = ca.DM([0.0, 0.0, -GRAVITY_M_S2])
-    Qp, Qv, Qu = _weights(c.q_pos), _weights(c.q_vel), _weights(c.r_force)
+    # the input weight is on the acceleration the force gives (r_accel / m^2 per N^2)
+    Qp, Qv, Qu = _weights(c.q_pos), _weights(c.q_vel), _weights([r / (m * m) for r in c.r_accel])
     Pp, Pv = _weights(c.p_pos), _weights(c.p_vel)
 
     x = ca.SX.sym("x", 6); u = ca.SX.sym("u", 3)
@@ -252,7 +259,8 @@ def position_ocp(cfg: ControllerConfig) -> LtvOcp:
     args = [x, u, th, P]
     return LtvOcp(
         name="pos", nx=6, nu=3, horizon=c.horizon, n_stage_param=6, n_solve_param=12, dt_s=dt,
-        u_lb=tuple(m * a for a in c.accel_min_body_m_s2), u_ub=tuple(m * a for a in c.accel_max_body_m_s2),
+        u_lb=tuple(float(f) for f in cfg.position_force_bounds_N()[0]),
+        u_ub=tuple(float(f) for f in cfg.position_force_bounds_N()[1]),
         dynamics=ca.Function("pos_f", args, [x_next]),
         stage_cost=ca.Function("pos_L", args, [L]),
         terminal_cost=ca.Function("pos_LN", [x, th, P], [LN]),

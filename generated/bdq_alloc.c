@@ -73,6 +73,31 @@ void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq
     }
 }
 
+bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int reversible)
+{
+    bdq_real lo, hi, t_lo = -BDQ_R(1e30), t_hi = BDQ_R(1e30), T, lam = BDQ_R(1e30);
+    int i;
+    bdq_alloc_limits(reversible, &lo, &hi);
+    for (i = 0; i < 4; ++i) {
+        const bdq_real v = bdq_alloc_Minv[i * 4 + 3];
+        t_lo = lo / v > t_lo ? lo / v : t_lo;
+        t_hi = hi / v < t_hi ? hi / v : t_hi;
+    }
+    T = bdq_clamp(bdq_isfinite(T_N) ? T_N : BDQ_R(0.0), t_lo, t_hi);
+    for (i = 0; i < 4; ++i) {
+        const bdq_real a = bdq_alloc_Minv[i * 4 + 0] * dir[0] + bdq_alloc_Minv[i * 4 + 1] * dir[1];
+        const bdq_real base = T * bdq_alloc_Minv[i * 4 + 3];
+        bdq_real l = BDQ_R(1e30);
+        if (a > BDQ_R(0.0)) {
+            l = (hi - base) / a;
+        } else if (a < BDQ_R(0.0)) {
+            l = (lo - base) / a;
+        }
+        lam = l < lam ? l : lam;
+    }
+    return lam > BDQ_R(0.0) ? lam : BDQ_R(0.0);
+}
+
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw)
 {

@@ -23,6 +23,10 @@ void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
 /* Tilt torque each axis can get alone at collective T (clamped to what the rotors can give),
  * yaw zero: tau_x in [lo[0], hi[0]], tau_y in [lo[1], hi[1]] (lo <= 0 <= hi). */
 void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
+/* The largest tilt torque magnitude the rotors give along the unit direction dir (tau_x, tau_y)
+ * at collective T (clamped as above), yaw zero: max lambda with M^-1 (lambda dir, 0, T) inside
+ * the rotor range (0 if T alone leaves no room). */
+bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int reversible);
 /* Allocate u_req with the saturation priority. Writes the motor speeds, the u_flat they give
  * (u_applied = M h) and the scales kept (alpha tilt, beta yaw; 1 = unsaturated). Non-finite
  * request entries count as 0. Returns BDQ_DEGRADED if any request entry was non-finite. */

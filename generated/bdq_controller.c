@@ -11,6 +11,10 @@ void bdq_params_default(bdq_params *p)
     p->switching.eso_threshold_rad_s2 = BDQ_SWITCH_ESO_THRESHOLD_RAD_S2;
     p->switching.motor_speed_fraction = BDQ_SWITCH_MOTOR_FRACTION;
     p->switching.lockout_s = BDQ_SWITCH_LOCKOUT_S;
+    p->switching.rule = BDQ_SWITCH_RULE_DEFAULT;
+    p->switching.authority_fraction = BDQ_SWITCH_AUTHORITY_FRACTION;
+    p->switching.authority_tilt_limit_rad = BDQ_SWITCH_AUTHORITY_TILT_LIMIT_RAD;
+    p->switching.authority_window_s = BDQ_SWITCH_AUTHORITY_WINDOW_S;
     p->eso_bandwidth_rad_s = BDQ_ESO_BANDWIDTH_RAD_S;
     p->force_eso_bandwidth_rad_s = BDQ_ESO_FORCE_BANDWIDTH_RAD_S;
     p->position_external = 0;
@@ -46,6 +50,14 @@ static int bdq_all_finite(const bdq_real *v, int n)
 static int bdq_age_ok(bdq_real age_s, bdq_real timeout_s)
 {
     return bdq_isfinite(age_s) && age_s >= BDQ_R(0.0) && age_s <= timeout_s;
+}
+
+/* The collective the torque box keeps: min(T_d, BDQ_ATT_COLLECTIVE_KEEP_N) in the direction of
+ * T_d (0 with a fixed box: the whole envelope is the rotors' at zero collective). */
+static bdq_real bdq_collective_kept(bdq_real T_N)
+{
+    const bdq_real keep = BDQ_ATT_COLLECTIVE_KEEP_N;
+    return T_N >= BDQ_R(0.0) ? (T_N < keep ? T_N : keep) : (-T_N < keep ? T_N : -keep);
 }
 
 static void bdq_hover_force(bdq_real u[3])
@@ -91,6 +103,9 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->force_eso_started = 0;
     c->unusable_s = BDQ_R(0.0);
     c->tilt_error_rad = BDQ_R(0.0);
+    c->s_last[0] = c->s_last[1] = BDQ_R(0.0);
+    c->s_last[2] = BDQ_R(1.0);
+    c->collective_req_N = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
     c->tick = 0u;
     c->eso_started = 0;
     return BDQ_OK;
@@ -339,9 +354,28 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     {
         const bdq_real zero3[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
+        int lost = 0;
+        if (c->params.eso_enabled && c->params.switching.rule == BDQ_SWITCH_RULE_AUTHORITY) {
+            /* the authority rule: the estimated disturbance against the torque the rotors give
+             * at the collective asked last tick; the tilt error's rate from the last s and
+             * this tick's gyro (s' = s x Omega for a still target) */
+            static const bdq_real J[9] = BDQ_INERTIA_INIT;
+            const bdq_real Jxy[2] = { J[0], J[4] };
+            const bdq_real *sl = c->s_last;
+            const bdq_real sxy = bdq_sqrt(sl[0] * sl[0] + sl[1] * sl[1]);
+            const bdq_real rate = sxy > BDQ_R(1e-3) ? (sl[1] * omega[0] - sl[0] * omega[1]) / sxy
+                                                    : bdq_sqrt(omega[0] * omega[0] + omega[1] * omega[1]);
+            const bdq_real dn = bdq_sqrt(tau_hat[0] * tau_hat[0] + tau_hat[1] * tau_hat[1]);
+            if (dn > BDQ_R(0.0) && bdq_isfinite(dn)) {
+                const bdq_real dir[2] = { -tau_hat[0] / dn, -tau_hat[1] / dn };
+                const bdq_real tau_av = bdq_alloc_tilt_max_along(dir, bdq_collective_kept(c->collective_req_N),
+                                                                 c->params.reversible);
+                lost = bdq_switch_authority(&c->params.switching, tau_hat, tau_av, Jxy, c->tilt_error_rad, rate);
+            }
+        }
         flip = bdq_switch_update(&c->sw, &c->params.switching,
                                       c->params.eso_enabled ? accel : zero3, max_speed,
-                                      c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion);
+                                      c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion, lost);
     }
     if (flip != BDQ_FLIP_NONE) {
         bdq_att_mpc_reset_warm_start(&c->att);
@@ -385,36 +419,28 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     out->tilt_error_rad = bdq_atan2(bdq_sqrt(s[0] * s[0] + s[1] * s[1]), s[2]);
     c->tilt_error_rad = out->tilt_error_rad;
+    for (i = 0; i < 3; ++i) {
+        c->s_last[i] = s[i];
+    }
 
     /* ---- 5. collective T_d = u_tran . b3 (eq. 12), tilt-compensated ---- */
     {
         const bdq_real proj = c->u_tran_N[0] * R[2] + c->u_tran_N[1] * R[5] + c->u_tran_N[2] * R[8];
         const bdq_real uu = bdq_dot3(c->u_tran_N, c->u_tran_N);
         const bdq_real den = proj * proj > uu * BDQ_THRUST_COMP_COS2 ? proj * proj : uu * BDQ_THRUST_COMP_COS2;
-        /* never more than the position MPC's body-z bound: that margin is the tilt headroom */
+        /* within the position MPC's body-z bounds (the rotors' collective range) */
         u_req[3] = bdq_clamp(den > BDQ_R(0.0) ? uu * proj / den : BDQ_R(0.0),
-                             -BDQ_POS_FORCE_MAX_Z_N, BDQ_POS_FORCE_MAX_Z_N);
+                             BDQ_POS_FORCE_MIN_Z_N, BDQ_POS_FORCE_MAX_Z_N);
+        c->collective_req_N = u_req[3];
     }
     /* ---- 6. the torque box (14): near level flight, what the rotors give at T_d (at least
      *         the floor); in flips and large errors the full box ---- */
-    {
-        static const bdq_real tmax[2] = { BDQ_ATT_TORQUE_MAX_X_N_M, BDQ_ATT_TORQUE_MAX_Y_N_M };
-        bdq_real lo[2], hi[2];
-        /* weight 1 below half the threshold, 0 above it, linear between: no switching edge */
-        const bdq_real wgt = bdq_clamp(BDQ_R(2.0) - BDQ_R(2.0) * out->tilt_error_rad / BDQ_ATT_ENVELOPE_BELOW_TILT_RAD,
-                                       BDQ_R(0.0), BDQ_R(1.0));
-        bdq_alloc_tilt_limits(u_req[3], c->params.reversible, lo, hi);
-        for (i = 0; i < 2; ++i) {
-            /* the floor always admits the torque that cancels the estimated disturbance, plus
-             * the floor fraction as margin: a sustained load (a captured sphere) is held */
-            const bdq_real floor_ = bdq_fabs(tau_hat[i]) + BDQ_ATT_TORQUE_FLOOR_FRACTION * tmax[i];
-            lo[i] = wgt * bdq_clamp(lo[i], -tmax[i], -floor_) - (BDQ_R(1.0) - wgt) * tmax[i];
-            hi[i] = wgt * bdq_clamp(hi[i], floor_, tmax[i]) + (BDQ_R(1.0) - wgt) * tmax[i];
-            out->torque_box_N_m[2 * i] = lo[i];
-            out->torque_box_N_m[2 * i + 1] = hi[i];
-        }
-        bdq_att_mpc_set_bounds(&c->att, lo, hi);
-    }
+    /* (attitude_mpc.envelope_below_tilt_deg = collective_keep_fraction = 0: the fixed box, tilt
+     * has priority in the allocator) */
+    out->torque_box_N_m[0] = -BDQ_ATT_TORQUE_MAX_X_N_M;
+    out->torque_box_N_m[1] = BDQ_ATT_TORQUE_MAX_X_N_M;
+    out->torque_box_N_m[2] = -BDQ_ATT_TORQUE_MAX_Y_N_M;
+    out->torque_box_N_m[3] = BDQ_ATT_TORQUE_MAX_Y_N_M;
 
     /* ---- 7. yaw about b3, then the LKT segment and the attitude MPC ---- */
     tau_z = bdq_yaw_torque(R, Rd, omega, tau_hat[2], c->params.yaw_kp_1_s2, c->params.yaw_kd_1_s);

@@ -103,6 +103,8 @@ typedef struct {
     bdq_real motor_cmd_rad_s[4];   /* last command */
     bdq_real unusable_s;           /* time the rate/attitude has been unusable */
     bdq_real tilt_error_rad;       /* last tilt error */
+    bdq_real s_last[3];            /* last reduced attitude s */
+    bdq_real collective_req_N;     /* last collective asked of the allocator */
     uint32_t tick;
     int eso_started;
 } bdq_controller;

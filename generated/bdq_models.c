@@ -164,7 +164,7 @@ void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49],
     Q[34] = w[1];
     Q[41] = w[1];
     Q[48] = w[1];
-    w[12] = BDQ_R(0.4);
+    w[12] = BDQ_R(0.4064450573377848);
     R[0] = w[12];
     R[2] = w[1];
     R[1] = w[1];
@@ -403,7 +403,7 @@ void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz
     Q[34] = w[1];
     Q[41] = w[1];
     Q[48] = w[1];
-    w[12] = BDQ_R(0.4);
+    w[12] = BDQ_R(0.4064450573377848);
     R[0] = w[12];
     R[2] = w[1];
     R[1] = w[1];
@@ -1329,10 +1329,10 @@ void bdq_pos_stage(const bdq_real theta[6], const bdq_real P[12], bdq_real A[36]
     Q[29] = w[1];
     w[1] = BDQ_R(20.0);
     Q[35] = w[1];
-    w[14] = BDQ_R(0.04);
+    w[14] = BDQ_R(0.040075614366729684);
     w[6] = w[14] * w[5];
     w[6] = w[5] * w[6];
-    w[18] = BDQ_R(0.2);
+    w[18] = BDQ_R(0.20037807183364845);
     w[19] = w[18] * w[4];
     w[19] = w[4] * w[19];
     w[6] = w[6] + w[19];
@@ -1623,10 +1623,10 @@ void bdq_pos_stage_nz(const bdq_real theta[6], const bdq_real P[12], bdq_real An
     Q[29] = w[12];
     w[12] = BDQ_R(20.0);
     Q[35] = w[12];
-    w[5] = BDQ_R(0.04);
+    w[5] = BDQ_R(0.040075614366729684);
     w[17] = w[5] * w[4];
     w[17] = w[4] * w[17];
-    w[18] = BDQ_R(0.2);
+    w[18] = BDQ_R(0.20037807183364845);
     w[19] = w[18] * w[3];
     w[19] = w[3] * w[19];
     w[17] = w[17] + w[19];

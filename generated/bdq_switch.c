@@ -7,6 +7,25 @@ void bdq_switch_init(bdq_switch *sw)
     sw->last_request = -1;
     sw->since_flip_s = BDQ_R(1e9);
     sw->flip_count = 0;
+    sw->lost_s = BDQ_R(0.0);
+}
+
+int bdq_switch_authority(const bdq_switch_params *p, const bdq_real tau_hat_xy_N_m[2], bdq_real tau_av_N_m,
+                         const bdq_real inertia_xy_kg_m2[2], bdq_real tilt_rad, bdq_real tilt_rate_rad_s)
+{
+    const bdq_real d = bdq_sqrt(tau_hat_xy_N_m[0] * tau_hat_xy_N_m[0] + tau_hat_xy_N_m[1] * tau_hat_xy_N_m[1]);
+    bdq_real inertia_d, alpha_net;
+    if (!(tilt_rate_rad_s > BDQ_R(0.0)) || !(d > BDQ_R(0.0)) || !bdq_isfinite(d) || !bdq_isfinite(tilt_rad) ||
+        !bdq_isfinite(tau_av_N_m)) {
+        return 0;
+    }
+    inertia_d = (tau_hat_xy_N_m[0] * tau_hat_xy_N_m[0] * inertia_xy_kg_m2[0] +
+                 tau_hat_xy_N_m[1] * tau_hat_xy_N_m[1] * inertia_xy_kg_m2[1]) / (d * d);
+    alpha_net = (p->authority_fraction * tau_av_N_m - d) / inertia_d;
+    if (!(alpha_net > BDQ_R(0.0))) {
+        return 1;
+    }
+    return tilt_rad + tilt_rate_rad_s * tilt_rate_rad_s / (BDQ_R(2.0) * alpha_net) > p->authority_tilt_limit_rad;
 }
 
 /* Rotating the body about axis a moves the (antipodal) target axis s = -e_z along
@@ -24,10 +43,12 @@ static int bdq_switch_torsion(const bdq_real a_x, const bdq_real a_y, bdq_real t
 
 bdq_flip_cause bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, const bdq_real eso_accel_rad_s2[3],
                                  bdq_real max_motor_speed_rad_s, int mode_request,
-                                 const bdq_real flip_axis[2], bdq_real dt_s, bdq_real torsion[2])
+                                 const bdq_real flip_axis[2], bdq_real dt_s, bdq_real torsion[2],
+                                 int authority_lost)
 {
     bdq_flip_cause cause = BDQ_FLIP_NONE;
     sw->since_flip_s += dt_s;
+    sw->lost_s = authority_lost ? sw->lost_s + dt_s : BDQ_R(0.0);
     if (mode_request == BDQ_MODE_NORMAL || mode_request == BDQ_MODE_REVERSED) {
         if (mode_request != sw->last_request) {
             sw->last_request = mode_request;
@@ -42,13 +63,17 @@ bdq_flip_cause bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, con
     if (cause == BDQ_FLIP_NONE && p->enabled && sw->since_flip_s >= p->lockout_s) {
         const bdq_real ax = eso_accel_rad_s2[0], ay = eso_accel_rad_s2[1];
         const bdq_real mag = bdq_sqrt(ax * ax + ay * ay);
-        if (mag > p->eso_threshold_rad_s2 &&
-            max_motor_speed_rad_s > p->motor_speed_fraction * BDQ_MAX_SPEED_RAD_S) {
+        const int fire = p->rule == BDQ_SWITCH_RULE_AUTHORITY
+                             ? (authority_lost && sw->lost_s >= p->authority_window_s)
+                             : (mag > p->eso_threshold_rad_s2 &&
+                                max_motor_speed_rad_s > p->motor_speed_fraction * BDQ_MAX_SPEED_RAD_S);
+        if (fire) {
             cause = BDQ_FLIP_DISTURBANCE;
             (void)bdq_switch_torsion(ax, ay, torsion);
         }
     }
     if (cause != BDQ_FLIP_NONE) {
+        sw->lost_s = BDQ_R(0.0);
         sw->mode = sw->mode == BDQ_MODE_NORMAL ? BDQ_MODE_REVERSED : BDQ_MODE_NORMAL;
         sw->since_flip_s = BDQ_R(0.0);
         sw->flip_count += 1;

@@ -257,10 +257,10 @@ class _Baseline:
     step(...) takes the arguments of sim.controller.Controller.step; mode_request and flip_axis
     are accepted and ignored (no flips), motor_speed_rad_s is checked but not used."""
 
-    def __init__(self, vehicle: VehicleModel, precision: str = "double"):
+    def __init__(self, vehicle: VehicleModel, precision: str = "double", config=None):
         self.vehicle = vehicle
         self.reversible = vehicle.reversible
-        self.alloc = Components(precision)
+        self.alloc = Components(precision, config)   # the allocator generated from `config`
         self._tick = 0
         self._unusable_s = 0.0
         self._sp = (np.zeros(3), np.zeros(3), 0.0)
@@ -418,8 +418,8 @@ class LeeController(_Baseline):
 
     def __init__(self, vehicle: VehicleModel, gains: LeeGains = LeeGains(), *,
                  position_every_n_ticks: int | None = None, feedforward: bool = True,
-                 precision: str = "double"):
-        super().__init__(vehicle, precision)
+                 precision: str = "double", config=None):
+        super().__init__(vehicle, precision, config)
         self.gains = gains
         m = vehicle.mass_kg
         self.k_x = gains.k_x_per_kg * m
@@ -802,8 +802,8 @@ class Px4CascadeController(_Baseline):
 
     def __init__(self, vehicle: VehicleModel, gains: Px4Gains | None = None,
                  position_gains: Px4PositionGains = Px4PositionGains(), *,
-                 position_every_n_ticks: int | None = None, precision: str = "double"):
-        super().__init__(vehicle, precision)
+                 position_every_n_ticks: int | None = None, precision: str = "double", config=None):
+        super().__init__(vehicle, precision, config)
         self.gains = Px4Gains.scaled_to(vehicle) if gains is None else gains
         self.position_gains = position_gains
         self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
@@ -892,11 +892,11 @@ def make_controller(name: str, cfg, *, one_way: bool = False, one_way_base: str 
     if name in ("lee", "px4"):
         vehicle = VehicleModel.from_config(cfg, reversible=False if one_way else None)
         if name == "lee":
-            return LeeController(vehicle, precision=precision)
-        return Px4CascadeController(vehicle, precision=precision)
+            return LeeController(vehicle, precision=precision, config=cfg)
+        return Px4CascadeController(vehicle, precision=precision, config=cfg)
     from sim.controller import Controller
     return Controller(precision, eso=name != "no-eso", flip=name != "no-flip",
-                      reversible=False if one_way else None)
+                      reversible=False if one_way else None, config=cfg)
 
 
 __all__ = ["LeeController", "LeeGains", "Px4CascadeController", "Px4Gains", "Px4PositionGains",

@@ -1,12 +1,22 @@
-"""Build the cffi extension (out-of-line, API mode) over generated/.
+"""Build the cffi extension (out-of-line, API mode) over generated/, or over the C generated
+from any other config into a cache keyed by the config's hash.
 
     python -m sim.build_ffi            # both sim/_bdq_ffi (double) and sim/_bdq_ffi_float
 
 The extension compiles the generated C as it is (the same files the firmware links), with the
 project's warning flags, so the simulation and the tests call the C that would fly.
+
+`cached_module(cfg, precision)` is how `bdq sim --config X` flies X's controller: codegen of X
+into $BDQ_CACHE_DIR (default ~/.cache/bdq)/ffi/<config sha256[:16]>/generated, the extension
+built next to it as _bdq_ffi_<sha16>[_f], reused while the config (and this package's
+templates, which are part of the key) are unchanged.
 """
 from __future__ import annotations
 
+import fcntl
+import hashlib
+import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -67,6 +77,7 @@ bdq_real bdq_alloc_speed(bdq_real h_N);
 void bdq_alloc_wrench(const bdq_real w_rad_s[4], bdq_real u_flat[4]);
 void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
 void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
+bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int reversible);
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw);
 
@@ -94,12 +105,15 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
 void bdq_yaw_desired_rotation(const bdq_real b3_d[3], bdq_real yaw_rad, int reversed, bdq_real Rd[9]);
 bdq_real bdq_yaw_torque(const bdq_real R[9], const bdq_real Rd[9], const bdq_real omega_rad_s[3],
                         bdq_real tau_hat_z_N_m, bdq_real kp_1_s2, bdq_real kd_1_s);
-typedef struct {{ int mode; int last_request; bdq_real since_flip_s; int flip_count; }} bdq_switch;
+typedef struct {{ int mode; int last_request; bdq_real since_flip_s; int flip_count; bdq_real lost_s; }} bdq_switch;
 typedef struct {{ int enabled; bdq_real eso_threshold_rad_s2; bdq_real motor_speed_fraction;
-                 bdq_real lockout_s; }} bdq_switch_params;
+                 bdq_real lockout_s; int rule; bdq_real authority_fraction; bdq_real authority_tilt_limit_rad;
+                 bdq_real authority_window_s; }} bdq_switch_params;
+int bdq_switch_authority(const bdq_switch_params *p, const bdq_real tau_hat_xy_N_m[2], bdq_real tau_av_N_m,
+                         const bdq_real inertia_xy_kg_m2[2], bdq_real tilt_rad, bdq_real tilt_rate_rad_s);
 int bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, const bdq_real eso_accel_rad_s2[3],
                       bdq_real max_motor_speed_rad_s, int mode_request, const bdq_real flip_axis[2],
-                      bdq_real dt_s, bdq_real torsion[2]);
+                      bdq_real dt_s, bdq_real torsion[2], int authority_lost);
 void bdq_switch_init(bdq_switch *sw);
 
 /* MPC glue */
@@ -143,22 +157,34 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                                bdq_output *out);
 void bdq_quat_to_rot(const bdq_real q_wxyz[4], bdq_real R[9]);
 bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in);
+static const char *const bdq_config_sha256;
 """
+
+# the config hash of the generated C, as its bdq_common.h states it (BDQ_CONFIG_SHA256)
+SOURCE_PRELUDE = ('#include "bdq_controller.h"\n'
+                  'static const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n')
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
 
 
-def builder(precision: str, generated: Path = GENERATED) -> cffi.FFI:
-    module, real, is_float = VARIANTS[precision]
+def builder(precision: str, generated: Path = GENERATED, module: str | None = None) -> cffi.FFI:
+    default_module, real, is_float = VARIANTS[precision]
     ffi = cffi.FFI()
     ffi.cdef(CDEF.format(real=real))
     sources = sorted(str(p) for p in generated.glob("bdq_*.c"))
-    ffi.set_source(f"sim.{module}", '#include "bdq_controller.h"\n',
+    ffi.set_source(module or f"sim.{default_module}", SOURCE_PRELUDE,
                    sources=sources, include_dirs=[str(generated)],
                    define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
                    extra_compile_args=["-O2", "-ffp-contract=off"],
                    libraries=["m"])
     return ffi
+
+
+def _install(src: Path, dest: Path) -> None:
+    """Copy then rename: a process that has the old module mapped keeps its (unlinked) file."""
+    tmp = dest.with_name(dest.name + ".tmp")
+    tmp.write_bytes(src.read_bytes())
+    tmp.replace(dest)
 
 
 def build(precisions=("double", "float")) -> None:
@@ -171,8 +197,51 @@ def build(precisions=("double", "float")) -> None:
         if not built:
             raise RuntimeError(f"cffi build produced no module for {p}")
         dest = Path(__file__).resolve().parent / built[-1].name
-        dest.write_bytes(built[-1].read_bytes())
+        _install(built[-1], dest)
         print(f"built {dest.relative_to(ROOT)}")
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("BDQ_CACHE_DIR") or Path.home() / ".cache" / "bdq") / "ffi"
+
+
+def _templates_digest() -> str:
+    """The codegen sources are part of the cache key: a changed template rebuilds."""
+    h = hashlib.sha256()
+    for p in sorted((ROOT / "codegen").rglob("*")):
+        if p.is_file() and p.suffix in (".py", ".j2"):
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    h.update(CDEF.encode())
+    return h.hexdigest()
+
+
+def cached_module(cfg, precision: str = "double"):
+    """The extension module over the C generated from `cfg` (built once per config + codegen)."""
+    from codegen import render
+    key = hashlib.sha256((cfg.hash() + _templates_digest()).encode()).hexdigest()[:16]
+    name = f"_bdq_ffi_{key}" + ("_f" if precision == "float" else "")
+    root = cache_dir() / key
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)   # parallel sweep workers build it once
+        built = sorted(root.glob(f"{name}.*.so")) + sorted(root.glob(f"{name}.so"))
+        if not built:
+            gen = root / "generated"
+            if not (gen / "manifest.json").exists():
+                render.write(render.render(cfg), gen)
+            ffi = builder(precision, gen, module=name)
+            ffi.compile(tmpdir=str(root / precision), verbose=False, target=None)
+            built = sorted((root / precision).glob(f"{name}*.so"))
+            if not built:
+                raise RuntimeError(f"cffi build produced no module for {cfg.source or 'the config'}")
+            dest = root / built[-1].name
+            _install(built[-1], dest)
+            built = [dest]
+    spec = importlib.util.spec_from_file_location(name, built[-1])
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ The simulation and the tests call this: it is the C that flies, not a re-impleme
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,8 +16,23 @@ _MODULES = {"double": "sim._bdq_ffi", "float": "sim._bdq_ffi_float"}
 _cache: dict = {}
 
 
-def ffi_module(precision: str = "double"):
-    """(ffi, lib) of the built extension; a clear error if `make build` has not run."""
+def ffi_module(precision: str = "double", config=None):
+    """(ffi, lib) of the built extension; a clear error if `make build` has not run.
+
+    config (a ControllerConfig): the extension over the C generated from it; the default build
+    (generated/) when its hash is the one generated/ was made from, else a cached build
+    (sim.build_ffi.cached_module)."""
+    if config is not None:
+        key = (precision, config.hash())
+        if key not in _cache:
+            ffi, lib = ffi_module(precision)
+            if ffi.string(lib.bdq_config_sha256).decode() == config.hash():
+                _cache[key] = (ffi, lib)
+            else:
+                from sim.build_ffi import cached_module
+                mod = cached_module(config, precision)
+                _cache[key] = (mod.ffi, mod.lib)
+        return _cache[key]
     if precision not in _cache:
         try:
             mod = importlib.import_module(_MODULES[precision])
@@ -30,10 +46,15 @@ def ffi_module(precision: str = "double"):
 class _C:
     """Helpers to move numpy arrays in and out of bdq_real buffers."""
 
-    def __init__(self, precision: str = "double"):
+    def __init__(self, precision: str = "double", config=None):
         self.precision = precision
-        self.ffi, self.lib = ffi_module(precision)
+        self.ffi, self.lib = ffi_module(precision) if config is None else ffi_module(precision, config)
         self.dtype = np.float32 if precision == "float" else np.float64
+
+    @property
+    def config_sha256(self) -> str:
+        """The manifest's config_sha256 of the C this runs."""
+        return self.ffi.string(self.lib.bdq_config_sha256).decode()
 
     def buf(self, values, n: int | None = None):
         a = np.ascontiguousarray(np.asarray(values, dtype=self.dtype).ravel())
@@ -151,16 +172,26 @@ class Components(_C):
         self.lib.bdq_switch_init(sw)
         return sw
 
-    def switch_params(self, enabled=True, threshold=60.0, fraction=0.9, lockout=1.0):
+    def switch_params(self, enabled=True, threshold=60.0, fraction=0.9, lockout=1.0, rule="paper",
+                      authority_fraction=1.0, tilt_limit_rad=math.pi / 2, window_s=0.02):
         p = self.ffi.new("bdq_switch_params *")
         p.enabled, p.eso_threshold_rad_s2, p.motor_speed_fraction, p.lockout_s = int(enabled), threshold, fraction, lockout
+        p.rule = {"paper": 0, "authority": 1}[rule]
+        p.authority_fraction, p.authority_tilt_limit_rad, p.authority_window_s = authority_fraction, tilt_limit_rad, window_s
         return p
 
+    def switch_authority(self, params, tau_hat_xy, tau_av, inertia_xy, tilt_rad, tilt_rate) -> bool:
+        return bool(self.lib.bdq_switch_authority(params, self.buf(tau_hat_xy, 2), tau_av,
+                                                  self.buf(inertia_xy, 2), tilt_rad, tilt_rate))
+
+    def tilt_max_along(self, direction, T: float, reversible: bool = True) -> float:
+        return float(self.lib.bdq_alloc_tilt_max_along(self.buf(direction, 2), T, int(reversible)))
+
     def switch_update(self, sw, params, eso_accel, max_speed, mode_request=-1, flip_axis=(1.0, 0.0), dt=0.002,
-                      torsion=(0.0, 1.0)):
+                      torsion=(0.0, 1.0), authority_lost=False):
         tors = self.buf(torsion, 2)
         cause = self.lib.bdq_switch_update(sw, params, self.buf(eso_accel, 3), max_speed, mode_request,
-                                           self.buf(flip_axis, 2), dt, tors)
+                                           self.buf(flip_axis, 2), dt, tors, int(authority_lost))
         return int(cause), self.arr(tors, 2)
 
 
@@ -195,8 +226,8 @@ class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
     def __init__(self, precision: str = "double", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None):
-        super().__init__(precision)
+                 reversible: bool | None = None, config=None):
+        super().__init__(precision, config)
         self.c = self.ffi.new("bdq_controller *")
         if self.lib.bdq_controller_init(self.c) != 0:
             raise RuntimeError("bdq_controller_init failed")

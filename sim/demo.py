@@ -155,7 +155,7 @@ def run_job(job: Job, out_root: str, config_path: str | None = None, plots: bool
         cfg = config_mod.load(config_path)
         t1 = time.perf_counter()
         paths = write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
-                              eso_threshold=cfg.switching.eso_threshold_rad_s2,
+                              eso_threshold=cfg.eso_threshold_rad_s2(),
                               motor_fraction=cfg.switching.motor_speed_fraction, plots=plots)
         res_d.update(metrics=res.metrics, extra=_log_extras(res.log),
                      pngs=[p.name for p in paths if p.suffix == ".png"],

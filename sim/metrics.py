@@ -17,6 +17,10 @@ Definitions (all angles from the logged attitude, world ENU z-up):
   did not change, the vertical opposite to the attitude at the command); start = -target. rise = first time after the command at which the elevation has covered 90 % of the
   180 deg (None if never); overshoot = max excursion beyond the target as % of 180 deg (>= 0);
   altitude drop = pz at the command - min pz in the window.
+- hover quality, over the last hover_window_s of the log (None if a commanded flip or the
+  disturbance onset falls inside it, or the log is shorter): per motor the standard deviation
+  of its speed, the largest of the four (also as a fraction of the log's w_max), and the tilt
+  error's RMS and maximum. A calm hover has std <= 5 % of w_max.
 """
 from __future__ import annotations
 
@@ -104,6 +108,7 @@ def compute_metrics(
     hold_s: float = 0.5,
     motor_deadband_rad_s: float = 20.0,
     flip_window_s: float = 3.0,
+    hover_window_s: float = 2.0,
     ground_z_m: float | None = None,
     crash_rate_rad_s: float = 40.0,
     crash_altitude_loss_m: float = 5.0,
@@ -164,6 +169,7 @@ def compute_metrics(
     per_motor = [count_sign_changes(motors[:, j], motor_deadband_rad_s) for j in range(4)]
 
     rise, overshoot, drop = _flip_metrics(log, flip_window_s)
+    hover = _hover_metrics(log, tilt_err, hover_window_s)
 
     return {
         "crashed": bool(crashed),
@@ -182,7 +188,26 @@ def compute_metrics(
         "flip_overshoot_pct": overshoot,
         "altitude_drop_per_flip_m": drop,
         "duration_s": float(t[-1] - t[0]),
+        **hover,
     }
+
+
+def _hover_metrics(log: FlightLog, tilt_err: np.ndarray, window_s: float) -> dict:
+    t = log.t
+    keys = ("hover_motor_speed_std_rad_s", "hover_motor_speed_std_fraction", "hover_tilt_error_rms_deg",
+            "hover_tilt_error_max_deg")
+    t0 = float(t[-1]) - window_s
+    events = [e.t_s for e in log.commanded_flips()]
+    if log.disturbance_onset_s is not None:
+        events.append(log.disturbance_onset_s)
+    if t0 < float(t[0]) or any(ev >= t0 for ev in events):
+        return dict.fromkeys(keys)
+    i0 = int(np.searchsorted(t, t0, side="left"))
+    std = float(np.max(np.std(log.motors[i0:], axis=0)))
+    err = np.degrees(tilt_err[i0:])
+    w_max = log.w_max_rad_s
+    return {keys[0]: std, keys[1]: std / w_max if w_max else None,
+            keys[2]: float(np.sqrt(np.mean(err ** 2))), keys[3]: float(np.max(err))}
 
 
 def flip_windows(log: FlightLog, flip_window_s: float = 3.0) -> list[tuple[float, int, int, float]]:

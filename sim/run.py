@@ -74,20 +74,26 @@ def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParam
 
 
 def make_controller(name: str, cfg):
-    """The controller under test (lazy imports: baselines and the module are optional)."""
+    """The controller under test, running the C generated from `cfg` (lazy imports: baselines
+    and the module are optional)."""
     from sim.controller import Controller
     if name == "proposed":
-        return Controller()
+        return Controller(config=cfg)
     if name == "no-eso":
-        return Controller(eso=False)
+        return Controller(eso=False, config=cfg)
     if name == "no-flip":
-        return Controller(flip=False)
+        return Controller(flip=False, config=cfg)
     if name == "one-way":
-        return Controller(reversible=False)
+        return Controller(reversible=False, config=cfg)
     if name in ("lee", "px4"):
         from sim import baselines
         return baselines.make_controller(name, cfg)
     if name == "px4-module":
+        manifest = json.loads((Path(__file__).resolve().parent.parent / "generated" / "manifest.json").read_text())
+        if manifest["config_sha256"] != cfg.hash():
+            raise ValueError("--controller px4-module: the module is built from generated/ "
+                             f"({manifest['config_source']}); --config {cfg.source} differs (run "
+                             "`bdq codegen --config` into generated/ first)")
         from firmware_shim.host.sitl import Px4ModuleInLoop
         return Px4ModuleInLoop()
     raise ValueError(f"--controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
@@ -262,6 +268,7 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     m.update({
         "scenario": scenario_name, "controller": controller, "seed": params.seed,
         "description": sc.description,
+        "controller_config_sha256": _config_sha256(ctl),
         "realtime_factor": sim_t / wall if wall > 0 else None,
         "controller_step_us": {"median": float(np.median(step_us)), "p99": float(np.percentile(step_us, 99)),
                                "max": float(np.max(step_us))} if len(step_us) else None,
@@ -270,6 +277,16 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         m["impact"] = {"mass_kg": impact.params.mass_kg, "height_m": impact.params.height_m,
                        "captured": impact.captured, "contacts": len(impact.contacts)}
     return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us)
+
+
+def _config_sha256(ctl) -> str | None:
+    """The manifest's config_sha256 of the generated C the controller ran (its allocator for the
+    baselines); None for a controller without generated C in the loop."""
+    for obj in (ctl, getattr(ctl, "alloc", None)):
+        sha = getattr(obj, "config_sha256", None)
+        if isinstance(sha, str):
+            return sha
+    return None
 
 
 def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_threshold: float,
@@ -360,7 +377,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = config_mod.load(args.config)
     out = Path(args.out or f"out/{args.scenario}-{args.controller}")
     write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
-                  eso_threshold=cfg.switching.eso_threshold_rad_s2,
+                  eso_threshold=cfg.eso_threshold_rad_s2(),
                   motor_fraction=cfg.switching.motor_speed_fraction)
     print(summary(res.metrics))
     print(f"  outputs in {out}/")

@@ -34,10 +34,14 @@ def _with(section, key, value):
     ("attitude_mpc", "horizon", 0, "attitude_mpc.horizon: 0 outside allowed range [1, 200]"),
     ("attitude_mpc", "horizon", 2.5, "attitude_mpc.horizon: expected an integer"),
     ("attitude_mpc", "q_b3", [1.0, 2.0], "attitude_mpc.q_b3: expected a list of 3 numbers"),
-    ("attitude_mpc", "r_torque", [0.0, 1.0], "attitude_mpc.r_torque[0]"),
+    ("attitude_mpc", "r_accel", [0.0, 1.0], "attitude_mpc.r_accel[0]"),
+    ("attitude_mpc", "torque_max_fraction", 1.5, "attitude_mpc.torque_max_fraction"),
+    ("switching", "rule", "sometimes", "switching.rule: 'sometimes' is not one of paper, authority"),
+    ("lkt", "r_rad_s2", 200.0, "lkt.r_rad_s2: 200.0 rad/s^2 is beyond the vehicle's tilt authority"),
+    ("position_mpc", "collective_fraction", 0.3, "position_mpc.collective_fraction: the collective it allows"),
     ("attitude_mpc", "dt_s", 0.003, "attitude_mpc.dt_s: 0.003 must be a whole multiple"),
     ("position_mpc", "dt_s", 0.01, "position_mpc.dt_s: 0.01 must equal"),
-    ("position_mpc", "accel_min_body_m_s2", [-6.0, -6.0, 30.0], "position_mpc.accel_min_body_m_s2"),
+    ("position_mpc", "accel_max_body_xy_m_s2", [-6.0, 6.0], "position_mpc.accel_max_body_xy_m_s2[0]"),
     ("vehicle", "motor_spin", ["ccw", "ccw", "cw", "up"], "vehicle.motor_spin"),
     ("vehicle", "inertia_kg_m2", [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
      "vehicle.inertia_kg_m2: must be symmetric"),
@@ -52,10 +56,10 @@ def test_bad_field_is_named(section, key, value, expect):
     assert expect in str(e.value)
 
 
-def test_one_way_rotors_reject_negative_body_z_bound():
-    d = _with("rotor", "reversible", False)
-    with pytest.raises(config.ConfigError, match="position_mpc.accel_min_body_m_s2"):
-        config.from_dict(d)
+def test_one_way_rotors_have_no_negative_body_z_bound():
+    c = config.from_dict(_with("rotor", "reversible", False))
+    lo, hi = c.position_force_bounds_N()
+    assert lo[2] == 0.0 and hi[2] == pytest.approx(4 * c.max_thrust_pos_N())
 
 
 def test_paper_config_values(cfg):

@@ -106,7 +106,7 @@ def test_attitude_mpc_glue_matches_components(C, cfg):
     C.lib.bdq_att_mpc_init(m)
     rng = np.random.default_rng(5)
     nz = C.dims["att"][3]
-    lim = np.array(cfg.attitude_mpc.torque_max_N_m)
+    lim = cfg.tilt_torque_max_N_m()
     for _ in range(20):
         s = rng.standard_normal(3); s /= np.linalg.norm(s)
         om = rng.normal(0, 3, 3); tau_z = 0.1; tau_hat = rng.normal(0, 1, 3)

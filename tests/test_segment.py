@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 
+from codegen.lkt import SETTLE_ANGLE_RAD
+
 
 def _random_axes(rng, n):
     v = rng.standard_normal((n, 3))
@@ -25,7 +27,8 @@ def test_segment_geometry(C):
         # starts within one LKT step of s (angle)
         assert math.acos(np.clip(ref[0] @ s, -1, 1)) <= max_step / 2 + 1e-12
         # ends at e_z
-        assert np.allclose(ref[-1], ez, atol=1e-12)
+        # (the table ends where fhan has settled: within SETTLE_ANGLE_RAD of the target)
+        assert np.allclose(ref[-1], ez, atol=SETTLE_ANGLE_RAD * 1.01)
         # unit points, all in the plane spanned by s and e_z
         assert np.allclose(np.linalg.norm(ref, axis=1), 1.0, atol=1e-12)
         normal = np.cross(s, ez)
