@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codegen.config import SWITCHING_RULES   # index = bdq_switch_rule
+
 _MODULES = {"double": "sim._bdq_ffi", "float": "sim._bdq_ffi_float"}
 _cache: dict = {}
 
@@ -226,7 +228,9 @@ class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
     def __init__(self, precision: str = "double", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None, config=None):
+                 reversible: bool | None = None, config=None, rule: str | None = None):
+        """config: fly the C generated from it (default: generated/); rule: "paper" or
+        "authority" overrides the config's switching.rule (a run-time parameter)."""
         super().__init__(precision, config)
         self.c = self.ffi.new("bdq_controller *")
         if self.lib.bdq_controller_init(self.c) != 0:
@@ -235,6 +239,10 @@ class Controller(_C):
         self.c.params.switching.enabled = int(flip and bool(self.c.params.switching.enabled))
         if reversible is not None:
             self.c.params.reversible = int(reversible)
+        if rule is not None:
+            if rule not in SWITCHING_RULES:
+                raise ValueError(f"rule: {rule!r} is not one of {', '.join(SWITCHING_RULES)}")
+            self.c.params.switching.rule = SWITCHING_RULES.index(rule)
         self._in = self.ffi.new("bdq_input *")
         self._sp = self.ffi.new("bdq_setpoint *")
         self._out = self.ffi.new("bdq_output *")

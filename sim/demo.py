@@ -45,9 +45,9 @@ EXPERIMENTS: dict[str, tuple[str, dict, str]] = {
     "impact-2m": ("impact", {"impact.height_m": "2"}, "1 kg sphere from 2 m (Fig. 4f-g)"),
     "basketball": ("basketball", {}, "600 g basketball (Fig. 6)"),
 }
-CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way")
+CONTROLLERS = ("proposed", "paper-rule", "lee", "px4", "no-eso", "no-flip", "one-way")
 OPTIONAL_CONTROLLERS = ("px4-module",)      # flown only if it imports and steps
-CONTROLLER_TITLES = {"proposed": "proposed", "lee": "Lee SE(3)", "px4": "PX4 cascade",
+CONTROLLER_TITLES = {"proposed": "proposed", "paper-rule": "proposed, paper's flip rule", "lee": "Lee SE(3)", "px4": "PX4 cascade",
                      "no-eso": "no ESO", "no-flip": "no flip", "one-way": "one-way thrust",
                      "px4-module": "PX4 module (SITL)"}
 

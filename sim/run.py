@@ -29,7 +29,7 @@ from sim.estimator import Estimator
 from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball")
-CONTROLLERS = ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
+CONTROLLERS = ("proposed", "paper-rule", "lee", "px4", "no-eso", "no-flip", "one-way", "px4-module")
 DEFAULT_ALTITUDE_M = 5.0   # [sim] altitude_m: where every scenario starts and holds
 
 
@@ -79,6 +79,8 @@ def make_controller(name: str, cfg):
     from sim.controller import Controller
     if name == "proposed":
         return Controller(config=cfg)
+    if name == "paper-rule":   # the proposed controller with the paper's switching rule
+        return Controller(config=cfg, rule="paper")
     if name == "no-eso":
         return Controller(eso=False, config=cfg)
     if name == "no-flip":

@@ -1,0 +1,70 @@
+"""Every shipped vehicle flies the C generated from its own config (cffi cache keyed by the
+config hash) without hand tuning: a calm hover, the commanded flip, and the scaled 1 m sphere
+hit recovered on several sensor-noise seeds. Closed loop on the sim plant."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from codegen import config
+from sim.run import run
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = {name: ROOT / "configs" / f"{name}.toml" for name in ("paper", "fpv_3d", "heavy")}
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_hover_is_calm_and_flies_its_own_c(name):
+    res = run("hover", "proposed", config_path=CONFIGS[name], seed=1, duration_s=4.0)
+    m = res.metrics
+    assert m["controller_config_sha256"] == config.load(CONFIGS[name]).hash()
+    assert not m["crashed"]
+    assert m["hover_motor_speed_std_fraction"] <= 0.05
+    assert m["hover_tilt_error_rms_deg"] < 2.0
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_commanded_flip(name):
+    m = run("flip", "proposed", config_path=CONFIGS[name], seed=1).metrics
+    assert not m["crashed"] and len(m["flip_rise_90_s"]) == 2
+    assert all(r is not None and r <= 0.51 for r in m["flip_rise_90_s"])
+    if name != "fpv_3d":   # the FPV quad overshoots ~5.5 % (README: not met)
+        assert max(m["flip_overshoot_pct"]) < 2.0
+    assert max(m["altitude_drop_per_flip_m"]) <= 0.4
+
+
+@pytest.mark.parametrize("name,seeds", [("paper", (1, 2, 3)), ("fpv_3d", (1, 2)), ("heavy", (1, 2))])
+def test_one_metre_hit_recovers(name, seeds):
+    for seed in seeds:
+        m = run("impact", "proposed", config_path=CONFIGS[name], seed=seed).metrics
+        assert not m["crashed"] and m["recovered"], (name, seed)
+        if name == "paper":   # the issue's bar: Lee SE(3) recovers in 0.29-0.32 s losing 0.9-1.1 m
+            assert m["recovery_time_s"] < 0.45 and m["altitude_loss_m"] < 1.1
+            assert not m["flips"]
+
+
+def test_bdq_sim_config_records_the_c_that_flew(tmp_path):
+    from sim.cli import main
+    out = tmp_path / "run"
+    assert main(["sim", "hover", "--config", str(CONFIGS["fpv_3d"]), "--duration", "0.5",
+                 "--out", str(out), "--no-progress"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["controller_config_sha256"] == config.load(CONFIGS["fpv_3d"]).hash()
+    # the baselines run the allocator generated from the same config
+    m = run("hover", "lee", config_path=CONFIGS["heavy"], duration_s=0.2).metrics
+    assert m["controller_config_sha256"] == config.load(CONFIGS["heavy"]).hash()
+
+
+def test_cache_is_reused_and_keyed_by_the_config(tmp_path, monkeypatch):
+    from sim import build_ffi
+    cfg = config.load(CONFIGS["heavy"])
+    first = build_ffi.cached_module(cfg)
+    so = Path(first.__file__)
+    mtime = so.stat().st_mtime_ns
+    again = build_ffi.cached_module(cfg)
+    assert Path(again.__file__) == so and so.stat().st_mtime_ns == mtime   # not rebuilt
+    assert again.ffi.string(again.lib.bdq_config_sha256).decode() == cfg.hash()
+    other = build_ffi.cached_module(config.load(CONFIGS["fpv_3d"]))
+    assert Path(other.__file__).parent != so.parent
