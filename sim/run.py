@@ -390,7 +390,9 @@ def register(sub) -> None:
     p = sub.add_parser("sim", help="fly a scenario in closed loop (the generated C in the loop)")
     p.add_argument("scenario", choices=SCENARIOS)
     p.add_argument("--controller", default="proposed", choices=CONTROLLERS)
-    p.add_argument("--config", default=None)
+    p.add_argument("--config", default=None,
+                   help="vehicle/controller TOML: the plant, and the controller C generated from it "
+                        "(built once into ~/.cache/bdq or $BDQ_CACHE_DIR, keyed by the config hash)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
                         "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "

@@ -77,9 +77,9 @@ def test_unknown_scenario_or_controller_fails(tmp_path, args):
 
 
 def test_crash_is_a_result_not_an_error(tmp_path):
-    # the plant 2.4x heavier than the controller's model, 1 m above the ground: it falls
+    # the plant 2.46x heavier than the controller's model (98 % of the rotors' thrust), 1 m above the ground: it falls
     out = tmp_path / "crash"
-    p = bdq("sim", "hover", "--set", "plant.mass_kg=5.5", "--set", "sim.altitude_m=1", "--duration", "2",
+    p = bdq("sim", "hover", "--set", "plant.mass_kg=5.65", "--set", "sim.altitude_m=1", "--duration", "2",
             "--out", out)
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())

@@ -63,7 +63,7 @@ parameters:
             max: 1000.0
             decimal: 1
             increment: 1.0
-            default: 60.0
+            default: 59.98423032080422
         BDQ_FLIP_WFRAC:
             description:
                 short: Disturbance flip motor speed fraction
