@@ -13,9 +13,9 @@
 #include "bdq_common.h"
 
 #define BDQ_LKT_CAPACITY 1024
-#define BDQ_LKT_DEFAULT_N 639
+#define BDQ_LKT_DEFAULT_N 653
 #define BDQ_LKT_STEP_S BDQ_R(0.002)
-#define BDQ_LKT_R_RAD_S2 BDQ_R(50.0)
+#define BDQ_LKT_R_RAD_S2 BDQ_R(44.0)
 #define BDQ_LKT_H0_S BDQ_R(0.04)
 /* Below this |s_xy| (and for s_z < 0: near the antipode) the plane of s and e_z is not
  * well defined: the previous torsion (or the one set by a flip) is kept. */
@@ -30,7 +30,7 @@ typedef struct {
     bdq_real cos_tilt[BDQ_LKT_CAPACITY];
 } bdq_lkt;
 
-/* The table of the config (r = 50.0 rad/s^2, h0 = 0.04 s), made at codegen. */
+/* The table of the config (r = 44.0 rad/s^2, h0 = 0.04 s), made at codegen. */
 extern const bdq_lkt bdq_lkt_default;
 
 /* Han's fhan (DESIGN.md §6). */

@@ -164,7 +164,7 @@ void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49],
     Q[34] = w[1];
     Q[41] = w[1];
     Q[48] = w[1];
-    w[12] = BDQ_R(0.4064450573377848);
+    w[12] = BDQ_R(0.8709536942952532);
     R[0] = w[12];
     R[2] = w[1];
     R[1] = w[1];
@@ -403,7 +403,7 @@ void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz
     Q[34] = w[1];
     Q[41] = w[1];
     Q[48] = w[1];
-    w[12] = BDQ_R(0.4064450573377848);
+    w[12] = BDQ_R(0.8709536942952532);
     R[0] = w[12];
     R[2] = w[1];
     R[1] = w[1];

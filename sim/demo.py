@@ -10,6 +10,11 @@ sensitivity runs of the proposed controller (ESC zero-crossing hold 20 ms, a pla
 thrust-to-weight 2.0 that the controller does not know about, another sensor-noise seed) and
 times one run component by component (where the simulation's wall time goes).
 
+Controllers: "proposed" flies the config's switching rule (the "authority" rule by default),
+"paper-rule" the same controller with the paper's rule (ESO > threshold AND a motor > 90 %):
+the paper's five experiments are reproduced under "paper-rule"; under "authority" the 2 m hit
+flips only where the tilt would be lost (it recovers upright on seeds where it is not).
+
 Acceptance (issue 3):
 - flip: 90 % rise <= 0.51 s and overshoot < 2 % on every flip,
 - continuous flips: altitude drop per flip <= 0.6 m (every flip completed),
