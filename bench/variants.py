@@ -138,7 +138,7 @@ def build_module(v: Variant):
                 bdir.mkdir(parents=True, exist_ok=True)
                 ffi = cffi.FFI()
                 ffi.cdef(build_ffi.CDEF.format(real="double"))
-                ffi.set_source(name, '#include "bdq_controller.h"\n',
+                ffi.set_source(name, build_ffi.SOURCE_PRELUDE,
                                sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
                                include_dirs=[str(v.gen_dir)], define_macros=[("BDQ_REAL_IS_FLOAT", "0")],
                                extra_compile_args=["-O2", "-ffp-contract=off"], libraries=["m"])
