@@ -98,6 +98,39 @@ bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int rever
     return lam > BDQ_R(0.0) ? lam : BDQ_R(0.0);
 }
 
+bdq_real bdq_alloc_tilt_max_along_any(const bdq_real dir[2], int reversible)
+{
+    bdq_real lo, hi, t_lo = -BDQ_R(1e30), t_hi = BDQ_R(1e30), best, a[4], b[4], v[4];
+    int i, j;
+    bdq_alloc_limits(reversible, &lo, &hi);
+    for (i = 0; i < 4; ++i) {
+        v[i] = bdq_alloc_Minv[i * 4 + 3];
+        a[i] = bdq_alloc_Minv[i * 4 + 0] * dir[0] + bdq_alloc_Minv[i * 4 + 1] * dir[1];
+        b[i] = a[i] > BDQ_R(0.0) ? hi : lo;
+        t_lo = lo / v[i] > t_lo ? lo / v[i] : t_lo;
+        t_hi = hi / v[i] < t_hi ? hi / v[i] : t_hi;
+    }
+    best = bdq_alloc_tilt_max_along(dir, t_lo, reversible);
+    {
+        const bdq_real e = bdq_alloc_tilt_max_along(dir, t_hi, reversible);
+        best = e > best ? e : best;
+    }
+    for (i = 0; i < 4; ++i) {
+        for (j = i + 1; j < 4; ++j) {
+            /* (b_i - T v_i) / a_i = (b_j - T v_j) / a_j */
+            const bdq_real den = v[i] * a[j] - v[j] * a[i];
+            if (bdq_fabs(a[i]) > BDQ_R(1e-12) && bdq_fabs(a[j]) > BDQ_R(1e-12) && bdq_fabs(den) > BDQ_R(1e-12)) {
+                const bdq_real T = (b[i] * a[j] - b[j] * a[i]) / den;
+                if (T > t_lo && T < t_hi) {
+                    const bdq_real e = bdq_alloc_tilt_max_along(dir, T, reversible);
+                    best = e > best ? e : best;
+                }
+            }
+        }
+    }
+    return best;
+}
+
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw)
 {

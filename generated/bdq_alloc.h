@@ -27,6 +27,10 @@ void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq
  * at collective T (clamped as above), yaw zero: max lambda with M^-1 (lambda dir, 0, T) inside
  * the rotor range (0 if T alone leaves no room). */
 bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int reversible);
+/* The same, maximised over every collective the rotors can give (the allocator's tilt priority
+ * may take any): the largest lambda over T of the min over rotors of their bound lines,
+ * evaluated exactly at the range ends and the lines' crossings. */
+bdq_real bdq_alloc_tilt_max_along_any(const bdq_real dir[2], int reversible);
 /* Allocate u_req with the saturation priority. Writes the motor speeds, the u_flat they give
  * (u_applied = M h) and the scales kept (alpha tilt, beta yaw; 1 = unsaturated). Non-finite
  * request entries count as 0. Returns BDQ_DEGRADED if any request entry was non-finite. */

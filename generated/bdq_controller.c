@@ -52,13 +52,6 @@ static int bdq_age_ok(bdq_real age_s, bdq_real timeout_s)
     return bdq_isfinite(age_s) && age_s >= BDQ_R(0.0) && age_s <= timeout_s;
 }
 
-/* The collective the torque box keeps: min(T_d, BDQ_ATT_COLLECTIVE_KEEP_N) in the direction of
- * T_d (0 with a fixed box: the whole envelope is the rotors' at zero collective). */
-static bdq_real bdq_collective_kept(bdq_real T_N)
-{
-    const bdq_real keep = BDQ_ATT_COLLECTIVE_KEEP_N;
-    return T_N >= BDQ_R(0.0) ? (T_N < keep ? T_N : keep) : (-T_N < keep ? T_N : -keep);
-}
 
 static void bdq_hover_force(bdq_real u[3])
 {
@@ -368,8 +361,8 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             const bdq_real dn = bdq_sqrt(tau_hat[0] * tau_hat[0] + tau_hat[1] * tau_hat[1]);
             if (dn > BDQ_R(0.0) && bdq_isfinite(dn)) {
                 const bdq_real dir[2] = { -tau_hat[0] / dn, -tau_hat[1] / dn };
-                const bdq_real tau_av = bdq_alloc_tilt_max_along(dir, bdq_collective_kept(c->collective_req_N),
-                                                                 c->params.reversible);
+                /* tilt priority: the allocator may take any collective for the tilt torque */
+                const bdq_real tau_av = bdq_alloc_tilt_max_along_any(dir, c->params.reversible);
                 lost = bdq_switch_authority(&c->params.switching, tau_hat, tau_av, Jxy, c->tilt_error_rad, rate);
             }
         }

@@ -78,6 +78,7 @@ void bdq_alloc_wrench(const bdq_real w_rad_s[4], bdq_real u_flat[4]);
 void bdq_alloc_limits(int reversible, bdq_real *h_lo_N, bdq_real *h_hi_N);
 void bdq_alloc_tilt_limits(bdq_real T_N, int reversible, bdq_real lo_N_m[2], bdq_real hi_N_m[2]);
 bdq_real bdq_alloc_tilt_max_along(const bdq_real dir[2], bdq_real T_N, int reversible);
+bdq_real bdq_alloc_tilt_max_along_any(const bdq_real dir[2], int reversible);
 bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad_s[4],
                      bdq_real u_applied[4], bdq_real *alpha_tilt, bdq_real *beta_yaw);
 

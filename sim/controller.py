@@ -186,7 +186,10 @@ class Components(_C):
         return bool(self.lib.bdq_switch_authority(params, self.buf(tau_hat_xy, 2), tau_av,
                                                   self.buf(inertia_xy, 2), tilt_rad, tilt_rate))
 
-    def tilt_max_along(self, direction, T: float, reversible: bool = True) -> float:
+    def tilt_max_along(self, direction, T: float | None, reversible: bool = True) -> float:
+        """T None: maximised over every collective the rotors can give."""
+        if T is None:
+            return float(self.lib.bdq_alloc_tilt_max_along_any(self.buf(direction, 2), int(reversible)))
         return float(self.lib.bdq_alloc_tilt_max_along(self.buf(direction, 2), T, int(reversible)))
 
     def switch_update(self, sw, params, eso_accel, max_speed, mode_request=-1, flip_axis=(1.0, 0.0), dt=0.002,

@@ -162,3 +162,21 @@ def test_configs_pick_the_rule(cfg):
     assert c.params.switching.rule == (1 if cfg.switching.rule == "authority" else 0)
     assert c.params.switching.eso_threshold_rad_s2 == pytest.approx(cfg.eso_threshold_rad_s2())
     assert c.config_sha256 == cfg.hash()
+
+
+@pytest.mark.parametrize("reversible", [True, False])
+@pytest.mark.parametrize("deg", [0.0, 20.0, 45.0, 90.0, 160.0, 250.0])
+def test_tilt_max_along_any_collective_is_the_rotor_lp(C, cfg, reversible, deg):
+    """Maximised over the collective too (what tilt priority can take): the LP with T free;
+    one-way rotors (the run-time ablation) get theirs at half the collective range."""
+    u = np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg))])
+    M = cfg.allocation_matrix()
+    A_eq = np.zeros((3, 5))
+    A_eq[0, :4], A_eq[0, 4] = M[0], -u[0]
+    A_eq[1, :4], A_eq[1, 4] = M[1], -u[1]
+    A_eq[2, :4] = M[2]
+    lo = -cfg.max_thrust_neg_N() if reversible else 0.0
+    bounds = [(lo, cfg.max_thrust_pos_N())] * 4 + [(0, None)]
+    r = linprog(np.r_[0, 0, 0, 0, -1.0], A_eq=A_eq, b_eq=np.zeros(3), bounds=bounds, method="highs")
+    assert r.status == 0
+    assert C.tilt_max_along(u, None, reversible) == pytest.approx(-r.fun, rel=1e-9)
