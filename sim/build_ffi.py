@@ -1,4 +1,5 @@
-"""Build the cffi extension (out-of-line, API mode) over generated/.
+"""Build the cffi extension (out-of-line, API mode) over generated/, or over the C generated
+from any other config into a cache keyed by the config's hash.
 
     python -m sim.build_ffi            # sim/_bdq_ffi (double), sim/_bdq_ffi_float, sim/_bdq_plant
 
@@ -6,6 +7,10 @@ The extension compiles the generated C as it is (the same files the firmware lin
 -ffp-contract=off), so the simulation and the tests call the C that would fly. (The warning
 flags the generated C is clean under, codegen.toolchain.C99_STRICT, are checked by
 tests/test_codegen.py: cffi's own wrapper code is not compiled under them.)
+
+`cached_module(cfg, precision)` is how `bdq sim --config X` flies X's controller: codegen of X
+built once as _bdq_ffi_<sha16>[_f] under $BDQ_CACHE_DIR (default ~/.cache/bdq), reused while the
+config and codegen's sources (part of the key) are unchanged.
 """
 from __future__ import annotations
 
@@ -86,7 +91,12 @@ def cdef(precision: str, generated: Path = GENERATED) -> str:
     decls = _strip_function_bodies(_preprocess(f'#include "{HEADER}"\n', generated, is_float))
     ints, reals = _constant_macros(generated, is_float)
     macros = "".join(f"#define {n} ...\n" for n in ints) + "".join(f"static const double {n};\n" for n in reals)
-    return decls + "\n" + macros
+    return decls + "\n" + macros + "static const char *const bdq_config_sha256;\n"
+
+
+# the config hash of the generated C, as its bdq_common.h states it (BDQ_CONFIG_SHA256)
+SOURCE_PRELUDE = ('#include "bdq_controller.h"\n'
+                  'static const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n')
 
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
@@ -97,7 +107,7 @@ def builder(precision: str, generated: Path = GENERATED, module_name: str | None
     ffi = cffi.FFI()
     ffi.cdef(cdef(precision, generated))
     sources = sorted(str(p) for p in generated.glob("bdq_*.c"))
-    ffi.set_source(module_name or f"sim.{module}", '#include "bdq_controller.h"\n',
+    ffi.set_source(module_name or f"sim.{module}", SOURCE_PRELUDE,
                    sources=sources, include_dirs=[str(generated)],
                    define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
                    extra_compile_args=["-O2", "-ffp-contract=off"],
@@ -162,6 +172,55 @@ def build(precisions=("double", "float", "plant")) -> None:
             tmp.write_bytes(built[-1].read_bytes())
             os.replace(tmp, dest)       # a process that has the old module loaded keeps it intact
         print(f"{'up to date' if reused else 'built'} {dest.relative_to(ROOT)}")
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("BDQ_CACHE_DIR") or Path.home() / ".cache" / "bdq") / "ffi"
+
+
+def _codegen_digest() -> str:
+    """codegen's sources (Python, templates, plain C) are part of the cache key: a change rebuilds."""
+    import hashlib
+    h = hashlib.sha256()
+    for p in sorted((ROOT / "codegen").rglob("*")):
+        if p.is_file() and p.suffix in (".py", ".j2", ".c", ".h"):
+            h.update(str(p.relative_to(ROOT)).encode())
+            h.update(p.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()
+
+
+def cached_module(cfg, precision: str = "double"):
+    """The extension module over the C generated from `cfg` (built once per config + codegen)."""
+    import fcntl
+    import hashlib
+    import importlib.util
+    from codegen import render
+    key = hashlib.sha256((cfg.hash() + _codegen_digest()).encode()).hexdigest()[:16]
+    name = f"_bdq_ffi_{key}" + ("_f" if precision == "float" else "")
+    root = cache_dir() / key
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)   # parallel sweep workers build it once
+        built = sorted(root.glob(f"{name}.*.so")) + sorted(root.glob(f"{name}.so"))
+        if not built:
+            gen = root / "generated"
+            if not (gen / "manifest.json").exists():
+                render.write(render.render(cfg), gen)
+            ffi = builder(precision, gen, module_name=name)
+            ffi.compile(tmpdir=str(root / precision), verbose=False, target=None)
+            built = sorted((root / precision).glob(f"{name}*.so"))
+            if not built:
+                raise RuntimeError(f"cffi build produced no module for {cfg.source or 'the config'}")
+            dest = root / built[-1].name
+            tmp = dest.with_name(dest.name + ".tmp")
+            tmp.write_bytes(built[-1].read_bytes())
+            os.replace(tmp, dest)
+            built = [dest]
+    spec = importlib.util.spec_from_file_location(name, built[-1])
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball", "takeoff", "takeoff-hit")
 # controllers that handle the ground (bdq_output.ground): the generated C, directly or in PX4
-FLIGHT_CONTROLLERS = ("proposed", "no-eso", "no-flip", "one-way", "px4-module")
+FLIGHT_CONTROLLERS = ("proposed", "paper-rule", "no-eso", "no-flip", "one-way", "px4-module")
 CONTROLLERS = registry.names()   # sim/controllers/registry.py
 #: builtin: sim/plant.py's model with its hot loop in C (sim/plant_c.py); python: the same model
 #: all in Python (the readable reference, equal to 1e-9); mujoco: sim/plant_mujoco.py
@@ -337,6 +337,7 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     m.update({
         "scenario": scenario_name, "controller": controller, "seed": params.seed,
         "description": sc.description,
+        "controller_config_sha256": _config_sha256(ctl),
         "realtime_factor": sim_t / wall if wall > 0 else None,
         "controller_step_us": {"median": float(np.median(step_us)), "p99": float(np.percentile(step_us, 99)),
                                "max": float(np.max(step_us))} if len(step_us) else None,
@@ -353,6 +354,16 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
             m["altitude_loss_m"] = m["flight"]["hit_altitude_loss_m"]
     return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us,
                      {k: np.asarray(v) for k, v in flight.items()} if flight is not None else {})
+
+
+def _config_sha256(ctl) -> str | None:
+    """The manifest's config_sha256 of the generated C the controller ran (its allocator for the
+    baselines); None for a controller without generated C in the loop."""
+    for obj in (ctl, getattr(ctl, "alloc", None)):
+        sha = getattr(obj, "config_sha256", None)
+        if isinstance(sha, str):
+            return sha
+    return None
 
 
 def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_threshold: float,
@@ -433,7 +444,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         return 2
     cfg = config_mod.load(args.config)
     write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
-                  eso_threshold=cfg.switching.eso_threshold_rad_s2,
+                  eso_threshold=cfg.eso_threshold_rad_s2(),
                   motor_fraction=cfg.switching.motor_speed_fraction)
     print(summary(res.metrics))
     print(f"  outputs in {out}/")
@@ -444,7 +455,9 @@ def register(sub) -> None:
     p = sub.add_parser("sim", help="fly a scenario in closed loop (the generated C in the loop)")
     p.add_argument("scenario", choices=SCENARIOS)
     p.add_argument("--controller", default="proposed", choices=CONTROLLERS)
-    p.add_argument("--config", default=None)
+    p.add_argument("--config", default=None,
+                   help="vehicle/controller TOML: the plant, and the controller C generated from it "
+                        "(built once into ~/.cache/bdq or $BDQ_CACHE_DIR, keyed by the config hash)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
                         "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "

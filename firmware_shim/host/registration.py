@@ -8,7 +8,15 @@ from __future__ import annotations
 
 
 def make(cfg, *, precision: str = "float", one_way: bool = False):
-    """bdq_control (BdqControl.cpp) on the host PX4 stand-ins, float as PX4 flies it."""
+    """bdq_control (BdqControl.cpp) on the host PX4 stand-ins, float as PX4 flies it. The module
+    is built from generated/, so it flies only the config generated/ was made from."""
+    import json
+    from pathlib import Path
+    manifest = json.loads((Path(__file__).resolve().parents[2] / "generated" / "manifest.json").read_text())
+    if manifest["config_sha256"] != cfg.hash():
+        raise ValueError("--controller px4-module: the module is built from generated/ "
+                         f"({manifest['config_source']}); --config {cfg.source} differs (run "
+                         "`bdq codegen --config` into generated/ first)")
     from firmware_shim.host.sitl import Px4ModuleInLoop
     return Px4ModuleInLoop(precision, reversible=False if one_way else None)
 

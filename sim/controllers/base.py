@@ -88,10 +88,10 @@ class BaselineController:
     step(...) takes the arguments of sim.controller.Controller.step; mode_request and flip_axis
     are accepted and ignored (no flips), motor_speed_rad_s is checked but not used."""
 
-    def __init__(self, vehicle: VehicleModel, precision: str = "double"):
+    def __init__(self, vehicle: VehicleModel, precision: str = "double", config=None):
         self.vehicle = vehicle
         self.reversible = vehicle.reversible
-        self.alloc = Components(precision)
+        self.alloc = Components(precision, config)   # the allocator generated from `config`
         self._tick = 0
         self._unusable_s = 0.0
         self._sp = (np.zeros(3), np.zeros(3), 0.0)

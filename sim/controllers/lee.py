@@ -72,8 +72,8 @@ class LeeController(BaselineController):
 
     def __init__(self, vehicle: VehicleModel, gains: LeeGains = LeeGains(), *,
                  position_every_n_ticks: int | None = None, feedforward: bool = True,
-                 precision: str = "double"):
-        super().__init__(vehicle, precision)
+                 precision: str = "double", config=None):
+        super().__init__(vehicle, precision, config)
         self.gains = gains
         m = vehicle.mass_kg
         self.k_x = gains.k_x_per_kg * m
@@ -138,4 +138,4 @@ def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
 def make(cfg, *, precision: str = "double", one_way: bool = False) -> LeeController:
     """The registry's factory ("lee"): the paper's gains, allocator reversible as the config says."""
     return LeeController(VehicleModel.from_config(cfg, reversible=False if one_way else None),
-                         precision=precision)
+                         precision=precision, config=cfg)

@@ -1,5 +1,5 @@
-"""The generated controller (sim.controller.Controller over the cffi build of generated/) and its
-ablations, as registry factories."""
+"""The generated controller (sim.controller.Controller over the C generated from the config:
+generated/ for configs/paper.toml, else a cached build) and its ablations, as registry factories."""
 from __future__ import annotations
 
 from sim.controller import Controller
@@ -8,15 +8,20 @@ ONE_WAY_BASES = ("proposed", "lee", "px4")
 
 
 def proposed(cfg, *, precision: str = "double", one_way: bool = False) -> Controller:
-    return Controller(precision, reversible=False if one_way else None)
+    return Controller(precision, reversible=False if one_way else None, config=cfg)
+
+
+def paper_rule(cfg, *, precision: str = "double", one_way: bool = False) -> Controller:
+    """The proposed controller with the paper's switching rule (ESO > threshold AND motor > 90 %)."""
+    return Controller(precision, reversible=False if one_way else None, config=cfg, rule="paper")
 
 
 def no_eso(cfg, *, precision: str = "double", one_way: bool = False) -> Controller:
-    return Controller(precision, eso=False, reversible=False if one_way else None)
+    return Controller(precision, eso=False, reversible=False if one_way else None, config=cfg)
 
 
 def no_flip(cfg, *, precision: str = "double", one_way: bool = False) -> Controller:
-    return Controller(precision, flip=False, reversible=False if one_way else None)
+    return Controller(precision, flip=False, reversible=False if one_way else None, config=cfg)
 
 
 def one_way(cfg, *, precision: str = "double", one_way: bool = True, base: str = "proposed"):

@@ -449,8 +449,8 @@ class Px4CascadeController(BaselineController):
 
     def __init__(self, vehicle: VehicleModel, gains: Px4Gains | None = None,
                  position_gains: Px4PositionGains = Px4PositionGains(), *,
-                 position_every_n_ticks: int | None = None, precision: str = "double"):
-        super().__init__(vehicle, precision)
+                 position_every_n_ticks: int | None = None, precision: str = "double", config=None):
+        super().__init__(vehicle, precision, config)
         self.gains = Px4Gains.scaled_to(vehicle) if gains is None else gains
         self.position_gains = position_gains
         self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
@@ -519,4 +519,4 @@ class Px4CascadeController(BaselineController):
 def make(cfg, *, precision: str = "double", one_way: bool = False) -> Px4CascadeController:
     """The registry's factory ("px4"): PX4's default gains scaled to this vehicle."""
     return Px4CascadeController(VehicleModel.from_config(cfg, reversible=False if one_way else None),
-                                precision=precision)
+                                precision=precision, config=cfg)

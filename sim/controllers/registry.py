@@ -64,6 +64,8 @@ def _register_builtins() -> None:
     p = "sim.controllers.proposed"
     register("proposed", f"{p}:proposed", title="proposed",
              description="the generated C (ESO + position LMPC + attitude MPC + allocation + flips)")
+    register("paper-rule", f"{p}:paper_rule", title="proposed, paper rule",
+             description="the generated C with the paper's switching rule (ESO > threshold AND motor > 90 %)")
     register("lee", "sim.controllers.lee:make", title="Lee SE(3)",
              description="geometric SE(3) tracking control (Lee, Leok, McClamroch 2010)")
     register("px4", "sim.controllers.px4_cascade:make", title="PX4 cascade",
