@@ -55,6 +55,14 @@ static int bdq_age_ok(bdq_real age_s, bdq_real timeout_s)
     return bdq_isfinite(age_s) && age_s >= BDQ_R(0.0) && age_s <= timeout_s;
 }
 
+#if BDQ_ATT_KEEPS_COLLECTIVE && !BDQ_ATT_ENVELOPE_CUT
+/* The collective the torque box keeps: min(T_d, BDQ_ATT_COLLECTIVE_KEEP_N) in the direction of T_d. */
+static bdq_real bdq_collective_kept(bdq_real T_N)
+{
+    const bdq_real keep = BDQ_ATT_COLLECTIVE_KEEP_N;
+    return T_N >= BDQ_R(0.0) ? (T_N < keep ? T_N : keep) : (-T_N < keep ? T_N : -keep);
+}
+#endif
 
 static void bdq_hover_force(bdq_real u[3])
 {
@@ -723,8 +731,13 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             const bdq_real dn = bdq_sqrt(tau_hat[0] * tau_hat[0] + tau_hat[1] * tau_hat[1]);
             if (dn > BDQ_R(0.0) && bdq_isfinite(dn)) {
                 const bdq_real dir[2] = { -tau_hat[0] / dn, -tau_hat[1] / dn };
+#if BDQ_ATT_KEEPS_COLLECTIVE && !BDQ_ATT_ENVELOPE_CUT
+                const bdq_real tau_av = bdq_alloc_tilt_max_along(dir, bdq_collective_kept(c->collective_req_N),
+                                                                 c->params.reversible);
+#else
                 /* tilt priority: the allocator may take any collective for the tilt torque */
                 const bdq_real tau_av = bdq_alloc_tilt_max_along_any(dir, c->params.reversible);
+#endif
                 lost = bdq_switch_authority(&c->params.switching, tau_hat, tau_av, Jxy, c->tilt_error_rad, rate);
             }
         }
@@ -794,12 +807,48 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     /* ---- 6. the torque box (14): near level flight, what the rotors give at T_d (at least
      *         the floor); in flips and large errors the full box ---- */
+#if BDQ_ATT_ENVELOPE_CUT
+    {
+        static const bdq_real tmax[2] = { BDQ_ATT_TORQUE_MAX_X_N_M, BDQ_ATT_TORQUE_MAX_Y_N_M };
+        bdq_real lo[2], hi[2];
+        /* weight 1 below half the threshold, 0 above it, linear between: no switching edge */
+        const bdq_real wgt = bdq_clamp(BDQ_R(2.0) - BDQ_R(2.0) * out->tilt_error_rad / BDQ_ATT_ENVELOPE_BELOW_TILT_RAD,
+                                       BDQ_R(0.0), BDQ_R(1.0));
+        bdq_alloc_tilt_limits(u_req[3], c->params.reversible, lo, hi);
+        for (i = 0; i < 2; ++i) {
+            /* the floor always admits the torque that cancels the estimated disturbance, plus
+             * the floor fraction as margin: a sustained load (a captured sphere) is held */
+            const bdq_real floor_ = bdq_fabs(tau_hat[i]) + BDQ_ATT_TORQUE_FLOOR_FRACTION * tmax[i];
+            lo[i] = wgt * bdq_clamp(lo[i], -tmax[i], -floor_) - (BDQ_R(1.0) - wgt) * tmax[i];
+            hi[i] = wgt * bdq_clamp(hi[i], floor_, tmax[i]) + (BDQ_R(1.0) - wgt) * tmax[i];
+            out->torque_box_N_m[2 * i] = lo[i];
+            out->torque_box_N_m[2 * i + 1] = hi[i];
+        }
+        bdq_att_mpc_set_bounds(&c->att, lo, hi);
+    }
+#elif BDQ_ATT_KEEPS_COLLECTIVE
+    /* the box the rotors give while keeping the collective min(T_d, BDQ_ATT_COLLECTIVE_KEEP_N):
+     * tilt has priority in the allocator, this bounds how much collective it may take */
+    {
+        static const bdq_real tmax[2] = { BDQ_ATT_TORQUE_MAX_X_N_M, BDQ_ATT_TORQUE_MAX_Y_N_M };
+        bdq_real lo[2], hi[2];
+        bdq_alloc_tilt_limits(bdq_collective_kept(u_req[3]), c->params.reversible, lo, hi);
+        for (i = 0; i < 2; ++i) {
+            lo[i] = bdq_clamp(lo[i], -tmax[i], BDQ_R(0.0));
+            hi[i] = bdq_clamp(hi[i], BDQ_R(0.0), tmax[i]);
+            out->torque_box_N_m[2 * i] = lo[i];
+            out->torque_box_N_m[2 * i + 1] = hi[i];
+        }
+        bdq_att_mpc_set_bounds(&c->att, lo, hi);
+    }
+#else
     /* (attitude_mpc.envelope_below_tilt_deg = collective_keep_fraction = 0: the fixed box, tilt
      * has priority in the allocator) */
     out->torque_box_N_m[0] = -BDQ_ATT_TORQUE_MAX_X_N_M;
     out->torque_box_N_m[1] = BDQ_ATT_TORQUE_MAX_X_N_M;
     out->torque_box_N_m[2] = -BDQ_ATT_TORQUE_MAX_Y_N_M;
     out->torque_box_N_m[3] = BDQ_ATT_TORQUE_MAX_Y_N_M;
+#endif
 
     /* ---- 7. yaw about b3, then the LKT segment and the attitude MPC ---- */
     tau_z = bdq_yaw_torque(R, Rd, omega, tau_hat[2], c->params.yaw_kp_1_s2, c->params.yaw_kd_1_s);
