@@ -549,6 +549,12 @@ def _cross_checks(c: ControllerConfig) -> None:
                           "positively (M^-1[:, 3] > 0)")
     if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
+    if c.collective_range_N()[1] <= c.vehicle.mass_kg * GRAVITY_M_S2:
+        raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift "
+                          "vehicle.mass_kg")
+    if lkt.r_rad_s2 > c.tilt_accel_authority_rad_s2():
+        raise ConfigError(f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "
+                          f"({c.tilt_accel_authority_rad_s2():.1f} rad/s^2 at the full torque envelope)")
     g = c.ground
     if c.rotor.thrust_model == "linear":
         idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * c.rotor.max_speed_rad_s ** 2 * g.idle_speed_fraction
@@ -571,12 +577,6 @@ def _cross_checks(c: ControllerConfig) -> None:
     if table is not None and ctl.gyro_range_rad_s < 2.0 * float(np.max(np.abs(table.rate_rad_s))):
         raise ConfigError(f"control.gyro_range_rad_s: {ctl.gyro_range_rad_s} must be at least twice the "
                           f"flip's peak rate {float(np.max(np.abs(table.rate_rad_s))):.3g} rad/s")
-    if c.collective_range_N()[1] <= c.vehicle.mass_kg * GRAVITY_M_S2:
-        raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift "
-                          "vehicle.mass_kg")
-    if lkt.r_rad_s2 > c.tilt_accel_authority_rad_s2():
-        raise ConfigError(f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "
-                          f"({c.tilt_accel_authority_rad_s2():.1f} rad/s^2 at the full torque envelope)")
     # the LKT must reach the end of a full flip within its capacity
     from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
     n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)

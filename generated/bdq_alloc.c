@@ -141,7 +141,7 @@ bdq_status bdq_alloc(const bdq_real u_req[4], int reversible, bdq_real w_cmd_rad
 
     for (i = 0; i < 4; ++i) {
         /* beyond these no rotor set gives it: clamped (a request near overflow overflowed the
-         * tilt scaling below to a non-finite speed; fuzzing, issue 10) */
+         * tilt scaling below to a non-finite speed; found by fuzzing) */
         const bdq_real u_max = i == 3 ? BDQ_THRUST_ABSURD_N : BDQ_TORQUE_ABSURD_N_M;
         u[i] = u_req[i];
         if (!bdq_isfinite(u[i])) {

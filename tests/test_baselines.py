@@ -339,7 +339,7 @@ def test_px4_quaternion_from_dcm_is_the_rotation_of_the_frames_module():
 
 
 def test_registry_names_and_protocol(cfg):
-    assert registry.names()[:6] == ("proposed", "lee", "px4", "no-eso", "no-flip", "one-way")
+    assert registry.names()[:7] == ("proposed", "paper-rule", "lee", "px4", "no-eso", "no-flip", "one-way")
     assert "px4-module" in registry.names(demo="optional")   # registered by firmware_shim (entry point)
     assert set(registry.titles()) == set(registry.names())
     for name in registry.names(demo="default"):

@@ -132,7 +132,7 @@ def test_demo_bad_option_is_exit_2(tmp_path):
     assert p.returncode == 2 and "nobody" in p.stderr
 
 
-# ------------------------------------------------------------------ issue 10: every failure is exit 2
+# ------------------------------------------------------------------ every failure is exit 2
 def _paper_text() -> str:
     return (ROOT / "configs" / "paper.toml").read_text()
 

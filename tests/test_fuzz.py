@@ -1,5 +1,5 @@
 """The libFuzzer harnesses of tests/fuzz/ (README there): the regression corpus (every input of
-issue 10 and every later finding) and a short bounded campaign (4 harness builds x 10 s) with
+the hardening findings and every later fuzz finding) and a short bounded campaign (4 harness builds x 10 s) with
 ASan + UBSan, double and float. The longer campaign is `make fuzz`.
 
 Needs clang with libFuzzer (Debian: clang libclang-rt-14-dev, installed by .ci/run); skipped with

@@ -118,7 +118,8 @@ def test_closed_loop_runs_are_the_same_with_the_c_core_and_the_python_plant():
     """The whole pipeline (sensors, estimator, controller) on either engine: the same flight."""
     from sim.run import run
     kw = dict(duration_s=2.0, overrides={"impact.height_m": "2"})
-    a, b = run("impact", plant="python", **kw), run("impact", plant="builtin", **kw)
+    # the paper's switching rule: the 2 m hit flips (the authority rule recovers it upright)
+    a, b = run("impact", "paper-rule", plant="python", **kw), run("impact", "paper-rule", plant="builtin", **kw)
     assert a.metrics["plant"] == "python" and b.metrics["plant"] == "builtin"
     np.testing.assert_allclose(b.log.motors, a.log.motors, rtol=0, atol=1e-6)
     for key in ("max_tilt_error_deg", "eso_peak_rad_s2", "altitude_loss_m"):

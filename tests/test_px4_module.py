@@ -795,7 +795,7 @@ def test_build_is_cached(libs):
     assert again == libs["float"]
 
 
-# ------------------------------------------------------------------------------ issue 10: hardening
+# ------------------------------------------------------------------------------ hardening
 FLAG_COMMAND_STALE, FLAG_COMMAND_REJECTED = 2048, 4096
 FAULT_PARAMS = 128
 

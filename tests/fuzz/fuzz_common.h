@@ -1,6 +1,6 @@
 /* Shared by the libFuzzer harnesses of tests/fuzz/ (see README.md there): a byte reader that
  * turns fuzz input into values (mostly from a table of special values: the numbers that broke
- * the controller in issue 10, the edges of every range, NaN, inf), and the property check. */
+ * the controller, the edges of every range, NaN, inf), and the property check. */
 #ifndef BDQ_FUZZ_COMMON_H
 #define BDQ_FUZZ_COMMON_H
 

@@ -191,13 +191,27 @@ static void fz_switch(fz_reader *r)
     p.eso_threshold_rad_s2 = fz_value(r);
     p.motor_speed_fraction = fz_value(r);
     p.lockout_s = fz_value(r);
+    p.rule = fz_u8(r) % 2 ? BDQ_SWITCH_RULE_AUTHORITY : BDQ_SWITCH_RULE_PAPER;
+    p.authority_fraction = fz_value(r);
+    p.authority_tilt_limit_rad = fz_value(r);
+    p.authority_window_s = fz_value(r);
     for (k = 0; k < 8; ++k) {
+        bdq_real tau_hat[2], inertia[2];
+        int lost;
         acc[0] = fz_value(r);
         acc[1] = fz_value(r);
         acc[2] = (bdq_real)0.0;
         axis[0] = fz_value(r);
         axis[1] = fz_value(r);
-        (void)bdq_switch_update(&sw, &p, acc, fz_value(r), fz_u8(r) % 5 - 2, axis, fz_value(r), torsion);
+        tau_hat[0] = fz_value(r);
+        tau_hat[1] = fz_value(r);
+        inertia[0] = fz_value(r);
+        inertia[1] = fz_value(r);
+        lost = bdq_switch_authority(&p, tau_hat, fz_value(r), inertia, fz_value(r), fz_value(r));
+        if (lost != 0 && lost != 1) {
+            fz_fail("authority condition not 0/1", 0);
+        }
+        (void)bdq_switch_update(&sw, &p, acc, fz_value(r), fz_u8(r) % 5 - 2, axis, fz_value(r), torsion, lost);
         if (sw.mode != BDQ_MODE_NORMAL && sw.mode != BDQ_MODE_REVERSED) {
             fz_fail("switch mode out of range", 0);
         }

@@ -1,4 +1,4 @@
-"""The regression corpus of the fuzz harnesses: every input issue 10 lists, in the harnesses'
+"""The regression corpus of the fuzz harnesses: every implausible input found against the controller, in the harnesses'
 byte formats (fuzz_step.c, fuzz_components.c). `python -m tests.fuzz.make_corpus` rewrites
 tests/fuzz/corpus/{step,components}/issue10-*; findings of later campaigns are added next to
 them as finding-* files (kept as found). tests/test_fuzz.py checks the issue files are current.
