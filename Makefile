@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz clean
 
 all: build
 
@@ -87,6 +87,11 @@ bench-plants: build
 	$(PY) -m bench.plant_compare
 # The two shipped sweeps on an embedded Dask LocalCluster (one worker per core):
 # out/sweeps/{envelope,mismatch}/report.md. Resumable: rerun to finish an interrupted one.
+# Their quick tier (108 + 90 runs, ~10 min on 2 cores): out/sweeps/{envelope,mismatch}-quick/.
+sweeps-quick: build
+	$(BDQ) sweep sweeps/envelope-quick.toml --out out/sweeps/envelope-quick
+	$(BDQ) sweep sweeps/mismatch-quick.toml --out out/sweeps/mismatch-quick
+
 sweeps: build
 	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
 	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
