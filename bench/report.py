@@ -8,27 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.jsonio import jsonable
+
 SOLVER_ORDER = ("bdq", "daqp", "qpoases", "acados_hpipm", "casadi_qrqp", "osqp_1e-5", "osqp_1e-3")
 COLORS = {"bdq": "black", "daqp": "tab:blue", "qpoases": "tab:green", "acados_hpipm": "tab:purple",
           "casadi_qrqp": "tab:brown", "osqp_1e-5": "tab:orange", "osqp_1e-3": "tab:red"}
 
 
-def _js(v):
-    if isinstance(v, dict):
-        return {str(k): _js(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_js(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _js(v.tolist())
-    if isinstance(v, (np.floating, float)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, Path):
-        return str(v)
-    return v
+# the one JSON encoding of the project (numpy -> numbers, non-finite -> null, paths -> str)
+_js = jsonable
 
 
 def _f(x, spec=".2f"):
