@@ -130,25 +130,6 @@ def plant_builder() -> cffi.FFI:
     return ffi
 
 
-def build_from_config(config_path, out_dir: Path, precision: str = "double"):
-    """(ffi, lib, generated folder) of the controller generated from another config, built in
-    out_dir (a temporary folder: nothing is cached). For flying e.g. configs/px4_sih_quadx.toml
-    with sim.controller.Controller(ffi_lib=(ffi, lib))."""
-    import hashlib
-    import importlib.util
-    from codegen import config, render
-    cfg = config.load(config_path)
-    out_dir = Path(out_dir)
-    generated = out_dir / "generated"
-    render.write(render.render(cfg, "double"), generated)
-    name = f"_bdq_ffi_{hashlib.sha256(cfg.hash().encode()).hexdigest()[:10]}_{precision}"
-    so = builder(precision, generated, module_name=name).compile(tmpdir=str(out_dir), verbose=False)
-    spec = importlib.util.spec_from_file_location(name, so)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.ffi, mod.lib, generated
-
-
 def build(precisions=("double", "float", "plant")) -> None:
     """Build (or reuse: build/cffi/<precision>-<key>/, codegen.buildcache) and install next to
     this file. The key hashes the generated sources (the plant's C for "plant"), this file, cffi,
@@ -191,7 +172,8 @@ def _codegen_digest() -> str:
 
 
 def cached_module(cfg, precision: str = "double"):
-    """The extension module over the C generated from `cfg` (built once per config + codegen)."""
+    """The extension module over the C generated from `cfg` (built once per config + codegen);
+    its `generated_dir` is that C."""
     import fcntl
     import hashlib
     import importlib.util
@@ -220,6 +202,7 @@ def cached_module(cfg, precision: str = "double"):
     spec = importlib.util.spec_from_file_location(name, built[-1])
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    mod.generated_dir = root / "generated"   # the C it was built from (e.g. for the PX4 host module)
     return mod
 
 

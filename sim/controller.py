@@ -48,12 +48,9 @@ def ffi_module(precision: str = "double", config=None):
 class _C:
     """Helpers to move numpy arrays in and out of bdq_real buffers."""
 
-    def __init__(self, precision: str = "double", config=None, ffi_lib=None):
+    def __init__(self, precision: str = "double", config=None):
         self.precision = precision
-        if ffi_lib is not None:
-            self.ffi, self.lib = ffi_lib
-        else:
-            self.ffi, self.lib = ffi_module(precision) if config is None else ffi_module(precision, config)
+        self.ffi, self.lib = ffi_module(precision) if config is None else ffi_module(precision, config)
         self.dtype = np.float32 if precision == "float" else np.float64
 
     @property
@@ -240,11 +237,10 @@ class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
     def __init__(self, precision: str = "double", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None, config=None, rule: str | None = None, ffi_lib=None):
+                 reversible: bool | None = None, config=None, rule: str | None = None):
         """config: fly the C generated from it (default: generated/); rule: "paper" or
-        "authority" overrides the config's switching.rule (a run-time parameter); ffi_lib:
-        (ffi, lib) of another build (sim.build_ffi.build_from_config)."""
-        super().__init__(precision, config, ffi_lib)
+        "authority" overrides the config's switching.rule (a run-time parameter)."""
+        super().__init__(precision, config)
         self.c = self.ffi.new("bdq_controller *")
         if self.lib.bdq_controller_init(self.c) != 0:
             raise RuntimeError("bdq_controller_init failed")

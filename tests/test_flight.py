@@ -15,7 +15,7 @@ import pytest
 
 from codegen import config as config_mod
 from sim import run
-from sim.controller import GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF, Controller
+from sim.controller import GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF
 from sim.plant import rotor_wrench
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -95,13 +95,14 @@ def test_paper_takeoff_hit_land_module_in_the_loop():
 
 @pytest.fixture(scope="module")
 def sih(tmp_path_factory):
-    """The SIH config's controller, generated and built in a temporary folder."""
+    """The SIH config's controller (the config-keyed cffi build `bdq sim --config` flies) and
+    the PX4 host module built from the same generated C."""
     from firmware_shim.host.build import build_host_module
-    from sim.build_ffi import build_from_config
+    from sim.build_ffi import cached_module
     d = tmp_path_factory.mktemp("sih")
-    ffi, lib, generated = build_from_config(SIH, d)
-    host = build_host_module("float", generated_dir=generated, build_root=d / "host")
-    return ffi, lib, host
+    mod = cached_module(config_mod.load(SIH))
+    host = build_host_module("float", generated_dir=mod.generated_dir, build_root=d / "host")
+    return mod.ffi, mod.lib, host
 
 
 def test_sih_config_is_sih():
@@ -129,7 +130,7 @@ def test_sih_linear_thrust_in_the_c(sih):
 
 def test_sih_takeoff_hit_land_direct(sih):
     ffi, lib, _ = sih
-    res, cfg = fly("takeoff-hit", "proposed", SIH, Controller(ffi_lib=(ffi, lib)))
+    res, cfg = fly("takeoff-hit", "proposed", SIH)     # the config-keyed build of its C
     check_flight(res, cfg, hit=True, land_detector=False)
     assert res.metrics["min_motor_speed_rad_s"] >= 0.0     # one-way: never reversed
 
