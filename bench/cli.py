@@ -15,12 +15,11 @@ closed-loop sets; the controller's whole tick and its parts (firmware_shim/m7/wc
 
 Writes bench/results.json, bench/RESULTS.md and bench/*.png (``--out`` elsewhere).
 """
+
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import datetime
-import json
 import os
 import platform
 import subprocess
@@ -38,13 +37,13 @@ ROOT = BENCH_DIR.parent
 @dataclass
 class Plan:
     quick: bool
-    cases: list                      # (problem, N)
+    cases: list  # (problem, N)
     K_random: int
-    cl_duration_s: float | None      # None: the scenarios' full durations
+    cl_duration_s: float | None  # None: the scenarios' full durations
     rounds: int
-    max_pass_s: float                # a solver slower than this per pass sits out later rounds
+    max_pass_s: float  # a solver slower than this per pass sits out later rounds
     m7_cases: list
-    m7_window: dict                  # problem -> (t0_s, T_s) per scenario run
+    m7_window: dict  # problem -> (t0_s, T_s) per scenario run
     profile: bool = True
     solvers: tuple = ()
     flags_cases: list = field(default_factory=list)
@@ -56,15 +55,36 @@ DEFAULT_CASES = (("attitude", 10), ("position", 20))
 
 def make_plan(quick: bool) -> Plan:
     from . import peers
+
     solvers = ("bdq",) + tuple(peers.SOLVERS)
     if quick:
-        return Plan(True, [("attitude", 10), ("attitude", 20), ("position", 20)], 100, 2.0, 1, 2.0,
-                    [("attitude", 20)], {"attitude": (0.95, 0.2), "position": (0.9, 1.0)}, True, solvers,
-                    [("attitude", 10)])
+        return Plan(
+            True,
+            [("attitude", 10), ("attitude", 20), ("position", 20)],
+            100,
+            2.0,
+            1,
+            2.0,
+            [("attitude", 20)],
+            {"attitude": (0.95, 0.2), "position": (0.9, 1.0)},
+            True,
+            solvers,
+            [("attitude", 10)],
+        )
     cases = [(p, N) for p in ("attitude", "position") for N in (10, 20, 40)]
-    return Plan(False, cases, 1000, None, 3, 3.0, list(cases),
-                {"attitude": (0.9, 0.8), "position": (0.9, 3.0)}, True, solvers,
-                [("attitude", 10), ("position", 20)])
+    return Plan(
+        False,
+        cases,
+        1000,
+        None,
+        3,
+        3.0,
+        list(cases),
+        {"attitude": (0.9, 0.8), "position": (0.9, 3.0)},
+        True,
+        solvers,
+        [("attitude", 10), ("position", 20)],
+    )
 
 
 # The flags-sensitivity row: ours and DAQP each built with every one of these (host, gcc)
@@ -72,7 +92,7 @@ FLAG_SETS = {
     "-O2": ["-O2"],
     "-O3": ["-O3"],
     "DAQP's own": ["-O3", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"],  # daqp setup.py
-    "ours (-O2 -ffp-contract=off)": ["-O2", "-ffp-contract=off"],   # sim/build_ffi.py, the PX4 module
+    "ours (-O2 -ffp-contract=off)": ["-O2", "-ffp-contract=off"],  # sim/build_ffi.py, the PX4 module
 }
 
 
@@ -92,6 +112,7 @@ def _stats2(x) -> dict:
 
 def _ref_job(path: str) -> tuple[str, float]:
     from .reference import load_or_compute_reference
+
     t = time.perf_counter()
     load_or_compute_reference(path)
     return path, time.perf_counter() - t
@@ -105,13 +126,25 @@ def machine_info() -> dict:
         for line in out.splitlines():
             k, _, v = line.partition(":")
             k, v = k.strip(), v.strip()
-            if k in ("Model name", "CPU(s)", "Thread(s) per core", "Core(s) per socket", "Socket(s)",
-                     "CPU max MHz", "L2 cache", "L3 cache", "Hypervisor vendor"):
+            if k in (
+                "Model name",
+                "CPU(s)",
+                "Thread(s) per core",
+                "Core(s) per socket",
+                "Socket(s)",
+                "CPU max MHz",
+                "L2 cache",
+                "L3 cache",
+                "Hypervisor vendor",
+            ):
                 info[k] = v
     except (OSError, subprocess.SubprocessError):
         pass
-    for tool, cmd in (("gcc", ["gcc", "--version"]), ("arm-none-eabi-gcc", ["arm-none-eabi-gcc", "--version"]),
-                      ("qemu-system-arm", ["qemu-system-arm", "--version"])):
+    for tool, cmd in (
+        ("gcc", ["gcc", "--version"]),
+        ("arm-none-eabi-gcc", ["arm-none-eabi-gcc", "--version"]),
+        ("qemu-system-arm", ["qemu-system-arm", "--version"]),
+    ):
         try:
             info[tool] = subprocess.run(cmd, capture_output=True, text=True, timeout=10).stdout.splitlines()[0]
         except (OSError, subprocess.SubprocessError, IndexError):
@@ -121,6 +154,7 @@ def machine_info() -> dict:
     except OSError:
         pass
     import numpy
+
     info["numpy"] = numpy.__version__
     return info
 
@@ -139,11 +173,14 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     machine = machine_info()
-    _log(f"{'quick' if quick else 'full'} run: {len(plan.cases)} (problem, N) cases, "
-         f"{machine.get('Model name', '?')}, {os.cpu_count()} CPUs", t0)
+    _log(
+        f"{'quick' if quick else 'full'} run: {len(plan.cases)} (problem, N) cases, "
+        f"{machine.get('Model name', '?')}, {os.cpu_count()} CPUs",
+        t0,
+    )
 
     # ---- 1. problems: variants, closed-loop and random sets ----
-    sets = {}          # (problem, N, kind) -> path
+    sets = {}  # (problem, N, kind) -> path
     vars_ = {}
     for prob, N in plan.cases:
         v = variants.variant(prob, N)
@@ -161,8 +198,8 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     _log("references ready", t0)
 
     # ---- 3. host timing, interleaved rounds per set and start ----
-    host = {}          # (problem, N, kind, start) -> {solver: summary}
-    per_qp = {}        # same key -> {solver: t_us per QP}
+    host = {}  # (problem, N, kind, start) -> {solver: summary}
+    per_qp = {}  # same key -> {solver: t_us per QP}
     meta = {}
     for prob, N in plan.cases:
         v = vars_[(prob, N)]
@@ -171,19 +208,26 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             path = sets[(prob, N, kind)]
             qps = load_qpset(path)
             ref = load_or_compute_reference(path, qps)
-            meta[(prob, N, kind)] = {"K": qps.K, "n": qps.n, "qpset": path.name, "meta": qps.meta,
-                                     "digest": qps.digest(),
-                                     "constrained": int(peers.constrained_mask(ref).sum())}
-            for start in (("warm", "cold") if kind == "closed_loop" else ("cold",)):
-                res = peers.run_peers(plan.solvers, path, start, rounds=plan.rounds, qps=qps,
-                                      extra_builds={"bdq": b})
+            meta[(prob, N, kind)] = {
+                "K": qps.K,
+                "n": qps.n,
+                "qpset": path.name,
+                "meta": qps.meta,
+                "digest": qps.digest(),
+                "constrained": int(peers.constrained_mask(ref).sum()),
+            }
+            for start in ("warm", "cold") if kind == "closed_loop" else ("cold",):
+                res = peers.run_peers(plan.solvers, path, start, rounds=plan.rounds, qps=qps, extra_builds={"bdq": b})
                 host[(prob, N, kind, start)] = res
                 per_qp[(prob, N, kind, start)] = {s: r["t_us_per_qp"] for s, r in res.items() if "skipped" not in r}
                 bd, dq = res["bdq"], res.get("daqp", {})
-                _log(f"host {prob} N={N} {kind} {start}: bdq {bd['host_us']['median']:.2f}/"
-                     f"{bd['host_us']['max']:.1f} us, daqp "
-                     f"{dq.get('host_us', {}).get('median', float('nan')):.2f}/"
-                     f"{dq.get('host_us', {}).get('max', float('nan')):.1f} us (median/max)", t0)
+                _log(
+                    f"host {prob} N={N} {kind} {start}: bdq {bd['host_us']['median']:.2f}/"
+                    f"{bd['host_us']['max']:.1f} us, daqp "
+                    f"{dq.get('host_us', {}).get('median', float('nan')):.2f}/"
+                    f"{dq.get('host_us', {}).get('max', float('nan')):.1f} us (median/max)",
+                    t0,
+                )
             del qps
 
     # ---- 3b. flags sensitivity: ours and DAQP at each flag set, one interleaved run ----
@@ -200,11 +244,16 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             except peers.PeerUnavailable as e:
                 _log(f"flags row: DAQP unavailable: {str(e)[:200]}", t0)
         res = peers.run_peers(list(builds), path, "warm", rounds=plan.rounds, qps=qps, extra_builds=builds)
-        flags_res[(prob, N)] = {s: {k: r[k] for k in ("host_us", "host_us_single", "split", "wrong_solutions",
-                                                      "failures", "build")}
-                                for s, r in res.items() if "skipped" not in r}
-        _log(f"flags {prob} N={N}: " + ", ".join(f"{s} {r['host_us']['median']:.2f}" for s, r in res.items()
-                                               if "skipped" not in r), t0)
+        flags_res[(prob, N)] = {
+            s: {k: r[k] for k in ("host_us", "host_us_single", "split", "wrong_solutions", "failures", "build")}
+            for s, r in res.items()
+            if "skipped" not in r
+        }
+        _log(
+            f"flags {prob} N={N}: "
+            + ", ".join(f"{s} {r['host_us']['median']:.2f}" for s, r in res.items() if "skipped" not in r),
+            t0,
+        )
         del qps
 
     # ---- 4. our condensing (random parameter sets), host ----
@@ -217,6 +266,7 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
 
     # ---- 4b. a prototype variant of our solver (bench/proto.py), same interleaved rounds ----
     from . import proto
+
     proto_res, proto_src, proto_names = {}, {}, {}
     for prob, N in [c for c in plan.cases if c in PROTO_CASES]:
         v = vars_[(prob, N)]
@@ -227,22 +277,44 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
         for kind in ("closed_loop", "random"):
             path = sets[(prob, N, kind)]
             qps = load_qpset(path)
-            for start in (("warm", "cold") if kind == "closed_loop" else ("cold",)):
-                res = peers.run_peers(["bdq", "proto", "daqp"], path, start, rounds=plan.rounds, qps=qps,
-                                      extra_builds={"bdq": b, "proto": br})
+            for start in ("warm", "cold") if kind == "closed_loop" else ("cold",):
+                res = peers.run_peers(
+                    ["bdq", "proto", "daqp"],
+                    path,
+                    start,
+                    rounds=plan.rounds,
+                    qps=qps,
+                    extra_builds={"bdq": b, "proto": br},
+                )
                 a, p_ = res["bdq"], res["proto"]
-                d = {s: {k: r[k] for k in ("host_us", "host_us_round_median", "iterations", "max_abs_err",
-                                           "wrong_solutions", "failures", "rounds")}
-                     for s, r in res.items() if "skipped" not in r}
+                d = {
+                    s: {
+                        k: r[k]
+                        for k in (
+                            "host_us",
+                            "host_us_round_median",
+                            "iterations",
+                            "max_abs_err",
+                            "wrong_solutions",
+                            "failures",
+                            "rounds",
+                        )
+                    }
+                    for s, r in res.items()
+                    if "skipped" not in r
+                }
                 d["same_iterations"] = bool(np.array_equal(a["iters_per_qp"], p_["iters_per_qp"]))
                 d["max_dev_vs_bdq"] = float(np.max(np.abs(a["solutions"] - p_["solutions"])))
                 d["name"] = name
                 proto_res[(prob, N, kind, start)] = d
             del qps
         w = proto_res[(prob, N, "closed_loop", "warm")]
-        _log(f"prototype {name} {prob} N={N}: closed-loop warm median/max {w['proto']['host_us']['median']:.2f}/"
-             f"{w['proto']['host_us']['max']:.1f} us (bdq {w['bdq']['host_us']['median']:.2f}/"
-             f"{w['bdq']['host_us']['max']:.1f})", t0)
+        _log(
+            f"prototype {name} {prob} N={N}: closed-loop warm median/max {w['proto']['host_us']['median']:.2f}/"
+            f"{w['proto']['host_us']['max']:.1f} us (bdq {w['bdq']['host_us']['median']:.2f}/"
+            f"{w['bdq']['host_us']['max']:.1f})",
+            t0,
+        )
 
     # ---- 5. emulated Cortex-M7: ours and DAQP on windows of the closed-loop sets ----
     m7res = {}
@@ -267,15 +339,17 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
                     # cold on the M7 only in float at the default horizons (the time budget)
                     for start in ("warm", "cold") if prec == "float" and (prob, N) in DEFAULT_CASES else ("warm",):
                         # the same start policy for both (resets where the controller resets)
-                        jobs.append((prob, N, solver, prec, start, sub, reset_bdq, z_init,
-                                     ref["z"][idx], ref["ok"][idx], idx))
+                        jobs.append(
+                            (prob, N, solver, prec, start, sub, reset_bdq, z_init, ref["z"][idx], ref["ok"][idx], idx)
+                        )
             del qps
 
         def job(j):
             prob, N, solver, prec, start, sub, reset, z_init, zref, okref, idx = j
             if solver == "proto":
-                r = m7mod.run_m7("bdq", vars_[(prob, N)], prob, sub, reset, z_init, prec, start,
-                                 qp_source=proto_src[(prob, N)])
+                r = m7mod.run_m7(
+                    "bdq", vars_[(prob, N)], prob, sub, reset, z_init, prec, start, qp_source=proto_src[(prob, N)]
+                )
             else:
                 r = m7mod.run_m7(solver, vars_[(prob, N)], prob, sub, reset, z_init, prec, start)
             err = np.max(np.abs(r["z"] - zref), axis=1)
@@ -283,15 +357,23 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             e_s = err[r["success"] & okref]
             cons = ref_n_active[(prob, N)][idx] > 0
             return (prob, N, solver, prec, start), {
-                "K": int(sub.K), "instructions": _stats2(r["counts"]),
+                "K": int(sub.K),
+                "instructions": _stats2(r["counts"]),
                 "window": {"t0_s": plan.m7_window[prob][0], "T_s": plan.m7_window[prob][1]},
-                "split": {"constrained": _stats2(r["counts"][cons]) if cons.any() else None,
-                          "unconstrained": _stats2(r["counts"][~cons]) if (~cons).any() else None,
-                          "K_constrained": int(cons.sum())},
+                "split": {
+                    "constrained": _stats2(r["counts"][cons]) if cons.any() else None,
+                    "unconstrained": _stats2(r["counts"][~cons]) if (~cons).any() else None,
+                    "K_constrained": int(cons.sum()),
+                },
                 "instructions_p99": float(np.percentile(r["counts"], 99)),
-                "iterations": _stats2(r["iter"]), "max_abs_err": float(np.max(e_s, initial=0.0)),
-                "failures": int(np.sum(~r["success"])), "text_bytes": r["text"], "run_s": r["run_s"],
-                "counts": r["counts"], "idx": idx}
+                "iterations": _stats2(r["iter"]),
+                "max_abs_err": float(np.max(e_s, initial=0.0)),
+                "failures": int(np.sum(~r["success"])),
+                "text_bytes": r["text"],
+                "run_s": r["run_s"],
+                "counts": r["counts"],
+                "idx": idx,
+            }
 
         # one worker per problem (each has its own data slot); counts are deterministic
         by_prob = {}
@@ -304,9 +386,12 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
                     m7res[key] = val
         for prob, N in plan.m7_cases:
             b_, d_ = m7res[(prob, N, "bdq", "double", "warm")], m7res[(prob, N, "daqp", "double", "warm")]
-            _log(f"M7 {prob} N={N} (K={b_['K']}) warm double: bdq {b_['instructions']['median']:.0f}/"
-                 f"{b_['instructions']['max']} vs daqp {d_['instructions']['median']:.0f}/"
-                 f"{d_['instructions']['max']} instructions (median/max)", t0)
+            _log(
+                f"M7 {prob} N={N} (K={b_['K']}) warm double: bdq {b_['instructions']['median']:.0f}/"
+                f"{b_['instructions']['max']} vs daqp {d_['instructions']['median']:.0f}/"
+                f"{d_['instructions']['max']} instructions (median/max)",
+                t0,
+            )
     elif plan.m7_cases:
         _log(f"M7 skipped: {m7_skip}", t0)
 
@@ -314,6 +399,7 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     profile = {}
     if plan.profile and m7_skip is None and plan.m7_cases:
         from . import profile as prof
+
         for prob, N in [c for c in plan.m7_cases if c in DEFAULT_CASES]:
             path = sets[(prob, N, "closed_loop")]
             qps = load_qpset(path)
@@ -331,8 +417,10 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     if m7_skip is None and plan.m7_cases:
         try:
             tick = tick_counts()
-            _log(f"M7 tick (float): " + ", ".join(f"{k} {v['median']:.0f}/{v['max']}" for k, v in tick["parts"].items()),
-                 t0)
+            _log(
+                "M7 tick (float): " + ", ".join(f"{k} {v['median']:.0f}/{v['max']}" for k, v in tick["parts"].items()),
+                t0,
+            )
         except Exception as e:  # noqa: BLE001 - the tick counts are an extra
             tick = {"error": f"{type(e).__name__}: {e}"}
             _log(f"M7 tick counts failed: {e}", t0)
@@ -343,16 +431,37 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     except OSError:
         pass
     rows = _rows(plan, host, condense, m7res, meta)
-    doc = {"rows": rows, "plan": plan, "proto": proto_res, "proto_names": proto_names, "machine": machine, "wall_s": wall, "host": host, "m7": m7res,
-           "condense": condense, "profile": profile, "flags": flags_res, "flag_sets": FLAG_SETS, "tick": tick, "meta": meta, "per_qp": per_qp, "m7_skip": m7_skip,
-           "variants": {f"{p}_N{N}": variants.describe(v) for (p, N), v in vars_.items()},
-           "versions": _versions(host), "sets": {f"{k[0]}_N{k[1]}_{k[2]}": str(v) for k, v in sets.items()}}
+    doc = {
+        "rows": rows,
+        "plan": plan,
+        "proto": proto_res,
+        "proto_names": proto_names,
+        "machine": machine,
+        "wall_s": wall,
+        "host": host,
+        "m7": m7res,
+        "condense": condense,
+        "profile": profile,
+        "flags": flags_res,
+        "flag_sets": FLAG_SETS,
+        "tick": tick,
+        "meta": meta,
+        "per_qp": per_qp,
+        "m7_skip": m7_skip,
+        "variants": {f"{p}_N{N}": variants.describe(v) for (p, N), v in vars_.items()},
+        "versions": _versions(host),
+        "sets": {f"{k[0]}_N{k[1]}_{k[2]}": str(v) for k, v in sets.items()},
+    }
     from . import report
+
     _save_doc(doc)
     written = report.write_all(doc, out_dir)
     _prune_cache(list(sets.values()), {m["digest"] for m in meta.values()})
-    _log(f"done in {wall:.0f} s: " + ", ".join(str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p)
-                                             for p in written), t0)
+    _log(
+        f"done in {wall:.0f} s: "
+        + ", ".join(str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p) for p in written),
+        t0,
+    )
     return doc
 
 
@@ -361,6 +470,7 @@ def tick_counts() -> dict:
     newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
     from 1 m and 2 m from t = 0 through their costliest ticks)."""
     from firmware_shim.m7 import wcet
+
     rep = wcet.run_replay(wcet.load_fixture(), "float", wcet.COUNTED, "m7")
     parts = {}
     for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
@@ -372,17 +482,21 @@ def tick_counts() -> dict:
 
 def _doc_path() -> Path:
     from .peers import CACHE
+
     return CACHE / "results" / "last_run.pkl"
 
 
 def _save_doc(doc: dict) -> None:
     """Everything a report needs (per-QP times included), to re-render without re-measuring."""
     import pickle
+
     p = _doc_path()
     p.parent.mkdir(parents=True, exist_ok=True)
     slim = dict(doc)
-    slim["host"] = {k: {s: {kk: vv for kk, vv in r.items() if kk not in ("solutions",)} for s, r in v.items()}
-                    for k, v in doc["host"].items()}
+    slim["host"] = {
+        k: {s: {kk: vv for kk, vv in r.items() if kk not in ("solutions",)} for s, r in v.items()}
+        for k, v in doc["host"].items()
+    }
     with open(p.with_suffix(".tmp"), "wb") as f:
         pickle.dump(slim, f)
     os.replace(p.with_suffix(".tmp"), p)
@@ -391,7 +505,9 @@ def _save_doc(doc: dict) -> None:
 def render_last(out_dir: Path) -> list:
     """Rewrite results.json, RESULTS.md and the plots from the last run's saved numbers."""
     import pickle
+
     from . import report
+
     with open(_doc_path(), "rb") as f:
         doc = pickle.load(f)
     doc["rows"] = _rows(doc["plan"], doc["host"], doc["condense"], doc["m7"], doc["meta"])
@@ -402,8 +518,10 @@ def _prune_cache(used: list, digests: set) -> None:
     """Keep the cache from growing without bound: per (kind, problem, N) the two most recent of our
     QP sets (with their .ref/.extra files), and no large exported binaries of sets not used now."""
     import re
-    from .problems import QPSETS
+
     from .peers import CACHE
+    from .problems import QPSETS
+
     rx = re.compile(r"^(closed_loop|random)_(attitude|position)_N(\d+)-([0-9a-f]{12})\.npz$")
     groups = {}
     for f in QPSETS.glob("*.npz"):
@@ -423,6 +541,7 @@ def _prune_cache(used: list, digests: set) -> None:
 
 def _versions(host: dict) -> dict:
     from . import peers
+
     v = dict(peers.peer_versions())
     for res in host.values():
         for s, r in res.items():
@@ -436,22 +555,49 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
     for (prob, N, kind, start), res in host.items():
         for s in plan.solvers:
             r = res.get(s, {"skipped": "not run"})
-            row = {"problem": prob, "N": N, "set": kind, "solver": s, "start": start,
-                   "K": meta[(prob, N, kind)]["K"], "n": meta[(prob, N, kind)]["n"]}
+            row = {
+                "problem": prob,
+                "N": N,
+                "set": kind,
+                "solver": s,
+                "start": start,
+                "K": meta[(prob, N, kind)]["K"],
+                "n": meta[(prob, N, kind)]["n"],
+            }
             if "skipped" in r:
-                row.update({"host_us": None, "m7_instructions": None, "max_abs_err": None,
-                            "wrong_solutions": None, "iterations": None, "skipped": r["skipped"]})
+                row.update(
+                    {
+                        "host_us": None,
+                        "m7_instructions": None,
+                        "max_abs_err": None,
+                        "wrong_solutions": None,
+                        "iterations": None,
+                        "skipped": r["skipped"],
+                    }
+                )
                 rows.append(row)
                 continue
-            row.update({"host_us": r["host_us"], "host_us_single": r.get("host_us_single"),
-                        "split": r.get("split"), "round_spread": r.get("round_spread"), "m7_instructions": None,
-                        "max_abs_err": r["max_abs_err"], "wrong_solutions": r["wrong_solutions"],
-                        "iterations": {"median": r["iterations"]["median"], "max": r["iterations"]["max"]},
-                        "failures": r["failures"], "tol": r["tol"], "rounds": r["rounds"],
-                        "max_bound_viol": r["max_bound_viol"], "max_rel_subopt": r["max_rel_subopt"],
-                        "deterministic": r["deterministic"], "ref_loop_ns": r["ref_loop_ns"]["median"],
-                        "slow_passes_repeated": r.get("slow_passes_repeated", 0),
-                        "version": r["version"]})
+            row.update(
+                {
+                    "host_us": r["host_us"],
+                    "host_us_single": r.get("host_us_single"),
+                    "split": r.get("split"),
+                    "round_spread": r.get("round_spread"),
+                    "m7_instructions": None,
+                    "max_abs_err": r["max_abs_err"],
+                    "wrong_solutions": r["wrong_solutions"],
+                    "iterations": {"median": r["iterations"]["median"], "max": r["iterations"]["max"]},
+                    "failures": r["failures"],
+                    "tol": r["tol"],
+                    "rounds": r["rounds"],
+                    "max_bound_viol": r["max_bound_viol"],
+                    "max_rel_subopt": r["max_rel_subopt"],
+                    "deterministic": r["deterministic"],
+                    "ref_loop_ns": r["ref_loop_ns"]["median"],
+                    "slow_passes_repeated": r.get("slow_passes_repeated", 0),
+                    "version": r["version"],
+                }
+            )
             if kind == "closed_loop":
                 for prec in ("double", "float"):
                     m = m7res.get((prob, N, s, prec, start))
@@ -459,9 +605,20 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
                         continue
                     key = "m7_instructions" if prec == "double" else "m7_instructions_float"
                     row[key] = m["instructions"]
-                    row.setdefault("m7", {})[prec] = {k: m.get(k) for k in ("K", "instructions", "instructions_p99",
-                                                                            "iterations", "max_abs_err", "failures",
-                                                                            "text_bytes", "window", "split")}
+                    row.setdefault("m7", {})[prec] = {
+                        k: m.get(k)
+                        for k in (
+                            "K",
+                            "instructions",
+                            "instructions_p99",
+                            "iterations",
+                            "max_abs_err",
+                            "failures",
+                            "text_bytes",
+                            "window",
+                            "split",
+                        )
+                    }
             if s == "bdq" and (prob, N) in condense:
                 c = condense[(prob, N)]
                 row["condense_us"] = c["host_us"]
@@ -484,8 +641,11 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="smoke run: default horizons + N=20, small sets (< 2 min)")
     p.add_argument("--out", default=str(BENCH_DIR), help="where results.json, RESULTS.md and plots go (default bench/)")
     p.add_argument("--no-m7", action="store_true", help="skip the emulated Cortex-M7 counts")
-    p.add_argument("--report-only", action="store_true",
-                   help="rewrite the outputs from the last run's saved numbers (no measuring)")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rewrite the outputs from the last run's saved numbers (no measuring)",
+    )
     p.set_defaults(func=_cmd_bench)
 
 

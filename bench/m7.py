@@ -7,10 +7,9 @@ in double and in float (ours: -DBDQ_REAL_IS_FLOAT=1; DAQP: -DDAQP_SINGLE_PRECISI
 on the same QPs: bench/csrc/m7_qp.c reads them from the exported binary set through
 semihosting (one QP at a time, untimed) and counts each solve.
 """
+
 from __future__ import annotations
 
-import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +31,9 @@ def available() -> str | None:
     return toolchain_missing_reason()
 
 
-def _stage_data(qps: QPSet, reset: np.ndarray | None, z_init: np.ndarray | None, warm: bool,
-                slot: str) -> tuple[Path, Path]:
+def _stage_data(
+    qps: QPSet, reset: np.ndarray | None, z_init: np.ndarray | None, warm: bool, slot: str
+) -> tuple[Path, Path]:
     """The set and its side file at fixed paths per slot (the ELF names them, so it does not
     depend on their content; one slot per problem, so two problems can run at once)."""
     d = CACHE / "m7"
@@ -52,17 +52,33 @@ def _stage_data(qps: QPSet, reset: np.ndarray | None, z_init: np.ndarray | None,
     return data, sp
 
 
-def run_m7(solver: str, v: Variant, problem: str, qps: QPSet, reset, z_init, precision: str,
-           start: str, timeout_s: float = 900.0, qp_source: Path | None = None) -> dict:
+def run_m7(
+    solver: str,
+    v: Variant,
+    problem: str,
+    qps: QPSet,
+    reset,
+    z_init,
+    precision: str,
+    start: str,
+    timeout_s: float = 900.0,
+    qp_source: Path | None = None,
+) -> dict:
     """Counts per QP (+ iterations, status, solution) of one solver on the emulated M7."""
     from firmware_shim.m7.harness import run_counted
+
     slot = f"slot-{problem}"
     with _lock(f"m7-{slot}"):
         data, sp = _stage_data(qps, reset, z_init, start == "warm", slot)
         defines = {"BQ_DATA": f'"{data}"', "BQ_SIDE": f'"{sp}"'}
         if solver == "bdq":
-            defines.update({"BQ_SOLVER_BDQ": 1, ("BQ_ATT" if problem == "attitude" else "BQ_POS"): 1,
-                            "BDQ_REAL_IS_FLOAT": int(precision == "float")})
+            defines.update(
+                {
+                    "BQ_SOLVER_BDQ": 1,
+                    ("BQ_ATT" if problem == "attitude" else "BQ_POS"): 1,
+                    "BDQ_REAL_IS_FLOAT": int(precision == "float"),
+                }
+            )
             srcs = [qp_source or (v.gen_dir / "bdq_qp.c")]
             incs = [v.gen_dir]
         elif solver == "daqp":
@@ -74,8 +90,16 @@ def run_m7(solver: str, v: Variant, problem: str, qps: QPSet, reset, z_init, pre
             incs = [src / "include"]
         else:
             raise ValueError(solver)
-        r = run_counted(srcs, include_dirs=incs, driver_c=DRIVER, cflags_extra=M7_EXTRA, precision=precision,
-                        defines=defines, timeout_s=timeout_s, build_root=CACHE / "m7build")
+        r = run_counted(
+            srcs,
+            include_dirs=incs,
+            driver_c=DRIVER,
+            cflags_extra=M7_EXTRA,
+            precision=precision,
+            defines=defines,
+            timeout_s=timeout_s,
+            build_root=CACHE / "m7build",
+        )
     counts = np.array(r.counts["s"], dtype=np.int64)
     rows = [ln.split() for ln in r.lines if ln.startswith("r ")]
     it = np.array([int(x[2]) for x in rows])
@@ -84,8 +108,16 @@ def run_m7(solver: str, v: Variant, problem: str, qps: QPSet, reset, z_init, pre
     Z = np.array(r.values["z"], dtype=np.float64)
     if not (len(counts) == len(it) == Z.shape[0] == qps.K):
         raise RuntimeError(f"M7 run of {solver}: {len(counts)} counts, {len(it)} results for {qps.K} QPs")
-    return {"counts": counts, "iter": it, "status": status, "success": succ, "z": Z,
-            "text": int(r.sizes["text"]), "run_s": float(r.run_seconds), "cached_build": bool(r.cached)}
+    return {
+        "counts": counts,
+        "iter": it,
+        "status": status,
+        "success": succ,
+        "z": Z,
+        "text": int(r.sizes["text"]),
+        "run_s": float(r.run_seconds),
+        "cached_build": bool(r.cached),
+    }
 
 
 def window_subset(extra: dict, t0_s: float, T_s: float) -> np.ndarray:

@@ -1,9 +1,10 @@
 """Our solver and condensing in C harnesses (the same harness frame and flags as the peers).
 
-    build_bdq(variant, problem)            -> build dict for peers.run_peers(extra_builds=...)
-    side_file(qpset_path, qps)             -> the start policy's resets of a set (peers.side_file)
-    run_condense(variant, problem, path)   -> condensing time per call, checked against the set
+build_bdq(variant, problem)            -> build dict for peers.run_peers(extra_builds=...)
+side_file(qpset_path, qps)             -> the start policy's resets of a set (peers.side_file)
+run_condense(variant, problem, path)   -> condensing time per call, checked against the set
 """
+
 from __future__ import annotations
 
 import os
@@ -14,8 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .peers import (CACHE, CC, CFLAGS, CSRC, _common_deps, _finish, _cached, _flags_tag, _hash, _link_so,
-                    _lock, _run, side_file)
+from .peers import (
+    CACHE,
+    CC,
+    CFLAGS,
+    CSRC,
+    _cached,
+    _common_deps,
+    _finish,
+    _flags_tag,
+    _hash,
+    _link_so,
+    _lock,
+    _run,
+)
 from .problems import PFX, load_extra
 from .qpdata import QPSet
 from .variants import Variant
@@ -27,8 +40,9 @@ def _gen_sources(v: Variant, names) -> list[Path]:
     return [v.gen_dir / n for n in names]
 
 
-def build_bdq(v: Variant, problem: str, qp_source: Path | None = None, tag: str = "bdq", flags=None,
-              precision: str = "double") -> dict:
+def build_bdq(
+    v: Variant, problem: str, qp_source: Path | None = None, tag: str = "bdq", flags=None, precision: str = "double"
+) -> dict:
     """Harness (shared object) for bdq_qp_<problem>_solve of the variant (qp_source: a prototype
     replacing generated bdq_qp.c with the same API; flags: instead of CFLAGS)."""
     flags = list(flags or CFLAGS)
@@ -38,18 +52,27 @@ def build_bdq(v: Variant, problem: str, qp_source: Path | None = None, tag: str 
     real = f"-DBDQ_REAL_IS_FLOAT={int(precision == 'float')}"
     key = _hash(CSRC_BDQ, qp_c, *hdrs, *_common_deps(flags), macro, real, "v2")
     bdir = CACHE / "build" / f"{tag}{_flags_tag(flags)}-{problem}-N{v.N(problem)}-{key}"
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-{tag}-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
         _link_so(CC, flags, [CSRC_BDQ, qp_c], bdir / "solver.so", [macro, real, "-I", v.gen_dir, "-I", CSRC])
-        return _finish(bdir, {"solver": tag, "version": f"bdq_qp_{PFX[problem]}_solve ({v.name}, "
-                              f"{'prototype ' + qp_c.name if qp_source else 'generated'}, {precision})",
-                              "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": flags, "dir": str(bdir)})
+        return _finish(
+            bdir,
+            {
+                "solver": tag,
+                "version": f"bdq_qp_{PFX[problem]}_solve ({v.name}, "
+                f"{'prototype ' + qp_c.name if qp_source else 'generated'}, {precision})",
+                "build_s": time.perf_counter() - t0,
+                "n": None,
+                "cached": False,
+                "flags": flags,
+                "dir": str(bdir),
+            },
+        )
 
 
 # ------------------------------------------------------------------------------- condensing
@@ -60,18 +83,42 @@ def build_condense(v: Variant, problem: str) -> dict:
     macro = "-DBQ_ATT=1" if problem == "attitude" else "-DBQ_POS=1"
     key = _hash(src, *cs, *hdrs, *_common_deps(), CSRC / "bench_ref.c", macro, "v2")
     bdir = CACHE / "build" / f"bdq_condense-{problem}-N{v.N(problem)}-{key}"
-    if (c := _cached(bdir, "harness")):
+    if c := _cached(bdir, "harness"):
         return c
     with _lock(f"build-cond-{key}"):
-        if (c := _cached(bdir, "harness")):
+        if c := _cached(bdir, "harness"):
             return c
         bdir.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
-        _run([CC, *CFLAGS, macro, "-DBDQ_REAL_IS_FLOAT=0", "-I", v.gen_dir, "-I", CSRC, src, *cs,
-              CSRC / "bench_ref.c", "-lm", "-o", bdir / "harness"])
-        return _finish(bdir, {"solver": "bdq_condense", "version": f"bdq_{PFX[problem]}_condense ({v.name})",
-                              "build_s": time.perf_counter() - t0, "cached": False, "flags": CFLAGS,
-                              "dir": str(bdir)})
+        _run(
+            [
+                CC,
+                *CFLAGS,
+                macro,
+                "-DBDQ_REAL_IS_FLOAT=0",
+                "-I",
+                v.gen_dir,
+                "-I",
+                CSRC,
+                src,
+                *cs,
+                CSRC / "bench_ref.c",
+                "-lm",
+                "-o",
+                bdir / "harness",
+            ]
+        )
+        return _finish(
+            bdir,
+            {
+                "solver": "bdq_condense",
+                "version": f"bdq_{PFX[problem]}_condense ({v.name})",
+                "build_s": time.perf_counter() - t0,
+                "cached": False,
+                "flags": CFLAGS,
+                "dir": str(bdir),
+            },
+        )
 
 
 def run_condense(v: Variant, problem: str, qpset_path: Path, qps: QPSet, passes: int = 3, runs: int = 3) -> dict:
@@ -91,24 +138,39 @@ def run_condense(v: Variant, problem: str, qpset_path: Path, qps: QPSet, passes:
     out = Path(b["dir"]) / f"out-{os.getpid()}.bcr"
     ts, refs = [], []
     for _ in range(max(1, runs)):
-        subprocess.run([str(Path(b["dir"]) / "harness"), str(inp), str(out), str(passes)], check=True,
-                       capture_output=True, timeout=600)
+        subprocess.run(
+            [str(Path(b["dir"]) / "harness"), str(inp), str(out), str(passes)],
+            check=True,
+            capture_output=True,
+            timeout=600,
+        )
         raw = out.read_bytes()
         out.unlink()
         assert raw[:8] == b"BQCND1\0\0"
         K2, nz, ps, nref = struct.unpack("<4i", raw[8:24])
         off = 24
-        refs.append(np.frombuffer(raw, "<f8", nref, off)); off += 8 * nref
-        ts.append(np.frombuffer(raw, "<f8", ps * K2, off).reshape(ps, K2)); off += 8 * ps * K2
-        H = np.frombuffer(raw, "<f8", K2 * nz * nz, off).reshape(K2, nz, nz); off += 8 * K2 * nz * nz
+        refs.append(np.frombuffer(raw, "<f8", nref, off))
+        off += 8 * nref
+        ts.append(np.frombuffer(raw, "<f8", ps * K2, off).reshape(ps, K2))
+        off += 8 * ps * K2
+        H = np.frombuffer(raw, "<f8", K2 * nz * nz, off).reshape(K2, nz, nz)
+        off += 8 * K2 * nz * nz
         g = np.frombuffer(raw, "<f8", K2 * nz, off).reshape(K2, nz)
     t = np.vstack(ts)
     ref = np.concatenate(refs)
     ps = t.shape[0]
     t_qp = np.min(t, axis=0)
-    return {"host_us": {"median": float(np.median(t_qp)), "p99": float(np.percentile(t_qp, 99)),
-                        "max": float(np.max(t_qp))},
-            "bit_exact_vs_set": bool(np.array_equal(H, qps.H) and np.array_equal(g, qps.g)),
-            "max_dev_vs_set": float(max(np.max(np.abs(H - qps.H)), np.max(np.abs(g - qps.g)))),
-            "K": int(K2), "passes": int(ps), "ref_loop_ns": float(np.median(ref)),
-            "version": b["version"], "t_us_per_qp": t_qp}
+    return {
+        "host_us": {
+            "median": float(np.median(t_qp)),
+            "p99": float(np.percentile(t_qp, 99)),
+            "max": float(np.max(t_qp)),
+        },
+        "bit_exact_vs_set": bool(np.array_equal(H, qps.H) and np.array_equal(g, qps.g)),
+        "max_dev_vs_set": float(max(np.max(np.abs(H - qps.H)), np.max(np.abs(g - qps.g)))),
+        "K": int(K2),
+        "passes": int(ps),
+        "ref_loop_ns": float(np.median(ref)),
+        "version": b["version"],
+        "t_us_per_qp": t_qp,
+    }

@@ -29,6 +29,7 @@ before and after each round gives ``ref_loop_ns`` (the machine's state).
 
 CLI: ``python -m bench.peers [--qpset PATH | --problem attitude --N 20] [--start warm]``.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -84,8 +85,15 @@ HPIPM = {"mode": "SPEED", "tol": 1e-8, "iter_max": 100, "warm_start": 2}
 #                w (in the box) has an exact normal-cone multiplier, so mu |w - z*|_2 <=
 #                |r_dual + H (w - z)|_2, i.e. |z - z*|_2 <= sqrt(n) (eps_d + (|H|_2 + mu) eps_p) / mu
 # The bound is taken with a factor 2 of slack (the residuals are estimated from z alone).
-TOL_CLASS = {"bdq": "exact", "daqp": "exact", "qpoases": "exact", "casadi_qrqp": "exact", "acados_hpipm": "ipm",
-             "osqp_1e-5": "first_order", "osqp_1e-3": "first_order"}
+TOL_CLASS = {
+    "bdq": "exact",
+    "daqp": "exact",
+    "qpoases": "exact",
+    "casadi_qrqp": "exact",
+    "acados_hpipm": "ipm",
+    "osqp_1e-5": "first_order",
+    "osqp_1e-3": "first_order",
+}
 EXACT_TOL = 1e-6
 
 
@@ -110,7 +118,7 @@ def stopping_rule_tolerance(solver: str, qps: QPSet, Z: np.ndarray | None = None
 
 
 RUN_TIMEOUT = 600
-WARMUP_K = 200        # the untimed warm-up pass covers the first WARMUP_K QPs of a set
+WARMUP_K = 200  # the untimed warm-up pass covers the first WARMUP_K QPs of a set
 SO_FLAGS = ["-fPIC", "-fvisibility=hidden"]
 
 
@@ -131,16 +139,16 @@ def _lock(name: str):
 
 
 def _run(cmd, cwd=None, timeout=600, env=None):
-    p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
-                       timeout=timeout, env=env)
+    p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
     if p.returncode != 0:
-        raise PeerUnavailable(f"command failed ({p.returncode}): {' '.join(map(str, cmd))[:300]}\n"
-                              f"{(p.stdout + p.stderr)[-2000:]}")
+        raise PeerUnavailable(
+            f"command failed ({p.returncode}): {' '.join(map(str, cmd))[:300]}\n{(p.stdout + p.stderr)[-2000:]}"
+        )
     return p
 
 
 def _pip(args, timeout=600):
-    if os.environ.get("BDQ_NO_DOWNLOAD") == "1":   # set by tests/conftest.py: tests never download
+    if os.environ.get("BDQ_NO_DOWNLOAD") == "1":  # set by tests/conftest.py: tests never download
         raise PeerUnavailable(f"not fetched (BDQ_NO_DOWNLOAD=1; `make bench-deps` fetches it): pip {' '.join(args)}")
     return _run([sys.executable, "-m", "pip", "--disable-pip-version-check", "-q", *args], timeout=timeout)
 
@@ -166,7 +174,7 @@ def _dist_version(name: str) -> str | None:
 def _target_version(target: Path, dist: str) -> str | None:
     for d in target.glob("*.dist-info"):
         if d.name.lower().replace("-", "_").startswith(dist.lower().replace("-", "_") + "-"):
-            return d.name[:-len(".dist-info")].split("-", 1)[1]
+            return d.name[: -len(".dist-info")].split("-", 1)[1]
     return None
 
 
@@ -196,10 +204,11 @@ def daqp_sources(fetch: bool = False) -> Path:
         if not sd.exists():
             _pip(["download", "--no-binary", "daqp", "--no-deps", "-d", str(dl), f"daqp=={ver}"])
         import tarfile
+
         with tarfile.open(sd) as t:
             try:
                 t.extractall(PEERS, filter="data")
-            except TypeError:                       # Python without extraction filters
+            except TypeError:  # Python without extraction filters
                 t.extractall(PEERS)
         if not (dst / "csrc" / "src" / "api.c").exists():
             raise PeerUnavailable(f"daqp {ver} sdist has no csrc/src/api.c")
@@ -312,8 +321,7 @@ def driver() -> Path:
             if not exe.exists():
                 exe.parent.mkdir(parents=True, exist_ok=True)
                 tmp = exe.with_name("bench_multi.tmp")
-                _run([CC, *CFLAGS, "-I", CSRC, CSRC / "bench_multi.c", CSRC / "bench_ref.c", "-ldl", "-lm",
-                      "-o", tmp])
+                _run([CC, *CFLAGS, "-I", CSRC, CSRC / "bench_multi.c", CSRC / "bench_ref.c", "-ldl", "-lm", "-o", tmp])
                 os.replace(tmp, exe)
     return exe
 
@@ -330,10 +338,10 @@ def build_daqp(n: int, flags=None) -> dict:
     cfiles = sorted((src / "csrc" / "src").glob("*.c"))
     key = _hash(CSRC / "h_daqp.c", *_common_deps(flags), *cfiles)
     bdir = _build_dir("daqp" + _flags_tag(flags), key)
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-daqp-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
@@ -344,22 +352,32 @@ def build_daqp(n: int, flags=None) -> dict:
             _run([CC, *flags, *SO_FLAGS, "-c", f, "-I", inc, "-o", o])
             objs.append(o)
         _link_so(CC, flags, [CSRC / "h_daqp.c", *objs], bdir / "solver.so", ["-I", inc, "-I", CSRC])
-        return _finish(bdir, {"solver": "daqp", "version": f"daqp {_daqp_version()} (C, sdist), update mask "
-                              "Rinv|v|d|sense|unconstrained (daqp_quadprog's unconstrained fast path)",
-                              "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": flags, "dir": str(bdir)})
+        return _finish(
+            bdir,
+            {
+                "solver": "daqp",
+                "version": f"daqp {_daqp_version()} (C, sdist), update mask "
+                "Rinv|v|d|sense|unconstrained (daqp_quadprog's unconstrained fast path)",
+                "build_s": time.perf_counter() - t0,
+                "n": None,
+                "cached": False,
+                "flags": flags,
+                "dir": str(bdir),
+            },
+        )
 
 
 def build_osqp(n: int, eps: float, name: str) -> dict:
     import osqp
     import scipy.sparse as sp
+
     key = _hash(CSRC / "h_osqp.c", *_common_deps(), osqp.__version__, n, eps, "v1")
     flags = CFLAGS
     bdir = _build_dir(f"{name}-n{n}", key)
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-{name}-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         if bdir.exists():
@@ -376,8 +394,15 @@ def build_osqp(n: int, eps: float, name: str) -> dict:
         s = osqp.OSQP()
         s.setup(P, np.zeros(n), A, -np.ones(n), np.ones(n), eps_abs=eps, eps_rel=eps, verbose=False)
         gen = bdir / "gen"
-        s.codegen(str(gen), parameters="matrices", extension_name=None, force_rewrite=True,
-                  prefix="bq_", printing_enable=False, profiling_enable=False)
+        s.codegen(
+            str(gen),
+            parameters="matrices",
+            extension_name=None,
+            force_rewrite=True,
+            prefix="bq_",
+            printing_enable=False,
+            profiling_enable=False,
+        )
         t_gen = time.perf_counter() - t0
         inc = ["-I", gen / "inc" / "public", "-I", gen / "inc" / "private", "-I", gen]
         objs = []
@@ -386,27 +411,44 @@ def build_osqp(n: int, eps: float, name: str) -> dict:
             _run([CC, *flags, *SO_FLAGS, "-c", f, *inc, "-o", o])
             objs.append(o)
         _link_so(CC, flags, [CSRC / "h_osqp.c", *objs], bdir / "solver.so", [*inc, "-I", CSRC])
-        return _finish(bdir, {"solver": name, "version": f"osqp {osqp.__version__} (C codegen, embedded mode 2)",
-                              "build_s": time.perf_counter() - t0, "codegen_s": t_gen, "n": n,
-                              "cached": False, "flags": CFLAGS, "dir": str(bdir),
-                              "settings": {"eps_abs": eps, "eps_rel": eps, "other": "osqp defaults "
-                                           "(polishing unavailable in embedded code)"}})
+        return _finish(
+            bdir,
+            {
+                "solver": name,
+                "version": f"osqp {osqp.__version__} (C codegen, embedded mode 2)",
+                "build_s": time.perf_counter() - t0,
+                "codegen_s": t_gen,
+                "n": n,
+                "cached": False,
+                "flags": CFLAGS,
+                "dir": str(bdir),
+                "settings": {
+                    "eps_abs": eps,
+                    "eps_rel": eps,
+                    "other": "osqp defaults (polishing unavailable in embedded code)",
+                },
+            },
+        )
 
 
 def build_qrqp(n: int) -> dict:
     import casadi as ca
+
     key = _hash(CSRC / "h_qrqp.c", *_common_deps(), ca.__version__, n, "v1")
     bdir = _build_dir(f"casadi_qrqp-n{n}", key)
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-qrqp-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
-        S = ca.conic("bq_qrqp", "qrqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)},
-                     {"print_iter": False, "print_header": False, "print_info": False,
-                      "error_on_fail": False})
+        S = ca.conic(
+            "bq_qrqp",
+            "qrqp",
+            {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)},
+            {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
+        )
         cwd = os.getcwd()
         try:
             os.chdir(bdir)
@@ -422,54 +464,106 @@ def build_qrqp(n: int) -> dict:
         (bdir / "bq_qrqp.c").write_text(c_src)
         t_gen = time.perf_counter() - t0
         _link_so(CC, CFLAGS, [CSRC / "h_qrqp.c", bdir / "bq_qrqp.c"], bdir / "solver.so", ["-I", bdir, "-I", CSRC])
-        return _finish(bdir, {"solver": "casadi_qrqp", "version": f"casadi {ca.__version__} qrqp (C codegen)",
-                              "build_s": time.perf_counter() - t0, "codegen_s": t_gen, "n": n,
-                              "cached": False, "flags": CFLAGS, "dir": str(bdir)})
+        return _finish(
+            bdir,
+            {
+                "solver": "casadi_qrqp",
+                "version": f"casadi {ca.__version__} qrqp (C codegen)",
+                "build_s": time.perf_counter() - t0,
+                "codegen_s": t_gen,
+                "n": n,
+                "cached": False,
+                "flags": CFLAGS,
+                "dir": str(bdir),
+            },
+        )
 
 
 def build_qpoases(n: int) -> dict:
     pre = qpoases_prefix()
     key = _hash(CSRC / "h_qpoases.cpp", *_common_deps(), QPOASES_PKG)
     bdir = _build_dir("qpoases", key)
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-qpoases-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
         lib = pre / "lib"
-        _link_so(CXX, CFLAGS, [CSRC / "h_qpoases.cpp"], bdir / "solver.so",
-                 ["-I", pre / "include", "-I", CSRC, "-L", lib, "-lqpOASES", f"-Wl,-rpath,{lib}"])
-        return _finish(bdir, {"solver": "qpoases", "version": f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]} "
-                              "prebuilt libqpOASES.so), QProblemB, Options::setToMPC(), init() with the "
-                              "shifted x, y and working set",
-                              "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": CFLAGS, "dir": str(bdir)})
+        _link_so(
+            CXX,
+            CFLAGS,
+            [CSRC / "h_qpoases.cpp"],
+            bdir / "solver.so",
+            ["-I", pre / "include", "-I", CSRC, "-L", lib, "-lqpOASES", f"-Wl,-rpath,{lib}"],
+        )
+        return _finish(
+            bdir,
+            {
+                "solver": "qpoases",
+                "version": f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]} "
+                "prebuilt libqpOASES.so), QProblemB, Options::setToMPC(), init() with the "
+                "shifted x, y and working set",
+                "build_s": time.perf_counter() - t0,
+                "n": None,
+                "cached": False,
+                "flags": CFLAGS,
+                "dir": str(bdir),
+            },
+        )
 
 
 def build_hpipm(n: int) -> dict:
     inst = acados_install()
-    defs = [f"-DHPIPM_MODE={HPIPM['mode']}", f"-DHPIPM_TOL={HPIPM['tol']!r}",
-            f"-DHPIPM_ITER_MAX={HPIPM['iter_max']}", f"-DHPIPM_WARM={HPIPM['warm_start']}"]
+    defs = [
+        f"-DHPIPM_MODE={HPIPM['mode']}",
+        f"-DHPIPM_TOL={HPIPM['tol']!r}",
+        f"-DHPIPM_ITER_MAX={HPIPM['iter_max']}",
+        f"-DHPIPM_WARM={HPIPM['warm_start']}",
+    ]
     key = _hash(CSRC / "h_hpipm.c", *_common_deps(), ACADOS_PKG, *defs)
     bdir = _build_dir("acados_hpipm", key)
-    if (c := _cached(bdir)):
+    if c := _cached(bdir):
         return c
     with _lock(f"build-hpipm-{key}"):
-        if (c := _cached(bdir)):
+        if c := _cached(bdir):
             return c
         t0 = time.perf_counter()
         bdir.mkdir(parents=True, exist_ok=True)
         lib = inst / "lib"
-        _link_so(CC, [*CFLAGS, *defs], [CSRC / "h_hpipm.c"], bdir / "solver.so",
-                 ["-I", inst / "include" / "hpipm" / "include", "-I", inst / "include" / "blasfeo" / "include",
-                  "-I", CSRC, "-L", lib, "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{lib}"])
-        return _finish(bdir, {"solver": "acados_hpipm",
-                              "version": f"HPIPM dense_qp IPM from {ACADOS_PKG[0]} {ACADOS_PKG[1]} "
-                                         f"(prebuilt libhpipm/libblasfeo), {HPIPM}",
-                              "build_s": time.perf_counter() - t0, "n": None, "cached": False,
-                              "flags": CFLAGS + defs, "dir": str(bdir)})
+        _link_so(
+            CC,
+            [*CFLAGS, *defs],
+            [CSRC / "h_hpipm.c"],
+            bdir / "solver.so",
+            [
+                "-I",
+                inst / "include" / "hpipm" / "include",
+                "-I",
+                inst / "include" / "blasfeo" / "include",
+                "-I",
+                CSRC,
+                "-L",
+                lib,
+                "-lhpipm",
+                "-lblasfeo",
+                f"-Wl,-rpath,{lib}",
+            ],
+        )
+        return _finish(
+            bdir,
+            {
+                "solver": "acados_hpipm",
+                "version": f"HPIPM dense_qp IPM from {ACADOS_PKG[0]} {ACADOS_PKG[1]} "
+                f"(prebuilt libhpipm/libblasfeo), {HPIPM}",
+                "build_s": time.perf_counter() - t0,
+                "n": None,
+                "cached": False,
+                "flags": CFLAGS + defs,
+                "dir": str(bdir),
+            },
+        )
 
 
 def build_peer(solver: str, n: int, flags=None) -> dict:
@@ -502,8 +596,15 @@ def read_result(path) -> dict:
     off += 8 * rounds * K
     dt = np.dtype([("iter", "<i4"), ("status", "<i4"), ("success", "<i4"), ("same", "<i4"), ("z", "<f8", (n,))])
     r = np.frombuffer(b, dt, K, off)
-    return {"ref_ns": ref, "T": T, "iter": r["iter"].copy(), "status": r["status"].copy(),
-            "success": r["success"].astype(bool), "same": r["same"].astype(bool), "z": r["z"].copy()}
+    return {
+        "ref_ns": ref,
+        "T": T,
+        "iter": r["iter"].copy(),
+        "status": r["status"].copy(),
+        "success": r["success"].astype(bool),
+        "same": r["same"].astype(bool),
+        "z": r["z"].copy(),
+    }
 
 
 def side_file(qpset_path: Path, qps: QPSet) -> Path:
@@ -511,6 +612,7 @@ def side_file(qpset_path: Path, qps: QPSet) -> Path:
     int32 reset[K]. Closed-loop sets: the controller's resets (first tick of a run, a flip) and
     its initial z; other sets: every QP independent (reset), z_init = 0."""
     from .problems import extra_path, load_extra
+
     K, n = qps.K, qps.n
     N = int(qps.meta.get("N", 0)) or 1
     nu = n // N if n % N == 0 else 1
@@ -526,10 +628,10 @@ def side_file(qpset_path: Path, qps: QPSet) -> Path:
         z_init = zi[0]
     elif qps.meta.get("sequence") and getattr(qps, "seq_id", None) is not None:
         sid = np.asarray(qps.seq_id)
-        reset = np.r_[1, (np.diff(sid) != 0).astype(np.int32)].astype(np.int32)   # new episodes
+        reset = np.r_[1, (np.diff(sid) != 0).astype(np.int32)].astype(np.int32)  # new episodes
         z_init = np.zeros(n)
     else:
-        reset = np.ones(K, dtype=np.int32)       # independent QPs
+        reset = np.ones(K, dtype=np.int32)  # independent QPs
         z_init = np.zeros(n)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
@@ -541,16 +643,23 @@ def side_file(qpset_path: Path, qps: QPSet) -> Path:
     return out
 
 
-def run_multi(builds: dict, bqp: Path, side: Path, start: str, rounds: int,
-              warmup_k: int | None = WARMUP_K) -> dict:
+def run_multi(builds: dict, bqp: Path, side: Path, start: str, rounds: int, warmup_k: int | None = WARMUP_K) -> dict:
     """All ``builds`` {name: build} in one bench_multi process, interleaved per QP."""
     names = list(builds)
     prefix = CACHE / "runs" / f"run-{os.getpid()}-{time.monotonic_ns()}"
     prefix.parent.mkdir(parents=True, exist_ok=True)
     K = struct.unpack("<4i", Path(bqp).read_bytes()[8:24])[0]
     wk = K if not warmup_k else min(int(warmup_k), K)
-    cmd = [str(driver()), str(bqp), str(side), start, str(int(rounds)), str(wk), str(prefix),
-           *[str(Path(builds[s]["dir"]) / "solver.so") for s in names]]
+    cmd = [
+        str(driver()),
+        str(bqp),
+        str(side),
+        start,
+        str(int(rounds)),
+        str(wk),
+        str(prefix),
+        *[str(Path(builds[s]["dir"]) / "solver.so") for s in names],
+    ]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=RUN_TIMEOUT * max(1, len(names)))
     wall = time.perf_counter() - t0
@@ -579,8 +688,12 @@ def _stats(x) -> dict:
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         return {"median": float("nan"), "p99": float("nan"), "max": float("nan"), "K": 0}
-    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(np.max(x)),
-            "K": int(x.size)}
+    return {
+        "median": float(np.median(x)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(np.max(x)),
+        "K": int(x.size),
+    }
 
 
 def _timing(T: np.ndarray, mask: np.ndarray | None = None) -> dict:
@@ -597,8 +710,11 @@ def _timing(T: np.ndarray, mask: np.ndarray | None = None) -> dict:
     single["max_of_rounds"] = float(max(p["max"] for p in per))
     single["K"] = best["K"]
     meds = np.array([p["median"] for p in per])
-    return {"best": best, "single": single,
-            "round_spread": float(np.max(meds) / np.min(meds)) if T.shape[1] and np.min(meds) > 0 else float("nan")}
+    return {
+        "best": best,
+        "single": single,
+        "round_spread": float(np.max(meds) / np.min(meds)) if T.shape[1] and np.min(meds) > 0 else float("nan"),
+    }
 
 
 def constrained_mask(ref: dict) -> np.ndarray:
@@ -606,9 +722,8 @@ def constrained_mask(ref: dict) -> np.ndarray:
     return np.asarray(ref["n_active"]) > 0
 
 
-def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start: str,
-               tol=None) -> dict:
-    T = run["T"]                                           # rounds x K
+def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start: str, tol=None) -> dict:
+    T = run["T"]  # rounds x K
     t_qp = np.min(T, axis=0)
     t_med = np.median(T, axis=0)
     err = solution_errors(run["z"], ref)
@@ -631,11 +746,21 @@ def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start
     for name, mk in (("constrained", cons), ("unconstrained", ~cons)):
         t = _timing(T, mk)
         it = run["iter"][mk]
-        split[name] = {"K": int(mk.sum()), "host_us": t["best"], "host_us_single": t["single"],
-                       "iterations": {"median": float(np.median(it)) if it.size else float("nan"),
-                                      "max": int(np.max(it)) if it.size else 0}}
+        split[name] = {
+            "K": int(mk.sum()),
+            "host_us": t["best"],
+            "host_us_single": t["single"],
+            "iterations": {
+                "median": float(np.median(it)) if it.size else float("nan"),
+                "max": int(np.max(it)) if it.size else 0,
+            },
+        }
     return {
-        "solver": solver, "start": start, "qpset": qps.meta.get("name", ""), "n": qps.n, "K": qps.K,
+        "solver": solver,
+        "start": start,
+        "qpset": qps.meta.get("name", ""),
+        "n": qps.n,
+        "K": qps.K,
         "sequence": bool(qps.meta.get("sequence", False)),
         "host_us": tm["best"],
         "host_us_single": tm["single"],
@@ -648,17 +773,24 @@ def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start
         "err_p50": float(np.median(e_s)) if e_s.size else float("nan"),
         "err_p99": float(np.percentile(e_s, 99)) if e_s.size else float("nan"),
         "wrong_solutions": wrong,
-        "tol_median": float(np.median(tol_k)), "tol_min": float(np.min(tol_k)), "tol_max": float(np.max(tol_k)),
+        "tol_median": float(np.median(tol_k)),
+        "tol_min": float(np.min(tol_k)),
+        "tol_max": float(np.max(tol_k)),
         "max_rel_subopt": float(np.max(subopt[m], initial=0.0)),
         "max_bound_viol": float(np.max(viol[m], initial=0.0)),
         "failures": int(np.sum(~succ)),
-        "tol": float(np.median(tol_k)), "tol_class": TOL_CLASS.get(solver.split(" ")[0], "exact"),
+        "tol": float(np.median(tol_k)),
+        "tol_class": TOL_CLASS.get(solver.split(" ")[0], "exact"),
         "unverified_reference": int(np.sum(~okref)),
         "status_counts": {int(s): int(c) for s, c in zip(status, counts)},
         "solutions": run["z"],
-        "iters_per_qp": run["iter"], "t_us_per_qp": t_qp, "T_rounds": T, "success_per_qp": succ,
+        "iters_per_qp": run["iter"],
+        "t_us_per_qp": t_qp,
+        "T_rounds": T,
+        "success_per_qp": succ,
         "version": build["version"],
-        "rounds": int(T.shape[0]), "deterministic": bool(run["same"].all()),
+        "rounds": int(T.shape[0]),
+        "deterministic": bool(run["same"].all()),
         "ref_loop_ns": {"median": float(np.median(run["ref_ns"])), "min": float(np.min(run["ref_ns"]))},
         "build": {k: build[k] for k in ("build_s", "cached", "flags", "dir") if k in build},
         "harness_log": run.get("stderr", "").strip()[-500:],
@@ -666,10 +798,19 @@ def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start
     }
 
 
-def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup: int = 1,
-              qps: QPSet | None = None, tol: dict | None = None, extra_builds: dict | None = None,
-              extra_args: dict | None = None, max_pass_s: float | None = None,
-              side: Path | None = None) -> dict:
+def run_peers(
+    solvers,
+    qpset_path,
+    start: str = "warm",
+    rounds: int = 3,
+    warmup: int = 1,
+    qps: QPSet | None = None,
+    tol: dict | None = None,
+    extra_builds: dict | None = None,
+    extra_args: dict | None = None,
+    max_pass_s: float | None = None,
+    side: Path | None = None,
+) -> dict:
     """Run several solvers over one set in one process, interleaved per QP (bench_multi.c), with
     the same start policy for all (the set's side file: resets and z_init). ``extra_builds``
     {name: build dict} adds harnesses built elsewhere (our solver, bench/ours.py; a peer at other
@@ -698,8 +839,7 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
         except PeerUnavailable as e:
             out[s] = {"solver": s, "skipped": f"build: {e}", "version": peer_versions().get(s, "?")}
         except Exception as e:  # noqa: BLE001 - report, never crash the whole benchmark
-            out[s] = {"solver": s, "skipped": f"build: {type(e).__name__}: {e}",
-                      "version": peer_versions().get(s, "?")}
+            out[s] = {"solver": s, "skipped": f"build: {type(e).__name__}: {e}", "version": peer_versions().get(s, "?")}
     if builds:
         try:
             runs = run_multi(builds, bqp, side, start, rounds, WARMUP_K if warmup else 0)
@@ -717,11 +857,11 @@ def run_peers(solvers, qpset_path, start: str = "warm", rounds: int = 3, warmup:
     return {s: out[s] for s in solvers}
 
 
-def run_peer(solver: str, qpset_path, start: str = "warm", rounds: int = 3, warmup: int = 1,
-             tol: float | None = None) -> dict:
+def run_peer(
+    solver: str, qpset_path, start: str = "warm", rounds: int = 3, warmup: int = 1, tol: float | None = None
+) -> dict:
     """One peer over one set (see run_peers for interleaving several)."""
-    return run_peers([solver], qpset_path, start, rounds, warmup,
-                     tol=None if tol is None else {solver: tol})[solver]
+    return run_peers([solver], qpset_path, start, rounds, warmup, tol=None if tol is None else {solver: tol})[solver]
 
 
 def peer_versions() -> dict:
@@ -729,42 +869,54 @@ def peer_versions() -> dict:
     v = {"daqp": f"daqp {_daqp_version()} (C library from the PyPI sdist)"}
     try:
         import osqp
+
         v["osqp_1e-3"] = v["osqp_1e-5"] = f"osqp {osqp.__version__} (C codegen)"
     except ImportError as e:
         v["osqp_1e-3"] = v["osqp_1e-5"] = f"unavailable: {e}"
     try:
         import casadi
+
         v["casadi_qrqp"] = f"casadi {casadi.__version__} qrqp (C codegen)"
     except ImportError as e:
         v["casadi_qrqp"] = f"unavailable: {e}"
     tq = PEERS / f"{QPOASES_PKG[0]}-{QPOASES_PKG[1]}"
-    v["qpoases"] = f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]}=={_target_version(tq, QPOASES_PKG[0]) or QPOASES_PKG[1]}" \
-                   f"{'' if (tq / '.installed').exists() else ', not fetched yet'})"
+    v["qpoases"] = (
+        f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]}=={_target_version(tq, QPOASES_PKG[0]) or QPOASES_PKG[1]}"
+        f"{'' if (tq / '.installed').exists() else ', not fetched yet'})"
+    )
     ta = PEERS / f"{ACADOS_PKG[0]}-{ACADOS_PKG[1]}"
-    v["acados_hpipm"] = f"HPIPM from {ACADOS_PKG[0]}=={_target_version(ta, ACADOS_PKG[0]) or ACADOS_PKG[1]}" \
-                        f"{'' if (ta / '.installed').exists() else ' (not fetched yet)'}"
+    v["acados_hpipm"] = (
+        f"HPIPM from {ACADOS_PKG[0]}=={_target_version(ta, ACADOS_PKG[0]) or ACADOS_PKG[1]}"
+        f"{'' if (ta / '.installed').exists() else ' (not fetched yet)'}"
+    )
     return v
 
 
 # ------------------------------------------------------------------------------------------ CLI
 def format_table(results: dict) -> str:
-    lines = [f"{'solver':<14} {'med us':>8} {'p99 us':>8} {'max us':>8} {'it med':>6} {'it max':>6} "
-             f"{'max err':>9} {'wrong':>5} {'fail':>4} {'subopt':>8} {'viol':>8} {'ref ns':>7}  version"]
+    lines = [
+        f"{'solver':<14} {'med us':>8} {'p99 us':>8} {'max us':>8} {'it med':>6} {'it max':>6} "
+        f"{'max err':>9} {'wrong':>5} {'fail':>4} {'subopt':>8} {'viol':>8} {'ref ns':>7}  version"
+    ]
     for s, r in results.items():
         if "skipped" in r:
             lines.append(f"{s:<14} skipped: {r['skipped'].splitlines()[0][:150]}")
             continue
         h, it = r["host_us"], r["iterations"]
-        lines.append(f"{s:<14} {h['median']:8.2f} {h['p99']:8.2f} {h['max']:8.2f} {it['median']:6.1f} "
-                     f"{it['max']:6d} {r['max_abs_err']:9.2e} {r['wrong_solutions']:5d} {r['failures']:4d} "
-                     f"{r['max_rel_subopt']:8.1e} {r['max_bound_viol']:8.1e} "
-                     f"{r['ref_loop_ns']['median']:7.0f}  {r['version'][:60]}")
+        lines.append(
+            f"{s:<14} {h['median']:8.2f} {h['p99']:8.2f} {h['max']:8.2f} {it['median']:6.1f} "
+            f"{it['max']:6d} {r['max_abs_err']:9.2e} {r['wrong_solutions']:5d} {r['failures']:4d} "
+            f"{r['max_rel_subopt']:8.1e} {r['max_bound_viol']:8.1e} "
+            f"{r['ref_loop_ns']['median']:7.0f}  {r['version'][:60]}"
+        )
     return "\n".join(lines)
 
 
 def main(argv=None):
     import argparse
+
     from .qpdata import ensure_random_set
+
     ap = argparse.ArgumentParser(description="peer solve-latency benchmark")
     ap.add_argument("--qpset", help="npz QP set (default: a generated random set)")
     ap.add_argument("--problem", default="attitude")
@@ -774,15 +926,16 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--solvers", default=",".join(SOLVERS))
     ap.add_argument("--json", help="write the summaries (without per-QP arrays) here")
-    ap.add_argument("--deps", action="store_true",
-                    help="the install step (make bench-deps): fetch and build the peers, then exit")
+    ap.add_argument(
+        "--deps", action="store_true", help="the install step (make bench-deps): fetch and build the peers, then exit"
+    )
     a = ap.parse_args(argv)
     if a.deps:
         fetch_deps()
         return
     path = a.qpset or ensure_random_set(a.problem, a.N, a.K)
     allres = {}
-    for start in (["warm", "cold"] if a.start == "both" else [a.start]):
+    for start in ["warm", "cold"] if a.start == "both" else [a.start]:
         res = run_peers(a.solvers.split(","), path, start, a.rounds)
         print(f"# {path}  start={start}  rounds={a.rounds}")
         print(format_table(res))

@@ -8,6 +8,7 @@ the bounds that became active (rank-1 updates) and appending the variables that 
 Same algorithm, same iterates in exact arithmetic (different rounding): kept so that every run
 shows what the up/downdates are worth, above all on the solves with several iterations.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -28,8 +29,10 @@ def proto_source(v: Variant) -> tuple[str, Path]:
     src = (v.gen_dir / "bdq_qp.c").read_text()
     if src.count(_UPDATE) != 2:
         raise RuntimeError(f"prototype: cannot find the two update decisions in {v.gen_dir / 'bdq_qp.c'}")
-    new = ("/* bench/proto.py: generated bdq_qp.c without factor updates (every change refactorises). "
-           "Benchmark prototype, not for flight. */\n" + src.replace(_UPDATE, _REFACTOR))
+    new = (
+        "/* bench/proto.py: generated bdq_qp.c without factor updates (every change refactorises). "
+        "Benchmark prototype, not for flight. */\n" + src.replace(_UPDATE, _REFACTOR)
+    )
     name = "bdq_refactor"
     out = CACHE / "proto" / f"{name}-{_hash(src)}" / "bdq_qp.c"
     with _lock(f"proto-{out.parent.name}"):

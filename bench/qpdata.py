@@ -22,6 +22,7 @@ only then is a warm-started solve time meaningful. The controller's real QPs are
 
 :func:`export_bin` writes the raw binary that the C harnesses in ``bench/csrc`` read.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -56,12 +57,18 @@ class QPSet:
     def n(self) -> int:
         return int(self.H.shape[1])
 
-    def subset(self, idx) -> "QPSet":
+    def subset(self, idx) -> QPSet:
         idx = np.asarray(idx)
         meta = dict(self.meta)
         meta["subset_of"] = meta.get("name", "")
-        return QPSet(self.H[idx], self.g[idx], self.lb[idx], self.ub[idx], meta,
-                     None if self.seq_id is None else self.seq_id[idx])
+        return QPSet(
+            self.H[idx],
+            self.g[idx],
+            self.lb[idx],
+            self.ub[idx],
+            meta,
+            None if self.seq_id is None else self.seq_id[idx],
+        )
 
     def validate(self) -> None:
         K, n = self.K, self.n
@@ -95,8 +102,15 @@ class QPSet:
 def make_meta(problem: str, N: int, n: int, kind: str, sequence: bool, **extra) -> dict:
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}")
-    meta = {"format": FORMAT, "version": VERSION, "problem": problem, "N": int(N), "n": int(n),
-            "kind": kind, "sequence": bool(sequence)}
+    meta = {
+        "format": FORMAT,
+        "version": VERSION,
+        "problem": problem,
+        "N": int(N),
+        "n": int(n),
+        "kind": kind,
+        "sequence": bool(sequence),
+    }
     meta.update(extra)
     return meta
 
@@ -109,11 +123,13 @@ def save_qpset(path, qps: QPSet, compress: bool = True) -> Path:
     qps.validate()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = dict(H=np.ascontiguousarray(qps.H, dtype=np.float64),
-                  g=np.ascontiguousarray(qps.g, dtype=np.float64),
-                  lb=np.ascontiguousarray(qps.lb, dtype=np.float64),
-                  ub=np.ascontiguousarray(qps.ub, dtype=np.float64),
-                  meta=np.array(json.dumps(qps.meta, sort_keys=True)))
+    arrays = dict(
+        H=np.ascontiguousarray(qps.H, dtype=np.float64),
+        g=np.ascontiguousarray(qps.g, dtype=np.float64),
+        lb=np.ascontiguousarray(qps.lb, dtype=np.float64),
+        ub=np.ascontiguousarray(qps.ub, dtype=np.float64),
+        meta=np.array(json.dumps(qps.meta, sort_keys=True)),
+    )
     if qps.seq_id is not None:
         arrays["seq_id"] = np.asarray(qps.seq_id, dtype=np.int32)
     tmp = path.with_name(path.name + ".tmp.npz")
@@ -126,8 +142,14 @@ def load_qpset(path) -> QPSet:
     with np.load(path, allow_pickle=False) as f:
         meta = json.loads(str(f["meta"])) if "meta" in f else {}
         seq = f["seq_id"].astype(np.int32) if "seq_id" in f else None
-        qps = QPSet(f["H"].astype(np.float64), f["g"].astype(np.float64),
-                    f["lb"].astype(np.float64), f["ub"].astype(np.float64), meta, seq)
+        qps = QPSet(
+            f["H"].astype(np.float64),
+            f["g"].astype(np.float64),
+            f["lb"].astype(np.float64),
+            f["ub"].astype(np.float64),
+            meta,
+            seq,
+        )
     if meta.get("format", FORMAT) != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} file")
     qps.meta.setdefault("name", Path(path).stem)
@@ -154,9 +176,9 @@ def export_bin(qps: QPSet, path) -> Path:
     K, n = qps.K, qps.n
     rec = np.empty((K, n * n + 3 * n), dtype="<f8")
     rec[:, : n * n] = qps.H.reshape(K, n * n)
-    rec[:, n * n: n * n + n] = qps.g
-    rec[:, n * n + n: n * n + 2 * n] = np.clip(qps.lb, -BIN_INF, BIN_INF)
-    rec[:, n * n + 2 * n:] = np.clip(qps.ub, -BIN_INF, BIN_INF)
+    rec[:, n * n : n * n + n] = qps.g
+    rec[:, n * n + n : n * n + 2 * n] = np.clip(qps.lb, -BIN_INF, BIN_INF)
+    rec[:, n * n + 2 * n :] = np.clip(qps.ub, -BIN_INF, BIN_INF)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         f.write(BIN_MAGIC)
@@ -201,13 +223,13 @@ def _condense(As, Bs):
     P = np.eye(nx)
     for k in range(N):
         P = As[k] @ P
-        Phi[k * nx:(k + 1) * nx] = P
+        Phi[k * nx : (k + 1) * nx] = P
         for j in range(k + 1):
             if j == k:
                 blk = Bs[k]
             else:
-                blk = As[k] @ Gam[(k - 1) * nx:k * nx, j * m:(j + 1) * m]
-            Gam[k * nx:(k + 1) * nx, j * m:(j + 1) * m] = blk
+                blk = As[k] @ Gam[(k - 1) * nx : k * nx, j * m : (j + 1) * m]
+            Gam[k * nx : (k + 1) * nx, j * m : (j + 1) * m] = blk
     return Phi, Gam
 
 
@@ -221,7 +243,7 @@ def _random_qp_structure(rng, problem: str, N: int, r_rel_range=(1e-5, 1e-1)):
     qv_ = np.exp(rng.uniform(np.log(0.1), np.log(10.0), m))
     q = np.concatenate([qp_, qv_])
     Qbar = np.tile(q, N)
-    Qbar[-nx:] *= rng.uniform(5.0, 20.0)              # terminal weight
+    Qbar[-nx:] *= rng.uniform(5.0, 20.0)  # terminal weight
     # input weight relative to the tracking part (sets the conditioning)
     HQ = Gam.T @ (Qbar[:, None] * Gam)
     r_rel = float(np.exp(rng.uniform(np.log(r_rel_range[0]), np.log(r_rel_range[1]))))
@@ -234,17 +256,19 @@ def _random_qp_structure(rng, problem: str, N: int, r_rel_range=(1e-5, 1e-1)):
         H += rng.uniform(0.1, 1.0) * r * (D.T @ D)
     scale = float(np.max(np.diag(H)))
     H = 0.5 * (H + H.T) / scale
+
     # g = Gam' Qbar (Phi x0 - Xref) / scale
     def gfun():
         x0 = rng.standard_normal(nx) * np.concatenate([np.ones(m), rng.uniform(0.2, 2.0, m)])
         xref = np.zeros(N * nx)
-        if rng.random() < 0.5:                        # a step in the reference part-way
+        if rng.random() < 0.5:  # a step in the reference part-way
             k0 = int(rng.integers(0, N))
             step = rng.standard_normal(nx) * np.concatenate([np.ones(m), np.zeros(m)])
             for k in range(k0, N):
-                xref[k * nx:(k + 1) * nx] = step
+                xref[k * nx : (k + 1) * nx] = step
         gd = Gam.T @ (Qbar * (Phi @ x0 - xref)) / scale
         return gd + 0.05 * np.linalg.norm(gd) / np.sqrt(N * m) * rng.standard_normal(N * m)
+
     gdir = gfun()
     # asymmetric (bidirectional-thrust-like) bounds, a few tightened along the horizon
     lo = rng.uniform(0.3, 1.5, m)
@@ -261,6 +285,7 @@ def active_fraction(z, lb, ub, tol=1e-9):
 
 def _solve_quick(H, g, lb, ub):
     import daqp
+
     n = H.shape[0]
     x, fval, exitflag, info = daqp.solve(H, g, np.zeros((0, n)), ub, lb, np.zeros(n, dtype=np.intc))
     if exitflag <= 0:
@@ -274,7 +299,7 @@ def _tune_scale(H, gdir, lb, ub, target, rng):
     best = None
     for _ in range(24):
         mid = 0.5 * (lo + hi)
-        s = 10.0 ** mid
+        s = 10.0**mid
         z = _solve_quick(H, s * gdir, lb, ub)
         f = active_fraction(z, lb, ub)
         if best is None or abs(f - target) < abs(best[1] - target):
@@ -288,9 +313,16 @@ def _tune_scale(H, gdir, lb, ub, target, rng):
     return best
 
 
-def generate_random_set(K: int = 1000, N: int = 20, problem: str = "attitude", seed: int = 0,
-                        sequence: bool = False, episode_len: int = 50,
-                        active_range=(0.3, 0.7), r_rel_range=(1e-5, 1e-1)) -> QPSet:
+def generate_random_set(
+    K: int = 1000,
+    N: int = 20,
+    problem: str = "attitude",
+    seed: int = 0,
+    sequence: bool = False,
+    episode_len: int = 50,
+    active_range=(0.3, 0.7),
+    r_rel_range=(1e-5, 1e-1),
+) -> QPSet:
     """K random box QPs of size n = m*N (m = 2 attitude, 3 position).
 
     ``sequence=False``: independent QPs, each with g scaled so that a fraction drawn uniformly
@@ -318,7 +350,7 @@ def generate_random_set(K: int = 1000, N: int = 20, problem: str = "attitude", s
         target = rng.uniform(*active_range)
         s, f = _tune_scale(H, gdir, lb, ub, target, rng)
         if not (active_range[0] - 1e-9 <= f <= active_range[1] + 1e-9):
-            continue                                  # could not hit the range: draw another
+            continue  # could not hit the range: draw another
         if not sequence:
             Hs[k], gs[k], lbs[k], ubs[k], fracs[k], seq_id[k] = H, s * gdir, lb, ub, f, k
             k += 1
@@ -340,26 +372,33 @@ def generate_random_set(K: int = 1000, N: int = 20, problem: str = "attitude", s
         ep += 1
     conds = np.linalg.cond(Hs)
     name = f"random_{problem}_N{N}_n{n}_K{K}_s{seed}" + ("_seq" if sequence else "")
-    meta = make_meta(problem, N, n, "random", sequence, name=name, seed=int(seed),
-                     generator="bench.qpdata.generate_random_set", r_rel_range=list(r_rel_range),
-                     active_fraction={"min": float(fracs.min()), "median": float(np.median(fracs)),
-                                      "max": float(fracs.max())},
-                     cond_H={"min": float(conds.min()), "median": float(np.median(conds)),
-                             "max": float(conds.max())})
+    meta = make_meta(
+        problem,
+        N,
+        n,
+        "random",
+        sequence,
+        name=name,
+        seed=int(seed),
+        generator="bench.qpdata.generate_random_set",
+        r_rel_range=list(r_rel_range),
+        active_fraction={"min": float(fracs.min()), "median": float(np.median(fracs)), "max": float(fracs.max())},
+        cond_H={"min": float(conds.min()), "median": float(np.median(conds)), "max": float(conds.max())},
+    )
     qps = QPSet(Hs, gs, lbs, ubs, meta, seq_id)
     qps.validate()
     return qps
 
 
-def default_set_path(problem: str, N: int, K: int = 1000, seed: int = 0, sequence: bool = False,
-                     root=None) -> Path:
+def default_set_path(problem: str, N: int, K: int = 1000, seed: int = 0, sequence: bool = False, root=None) -> Path:
     root = Path(root) if root else Path(__file__).resolve().parents[1] / ".cache" / "bench" / "qpsets"
     n = PROBLEM_INPUTS[problem] * N
     return root / f"random_{problem}_N{N}_n{n}_K{K}_s{seed}{'_seq' if sequence else ''}.npz"
 
 
-def ensure_random_set(problem: str = "attitude", N: int = 20, K: int = 1000, seed: int = 0,
-                      sequence: bool = False, root=None) -> Path:
+def ensure_random_set(
+    problem: str = "attitude", N: int = 20, K: int = 1000, seed: int = 0, sequence: bool = False, root=None
+) -> Path:
     """Path of a generated random set, generating (and caching) it on first use."""
     path = default_set_path(problem, N, K, seed, sequence, root)
     if not path.exists():
@@ -369,6 +408,7 @@ def ensure_random_set(problem: str = "attitude", N: int = 20, K: int = 1000, see
 
 def main(argv=None):
     import argparse
+
     ap = argparse.ArgumentParser(description="generate a random box-QP set (npz)")
     ap.add_argument("--problem", default="attitude", choices=sorted(PROBLEM_INPUTS))
     ap.add_argument("--N", type=int, default=20)

@@ -16,6 +16,7 @@ For each QP (cold-started, independently):
 
 Results are cached next to the QP set: ``<qpset>.ref.npz`` (keyed by the set's content digest).
 """
+
 from __future__ import annotations
 
 import json
@@ -27,8 +28,8 @@ import numpy as np
 from .qpdata import QPSet, as_qpset
 
 REF_VERSION = 2
-FEAS_TOL = 1e-12      # relative primal feasibility of free variables
-SIGN_TOL = 1e-11      # relative multiplier sign tolerance (weakly active bounds are fine)
+FEAS_TOL = 1e-12  # relative primal feasibility of free variables
+SIGN_TOL = 1e-11  # relative multiplier sign tolerance (weakly active bounds are fine)
 
 
 def _solve_fixed(H, g, lb, ub, at_lo, at_hi):
@@ -47,7 +48,7 @@ def _solve_fixed(H, g, lb, ub, at_lo, at_hi):
         zF = np.linalg.solve(L.T, y)
         Hl = H.astype(np.longdouble)
         gl = g.astype(np.longdouble)
-        for _ in range(2):       # iterative refinement, residual in extended precision
+        for _ in range(2):  # iterative refinement, residual in extended precision
             z[F] = zF
             r = -(Hl[F] @ z.astype(np.longdouble) + gl[F])
             d = np.linalg.solve(L.T, np.linalg.solve(L, r.astype(np.float64)))
@@ -63,8 +64,11 @@ def _kkt(H, g, lb, ub, z, at_lo, at_hi):
     """Return (mu, primal violation, sign violation arrays) relative to the problem scale."""
     mu = (H.astype(np.longdouble) @ z.astype(np.longdouble) + g.astype(np.longdouble)).astype(np.float64)
     F = ~(at_lo | at_hi)
-    zscale = max(1.0, float(np.max(np.abs(np.where(np.isfinite(lb), lb, 0.0)), initial=0.0)),
-                 float(np.max(np.abs(np.where(np.isfinite(ub), ub, 0.0)), initial=0.0)))
+    zscale = max(
+        1.0,
+        float(np.max(np.abs(np.where(np.isfinite(lb), lb, 0.0)), initial=0.0)),
+        float(np.max(np.abs(np.where(np.isfinite(ub), ub, 0.0)), initial=0.0)),
+    )
     gscale = max(1.0, float(np.max(np.abs(g), initial=0.0)), float(np.max(np.abs(H), initial=0.0)) * zscale)
     pviol = np.zeros_like(z)
     pviol[F] = np.maximum(np.maximum(lb[F] - z[F], z[F] - ub[F]), 0.0) / zscale
@@ -92,9 +96,17 @@ def verify_solution(H, g, lb, ub, z0, max_iter: int = 50):
         F = ~(at_lo | at_hi)
         stat = float(np.max(np.abs(mu[F]), initial=0.0))
         if ok:
-            return dict(z=z, mu=mu, ok=True, iters=it, n_active=int((~F).sum()), cond_FF=cond,
-                        kkt_primal=float(pv.max(initial=0.0)), kkt_sign=float(sv.max(initial=0.0)),
-                        kkt_stat=stat)
+            return dict(
+                z=z,
+                mu=mu,
+                ok=True,
+                iters=it,
+                n_active=int((~F).sum()),
+                cond_FF=cond,
+                kkt_primal=float(pv.max(initial=0.0)),
+                kkt_sign=float(sv.max(initial=0.0)),
+                kkt_stat=stat,
+            )
         key = (at_lo.tobytes(), at_hi.tobytes())
         if key in seen:
             break
@@ -109,15 +121,26 @@ def verify_solution(H, g, lb, ub, z0, max_iter: int = 50):
         lo_new &= ~(at_lo & (sv > SIGN_TOL))
         hi_new &= ~(at_hi & (sv > SIGN_TOL))
         at_lo, at_hi = lo_new, hi_new & ~lo_new
-    return dict(z=z, mu=mu, ok=False, iters=max_iter, n_active=int((at_lo | at_hi).sum()), cond_FF=cond,
-                kkt_primal=float(pv.max(initial=0.0)), kkt_sign=float(sv.max(initial=0.0)), kkt_stat=stat)
+    return dict(
+        z=z,
+        mu=mu,
+        ok=False,
+        iters=max_iter,
+        n_active=int((at_lo | at_hi).sum()),
+        cond_FF=cond,
+        kkt_primal=float(pv.max(initial=0.0)),
+        kkt_sign=float(sv.max(initial=0.0)),
+        kkt_stat=stat,
+    )
 
 
 def _daqp_tight(H, g, lb, ub):
     import daqp
+
     n = H.shape[0]
-    x, fval, exitflag, info = daqp.solve(H, g, np.zeros((0, n)), ub, lb, np.zeros(n, dtype=np.intc),
-                                         primal_tol=1e-12, dual_tol=1e-14, iter_limit=100000)
+    x, fval, exitflag, info = daqp.solve(
+        H, g, np.zeros((0, n)), ub, lb, np.zeros(n, dtype=np.intc), primal_tol=1e-12, dual_tol=1e-14, iter_limit=100000
+    )
     return np.asarray(x), int(exitflag)
 
 
@@ -160,8 +183,18 @@ def compute_reference(qps: QPSet) -> dict:
         cond_ff[k] = r["cond_FF"]
         kkt[k] = (r["kkt_primal"], r["kkt_sign"], r["kkt_stat"])
         nact[k] = r["n_active"]
-    return dict(z=Z, mu=MU, ok=ok, daqp_flag=daqp_flag, daqp_dev=daqp_dev, cond_FF=cond_ff, kkt=kkt,
-                n_active=nact, digest=qps.digest(), version=REF_VERSION)
+    return dict(
+        z=Z,
+        mu=MU,
+        ok=ok,
+        daqp_flag=daqp_flag,
+        daqp_dev=daqp_dev,
+        cond_FF=cond_ff,
+        kkt=kkt,
+        n_active=nact,
+        digest=qps.digest(),
+        version=REF_VERSION,
+    )
 
 
 def ref_path(qpset_path) -> Path:
@@ -189,13 +222,17 @@ def load_or_compute_reference(qpset_path, qps: QPSet | None = None) -> dict:
 
 def summarize(ref: dict) -> dict:
     ok = ref["ok"]
-    return {"K": int(ok.size), "verified": int(ok.sum()),
-            "max_kkt_primal": float(ref["kkt"][:, 0].max()), "max_kkt_sign": float(ref["kkt"][:, 1].max()),
-            "max_kkt_stat": float(ref["kkt"][:, 2].max()),
-            "daqp_failed": int((ref["daqp_flag"] <= 0).sum()),
-            "max_daqp_dev": float(np.max(ref["daqp_dev"][ref["daqp_flag"] > 0], initial=0.0)),
-            "max_cond_FF": float(ref["cond_FF"].max()),
-            "active_fraction_median": float(np.median(ref["n_active"] / ref["z"].shape[1]))}
+    return {
+        "K": int(ok.size),
+        "verified": int(ok.sum()),
+        "max_kkt_primal": float(ref["kkt"][:, 0].max()),
+        "max_kkt_sign": float(ref["kkt"][:, 1].max()),
+        "max_kkt_stat": float(ref["kkt"][:, 2].max()),
+        "daqp_failed": int((ref["daqp_flag"] <= 0).sum()),
+        "max_daqp_dev": float(np.max(ref["daqp_dev"][ref["daqp_flag"] > 0], initial=0.0)),
+        "max_cond_FF": float(ref["cond_FF"].max()),
+        "active_fraction_median": float(np.median(ref["n_active"] / ref["z"].shape[1])),
+    }
 
 
 def solution_errors(z: np.ndarray, ref: dict) -> np.ndarray:

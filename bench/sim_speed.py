@@ -9,6 +9,7 @@ by wall clock and by this process's CPU time (the machine may be shared: CPU tim
 process itself spent). These are wall-clock figures of the machine they ran on, so they live
 here and not in tests (``make bench-sim``; ``python -m bench.sim_speed --help``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,11 +40,14 @@ def _best_of(fn, repeats: int, inner: int) -> float:
 def _plant_classes() -> dict:
     out = {"python": Plant}
     from sim import plant_c
+
     if plant_c.available():
         out["builtin"] = plant_c.CPlant
     try:
-        from sim.plant_mujoco import MujocoPlant
         import mujoco  # noqa: F401
+
+        from sim.plant_mujoco import MujocoPlant
+
         out["mujoco"] = MujocoPlant
     except ImportError:
         pass
@@ -67,11 +71,13 @@ def log_append_us() -> float:
     def one():
         k[0] += 1
         rec.append(k[0] * 0.002, pos, pos, q, pos, w, w, 0, pos)
+
     return 1e6 * _best_of(one, 3, 5000)
 
 
 def realtime_factor(scenario: str, controller: str, plant: str, repeats: int) -> dict:
     from sim.run import run
+
     walls, cpus, sim_s = [], [], 0.0
     for _ in range(repeats):
         c0, t0 = time.process_time(), time.perf_counter()
@@ -79,10 +85,18 @@ def realtime_factor(scenario: str, controller: str, plant: str, repeats: int) ->
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
         sim_s = float(res.log.t[-1] - res.log.t[0] + res.log.dt_s) if len(res.log) else 0.0
-    return {"scenario": scenario, "controller": controller, "plant": plant, "sim_s": sim_s,
-            "wall_s": walls, "cpu_s": cpus,
-            "realtime_factor": sim_s / min(walls), "realtime_factor_cpu": sim_s / min(cpus),
-            "crashed": bool(res.metrics.get("crashed")), "flips": len(res.metrics.get("flips", []))}
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        "plant": plant,
+        "sim_s": sim_s,
+        "wall_s": walls,
+        "cpu_s": cpus,
+        "realtime_factor": sim_s / min(walls),
+        "realtime_factor_cpu": sim_s / min(cpus),
+        "crashed": bool(res.metrics.get("crashed")),
+        "flips": len(res.metrics.get("flips", [])),
+    }
 
 
 class _Timer:
@@ -98,7 +112,7 @@ class _Timer:
         t0 = clock()
         for _ in range(n):
             clock()
-        self.overhead_ns = (clock() - t0) / n     # one reading; a timed call pays ~one of them
+        self.overhead_ns = (clock() - t0) / n  # one reading; a timed call pays ~one of them
         self._undo = []
 
     def method(self, cls, name: str, label: str) -> None:
@@ -115,8 +129,10 @@ class _Timer:
                 finally:
                     acc[label] = acc.get(label, 0) + clock() - t0
                     calls[label] = calls.get(label, 0) + 1
+
             setattr(cls, name, property(timed_get, orig.fset))
         else:
+
             def timed(*a, **k):
                 t0 = clock()
                 try:
@@ -124,6 +140,7 @@ class _Timer:
                 finally:
                     acc[label] = acc.get(label, 0) + clock() - t0
                     calls[label] = calls.get(label, 0) + 1
+
             setattr(cls, name, timed)
         self._undo.append((cls, name, orig))
 
@@ -140,6 +157,7 @@ def split(scenario: str, plant: str, duration_s: float, cpu: bool = False) -> di
     import sim.run as R
     from sim.estimator import Estimator
     from sim.sensors import Sensors
+
     cls = _plant_classes()[plant]
     t = _Timer(time.thread_time_ns if cpu else time.perf_counter_ns)
     t.method(cls, "step", "plant step (RK4, rotors, ESC, ground, contact)")
@@ -148,6 +166,7 @@ def split(scenario: str, plant: str, duration_s: float, cpu: bool = False) -> di
     t.method(Estimator, "update", "estimator (gyro propagation, delay compensation)")
     t.method(FlightLogRecorder, "append", "log recorder")
     from sim.controller import Controller
+
     t.method(Controller, "step", "controller: Python/cffi wrapper")
     orig_make = R.make_controller
 
@@ -156,6 +175,7 @@ def split(scenario: str, plant: str, duration_s: float, cpu: bool = False) -> di
         if hasattr(ctl, "lib"):
             ctl.lib = _TimedLib(ctl.lib, t)
         return ctl
+
     R.make_controller = make
     c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
     try:
@@ -168,16 +188,24 @@ def split(scenario: str, plant: str, duration_s: float, cpu: bool = False) -> di
     sim_s = ticks * res.log.dt_s
     parts = {k: max(0.0, v - t.calls.get(k, 0) * t.overhead_ns) for k, v in t.acc.items()}
     c_ns = parts.pop("controller: bare C call (bdq_controller_step)", 0.0)
-    parts["controller: Python/cffi wrapper"] = max(0.0, parts.get("controller: Python/cffi wrapper", 0.0) - c_ns
-                                                   - t.calls.get("controller: bare C call (bdq_controller_step)", 0)
-                                                   * t.overhead_ns)
+    parts["controller: Python/cffi wrapper"] = max(
+        0.0,
+        parts.get("controller: Python/cffi wrapper", 0.0)
+        - c_ns
+        - t.calls.get("controller: bare C call (bdq_controller_step)", 0) * t.overhead_ns,
+    )
     parts["controller: bare C call (bdq_controller_step)"] = c_ns
-    readings = 2 * sum(t.calls.values()) * t.overhead_ns   # what the timing itself cost
+    readings = 2 * sum(t.calls.values()) * t.overhead_ns  # what the timing itself cost
     parts["rest of the loop (sim/run.py, setup, metrics)"] = max(0.0, loop_ns - readings - sum(parts.values()))
     total = sum(parts.values())
-    return {"scenario": scenario, "plant": plant, "clock": "thread CPU time" if cpu else "wall", "ticks": ticks,
-            "realtime_factor_untimed_parts_removed": sim_s / (total * 1e-9) if total > 0 else None,
-            "us_per_tick": {k: v * 1e-3 / ticks for k, v in sorted(parts.items(), key=lambda kv: -kv[1])}}
+    return {
+        "scenario": scenario,
+        "plant": plant,
+        "clock": "thread CPU time" if cpu else "wall",
+        "ticks": ticks,
+        "realtime_factor_untimed_parts_removed": sim_s / (total * 1e-9) if total > 0 else None,
+        "us_per_tick": {k: v * 1e-3 / ticks for k, v in sorted(parts.items(), key=lambda kv: -kv[1])},
+    }
 
 
 class _TimedLib:
@@ -207,13 +235,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     classes = _plant_classes()
     plants = args.plants or list(classes)
-    doc = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-           "cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
-           "plant_step_2ms_us": {k: plant_step_us(classes[k]) for k in plants},
-           "log_append_us": log_append_us(),
-           "scenarios": [realtime_factor(s, "proposed", pl, args.repeats) for s in args.scenarios for pl in plants],
-           "split": [split(s, pl, 6.0) for s in args.scenarios for pl in plants],
-           "split_cpu": [split(s, pl, 6.0, cpu=True) for s in args.scenarios for pl in plants]}
+    doc = {
+        "machine": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0],
+        "plant_step_2ms_us": {k: plant_step_us(classes[k]) for k in plants},
+        "log_append_us": log_append_us(),
+        "scenarios": [realtime_factor(s, "proposed", pl, args.repeats) for s in args.scenarios for pl in plants],
+        "split": [split(s, pl, 6.0) for s in args.scenarios for pl in plants],
+        "split_cpu": [split(s, pl, 6.0, cpu=True) for s in args.scenarios for pl in plants],
+    }
     doc["load_average_1min_end"] = os.getloadavg()[0]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")

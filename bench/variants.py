@@ -11,6 +11,7 @@ a module of its own name, so several horizons live in one process.
     v = variant("attitude", 20)        # -> Variant(gen_dir, att_N, pos_N, ...)
     ffi, lib = v.module()
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -43,6 +44,7 @@ def _hash(*parts) -> str:
 def _codegen_fingerprint() -> str:
     """Sources that determine generated code (codegen/*.py, the templates, the plain C)."""
     from codegen.render import input_files
+
     files = input_files()
     return _hash(*[f.read_bytes() for f in files])
 
@@ -52,29 +54,30 @@ def set_horizon(toml_text: str, section: str, N: int) -> str:
     m = re.search(rf"^\[{re.escape(section)}\]\s*$", toml_text, re.M)
     if not m:
         raise ValueError(f"config has no [{section}]")
-    nxt = re.search(r"^\[", toml_text[m.end():], re.M)
+    nxt = re.search(r"^\[", toml_text[m.end() :], re.M)
     end = m.end() + (nxt.start() if nxt else len(toml_text) - m.end())
-    body = toml_text[m.end():end]
+    body = toml_text[m.end() : end]
     body2, k = re.subn(r"^(horizon\s*=\s*)\d+", rf"\g<1>{int(N)}", body, count=1, flags=re.M)
     if k != 1:
         raise ValueError(f"[{section}] has no horizon")
-    return toml_text[:m.end()] + body2 + toml_text[end:]
+    return toml_text[: m.end()] + body2 + toml_text[end:]
 
 
 def default_horizons(config: Path = CONFIG) -> dict:
     from codegen import config as cmod
+
     cfg = cmod.load(config)
     return {"attitude": cfg.attitude_mpc.horizon, "position": cfg.position_mpc.horizon}
 
 
 @dataclass(frozen=True)
 class Variant:
-    name: str            # "default" or e.g. "attitude_N20"
-    gen_dir: Path        # generated C
-    config: Path         # the config it was generated from (the sim reads it too)
+    name: str  # "default" or e.g. "attitude_N20"
+    gen_dir: Path  # generated C
+    config: Path  # the config it was generated from (the sim reads it too)
     att_N: int
     pos_N: int
-    manifest_sha: str    # hash of the generated files (manifest.json)
+    manifest_sha: str  # hash of the generated files (manifest.json)
 
     def N(self, problem: str) -> int:
         return self.att_N if problem == "attitude" else self.pos_N
@@ -98,11 +101,13 @@ def _gen_sha(gen_dir: Path) -> str:
 def variant(problem: str, N: int) -> Variant:
     """The controller with `problem`'s MPC horizon N and everything else as configured."""
     d = default_horizons()
-    if N == d[problem]:
+    if d[problem] == N:
         a, p = _read_dims(GENERATED)
         if (a, p) != (d["attitude"], d["position"]):
-            raise RuntimeError(f"generated/ has N = ({a}, {p}) but {CONFIG.name} says "
-                               f"({d['attitude']}, {d['position']}): run `make codegen`")
+            raise RuntimeError(
+                f"generated/ has N = ({a}, {p}) but {CONFIG.name} says "
+                f"({d['attitude']}, {d['position']}): run `make codegen`"
+            )
         return Variant("default", GENERATED, CONFIG, a, p, _gen_sha(GENERATED))
     text = set_horizon(CONFIG.read_text(), SECTION[problem], N)
     key = _hash(text, _codegen_fingerprint())
@@ -110,7 +115,9 @@ def variant(problem: str, N: int) -> Variant:
     cfg_path = out / "config.toml"
     with _lock(f"gen-{key}"):
         if not (out / "manifest.json").exists():
-            from codegen import config as cmod, render
+            from codegen import config as cmod
+            from codegen import render
+
             out.mkdir(parents=True, exist_ok=True)
             cfg_path.write_text(text)
             cfg = cmod.load(cfg_path)
@@ -128,7 +135,9 @@ def build_module(v: Variant):
     if key in _modules:
         return _modules[key]
     import cffi
+
     from sim import build_ffi
+
     name = f"_bdqbench_{key}"
     bdir = CACHE / "ffi" / key
     so = sorted(bdir.glob(f"{name}*.so"))
@@ -138,11 +147,16 @@ def build_module(v: Variant):
             if not so:
                 bdir.mkdir(parents=True, exist_ok=True)
                 ffi = cffi.FFI()
-                ffi.cdef(build_ffi.cdef("double", v.gen_dir))   # declarations of this variant's headers
-                ffi.set_source(name, build_ffi.SOURCE_PRELUDE,
-                               sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
-                               include_dirs=[str(v.gen_dir)], define_macros=[("BDQ_REAL_IS_FLOAT", "0")],
-                               extra_compile_args=["-O2", "-ffp-contract=off"], libraries=["m"])
+                ffi.cdef(build_ffi.cdef("double", v.gen_dir))  # declarations of this variant's headers
+                ffi.set_source(
+                    name,
+                    build_ffi.SOURCE_PRELUDE,
+                    sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
+                    include_dirs=[str(v.gen_dir)],
+                    define_macros=[("BDQ_REAL_IS_FLOAT", "0")],
+                    extra_compile_args=["-O2", "-ffp-contract=off"],
+                    libraries=["m"],
+                )
                 ffi.compile(tmpdir=str(bdir), verbose=False)
                 so = sorted(bdir.glob(f"{name}*.so"))
     spec = importlib.util.spec_from_file_location(name, so[-1])
@@ -154,6 +168,11 @@ def build_module(v: Variant):
 
 
 def describe(v: Variant) -> dict:
-    return {"name": v.name, "gen_dir": str(v.gen_dir.relative_to(ROOT)) if v.gen_dir.is_relative_to(ROOT) else str(v.gen_dir),
-            "attitude_N": v.att_N, "position_N": v.pos_N, "sources_sha": v.manifest_sha,
-            "manifest_config_sha256": json.loads((v.gen_dir / "manifest.json").read_text()).get("config_sha256")}
+    return {
+        "name": v.name,
+        "gen_dir": str(v.gen_dir.relative_to(ROOT)) if v.gen_dir.is_relative_to(ROOT) else str(v.gen_dir),
+        "attitude_N": v.att_N,
+        "position_N": v.pos_N,
+        "sources_sha": v.manifest_sha,
+        "manifest_config_sha256": json.loads((v.gen_dir / "manifest.json").read_text()).get("config_sha256"),
+    }

@@ -7,6 +7,7 @@ leave a half-written product behind.
     key = content_key(sources, flags, compiler_version("cc"))
     out = cached_build(BUILD_DIR / "cffi", "double", key, lambda tmp: build_into(tmp))
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -73,7 +74,7 @@ def cached_build(root: Path, name: str, key: str, build: Callable[[Path], None])
             shutil.rmtree(final, ignore_errors=True)
         try:
             os.replace(tmp, final)
-        except OSError:          # a concurrent build published first
+        except OSError:  # a concurrent build published first
             if not (final / STAMP).is_file():
                 raise
     finally:

@@ -4,6 +4,7 @@ Every field is declared once below with its type, shape and allowed range; a mis
 mistyped or out-of-range field raises ConfigError naming `section.field` and the range.
 Units are in the field names (SI throughout).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -77,8 +78,9 @@ def _mat(tbl: dict, section: str, key: str, rows: int, cols: int, lo: float, hi:
     v = _get(tbl, section, key)
     if not isinstance(v, list) or len(v) != rows or any(not isinstance(r, list) or len(r) != cols for r in v):
         raise ConfigError(f"{section}.{key}: expected a {rows}x{cols} list of lists, got {v!r}")
-    return tuple(tuple(_elem(x, section, f"{key}[{i}][{j}]", lo, hi, False) for j, x in enumerate(r))
-                 for i, r in enumerate(v))
+    return tuple(
+        tuple(_elem(x, section, f"{key}[{i}][{j}]", lo, hi, False) for j, x in enumerate(r)) for i, r in enumerate(v)
+    )
 
 
 def _optional(tbl: dict, section: str, specs) -> dict:
@@ -144,11 +146,11 @@ class ControlSpec:
     pose_timeout_s: float
     thrust_tilt_compensation_max_deg: float  # 0: T = u.b3 exactly (eq. 12)
     # --- plausibility limits of the inputs (optional in the TOML; defaults in PLAUSIBILITY_DEFAULTS)
-    gyro_range_rad_s: float = 34.9          # full scale of the gyro (2000 deg/s): beyond = not a measurement
-    impact_momentum_max_N_s: float = 10.0   # hardest hit the rate-step limit admits (1 kg at 10 m/s)
-    motor_speed_margin: float = 0.2         # measured |w| above (1 + margin) w_max is not a speed
-    velocity_max_m_s: float = 50.0          # measured or commanded speeds beyond this are not real
-    pose_jump_max_m: float = 2.0            # position step beyond velocity_max_m_s * dt (one tick)
+    gyro_range_rad_s: float = 34.9  # full scale of the gyro (2000 deg/s): beyond = not a measurement
+    impact_momentum_max_N_s: float = 10.0  # hardest hit the rate-step limit admits (1 kg at 10 m/s)
+    motor_speed_margin: float = 0.2  # measured |w| above (1 + margin) w_max is not a speed
+    velocity_max_m_s: float = 50.0  # measured or commanded speeds beyond this are not real
+    pose_jump_max_m: float = 2.0  # position step beyond velocity_max_m_s * dt (one tick)
     flight_box_m: tuple = (1000.0, 1000.0, 1000.0)  # |setpoint_i| <= box_i (world ENU, about the origin)
 
     @property
@@ -160,7 +162,7 @@ class ControlSpec:
 class EsoSpec:
     bandwidth_rad_s: float
     force_bandwidth_rad_s: float  # translational ESO for f_xi of eq. (9); 0: f_xi = 0 (paper)
-    force_max_tilt_deg: float     # the force ESO holds its estimate above this tilt error
+    force_max_tilt_deg: float  # the force ESO holds its estimate above this tilt error
 
 
 @dataclass(frozen=True)
@@ -177,10 +179,10 @@ class AttitudeMpcSpec:
     dt_s: float
     q_b3: tuple
     q_omega: tuple
-    r_accel: tuple                # weight on the angular acceleration the torque gives: R = r_accel / I_ii^2
+    r_accel: tuple  # weight on the angular acceleration the torque gives: R = r_accel / I_ii^2
     p_b3: tuple
     p_omega: tuple
-    torque_max_fraction: float    # eq. (14): this fraction of the rotors' bidirectional torque envelope
+    torque_max_fraction: float  # eq. (14): this fraction of the rotors' bidirectional torque envelope
     torque_floor_fraction: float  # eq. (14) per tick: the rotor envelope at T_d, at least this x max
     envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (0: never)
     collective_keep_fraction: float  # else: the box the rotors give keeping min(T_d, this x m g) (0: fixed box)
@@ -193,11 +195,11 @@ class PositionMpcSpec:
     dt_s: float
     q_pos: tuple
     q_vel: tuple
-    r_accel: tuple                # weight on the acceleration the force gives: R = r_accel / m^2
+    r_accel: tuple  # weight on the acceleration the force gives: R = r_accel / m^2
     p_pos: tuple
     p_vel: tuple
     accel_max_body_xy_m_s2: tuple  # eq. (10) in body x, y: +-this
-    collective_fraction: float    # eq. (10) in body z: this fraction of what the four rotors give
+    collective_fraction: float  # eq. (10) in body z: this fraction of what the four rotors give
     bound_frame_max_tilt_deg: float  # above this tilt error, (10) uses R_d instead of R
     max_iterations: int
 
@@ -214,12 +216,12 @@ SWITCHING_RULES = ("paper", "authority")
 
 @dataclass(frozen=True)
 class SwitchingSpec:
-    rule: str                       # "paper" | "authority"
-    eso_threshold_fraction: float   # paper: ESO tilt acceleration above this x the vehicle's authority
-    motor_speed_fraction: float     # ... AND a motor above this x max speed
-    authority_fraction: float       # authority: the usable fraction of the torque at the commanded collective
+    rule: str  # "paper" | "authority"
+    eso_threshold_fraction: float  # paper: ESO tilt acceleration above this x the vehicle's authority
+    motor_speed_fraction: float  # ... AND a motor above this x max speed
+    authority_fraction: float  # authority: the usable fraction of the torque at the commanded collective
     authority_tilt_limit_deg: float  # ... flip when the tilt is predicted to pass this (or cannot be stopped)
-    authority_window_s: float       # ... held this long
+    authority_window_s: float  # ... held this long
     lockout_s: float
     enabled: bool
 
@@ -234,14 +236,15 @@ class FailsafeSpec:
 class GroundSpec:
     """Ground handling (optional section [ground]; the defaults below apply without it).
     PX4 counterparts in brackets."""
-    idle_speed_fraction: float = 0.15     # landed and armed: |w| = this x max speed (above the ESC deadband)
-    spoolup_s: float = 0.5                # speed ramp 0 -> idle after arming on the ground [MPC_SPOOLUP_TIME]
-    takeoff_climb_m: float = 0.2          # landed: a setpoint this far above starts the takeoff
-    takeoff_ramp_s: float = 1.0           # collective ramp idle -> controller demand [MPC_TKO_RAMP_T]
-    land_detect_s: float = 0.3            # ground contact held this long: landed [LNDMC_TRIG_TIME]
-    land_speed_max_m_s: float = 0.3       # ground contact: |v| below this [LNDMC_Z_VEL_MAX] ...
-    land_rate_max_rad_s: float = 0.35     # ... and |omega_xy| below this [LNDMC_ROT_MAX] ...
-    land_thrust_fraction: float = 0.8     # ... and the rotors' vertical force below this x weight
+
+    idle_speed_fraction: float = 0.15  # landed and armed: |w| = this x max speed (above the ESC deadband)
+    spoolup_s: float = 0.5  # speed ramp 0 -> idle after arming on the ground [MPC_SPOOLUP_TIME]
+    takeoff_climb_m: float = 0.2  # landed: a setpoint this far above starts the takeoff
+    takeoff_ramp_s: float = 1.0  # collective ramp idle -> controller demand [MPC_TKO_RAMP_T]
+    land_detect_s: float = 0.3  # ground contact held this long: landed [LNDMC_TRIG_TIME]
+    land_speed_max_m_s: float = 0.3  # ground contact: |v| below this [LNDMC_Z_VEL_MAX] ...
+    land_rate_max_rad_s: float = 0.35  # ... and |omega_xy| below this [LNDMC_ROT_MAX] ...
+    land_thrust_fraction: float = 0.8  # ... and the rotors' vertical force below this x weight
     # (in the air, (1 - fraction) g land_detect_s = 0.59 m/s > land_speed_max_m_s: not still)
 
 
@@ -282,15 +285,15 @@ class ControllerConfig:
         return M
 
     def max_thrust_pos_N(self) -> float:
-        return self.rotor.thrust_coeff_pos_N_s2 * self.rotor.max_speed_rad_s ** 2
+        return self.rotor.thrust_coeff_pos_N_s2 * self.rotor.max_speed_rad_s**2
 
     def max_angular_accel_rad_s2(self) -> float:
         """Largest tilt angular acceleration the rotors can give (every rotor at its limit, the
         pairs on either side of an axis pushing opposite ways), about the weaker axis."""
         d = np.array(self.vehicle.motor_positions_m)
-        h = self.max_thrust_pos_N() + self.max_thrust_neg_N()   # thrust swing per rotor pair side
+        h = self.max_thrust_pos_N() + self.max_thrust_neg_N()  # thrust swing per rotor pair side
         J = self.vehicle.inertia
-        arm_x = np.sum(np.abs(d[:, 1])) / 2.0   # sum over rotors of |y| (torque about x), per side
+        arm_x = np.sum(np.abs(d[:, 1])) / 2.0  # sum over rotors of |y| (torque about x), per side
         arm_y = np.sum(np.abs(d[:, 0])) / 2.0
         return float(max(h * arm_x / J[0, 0], h * arm_y / J[1, 1]))
 
@@ -307,7 +310,7 @@ class ControllerConfig:
         """Largest magnitude of negative rotor thrust (0 for one-way rotors)."""
         if not self.rotor.reversible:
             return 0.0
-        return self.rotor.thrust_coeff_neg_N_s2 * self.rotor.max_speed_rad_s ** 2
+        return self.rotor.thrust_coeff_neg_N_s2 * self.rotor.max_speed_rad_s**2
 
     def tilt_torque_envelope_N_m(self) -> np.ndarray:
         """(tau_x, tau_y) the rotors can give at all, either sign (the smaller of the two), any
@@ -365,8 +368,10 @@ GRAVITY_M_S2 = 9.81
 # tick's solve as nz^3. Horizon 50 is 200 KB of attitude-QP state and ~125x the cost of the
 # paper's N = 10 (the M7 budget is one 2 ms tick); 200 would be 2.8 MB.
 HORIZON_MAX = 50
-HORIZON_WHY = ("the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
-               "N = 200 would need 2.8 MB")
+HORIZON_WHY = (
+    "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
+    "N = 200 would need 2.8 MB"
+)
 # The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
 # range bounds bdq_lkt_generate at run time.
 LKT_STEP_MIN_S = 1e-5
@@ -378,8 +383,19 @@ LKT_STEP_MAX_S = 0.02
 # for longer ticks (bdq_eso.c), so no dt the controller accepts can destabilise them.
 OBSERVER_GAIN_STEP_MAX = 0.25
 
-SECTIONS = ("vehicle", "rotor", "control", "eso", "lkt", "attitude_mpc", "position_mpc",
-            "yaw", "switching", "failsafe", "ground")
+SECTIONS = (
+    "vehicle",
+    "rotor",
+    "control",
+    "eso",
+    "lkt",
+    "attitude_mpc",
+    "position_mpc",
+    "yaw",
+    "switching",
+    "failsafe",
+    "ground",
+)
 THRUST_MODELS = ("quadratic", "linear")
 
 
@@ -396,14 +412,15 @@ def _read_vehicle(t: dict) -> VehicleSpec:
     pos = _mat(t, s, "motor_positions_m", 4, 3, -10.0, 10.0)
     spin = _get(t, s, "motor_spin")
     if not isinstance(spin, list) or len(spin) != 4 or any(x not in ("ccw", "cw") for x in spin):
-        raise ConfigError(f"{s}.motor_spin: expected 4 entries of \"ccw\" or \"cw\", got {spin!r}")
+        raise ConfigError(f'{s}.motor_spin: expected 4 entries of "ccw" or "cw", got {spin!r}')
     return VehicleSpec(mass, inertia, pos, tuple(spin))
 
 
 def _read(doc: dict) -> dict:
     out: dict[str, Any] = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
 
-    s = "rotor"; t = _section(doc, s)
+    s = "rotor"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(RotorSpec)})
     out[s] = RotorSpec(
         _num(t, s, "thrust_coeff_pos_N_s2", 0.0, 1.0, lo_open=True),
@@ -412,9 +429,11 @@ def _read(doc: dict) -> dict:
         _num(t, s, "max_speed_rad_s", 1.0, 1e5),
         _bool(t, s, "reversible"),
         _num(t, s, "time_constant_s", 0.0, 1.0),
-        _choice(t, s, "thrust_model", THRUST_MODELS, "quadratic"))
+        _choice(t, s, "thrust_model", THRUST_MODELS, "quadratic"),
+    )
 
-    s = "control"; t = _section(doc, s)
+    s = "control"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(ControlSpec)})
     out[s] = ControlSpec(
         _num(t, s, "attitude_rate_hz", 50.0, 4000.0),
@@ -424,58 +443,83 @@ def _read(doc: dict) -> dict:
         _num(t, s, "gyro_timeout_s", 0.0, 10.0, lo_open=True),
         _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True),
         _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0),
-        **_optional(t, s, (("gyro_range_rad_s", 1.0, 1000.0), ("impact_momentum_max_N_s", 0.0, 1000.0),
-                           ("motor_speed_margin", 0.0, 1.0), ("velocity_max_m_s", 1.0, 1000.0),
-                           ("pose_jump_max_m", 0.01, 1000.0))),
-        **_optional_vec(t, s, "flight_box_m", 3, 1.0, 1e6))
+        **_optional(
+            t,
+            s,
+            (
+                ("gyro_range_rad_s", 1.0, 1000.0),
+                ("impact_momentum_max_N_s", 0.0, 1000.0),
+                ("motor_speed_margin", 0.0, 1.0),
+                ("velocity_max_m_s", 1.0, 1000.0),
+                ("pose_jump_max_m", 0.01, 1000.0),
+            ),
+        ),
+        **_optional_vec(t, s, "flight_box_m", 3, 1.0, 1e6),
+    )
 
-    s = "eso"; t = _section(doc, s)
+    s = "eso"
+    t = _section(doc, s)
     _no_extra(t, s, {"bandwidth_rad_s", "force_bandwidth_rad_s", "force_max_tilt_deg"})
-    out[s] = EsoSpec(_num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True),
-                     _num(t, s, "force_bandwidth_rad_s", 0.0, 200.0),
-                     _num(t, s, "force_max_tilt_deg", 0.0, 180.0))
+    out[s] = EsoSpec(
+        _num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True),
+        _num(t, s, "force_bandwidth_rad_s", 0.0, 200.0),
+        _num(t, s, "force_max_tilt_deg", 0.0, 180.0),
+    )
 
-    s = "lkt"; t = _section(doc, s)
+    s = "lkt"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(LktSpec)})
     out[s] = LktSpec(
         _num(t, s, "r_rad_s2", 0.1, 10000.0),
         _num(t, s, "h0_s", 1e-5, 1.0),
         _num(t, s, "step_s", LKT_STEP_MIN_S, LKT_STEP_MAX_S),
-        _int(t, s, "capacity", 16, 65536))
+        _int(t, s, "capacity", 16, 65536),
+    )
 
-    s = "attitude_mpc"; t = _section(doc, s)
+    s = "attitude_mpc"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(AttitudeMpcSpec)})
     out[s] = AttitudeMpcSpec(
         _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
         _num(t, s, "dt_s", 1e-5, 1.0),
-        _vec(t, s, "q_b3", 3, 0.0, 1e9), _vec(t, s, "q_omega", 2, 0.0, 1e9),
+        _vec(t, s, "q_b3", 3, 0.0, 1e9),
+        _vec(t, s, "q_omega", 2, 0.0, 1e9),
         _vec(t, s, "r_accel", 2, 0.0, 1e9, lo_open=True),
-        _vec(t, s, "p_b3", 3, 0.0, 1e9), _vec(t, s, "p_omega", 2, 0.0, 1e9),
+        _vec(t, s, "p_b3", 3, 0.0, 1e9),
+        _vec(t, s, "p_omega", 2, 0.0, 1e9),
         _num(t, s, "torque_max_fraction", 0.0, 1.0, lo_open=True),
         _num(t, s, "torque_floor_fraction", 0.0, 1.0),
         _num(t, s, "envelope_below_tilt_deg", 0.0, 180.0),
         _num(t, s, "collective_keep_fraction", 0.0, 1.0),
-        _int(t, s, "max_iterations", 1, 10000))
+        _int(t, s, "max_iterations", 1, 10000),
+    )
 
-    s = "position_mpc"; t = _section(doc, s)
+    s = "position_mpc"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(PositionMpcSpec)})
     out[s] = PositionMpcSpec(
         _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
         _num(t, s, "dt_s", 1e-4, 10.0),
-        _vec(t, s, "q_pos", 3, 0.0, 1e9), _vec(t, s, "q_vel", 3, 0.0, 1e9),
+        _vec(t, s, "q_pos", 3, 0.0, 1e9),
+        _vec(t, s, "q_vel", 3, 0.0, 1e9),
         _vec(t, s, "r_accel", 3, 0.0, 1e9, lo_open=True),
-        _vec(t, s, "p_pos", 3, 0.0, 1e9), _vec(t, s, "p_vel", 3, 0.0, 1e9),
+        _vec(t, s, "p_pos", 3, 0.0, 1e9),
+        _vec(t, s, "p_vel", 3, 0.0, 1e9),
         _vec(t, s, "accel_max_body_xy_m_s2", 2, 0.0, 1000.0, lo_open=True),
         _num(t, s, "collective_fraction", 0.0, 1.0, lo_open=True),
         _num(t, s, "bound_frame_max_tilt_deg", 0.0, 180.0),
-        _int(t, s, "max_iterations", 1, 10000))
+        _int(t, s, "max_iterations", 1, 10000),
+    )
 
-    s = "yaw"; t = _section(doc, s)
+    s = "yaw"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(YawSpec)})
-    out[s] = YawSpec(_num(t, s, "kp_1_s2", 0.0, 1e6), _num(t, s, "kd_1_s", 0.0, 1e6),
-                     _num(t, s, "torque_max_N_m", 0.0, 1e4))
+    out[s] = YawSpec(
+        _num(t, s, "kp_1_s2", 0.0, 1e6), _num(t, s, "kd_1_s", 0.0, 1e6), _num(t, s, "torque_max_N_m", 0.0, 1e4)
+    )
 
-    s = "switching"; t = _section(doc, s)
+    s = "switching"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(SwitchingSpec)})
     rule = _get(t, s, "rule")
     if rule not in SWITCHING_RULES:
@@ -488,24 +532,36 @@ def _read(doc: dict) -> dict:
         _num(t, s, "authority_tilt_limit_deg", 0.0, 180.0, lo_open=True),
         _num(t, s, "authority_window_s", 0.0, 1.0),
         _num(t, s, "lockout_s", 0.0, 100.0),
-        _bool(t, s, "enabled"))
+        _bool(t, s, "enabled"),
+    )
 
-    s = "failsafe"; t = _section(doc, s)
+    s = "failsafe"
+    t = _section(doc, s)
     _no_extra(t, s, {f.name for f in dataclasses.fields(FailsafeSpec)})
-    out[s] = FailsafeSpec(_num(t, s, "hold_s", 0.0, 10.0),
-                          _num(t, s, "thrust_fraction_of_weight", 0.0, 1.0))
+    out[s] = FailsafeSpec(_num(t, s, "hold_s", 0.0, 10.0), _num(t, s, "thrust_fraction_of_weight", 0.0, 1.0))
 
-    s = "ground"; t = doc.get(s, {})
+    s = "ground"
+    t = doc.get(s, {})
     if not isinstance(t, dict):
         raise ConfigError(f"{s}: expected a section [{s}]")
     _no_extra(t, s, {f.name for f in dataclasses.fields(GroundSpec)})
     g = GroundSpec()
-    ranges = {"idle_speed_fraction": (0.0, 0.5, True), "spoolup_s": (0.0, 10.0, False),
-              "takeoff_climb_m": (0.0, 10.0, True), "takeoff_ramp_s": (0.0, 10.0, True),
-              "land_detect_s": (0.0, 10.0, True), "land_speed_max_m_s": (0.0, 10.0, True),
-              "land_rate_max_rad_s": (0.0, 10.0, True), "land_thrust_fraction": (0.0, 1.0, True)}
-    out[s] = GroundSpec(**{k: (_num(t, s, k, lo, hi, lo_open=lo_open) if k in t else getattr(g, k))
-                           for k, (lo, hi, lo_open) in ranges.items()})
+    ranges = {
+        "idle_speed_fraction": (0.0, 0.5, True),
+        "spoolup_s": (0.0, 10.0, False),
+        "takeoff_climb_m": (0.0, 10.0, True),
+        "takeoff_ramp_s": (0.0, 10.0, True),
+        "land_detect_s": (0.0, 10.0, True),
+        "land_speed_max_m_s": (0.0, 10.0, True),
+        "land_rate_max_rad_s": (0.0, 10.0, True),
+        "land_thrust_fraction": (0.0, 1.0, True),
+    }
+    out[s] = GroundSpec(
+        **{
+            k: (_num(t, s, k, lo, hi, lo_open=lo_open) if k in t else getattr(g, k))
+            for k, (lo, hi, lo_open) in ranges.items()
+        }
+    )
     return out
 
 
@@ -522,67 +578,87 @@ def _cross_checks(c: ControllerConfig) -> None:
     if ctl.dt_min_s >= ctl.dt_max_s:
         raise ConfigError(f"control.dt_min_s: must be below control.dt_max_s ({ctl.dt_max_s})")
     if not ctl.dt_min_s <= ctl.dt_s <= ctl.dt_max_s:
-        raise ConfigError(f"control.attitude_rate_hz: its period {ctl.dt_s} s must lie in "
-                          f"[control.dt_min_s, control.dt_max_s] = [{ctl.dt_min_s}, {ctl.dt_max_s}]")
+        raise ConfigError(
+            f"control.attitude_rate_hz: its period {ctl.dt_s} s must lie in "
+            f"[control.dt_min_s, control.dt_max_s] = [{ctl.dt_min_s}, {ctl.dt_max_s}]"
+        )
     ratio = att.dt_s / lkt.step_s
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError(f"attitude_mpc.dt_s: {att.dt_s} must be a whole multiple (>= 1) of "
-                          f"lkt.step_s = {lkt.step_s}")
+        raise ConfigError(f"attitude_mpc.dt_s: {att.dt_s} must be a whole multiple (>= 1) of lkt.step_s = {lkt.step_s}")
     pos_period = ctl.position_every_n_ticks * ctl.dt_s
     if abs(pos.dt_s - pos_period) > 1e-12 * max(1.0, pos_period):
-        raise ConfigError(f"position_mpc.dt_s: {pos.dt_s} must equal control.position_every_n_ticks / "
-                          f"control.attitude_rate_hz = {pos_period}")
+        raise ConfigError(
+            f"position_mpc.dt_s: {pos.dt_s} must equal control.position_every_n_ticks / "
+            f"control.attitude_rate_hz = {pos_period}"
+        )
     if lkt.h0_s < lkt.step_s * (1.0 - 1e-12):
         raise ConfigError(f"lkt.h0_s: {lkt.h0_s} must be >= lkt.step_s ({lkt.step_s}) for fhan to settle")
     d = np.array(c.vehicle.motor_positions_m)
     for i in range(4):
         for j in range(i + 1, 4):
             if np.linalg.norm(d[i] - d[j]) < 0.01:
-                raise ConfigError(f"vehicle.motor_positions_m: motors {i + 1} and {j + 1} are closer than "
-                                  f"1 cm (coincident)")
+                raise ConfigError(
+                    f"vehicle.motor_positions_m: motors {i + 1} and {j + 1} are closer than 1 cm (coincident)"
+                )
     M = c.allocation_matrix()
     if abs(np.linalg.det(M)) < 1e-9:
-        raise ConfigError("vehicle.motor_positions_m: allocation matrix M of eq. (6) is singular "
-                          "(check positions and vehicle.motor_spin)")
+        raise ConfigError(
+            "vehicle.motor_positions_m: allocation matrix M of eq. (6) is singular "
+            "(check positions and vehicle.motor_spin)"
+        )
     if np.any(np.linalg.inv(M)[:, 3] <= 0):
-        raise ConfigError("vehicle.motor_positions_m: collective thrust must load every rotor "
-                          "positively (M^-1[:, 3] > 0)")
+        raise ConfigError(
+            "vehicle.motor_positions_m: collective thrust must load every rotor positively (M^-1[:, 3] > 0)"
+        )
     if c.max_thrust_pos_N() <= c.vehicle.mass_kg * GRAVITY_M_S2 / 4.0:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
     if c.collective_range_N()[1] <= c.vehicle.mass_kg * GRAVITY_M_S2:
-        raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift "
-                          "vehicle.mass_kg")
+        raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift vehicle.mass_kg")
     if lkt.r_rad_s2 > c.tilt_accel_authority_rad_s2():
-        raise ConfigError(f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "
-                          f"({c.tilt_accel_authority_rad_s2():.1f} rad/s^2 at the full torque envelope)")
+        raise ConfigError(
+            f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "
+            f"({c.tilt_accel_authority_rad_s2():.1f} rad/s^2 at the full torque envelope)"
+        )
     g = c.ground
     if c.rotor.thrust_model == "linear":
-        idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * c.rotor.max_speed_rad_s ** 2 * g.idle_speed_fraction
+        idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * c.rotor.max_speed_rad_s**2 * g.idle_speed_fraction
     else:
         idle_thrust = 4.0 * c.rotor.thrust_coeff_pos_N_s2 * (c.rotor.max_speed_rad_s * g.idle_speed_fraction) ** 2
     if idle_thrust >= g.land_thrust_fraction * c.vehicle.mass_kg * GRAVITY_M_S2:
-        raise ConfigError(f"ground.idle_speed_fraction: idle thrust {idle_thrust:.3g} N must be below "
-                          f"ground.land_thrust_fraction x weight (the landed vehicle would not be detected)")
+        raise ConfigError(
+            f"ground.idle_speed_fraction: idle thrust {idle_thrust:.3g} N must be below "
+            f"ground.land_thrust_fraction x weight (the landed vehicle would not be detected)"
+        )
     if c.eso.bandwidth_rad_s * ctl.dt_s > OBSERVER_GAIN_STEP_MAX:
-        raise ConfigError(f"eso.bandwidth_rad_s: {c.eso.bandwidth_rad_s} x the tick {ctl.dt_s} s exceeds "
-                          f"{OBSERVER_GAIN_STEP_MAX} (forward-Euler ESO; allowed range (0, "
-                          f"{OBSERVER_GAIN_STEP_MAX / ctl.dt_s:g}] rad/s at this rate)")
+        raise ConfigError(
+            f"eso.bandwidth_rad_s: {c.eso.bandwidth_rad_s} x the tick {ctl.dt_s} s exceeds "
+            f"{OBSERVER_GAIN_STEP_MAX} (forward-Euler ESO; allowed range (0, "
+            f"{OBSERVER_GAIN_STEP_MAX / ctl.dt_s:g}] rad/s at this rate)"
+        )
     if c.eso.force_bandwidth_rad_s * pos.dt_s > OBSERVER_GAIN_STEP_MAX:
-        raise ConfigError(f"eso.force_bandwidth_rad_s: {c.eso.force_bandwidth_rad_s} x the position tick "
-                          f"{pos.dt_s} s exceeds {OBSERVER_GAIN_STEP_MAX} (allowed range [0, "
-                          f"{OBSERVER_GAIN_STEP_MAX / pos.dt_s:g}] rad/s)")
+        raise ConfigError(
+            f"eso.force_bandwidth_rad_s: {c.eso.force_bandwidth_rad_s} x the position tick "
+            f"{pos.dt_s} s exceeds {OBSERVER_GAIN_STEP_MAX} (allowed range [0, "
+            f"{OBSERVER_GAIN_STEP_MAX / pos.dt_s:g}] rad/s)"
+        )
     # the fastest rate the vehicle flies on purpose (the LKT's peak) must be well inside the gyro range
     from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
+
     table = lkt_generate(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
     if table is not None and ctl.gyro_range_rad_s < 2.0 * float(np.max(np.abs(table.rate_rad_s))):
-        raise ConfigError(f"control.gyro_range_rad_s: {ctl.gyro_range_rad_s} must be at least twice the "
-                          f"flip's peak rate {float(np.max(np.abs(table.rate_rad_s))):.3g} rad/s")
+        raise ConfigError(
+            f"control.gyro_range_rad_s: {ctl.gyro_range_rad_s} must be at least twice the "
+            f"flip's peak rate {float(np.max(np.abs(table.rate_rad_s))):.3g} rad/s"
+        )
     # the LKT must reach the end of a full flip within its capacity
     from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
+
     n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
     if n is None:
-        raise ConfigError(f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
-                          f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}")
+        raise ConfigError(
+            f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
+            f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}"
+        )
 
 
 def from_dict(doc: dict, source: str = "") -> ControllerConfig:

@@ -14,6 +14,7 @@ Decisions (docs/design.md §3.2, §6):
   the first entry with |theta - pi| and |theta_dot| below SETTLE_* (fhan settles in finite time).
 - Han's step order (x1 first), see td_step.
 """
+
 from __future__ import annotations
 
 import math
@@ -60,6 +61,7 @@ def td_step(x1: float, x2: float, target: float, r: float, h0: float, h: float) 
 @dataclass(frozen=True)
 class Lkt:
     """The lookup table: tilt phi [rad] decreasing from pi to 0, its rate, and sin/cos."""
+
     tilt_rad: np.ndarray
     rate_rad_s: np.ndarray
 

@@ -32,6 +32,7 @@ Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
     L_k = |p_ref - p|^2_Qp + |v_ref - v|^2_Qv + |R0 f_b - u_ff|^2_Qut,  u_ff = m g e_z - f_xi
   (weighting the deviation from the hover force removes the offset the bare |u_tran|^2 gives).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -46,17 +47,17 @@ from codegen.config import GRAVITY_M_S2, ControllerConfig
 
 @dataclass(frozen=True)
 class LtvOcp:
-    name: str                 # "att" | "pos": C symbol stem
+    name: str  # "att" | "pos": C symbol stem
     nx: int
     nu: int
     horizon: int
-    n_stage_param: int        # theta_k: the per-stage reference
-    n_solve_param: int        # P: constant over the horizon
+    n_stage_param: int  # theta_k: the per-stage reference
+    n_solve_param: int  # P: constant over the horizon
     dt_s: float
     u_lb: tuple
     u_ub: tuple
-    dynamics: ca.Function     # (x, u, theta_k, P) -> x_next
-    stage_cost: ca.Function   # (x, u, theta_k, P) -> L_k
+    dynamics: ca.Function  # (x, u, theta_k, P) -> x_next
+    stage_cost: ca.Function  # (x, u, theta_k, P) -> L_k
     terminal_cost: ca.Function  # (x, theta_N, P) -> L_N
     max_iterations: int
 
@@ -95,8 +96,13 @@ class LtvOcp:
         nzB = [ca.SX(Bd)[i, j] for i, j in zip(*spB.get_triplet(), strict=True)]
         n = f"bdq_{self.name}"
         return [
-            ca.Function(f"{n}_stage_nz", [th, P], [ca.vertcat(*nzA), ca.vertcat(*nzB), c, Q, R, q, r],
-                        ["theta", "P"], ["Anz", "Bnz", "c", "Q", "R", "q", "r"]),
+            ca.Function(
+                f"{n}_stage_nz",
+                [th, P],
+                [ca.vertcat(*nzA), ca.vertcat(*nzB), c, Q, R, q, r],
+                ["theta", "P"],
+                ["Anz", "Bnz", "c", "Q", "R", "q", "r"],
+            ),
             ca.Function(f"{n}_EA", [E, Anz], [ca.densify(E @ A)], ["E", "Anz"], ["EA"]),
             ca.Function(f"{n}_EB", [E, Bnz], [ca.densify(E @ B)], ["E", "Bnz"], ["EB"]),
             ca.Function(f"{n}_BtS", [Bnz, S], [ca.densify(B.T @ S)], ["Bnz", "S"], ["BtS"]),
@@ -122,16 +128,20 @@ class LtvOcp:
         R, gu = ca.hessian(L, u)
         cross = ca.Function("cross", [th, P], [ca.densify(ca.jacobian(gx, u))])
         probe = np.random.default_rng(0).standard_normal(self.n_stage_param + self.n_solve_param)
-        if np.any(np.array(cross(probe[:self.n_stage_param], probe[self.n_stage_param:])) != 0):
+        if np.any(np.array(cross(probe[: self.n_stage_param], probe[self.n_stage_param :])) != 0):
             raise ValueError(f"{self.name}: stage cost has an x-u cross term; the condensing assumes none")
         for mat, nm in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")):
             if ca.depends_on(mat, ca.vertcat(x, u)):
                 raise ValueError(f"{self.name}: {nm} depends on x or u: the model is not LTV-LQ")
         q = ca.substitute(ca.substitute(gx, x, zero_x), u, zero_u)
         r = ca.substitute(ca.substitute(gu, x, zero_x), u, zero_u)
-        return ca.Function(f"bdq_{self.name}_stage", [th, P],
-                           [ca.densify(m) for m in (A, B, c, Q, R, q, r)],
-                           ["theta", "P"], ["A", "B", "c", "Q", "R", "q", "r"])
+        return ca.Function(
+            f"bdq_{self.name}_stage",
+            [th, P],
+            [ca.densify(m) for m in (A, B, c, Q, R, q, r)],
+            ["theta", "P"],
+            ["A", "B", "c", "Q", "R", "q", "r"],
+        )
 
     def terminal_matrices(self) -> ca.Function:
         """(theta_N, P) -> (Q_N, q_N), dense."""
@@ -141,8 +151,9 @@ class LtvOcp:
         L = self.terminal_cost(x, th, P)
         Q, gx = ca.hessian(L, x)
         q = ca.substitute(gx, x, np.zeros(self.nx))
-        return ca.Function(f"bdq_{self.name}_terminal", [th, P], [ca.densify(Q), ca.densify(q)],
-                           ["theta", "P"], ["Q", "q"])
+        return ca.Function(
+            f"bdq_{self.name}_terminal", [th, P], [ca.densify(Q), ca.densify(q)], ["theta", "P"], ["Q", "q"]
+        )
 
     # ---------------------------------------------------------------- references for tests
     def condensed_qp(self) -> ca.Function:
@@ -153,9 +164,9 @@ class LtvOcp:
         P = ca.SX.sym("P", self.n_solve_param)
         z = ca.SX.sym("z", self.nz)
         x = x0
-        J: Any = 0   # an SX expression from the first stage on
+        J: Any = 0  # an SX expression from the first stage on
         for k in range(self.horizon):
-            uk = z[k * self.nu:(k + 1) * self.nu]
+            uk = z[k * self.nu : (k + 1) * self.nu]
             J = J + self.stage_cost(x, uk, Th[:, k], P)
             x = self.dynamics(x, uk, Th[:, k], P)
         J = J + self.terminal_cost(x, Th[:, self.horizon], P)
@@ -171,7 +182,7 @@ class LtvOcp:
         x0 = ca.SX.sym("x0", self.nx)
         Th = ca.SX.sym("Theta", self.n_stage_param, self.horizon + 1)
         P = ca.SX.sym("P", self.n_solve_param)
-        J: Any = 0   # an SX expression from the first stage on
+        J: Any = 0  # an SX expression from the first stage on
         g = [X[:, 0] - x0]
         for k in range(self.horizon):
             J = J + self.stage_cost(X[:, k], U[:, k], Th[:, k], P)
@@ -179,19 +190,31 @@ class LtvOcp:
         J = J + self.terminal_cost(X[:, self.horizon], Th[:, self.horizon], P)
         w = ca.vertcat(ca.vec(X), ca.vec(U))
         p = ca.vertcat(x0, ca.vec(Th), P)
-        solver = ca.qpsol(f"{self.name}_qrqp", "qrqp", {"x": w, "f": J, "g": ca.vertcat(*g), "p": p},
-                          {"print_iter": False, "print_header": False, "print_info": False,
-                           "error_on_fail": True, "constr_viol_tol": 1e-12, "dual_inf_tol": 1e-12,
-                           "max_iter": 5000})
+        solver = ca.qpsol(
+            f"{self.name}_qrqp",
+            "qrqp",
+            {"x": w, "f": J, "g": ca.vertcat(*g), "p": p},
+            {
+                "print_iter": False,
+                "print_header": False,
+                "print_info": False,
+                "error_on_fail": True,
+                "constr_viol_tol": 1e-12,
+                "dual_inf_tol": 1e-12,
+                "max_iter": 5000,
+            },
+        )
         nxv = self.nx * (self.horizon + 1)
         lbw = np.concatenate([np.full(nxv, -np.inf), np.tile(self.u_lb, self.horizon)])
         ubw = np.concatenate([np.full(nxv, np.inf), np.tile(self.u_ub, self.horizon)])
 
         def solve(x0v, Theta, Pv):
-            pv = np.concatenate([np.asarray(x0v, float), np.asarray(Theta, float).ravel(order="F"),
-                                 np.asarray(Pv, float)])
+            pv = np.concatenate(
+                [np.asarray(x0v, float), np.asarray(Theta, float).ravel(order="F"), np.asarray(Pv, float)]
+            )
             sol = solver(x0=np.zeros(w.shape[0]), p=pv, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
             return np.array(sol["x"][nxv:]).reshape(self.horizon, self.nu).T
+
         return solver, solve
 
 
@@ -213,29 +236,37 @@ def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
     # motor lag: the torque acting follows the command through exp(-dt / T_m) per stage
     lag = float(np.exp(-dt / cfg.rotor.time_constant_s)) if cfg.rotor.time_constant_s > 0 else 0.0
 
-    x = ca.SX.sym("x", 7); u = ca.SX.sym("u", 2)
-    th = ca.SX.sym("theta", 5); P = ca.SX.sym("P", 8)
+    x = ca.SX.sym("x", 7)
+    u = ca.SX.sym("u", 2)
+    th = ca.SX.sym("theta", 5)
+    P = ca.SX.sym("P", 8)
     s, w, tau_act = x[0:3], x[3:5], x[5:7]
     s_ref, w_ref = th[0:3], th[3:5]
     omega_z, tau_z, omega_lin, tau_hat = P[0], P[1], P[2:5], P[5:8]
     omega = ca.vertcat(w, omega_z)
     tau = ca.vertcat(tau_act, tau_z)
     omega_dot = Iinv @ (tau - ca.cross(omega_lin, I @ omega) + tau_hat)
-    x_next = ca.vertcat(s + dt * ca.cross(s_ref, omega), w + dt * omega_dot[0:2],
-                        lag * tau_act + (1.0 - lag) * u)
+    x_next = ca.vertcat(s + dt * ca.cross(s_ref, omega), w + dt * omega_dot[0:2], lag * tau_act + (1.0 - lag) * u)
     u_ff = (ca.cross(omega_lin, I @ omega_lin) - tau_hat)[0:2]
     es, ew, eu = s_ref - s, w_ref - w, u - u_ff
     L = ca.bilin(Qb, es, es) + ca.bilin(Qw, ew, ew) + ca.bilin(Ru, eu, eu)
     LN = ca.bilin(Pb, es, es) + ca.bilin(Pw, ew, ew)
     args = [x, u, th, P]
     return LtvOcp(
-        name="att", nx=7, nu=2, horizon=a.horizon, n_stage_param=5, n_solve_param=8, dt_s=dt,
+        name="att",
+        nx=7,
+        nu=2,
+        horizon=a.horizon,
+        n_stage_param=5,
+        n_solve_param=8,
+        dt_s=dt,
         u_lb=tuple(-float(t) for t in cfg.tilt_torque_max_N_m()),
         u_ub=tuple(float(t) for t in cfg.tilt_torque_max_N_m()),
         dynamics=ca.Function("att_f", args, [x_next]),
         stage_cost=ca.Function("att_L", args, [L]),
         terminal_cost=ca.Function("att_LN", [x, th, P], [LN]),
-        max_iterations=a.max_iterations)
+        max_iterations=a.max_iterations,
+    )
 
 
 def position_ocp(cfg: ControllerConfig) -> LtvOcp:
@@ -247,8 +278,10 @@ def position_ocp(cfg: ControllerConfig) -> LtvOcp:
     Qp, Qv, Qu = _weights(c.q_pos), _weights(c.q_vel), _weights([r / (m * m) for r in c.r_accel])
     Pp, Pv = _weights(c.p_pos), _weights(c.p_vel)
 
-    x = ca.SX.sym("x", 6); u = ca.SX.sym("u", 3)
-    th = ca.SX.sym("theta", 6); P = ca.SX.sym("P", 12)
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 3)
+    th = ca.SX.sym("theta", 6)
+    P = ca.SX.sym("P", 12)
     p, v = x[0:3], x[3:6]
     p_ref, v_ref = th[0:3], th[3:6]
     R0 = ca.reshape(P[0:9], 3, 3).T  # P[0:9] is R0 row-major
@@ -262,10 +295,17 @@ def position_ocp(cfg: ControllerConfig) -> LtvOcp:
     LN = ca.bilin(Pp, ep, ep) + ca.bilin(Pv, ev, ev)
     args = [x, u, th, P]
     return LtvOcp(
-        name="pos", nx=6, nu=3, horizon=c.horizon, n_stage_param=6, n_solve_param=12, dt_s=dt,
+        name="pos",
+        nx=6,
+        nu=3,
+        horizon=c.horizon,
+        n_stage_param=6,
+        n_solve_param=12,
+        dt_s=dt,
         u_lb=tuple(float(f) for f in cfg.position_force_bounds_N()[0]),
         u_ub=tuple(float(f) for f in cfg.position_force_bounds_N()[1]),
         dynamics=ca.Function("pos_f", args, [x_next]),
         stage_cost=ca.Function("pos_L", args, [L]),
         terminal_cost=ca.Function("pos_LN", [x, th, P], [LN]),
-        max_iterations=c.max_iterations)
+        max_iterations=c.max_iterations,
+    )

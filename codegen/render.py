@@ -5,6 +5,7 @@ Each template (templates/*.j2) makes one file; the C sources that depend on no c
 manifest.json. Output depends only on the config, the precision and the
 versions recorded in manifest.json: no timestamps, sorted iteration, floats printed exactly.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -19,8 +20,7 @@ import numpy as np
 
 from codegen import lkt as lkt_mod
 from codegen import ocp as ocp_mod
-from codegen.config import (GRAVITY_M_S2, LKT_STEP_MAX_S, LKT_STEP_MIN_S, OBSERVER_GAIN_STEP_MAX,
-                            ControllerConfig)
+from codegen.config import GRAVITY_M_S2, LKT_STEP_MAX_S, LKT_STEP_MIN_S, OBSERVER_GAIN_STEP_MAX, ControllerConfig
 from codegen.sxc import c_literal, emit_function, prototype
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
@@ -46,6 +46,7 @@ def environment() -> jinja2.Environment:
 @dataclass(frozen=True)
 class _Problem:
     """What the templates need of one OCP."""
+
     name: str
     NAME: str
     title: str
@@ -74,16 +75,27 @@ def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Prob
     kernels = o.condensing_kernels()
     spA, spB = o.sparsity_AB()
     return _Problem(
-        name=o.name, NAME=o.name.upper(), title=title, nx=o.nx, nu=o.nu, horizon=o.horizon, nz=o.nz,
-        n_stage_param=o.n_stage_param, n_solve_param=o.n_solve_param, dt_s=o.dt_s,
-        theta_doc=theta_doc, P_doc=P_doc,
+        name=o.name,
+        NAME=o.name.upper(),
+        title=title,
+        nx=o.nx,
+        nu=o.nu,
+        horizon=o.horizon,
+        nz=o.nz,
+        n_stage_param=o.n_stage_param,
+        n_solve_param=o.n_solve_param,
+        dt_s=o.dt_s,
+        theta_doc=theta_doc,
+        P_doc=P_doc,
         stage_code=emit_function(st, f"bdq_{o.name}_stage", public=True),
         terminal_code=emit_function(te, f"bdq_{o.name}_terminal", public=True),
         stage_proto=prototype(st, f"bdq_{o.name}_stage"),
         terminal_proto=prototype(te, f"bdq_{o.name}_terminal"),
-        nnz_A=spA.nnz(), nnz_B=spB.nnz(),
+        nnz_A=spA.nnz(),
+        nnz_B=spB.nnz(),
         kernel_codes=tuple(emit_function(f, f.name(), public=True) for f in kernels),
-        kernel_protos=tuple(prototype(f, f.name()) for f in kernels))
+        kernel_protos=tuple(prototype(f, f.name()) for f in kernels),
+    )
 
 
 def _lits(values) -> list[str]:
@@ -103,10 +115,10 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
     Minv = np.linalg.inv(M)
     assert np.all(Minv[:, 3] > 0)  # the config's cross checks guarantee it
     problems = [
-        _problem(att, "attitude MPC (eqs. 13-15)",
-                 "s_ref[3], omega_ref_xy[2]", "omega_z, tau_z, omega_lin[3], tau_hat[3]"),
-        _problem(pos, "position MPC (eqs. 9-11)",
-                 "p_ref[3], v_ref[3]", "R0[9] row-major, f_xi[3]"),
+        _problem(
+            att, "attitude MPC (eqs. 13-15)", "s_ref[3], omega_ref_xy[2]", "omega_z, tau_z, omega_lin[3], tau_hat[3]"
+        ),
+        _problem(pos, "position MPC (eqs. 9-11)", "p_ref[3], v_ref[3]", "R0[9] row-major, f_xi[3]"),
     ]
     size_hint = 8 * (att.nz * att.nz * 2 + pos.nz * pos.nz * 2 + 4 * cfg.lkt.capacity) // 1024
     spin_name = {"ccw": "CCW", "cw": "CW"}
@@ -114,22 +126,38 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "precision": precision,
         "config_hash": cfg.hash(),
         "source_name": Path(cfg.source).name if cfg.source else "(in memory)",
-        "vehicle": cfg.vehicle, "rotor": cfg.rotor, "control": cfg.control, "eso": cfg.eso,
-        "switching": cfg.switching, "yaw": cfg.yaw, "failsafe": cfg.failsafe, "ground": cfg.ground,
+        "vehicle": cfg.vehicle,
+        "rotor": cfg.rotor,
+        "control": cfg.control,
+        "eso": cfg.eso,
+        "switching": cfg.switching,
+        "yaw": cfg.yaw,
+        "failsafe": cfg.failsafe,
+        "ground": cfg.ground,
         "gravity": GRAVITY_M_S2,
         "inertia": _lits(cfg.vehicle.inertia),
         "inertia_inv": _lits(np.linalg.inv(cfg.vehicle.inertia)),
         "problems": problems,
         "qps": [{"name": p.name, "n": p.nz, "title": p.title} for p in problems],
         "pdas_max": PDAS_MAX_ITERATIONS,
-        "capacity": cfg.lkt.capacity, "n": table.n, "step_s": cfg.lkt.step_s,
-        "r_rad_s2": cfg.lkt.r_rad_s2, "h0_s": cfg.lkt.h0_s,
+        "capacity": cfg.lkt.capacity,
+        "n": table.n,
+        "step_s": cfg.lkt.step_s,
+        "r_rad_s2": cfg.lkt.r_rad_s2,
+        "h0_s": cfg.lkt.h0_s,
         "torsion_min": math.sin(math.radians(2.0)),
-        "settle_angle": repr(lkt_mod.SETTLE_ANGLE_RAD), "settle_rate": repr(lkt_mod.SETTLE_RATE_RAD_S),
-        "tilt": tilt, "rate": rate, "sin": sin, "cos": cos,
-        "M": _lits(M), "Minv": _lits(Minv),
-        "motors": [{"x": f"{p[0]:.4f}", "y": f"{p[1]:.4f}", "spin": spin_name[s]}
-                   for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin, strict=True)],
+        "settle_angle": repr(lkt_mod.SETTLE_ANGLE_RAD),
+        "settle_rate": repr(lkt_mod.SETTLE_RATE_RAD_S),
+        "tilt": tilt,
+        "rate": rate,
+        "sin": sin,
+        "cos": cos,
+        "M": _lits(M),
+        "Minv": _lits(Minv),
+        "motors": [
+            {"x": f"{p[0]:.4f}", "y": f"{p[1]:.4f}", "spin": spin_name[s]}
+            for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin, strict=True)
+        ],
         "torque_max": [float(t) for t in cfg.tilt_torque_max_N_m()],
         "time_constant_s": cfg.rotor.time_constant_s,
         "torque_floor": cfg.attitude_mpc.torque_floor_fraction,
@@ -174,7 +202,8 @@ def _plausibility(cfg: ControllerConfig) -> dict:
         "thrust_absurd": 4.0 * thrust_max,
         "eso_bw_max": OBSERVER_GAIN_STEP_MAX / ctl.dt_s,
         "feso_bw_max": OBSERVER_GAIN_STEP_MAX / cfg.position_mpc.dt_s,
-        "lkt_step_min": LKT_STEP_MIN_S, "lkt_step_max": LKT_STEP_MAX_S,
+        "lkt_step_min": LKT_STEP_MIN_S,
+        "lkt_step_max": LKT_STEP_MAX_S,
     }
 
 
@@ -218,8 +247,10 @@ def _plain_source(rel: str) -> str:
     text = (CSRC_DIR.parent / rel).read_text()
     for tag in ("{{", "{%", "{#"):
         if tag in text:
-            raise ValueError(f"codegen/{rel} contains the Jinja tag {tag!r}: a file that needs the "
-                             f"config is a template (move it to codegen/templates/ as .j2)")
+            raise ValueError(
+                f"codegen/{rel} contains the Jinja tag {tag!r}: a file that needs the "
+                f"config is a template (move it to codegen/templates/ as .j2)"
+            )
     return text
 
 

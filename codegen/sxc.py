@@ -6,6 +6,7 @@ SX instruction list after common-subexpression elimination); only the printing i
 `bdq_real` registers, literals as BDQ_R(...) (exact: shortest round-trip repr), outputs
 written dense and row-major, every output entry written (structural zeros included).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,8 +33,14 @@ def c_literal(x: float) -> str:
     return f"(-BDQ_R({s}))" if x < 0 else f"BDQ_R({s})"
 
 
-def emit_function(f: ca.Function, c_name: str, arg_names: list[str] | None = None,
-                  res_names: list[str] | None = None, *, public: bool = False) -> str:
+def emit_function(
+    f: ca.Function,
+    c_name: str,
+    arg_names: list[str] | None = None,
+    res_names: list[str] | None = None,
+    *,
+    public: bool = False,
+) -> str:
     """A `void c_name(const bdq_real in[..]..., bdq_real out[..]...)` definition (static unless public)."""
     if not f.is_a("SXFunction"):
         raise TypeError(f"{f.name()}: expected an SX function")

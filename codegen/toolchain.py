@@ -6,6 +6,7 @@ same flags everywhere.
 The generated C's promise (docs/design.md): C99, warning-free under C99_STRICT for gcc and
 arm-none-eabi-gcc, in float and double.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,13 +15,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 GENERATED_DIR = ROOT / "generated"
 CONFIG_DIR = ROOT / "configs"
-BUILD_DIR = ROOT / "build"        # build products (not committed)
-OUT_DIR = ROOT / "out"            # run outputs (not committed)
-CACHE_DIR = ROOT / ".cache"       # content-addressed caches (not committed)
+BUILD_DIR = ROOT / "build"  # build products (not committed)
+OUT_DIR = ROOT / "out"  # run outputs (not committed)
+CACHE_DIR = ROOT / ".cache"  # content-addressed caches (not committed)
 
 #: the warnings the generated C is clean under (-Werror)
-C99_STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
-              "-Wshadow", "-Wfloat-equal")
+C99_STRICT = (
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Wpedantic",
+    "-Werror",
+    "-Wdouble-promotion",
+    "-Wshadow",
+    "-Wfloat-equal",
+)
 #: stricter still, for the generated C alone (tests/test_codegen.py)
 C_CONVERSION = ("-Wconversion", "-Wno-sign-conversion")
 #: same arithmetic on every target: no fused multiply-add contraction (host == M7 bit for bit)

@@ -9,6 +9,7 @@
 See firmware_shim/m7/firmware.py (sizes, stack), firmware_shim/m7/wcet.py (instruction
 counts, recordings, windows) and firmware_shim/m7/latency.py (host wall clock).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,6 +21,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 def _firmware(args: argparse.Namespace) -> int:
     from firmware_shim.m7 import firmware
+
     try:
         res = firmware.build_firmware(Path(args.out) if args.out else firmware.DEFAULT_OUT)
     except firmware.FirmwareBuildError as e:
@@ -36,15 +38,16 @@ def _firmware(args: argparse.Namespace) -> int:
 
 def _wcet(args: argparse.Namespace) -> int:
     from firmware_shim.m7 import harness, wcet
+
     try:
-        report = wcet.run_wcet(out_path=Path(args.out) if args.out else wcet.DEFAULT_OUT,
-                               force_record=args.rerecord)
+        report = wcet.run_wcet(out_path=Path(args.out) if args.out else wcet.DEFAULT_OUT, force_record=args.rerecord)
     except (harness.M7HarnessError, wcet.WcetError) as e:
         print(f"wcet: {e}", file=sys.stderr)
         return 1
     print(wcet.summary(report))
     if not args.no_latency:
         from firmware_shim.m7 import latency
+
         lat = latency.run_latency(out_path=latency.DEFAULT_OUT)
         print(latency.summary(lat))
     return 0
@@ -52,22 +55,24 @@ def _wcet(args: argparse.Namespace) -> int:
 
 def _latency(args: argparse.Namespace) -> int:
     from firmware_shim.m7 import latency
-    lat = latency.run_latency(out_path=Path(args.out) if args.out else latency.DEFAULT_OUT,
-                              repeats=args.repeats)
+
+    lat = latency.run_latency(out_path=Path(args.out) if args.out else latency.DEFAULT_OUT, repeats=args.repeats)
     print(latency.summary(lat))
     return 0
 
 
 def _fixtures(args: argparse.Namespace) -> int:
     from firmware_shim.m7 import wcet
+
     path = wcet.make_fixtures(force_record=args.rerecord)
     print(f"wrote {path} ({path.stat().st_size} bytes)")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m firmware_shim.build", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m firmware_shim.build", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = p.add_subparsers(dest="cmd", required=True)
     f = sub.add_parser("firmware", help="cross build + sizes + stack -> out/firmware/size.json")
     f.add_argument("--out", default=None, help="output folder (default out/firmware)")

@@ -12,6 +12,7 @@ tests/test_codegen.py: cffi's own wrapper code is not compiled under them.)
 built once as _bdq_ffi_<sha16>[_f] under $BDQ_CACHE_DIR (default ~/.cache/bdq), reused while the
 config and codegen's sources (part of the key) are unchanged.
 """
+
 from __future__ import annotations
 
 import os
@@ -46,9 +47,25 @@ def _preprocess(text: str, generated: Path, is_float: int) -> str:
     with tempfile.TemporaryDirectory() as stub:
         for h in _SYSTEM_HEADERS:
             (Path(stub) / h).write_text("")
-        r = subprocess.run([CC, "-E", "-P", "-nostdinc", "-I", stub, "-I", str(generated),
-                            f"-DBDQ_REAL_IS_FLOAT={is_float}", "-x", "c", "-"],
-                           input=text, capture_output=True, text=True)
+        r = subprocess.run(
+            [
+                CC,
+                "-E",
+                "-P",
+                "-nostdinc",
+                "-I",
+                stub,
+                "-I",
+                str(generated),
+                f"-DBDQ_REAL_IS_FLOAT={is_float}",
+                "-x",
+                "c",
+                "-",
+            ],
+            input=text,
+            capture_output=True,
+            text=True,
+        )
     if r.returncode != 0:
         raise RuntimeError(f"{CC} -E over {generated / HEADER} failed:\n{r.stderr}")
     return r.stdout
@@ -80,8 +97,11 @@ def _constant_macros(generated: Path, is_float: int) -> tuple[list[str], list[st
     found = re.findall(r"^@@(\d+)@@ (.*)$", _preprocess(probe, generated, is_float), re.M)
     values = {names[int(i)]: v.strip() for i, v in found}
     ints = [n for n in names if n in values and _INT_EXPR.match(values[n])]
-    reals = [n for n in names if n in values and n not in ints and _REAL_EXPR.match(values[n])
-             and any(ch.isdigit() for ch in values[n])]
+    reals = [
+        n
+        for n in names
+        if n in values and n not in ints and _REAL_EXPR.match(values[n]) and any(ch.isdigit() for ch in values[n])
+    ]
     return ints, reals
 
 
@@ -95,8 +115,7 @@ def cdef(precision: str, generated: Path = GENERATED) -> str:
 
 
 # the config hash of the generated C, as its bdq_common.h states it (BDQ_CONFIG_SHA256)
-SOURCE_PRELUDE = ('#include "bdq_controller.h"\n'
-                  'static const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n')
+SOURCE_PRELUDE = '#include "bdq_controller.h"\nstatic const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n'
 
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
@@ -107,11 +126,15 @@ def builder(precision: str, generated: Path = GENERATED, module_name: str | None
     ffi = cffi.FFI()
     ffi.cdef(cdef(precision, generated))
     sources = sorted(str(p) for p in generated.glob("bdq_*.c"))
-    ffi.set_source(module_name or f"sim.{module}", SOURCE_PRELUDE,
-                   sources=sources, include_dirs=[str(generated)],
-                   define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
-                   extra_compile_args=["-O2", "-ffp-contract=off"],
-                   libraries=["m"])
+    ffi.set_source(
+        module_name or f"sim.{module}",
+        SOURCE_PRELUDE,
+        sources=sources,
+        include_dirs=[str(generated)],
+        define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
+        extra_compile_args=["-O2", "-ffp-contract=off"],
+        libraries=["m"],
+    )
     return ffi
 
 
@@ -124,9 +147,14 @@ def plant_builder() -> cffi.FFI:
     decls = "\n".join(line for line in header.splitlines() if not line.startswith("#"))
     ffi = cffi.FFI()
     ffi.cdef(decls)
-    ffi.set_source("sim._bdq_plant", '#include "plant_core.h"\n', sources=[str(PLANT_SOURCE)],
-                   include_dirs=[str(PLANT_SOURCE.parent)], extra_compile_args=["-O2", "-ffp-contract=off"],
-                   libraries=["m"])
+    ffi.set_source(
+        "sim._bdq_plant",
+        '#include "plant_core.h"\n',
+        sources=[str(PLANT_SOURCE)],
+        include_dirs=[str(PLANT_SOURCE.parent)],
+        extra_compile_args=["-O2", "-ffp-contract=off"],
+        libraries=["m"],
+    )
     return ffi
 
 
@@ -139,10 +167,17 @@ def build(precisions=("double", "float", "plant")) -> None:
             ffi, sources, name = plant_builder(), [PLANT_SOURCE, PLANT_SOURCE.with_suffix(".h")], "_bdq_plant"
         else:
             ffi, sources, name = builder(p), sorted(GENERATED.glob("bdq_*.[ch]")), VARIANTS[p][0]
-        key = buildcache.content_key(p, sources, Path(__file__), cffi.__version__, sys.version,
-                                     buildcache.compiler_version(os.environ.get("CC", "cc")))
+        key = buildcache.content_key(
+            p,
+            sources,
+            Path(__file__),
+            cffi.__version__,
+            sys.version,
+            buildcache.compiler_version(os.environ.get("CC", "cc")),
+        )
         folder, reused = buildcache.cached_build(
-            BUILD_DIR, p, key, lambda tmp, ffi=ffi: ffi.compile(tmpdir=str(tmp), verbose=False, target=None))
+            BUILD_DIR, p, key, lambda tmp, ffi=ffi: ffi.compile(tmpdir=str(tmp), verbose=False, target=None)
+        )
         # cffi writes the module under tmpdir/sim/; install it next to this file
         built = sorted((folder / "sim").glob(f"{name}*.so"))
         if not built:
@@ -151,7 +186,7 @@ def build(precisions=("double", "float", "plant")) -> None:
         if not dest.exists() or dest.read_bytes() != built[-1].read_bytes():
             tmp = dest.with_suffix(".tmp")
             tmp.write_bytes(built[-1].read_bytes())
-            os.replace(tmp, dest)       # a process that has the old module loaded keeps it intact
+            os.replace(tmp, dest)  # a process that has the old module loaded keeps it intact
         print(f"{'up to date' if reused else 'built'} {dest.relative_to(ROOT)}")
 
 
@@ -162,6 +197,7 @@ def cache_dir() -> Path:
 def _codegen_digest() -> str:
     """codegen's sources (Python, templates, plain C) are part of the cache key: a change rebuilds."""
     import hashlib
+
     h = hashlib.sha256()
     for p in sorted((ROOT / "codegen").rglob("*")):
         if p.is_file() and p.suffix in (".py", ".j2", ".c", ".h"):
@@ -177,13 +213,15 @@ def cached_module(cfg, precision: str = "double"):
     import fcntl
     import hashlib
     import importlib.util
+
     from codegen import render
+
     key = hashlib.sha256((cfg.hash() + _codegen_digest()).encode()).hexdigest()[:16]
     name = f"_bdq_ffi_{key}" + ("_f" if precision == "float" else "")
     root = cache_dir() / key
     root.mkdir(parents=True, exist_ok=True)
     with open(root / ".lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)   # parallel sweep workers build it once
+        fcntl.flock(lock, fcntl.LOCK_EX)  # parallel sweep workers build it once
         built = sorted(root.glob(f"{name}.*.so")) + sorted(root.glob(f"{name}.so"))
         if not built:
             gen = root / "generated"
@@ -202,7 +240,7 @@ def cached_module(cfg, precision: str = "double"):
     spec = importlib.util.spec_from_file_location(name, built[-1])
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    mod.generated_dir = root / "generated"   # the C it was built from (e.g. for the PX4 host module)
+    mod.generated_dir = root / "generated"  # the C it was built from (e.g. for the PX4 host module)
     return mod
 
 

@@ -2,6 +2,7 @@
 
 Subcommands import what they need lazily so `bdq codegen` works without the cffi build.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -13,12 +14,15 @@ from pathlib import Path
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from codegen import config, render
+
     check_out_dir(args.out)
     cfg = config.load(args.config)
     files = render.render(cfg, args.precision)
     written = render.write(files, Path(args.out))
-    print(f"bdq codegen: {len(written)} files -> {args.out} (config {Path(cfg.source).name}, "
-          f"sha256 {cfg.hash()[:12]}, {args.precision})")
+    print(
+        f"bdq codegen: {len(written)} files -> {args.out} (config {Path(cfg.source).name}, "
+        f"sha256 {cfg.hash()[:12]}, {args.precision})"
+    )
     return 0
 
 
@@ -46,7 +50,9 @@ def check_out_dir(path: str | Path, arg: str = "--out") -> Path:
 
 
 _MAVLINK_SCHEMES = ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
-_HOST = re.compile(r"^(?:[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
+_HOST = re.compile(
+    r"^(?:[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$"
+)
 
 
 def check_mavlink(url: str, arg: str = "--mavlink") -> str:
@@ -58,8 +64,10 @@ def check_mavlink(url: str, arg: str = "--mavlink") -> str:
         return url
     parts = url.split(":")
     if len(parts) != 3 or parts[0] not in _MAVLINK_SCHEMES:
-        raise UsageError(f"{arg}: {url!r} is not SCHEME:HOST:PORT with SCHEME one of "
-                         f"{', '.join(_MAVLINK_SCHEMES)} (e.g. udp:127.0.0.1:14550)")
+        raise UsageError(
+            f"{arg}: {url!r} is not SCHEME:HOST:PORT with SCHEME one of "
+            f"{', '.join(_MAVLINK_SCHEMES)} (e.g. udp:127.0.0.1:14550)"
+        )
     _, host, port = parts
     if not host or not _HOST.match(host):
         raise UsageError(f"{arg}: {url!r}: bad host {host!r}")
@@ -75,8 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("codegen", help="generate the C controller from a config")
     p.add_argument("--config", default=None, help="vehicle/controller TOML (default configs/paper.toml)")
     p.add_argument("--out", default="generated", help="output folder (default generated/)")
-    p.add_argument("--precision", choices=("double", "float"), default="double",
-                   help="default bdq_real (override at compile time with -DBDQ_REAL_IS_FLOAT)")
+    p.add_argument(
+        "--precision",
+        choices=("double", "float"),
+        default="double",
+        help="default bdq_real (override at compile time with -DBDQ_REAL_IS_FLOAT)",
+    )
     p.set_defaults(func=_cmd_codegen)
 
     _add_optional(sub)
@@ -97,6 +109,7 @@ def _add_optional(sub) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from codegen.config import ConfigError
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -3,6 +3,7 @@
 The simulation and the tests call this: it is the C that flies, not a re-implementation.
 `ffi_module("double")` is the default build; "float" is the same C with bdq_real = float.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.config import SWITCHING_RULES   # index = bdq_switch_rule
+from codegen.config import SWITCHING_RULES  # index = bdq_switch_rule
 
 _MODULES = {"double": "sim._bdq_ffi", "float": "sim._bdq_ffi_float"}
 _cache: dict = {}
@@ -32,6 +33,7 @@ def ffi_module(precision: str = "double", config=None):
                 _cache[key] = (ffi, lib)
             else:
                 from sim.build_ffi import cached_module
+
                 mod = cached_module(config, precision)
                 _cache[key] = (mod.ffi, mod.lib)
         return _cache[key]
@@ -39,8 +41,9 @@ def ffi_module(precision: str = "double", config=None):
         try:
             mod = importlib.import_module(_MODULES[precision])
         except ImportError as e:
-            raise ImportError(f"the cffi extension {_MODULES[precision]} is not built: run `make build` "
-                              f"({e})") from None
+            raise ImportError(
+                f"the cffi extension {_MODULES[precision]} is not built: run `make build` ({e})"
+            ) from None
         _cache[precision] = (mod.ffi, mod.lib)
     return _cache[precision]
 
@@ -78,8 +81,10 @@ class Components(_C):
     @property
     def dims(self) -> dict:
         L = self.lib
-        return {"att": (L.BDQ_ATT_NX, L.BDQ_ATT_NU, L.BDQ_ATT_N, L.BDQ_ATT_NZ, L.BDQ_ATT_NTHETA, L.BDQ_ATT_NP),
-                "pos": (L.BDQ_POS_NX, L.BDQ_POS_NU, L.BDQ_POS_N, L.BDQ_POS_NZ, L.BDQ_POS_NTHETA, L.BDQ_POS_NP)}
+        return {
+            "att": (L.BDQ_ATT_NX, L.BDQ_ATT_NU, L.BDQ_ATT_N, L.BDQ_ATT_NZ, L.BDQ_ATT_NTHETA, L.BDQ_ATT_NP),
+            "pos": (L.BDQ_POS_NX, L.BDQ_POS_NU, L.BDQ_POS_N, L.BDQ_POS_NZ, L.BDQ_POS_NTHETA, L.BDQ_POS_NP),
+        }
 
     # ESO
     def eso_run(self, omega_seq, torque_seq, dt_s: float, bandwidth: float, omega0=None):
@@ -105,9 +110,14 @@ class Components(_C):
     def _lkt_dict(self, t) -> dict:
         n = t.n
         u = self.ffi.unpack
-        return {"n": n, "step_s": float(t.step_s), "tilt": np.array(u(t.tilt_rad, n)),
-                "rate": np.array(u(t.rate_rad_s, n)), "sin": np.array(u(t.sin_tilt, n)),
-                "cos": np.array(u(t.cos_tilt, n))}
+        return {
+            "n": n,
+            "step_s": float(t.step_s),
+            "tilt": np.array(u(t.tilt_rad, n)),
+            "rate": np.array(u(t.rate_rad_s, n)),
+            "sin": np.array(u(t.sin_tilt, n)),
+            "cos": np.array(u(t.cos_tilt, n)),
+        }
 
     def lkt_generate(self, r: float, h0: float, step: float):
         t = self.ffi.new("bdq_lkt *")
@@ -119,8 +129,12 @@ class Components(_C):
         rs, rw = self.out(3 * n_points), self.out(2 * n_points)
         t = table if table is not None else self.ffi.addressof(self.lib.bdq_lkt_default)
         i0 = self.lib.bdq_lkt_segment(t, self.buf(s, 3), tors, n_points, stride, rs, rw)
-        return i0, self.arr(rs, 3 * n_points).reshape(n_points, 3), self.arr(rw, 2 * n_points).reshape(n_points, 2), \
-            self.arr(tors, 2)
+        return (
+            i0,
+            self.arr(rs, 3 * n_points).reshape(n_points, 3),
+            self.arr(rw, 2 * n_points).reshape(n_points, 2),
+            self.arr(tors, 2),
+        )
 
     # allocation
     def alloc(self, u_req, reversible: bool = True):
@@ -155,8 +169,17 @@ class Components(_C):
         w = self.ffi.new(f"bdq_qp_{problem}_work *")
         it = self.ffi.new("int *")
         fn = getattr(self.lib, f"bdq_qp_{problem}_solve")
-        st = fn(self.buf(np.asarray(H).ravel(), nz * nz), self.buf(g, nz), self.buf(lb, nz), self.buf(ub, nz),
-                z, W, max_iter, w, it)
+        st = fn(
+            self.buf(np.asarray(H).ravel(), nz * nz),
+            self.buf(g, nz),
+            self.buf(lb, nz),
+            self.buf(ub, nz),
+            z,
+            W,
+            max_iter,
+            w,
+            it,
+        )
         return int(st), self.arr(z, nz), np.array([W[i] for i in range(nz)], dtype=int), int(it[0])
 
     # yaw and switching
@@ -166,25 +189,54 @@ class Components(_C):
         return self.arr(Rd, 9).reshape(3, 3)
 
     def yaw_torque(self, R, Rd, omega, tau_hat_z: float, kp: float, kd: float) -> float:
-        return float(self.lib.bdq_yaw_torque(self.buf(np.asarray(R).ravel(), 9), self.buf(np.asarray(Rd).ravel(), 9),
-                                             self.buf(omega, 3), tau_hat_z, kp, kd))
+        return float(
+            self.lib.bdq_yaw_torque(
+                self.buf(np.asarray(R).ravel(), 9),
+                self.buf(np.asarray(Rd).ravel(), 9),
+                self.buf(omega, 3),
+                tau_hat_z,
+                kp,
+                kd,
+            )
+        )
 
     def new_switch(self):
         sw = self.ffi.new("bdq_switch *")
         self.lib.bdq_switch_init(sw)
         return sw
 
-    def switch_params(self, enabled=True, threshold=60.0, fraction=0.9, lockout=1.0, rule="paper",
-                      authority_fraction=1.0, tilt_limit_rad=math.pi / 2, window_s=0.02):
+    def switch_params(
+        self,
+        enabled=True,
+        threshold=60.0,
+        fraction=0.9,
+        lockout=1.0,
+        rule="paper",
+        authority_fraction=1.0,
+        tilt_limit_rad=math.pi / 2,
+        window_s=0.02,
+    ):
         p = self.ffi.new("bdq_switch_params *")
-        p.enabled, p.eso_threshold_rad_s2, p.motor_speed_fraction, p.lockout_s = int(enabled), threshold, fraction, lockout
+        p.enabled, p.eso_threshold_rad_s2, p.motor_speed_fraction, p.lockout_s = (
+            int(enabled),
+            threshold,
+            fraction,
+            lockout,
+        )
         p.rule = {"paper": 0, "authority": 1}[rule]
-        p.authority_fraction, p.authority_tilt_limit_rad, p.authority_window_s = authority_fraction, tilt_limit_rad, window_s
+        p.authority_fraction, p.authority_tilt_limit_rad, p.authority_window_s = (
+            authority_fraction,
+            tilt_limit_rad,
+            window_s,
+        )
         return p
 
     def switch_authority(self, params, tau_hat_xy, tau_av, inertia_xy, tilt_rad, tilt_rate) -> bool:
-        return bool(self.lib.bdq_switch_authority(params, self.buf(tau_hat_xy, 2), tau_av,
-                                                  self.buf(inertia_xy, 2), tilt_rad, tilt_rate))
+        return bool(
+            self.lib.bdq_switch_authority(
+                params, self.buf(tau_hat_xy, 2), tau_av, self.buf(inertia_xy, 2), tilt_rad, tilt_rate
+            )
+        )
 
     def tilt_max_along(self, direction, T: float | None, reversible: bool = True) -> float:
         """T None: maximised over every collective the rotors can give."""
@@ -192,11 +244,30 @@ class Components(_C):
             return float(self.lib.bdq_alloc_tilt_max_along_any(self.buf(direction, 2), int(reversible)))
         return float(self.lib.bdq_alloc_tilt_max_along(self.buf(direction, 2), T, int(reversible)))
 
-    def switch_update(self, sw, params, eso_accel, max_speed, mode_request=-1, flip_axis=(1.0, 0.0), dt=0.002,
-                      torsion=(0.0, 1.0), authority_lost=False):
+    def switch_update(
+        self,
+        sw,
+        params,
+        eso_accel,
+        max_speed,
+        mode_request=-1,
+        flip_axis=(1.0, 0.0),
+        dt=0.002,
+        torsion=(0.0, 1.0),
+        authority_lost=False,
+    ):
         tors = self.buf(torsion, 2)
-        cause = self.lib.bdq_switch_update(sw, params, self.buf(eso_accel, 3), max_speed, mode_request,
-                                           self.buf(flip_axis, 2), dt, tors, int(authority_lost))
+        cause = self.lib.bdq_switch_update(
+            sw,
+            params,
+            self.buf(eso_accel, 3),
+            max_speed,
+            mode_request,
+            self.buf(flip_axis, 2),
+            dt,
+            tors,
+            int(authority_lost),
+        )
         return int(cause), self.arr(tors, 2)
 
 
@@ -204,6 +275,7 @@ class Components(_C):
 @dataclass(frozen=True)
 class StepOutput:
     """One step's output; vectors are sequences of floats (lists from the C, or arrays)."""
+
     status: int
     motor_cmd_rad_s: Sequence[float]
     u_request: Sequence[float]
@@ -222,22 +294,38 @@ class StepOutput:
     pos_qp_iterations: int
     pos_solved: bool
     bad_input: int
-    ground: int = 0              # BDQ_GROUND_*: 0 flying, 1 landed, 2 takeoff
-    fault: int = 0               # BDQ_FAULT_* bits
+    ground: int = 0  # BDQ_GROUND_*: 0 flying, 1 landed, 2 takeoff
+    fault: int = 0  # BDQ_FAULT_* bits
 
 
 BAD_INPUT_BITS = {"dt": 1, "gyro": 2, "attitude": 4, "position": 8, "setpoint": 16, "motor_speed": 32}
-FAULT_BITS = {"eso": 1, "force_eso": 2, "motor_lag": 4, "state": 8, "att_qp": 16, "pos_qp": 32,
-              "qp_max_iter": 64, "params": 128}
-LANDED_UNKNOWN, LANDED_YES, LANDED_NO = 0, 1, 2       # bdq_input.landed
+FAULT_BITS = {
+    "eso": 1,
+    "force_eso": 2,
+    "motor_lag": 4,
+    "state": 8,
+    "att_qp": 16,
+    "pos_qp": 32,
+    "qp_max_iter": 64,
+    "params": 128,
+}
+LANDED_UNKNOWN, LANDED_YES, LANDED_NO = 0, 1, 2  # bdq_input.landed
 GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF = 0, 1, 2  # bdq_output.ground
 
 
 class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
-    def __init__(self, precision: str = "double", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None, config=None, rule: str | None = None):
+    def __init__(
+        self,
+        precision: str = "double",
+        *,
+        eso: bool = True,
+        flip: bool = True,
+        reversible: bool | None = None,
+        config=None,
+        rule: str | None = None,
+    ):
         """config: fly the C generated from it (default: generated/); rule: "paper" or
         "authority" overrides the config's switching.rule (a run-time parameter)."""
         super().__init__(precision, config)
@@ -267,10 +355,24 @@ class Controller(_C):
         if self.lib.bdq_controller_set_lkt(self.c, table) != 0:
             raise ValueError("bad LKT")
 
-    def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
-             vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
-             flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None, landed: int = LANDED_UNKNOWN) -> StepOutput:
+    def step(
+        self,
+        *,
+        dt_s: float,
+        q_wxyz,
+        omega_rad_s,
+        pos_m,
+        vel_m_s,
+        pos_sp_m=(0, 0, 0),
+        vel_sp_m_s=(0, 0, 0),
+        yaw_sp_rad: float = 0.0,
+        mode_request: int = -1,
+        flip_axis=(1.0, 0.0),
+        gyro_age_s: float = 0.0,
+        pose_age_s: float = 0.0,
+        motor_speed_rad_s=None,
+        landed: int = LANDED_UNKNOWN,
+    ) -> StepOutput:
         i, sp, o = self._in, self._sp, self._out
         i.landed = landed
         i.dt_s = dt_s
@@ -291,12 +393,26 @@ class Controller(_C):
         sp.mode_request = mode_request
         sp.flip_axis[0], sp.flip_axis[1] = flip_axis
         st = self.lib.bdq_controller_step(self.c, i, sp, o)
-        u = self.ffi.unpack   # plain lists: this runs every tick (numpy accepts them as they are)
+        u = self.ffi.unpack  # plain lists: this runs every tick (numpy accepts them as they are)
         return StepOutput(
-            status=st, motor_cmd_rad_s=u(o.motor_cmd_rad_s, 4), u_request=u(o.u_request, 4),
-            u_applied=u(o.u_applied, 4), eso_accel_rad_s2=u(o.eso_accel_rad_s2, 3), s=u(o.s, 3),
-            tilt_error_rad=o.tilt_error_rad, u_tran_N=u(o.u_tran_N, 3), f_xi_N=u(o.f_xi_N, 3),
-            torque_box_N_m=u(o.torque_box_N_m, 4), mode=o.mode, flip=o.flip,
-            att_qp_status=o.att_qp_status, att_qp_iterations=o.att_qp_iterations,
-            pos_qp_status=o.pos_qp_status, pos_qp_iterations=o.pos_qp_iterations,
-            pos_solved=bool(o.pos_solved), bad_input=o.bad_input, ground=o.ground, fault=o.fault)
+            status=st,
+            motor_cmd_rad_s=u(o.motor_cmd_rad_s, 4),
+            u_request=u(o.u_request, 4),
+            u_applied=u(o.u_applied, 4),
+            eso_accel_rad_s2=u(o.eso_accel_rad_s2, 3),
+            s=u(o.s, 3),
+            tilt_error_rad=o.tilt_error_rad,
+            u_tran_N=u(o.u_tran_N, 3),
+            f_xi_N=u(o.f_xi_N, 3),
+            torque_box_N_m=u(o.torque_box_N_m, 4),
+            mode=o.mode,
+            flip=o.flip,
+            att_qp_status=o.att_qp_status,
+            att_qp_iterations=o.att_qp_iterations,
+            pos_qp_status=o.pos_qp_status,
+            pos_qp_iterations=o.pos_qp_iterations,
+            pos_solved=bool(o.pos_solved),
+            bad_input=o.bad_input,
+            ground=o.ground,
+            fault=o.fault,
+        )

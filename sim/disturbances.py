@@ -42,6 +42,7 @@ ImpactParams.release_tilt_deg (a number) replaces the rule by the old fixed-tilt
 Wind (`Wind`): see WindParams; quadratic drag on the vehicle velocity relative to the air, a
 world force at the centre of mass, evaluated per substep.
 """
+
 from __future__ import annotations
 
 import math
@@ -59,23 +60,25 @@ _G = np.array([0.0, 0.0, -GRAVITY_M_S2])
 @dataclass(frozen=True)
 class ContactEvent:
     t_s: float
-    point_world_m: np.ndarray           # where the vehicle received the impulse
+    point_world_m: np.ndarray  # where the vehicle received the impulse
     impulse_on_vehicle_N_s: np.ndarray  # world frame; the sphere received the opposite
     captured: bool
-    normal_world: np.ndarray | None = None   # contact normal, from the disc towards the sphere
+    normal_world: np.ndarray | None = None  # contact normal, from the disc towards the sphere
 
 
 @dataclass
 class Ball:
     """A free sphere: a point mass at its centre (state, mutable)."""
+
     mass_kg: float
     radius_m: float
     x_m: np.ndarray
     v_m_s: np.ndarray
 
 
-def resolve_contact(plant: Plant, ball: Ball, disc_radius_m: float, restitution: float,
-                    capture: bool) -> ContactEvent | None:
+def resolve_contact(
+    plant: Plant, ball: Ball, disc_radius_m: float, restitution: float, capture: bool
+) -> ContactEvent | None:
     """One contact test between a sphere and the vehicle's disc; the impulse if they collide.
 
     Changes ball.v_m_s and the plant's motion; with capture also attaches the sphere to the
@@ -131,8 +134,7 @@ class SphereImpact:
         #: time the captured sphere let go, else None; release_reason: why ("lift-off", "slide", "tilt")
         self.released_s: float | None = None
         self.release_reason: str | None = None
-        self._cos_release = None if params.release_tilt_deg is None else \
-            math.cos(math.radians(params.release_tilt_deg))
+        self._cos_release = None if params.release_tilt_deg is None else math.cos(math.radians(params.release_tilt_deg))
         #: the impacts (first contacts of a falling / thrown sphere, each bounce)
         self.contacts: list[ContactEvent] = []
         #: impulses that kept a let-go sphere from passing through the frame (it slides off)
@@ -182,8 +184,7 @@ class SphereImpact:
         if d @ d > self._near2:  # far beyond the disc
             return
         let_go = self.released_s is not None
-        event = resolve_contact(plant, ball, self._disc_r, self.params.restitution,
-                                self.params.capture and not let_go)
+        event = resolve_contact(plant, ball, self._disc_r, self.params.restitution, self.params.capture and not let_go)
         if event is None:
             return
         if let_go:
@@ -207,7 +208,7 @@ class SphereImpact:
         return self.params.mass_kg * (plant.point_acceleration(self.attached_point_body_m) - _G)
 
     def _lets_go(self, plant: Plant) -> str | None:
-        if self._cos_release is not None:   # the old fixed-tilt rule
+        if self._cos_release is not None:  # the old fixed-tilt rule
             return "tilt" if plant.rotation()[2, 2] < self._cos_release else None
         F = self.contact_force_N(plant)
         n = plant.rotation() @ self.normal_body
@@ -224,8 +225,9 @@ class SphereImpact:
         T = self.params.t_s - t
         v_hit = np.array(self.params.hit_velocity_m_s)
         x_hit = plant.to_world(self._hit_body) + plant.v * T
-        self.ball = Ball(self.params.mass_kg, self.params.radius_m,
-                         x_hit - v_hit * T + 0.5 * _G * T * T, v_hit - _G * T)
+        self.ball = Ball(
+            self.params.mass_kg, self.params.radius_m, x_hit - v_hit * T + 0.5 * _G * T * T, v_hit - _G * T
+        )
         self._t_ball = t
         self._released = True
 

@@ -11,6 +11,7 @@ EKF output), so this small estimator:
 Its output ages are those of the data it was made from (gyro age; pose age of the last
 correction), so the controller's staleness checks still see a silent motion-capture system.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,7 +55,7 @@ class Estimator:
         self.q: np.ndarray | None = None
         self.p = np.full(3, math.nan)
         self.v = np.full(3, math.nan)
-        self._gyro_hist: deque = deque()       # (t, omega, dt) applied at tick t
+        self._gyro_hist: deque = deque()  # (t, omega, dt) applied at tick t
         self._history_s = history_s
         self._last_pose_stamp = -math.inf
         self._pose_t = -math.inf
@@ -70,12 +71,12 @@ class Estimator:
         if pose is not None and pose.stamp_s > self._last_pose_stamp:
             self._last_pose_stamp = pose.stamp_s
             q = tuple(float(x) for x in pose.q_wxyz)
-            since = []                                  # the gyro ticks after the sample, newest first
+            since = []  # the gyro ticks after the sample, newest first
             for entry in reversed(self._gyro_hist):
                 if entry[0] <= pose.stamp_s:
                     break
                 since.append(entry)
-            for (tg, w, dg) in reversed(since):          # replay the gyro since the sample
+            for tg, w, dg in reversed(since):  # replay the gyro since the sample
                 q = _propagate(q, w, dg)
             self.q = q if self.q is None else _slerp_to(self.q, q, self.gain)
             self.v = np.asarray(pose.v_m_s, float)
@@ -86,7 +87,8 @@ class Estimator:
         return {
             "q_wxyz": self.q if self.q is not None else (math.nan,) * 4,
             "omega_rad_s": omega if gyro is not None else (math.nan,) * 3,
-            "pos_m": self.p, "vel_m_s": self.v,
+            "pos_m": self.p,
+            "vel_m_s": self.v,
             "gyro_age_s": (t_s - gyro.stamp_s) if gyro is not None else math.inf,
             "pose_age_s": (t_s - self._last_pose_stamp) if math.isfinite(self._last_pose_stamp) else math.inf,
         }

@@ -17,26 +17,27 @@ Setpoints (world ENU z):
   * landing: falling at `land_speed_m_s` (PX4: MPC_LAND_SPEED) down to the ground hold.
 Disarm `disarm_after_landed_s` after the controller reports LANDED (PX4: COM_DISARM_LAND).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-GROUND_LANDED = 1   # bdq_output.ground (sim.controller.GROUND_LANDED)
+GROUND_LANDED = 1  # bdq_output.ground (sim.controller.GROUND_LANDED)
 
 
 @dataclass(frozen=True)
 class FlightPlan:
-    altitude_m: float                 # takeoff setpoint above the ground (>= 2 m)
+    altitude_m: float  # takeoff setpoint above the ground (>= 2 m)
     arm_s: float = 0.5
-    takeoff_s: float = 2.0            # after arming: spool-up and the land detection fit in
+    takeoff_s: float = 2.0  # after arming: spool-up and the land detection fit in
     climb_speed_m_s: float = 1.0
-    accel_m_s2: float = 1.0           # setpoint acceleration (trapezoidal speed profile)
-    hover_s: float = 4.0              # at altitude before landing (the hit falls in here)
+    accel_m_s2: float = 1.0  # setpoint acceleration (trapezoidal speed profile)
+    hover_s: float = 4.0  # at altitude before landing (the hit falls in here)
     hit_after_climb_s: float = 1.5
     land_speed_m_s: float = 0.7
-    ground_hold_m: float = 0.3        # the ground setpoint lies this far below the ground
+    ground_hold_m: float = 0.3  # the ground setpoint lies this far below the ground
     disarm_after_landed_s: float = 2.0
-    tail_s: float = 1.0               # simulated after disarming
+    tail_s: float = 1.0  # simulated after disarming
 
     def __post_init__(self) -> None:
         if not (isinstance(self.altitude_m, (int, float)) and 2.0 <= self.altitude_m <= 100.0):
@@ -135,6 +136,7 @@ class Mission:
 def flight_metrics(mission: Mission, flight: dict, log, *, plant_resting: bool) -> dict:
     """What the flight did, from the log (plant truth) and the per-tick flight record."""
     import numpy as np
+
     p = mission.plan
     t, z = log.t, log.pz
     resting = flight["resting"].astype(bool)
@@ -146,6 +148,7 @@ def flight_metrics(mission: Mission, flight: dict, log, *, plant_resting: bool) 
     def first(mask):
         i = np.flatnonzero(mask)
         return float(ft[i[0]]) if len(i) else None
+
     hover_end = min(p.hit_s, p.land_s) - 0.05
     win = (t >= p.climb_end_s + 0.8) & (t <= hover_end)
     z_sp = mission.ground_z_m + p.altitude_m
@@ -161,17 +164,19 @@ def flight_metrics(mission: Mission, flight: dict, log, *, plant_resting: bool) 
         growth = max(growth, abs(flight["f_xi_z"][i] - ref))
     after_hit = (t >= p.hit_s) & (t <= p.land_s)
     out = dict(mission.events)
-    out.update({
-        "altitude_sp_m": z_sp,
-        "liftoff_s": first(armed & ~resting),
-        "touchdown_s": first(resting & (ft >= p.land_s)),
-        "max_altitude_m": float(np.max(z)) if len(z) else None,
-        "hover_error_m": float(np.max(np.abs(z[win] - z_sp))) if np.any(win) else None,
-        "max_tilt_deg": float(np.max(tilt)) if len(tilt) else None,
-        "ground_f_xi_windup_N": float(growth),
-        "hit_altitude_loss_m": float(z_sp - np.min(z[after_hit])) if np.any(after_hit) else None,
-        "landed_detected": "landed_detected_s" in mission.events,
-        "disarmed": mission.disarmed_s is not None,
-        "on_ground_at_end": bool(plant_resting),
-    })
+    out.update(
+        {
+            "altitude_sp_m": z_sp,
+            "liftoff_s": first(armed & ~resting),
+            "touchdown_s": first(resting & (ft >= p.land_s)),
+            "max_altitude_m": float(np.max(z)) if len(z) else None,
+            "hover_error_m": float(np.max(np.abs(z[win] - z_sp))) if np.any(win) else None,
+            "max_tilt_deg": float(np.max(tilt)) if len(tilt) else None,
+            "ground_f_xi_windup_N": float(growth),
+            "hit_altitude_loss_m": float(z_sp - np.min(z[after_hit])) if np.any(after_hit) else None,
+            "landed_detected": "landed_detected_s" in mission.events,
+            "disarmed": mission.disarmed_s is not None,
+            "on_ground_at_end": bool(plant_resting),
+        }
+    )
     return out

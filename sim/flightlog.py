@@ -12,14 +12,15 @@ acceleration in rad/s^2 (I^-1 tau_hat, body frame).
     log = rec.finish()
     write_csv(log, "run.csv"); log2 = read_csv("run.csv")
 """
+
 from __future__ import annotations
 
 import io
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -36,14 +37,31 @@ __all__ = [
 
 COLUMNS: tuple[str, ...] = (
     "t_s",
-    "px", "py", "pz",
-    "vx", "vy", "vz",
-    "qw", "qx", "qy", "qz",
-    "wx", "wy", "wz",
-    "m1", "m2", "m3", "m4",
-    "m1_cmd", "m2_cmd", "m3_cmd", "m4_cmd",
+    "px",
+    "py",
+    "pz",
+    "vx",
+    "vy",
+    "vz",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "wx",
+    "wy",
+    "wz",
+    "m1",
+    "m2",
+    "m3",
+    "m4",
+    "m1_cmd",
+    "m2_cmd",
+    "m3_cmd",
+    "m4_cmd",
     "mode",
-    "eso_x", "eso_y", "eso_z",
+    "eso_x",
+    "eso_y",
+    "eso_z",
 )
 COL: dict[str, int] = {name: i for i, name in enumerate(COLUMNS)}
 NCOL = len(COLUMNS)
@@ -274,7 +292,7 @@ def read_csv(path: str | Path) -> FlightLog:
         first = f.readline()
         if not first.startswith(f"# {_CSV_MAGIC} "):
             raise ValueError(f"{path}: not a {_CSV_MAGIC} CSV (first line {first[:40]!r})")
-        head = json.loads(first[len(f"# {_CSV_MAGIC} "):])
+        head = json.loads(first[len(f"# {_CSV_MAGIC} ") :])
         if head.get("version") != _CSV_VERSION:
             raise ValueError(f"{path}: unsupported version {head.get('version')!r}")
         cols = f.readline().strip().split(",")
@@ -327,7 +345,7 @@ def synthetic_flip_log(
         # overshoot: a bump that peaks after the nominal end and decays
         tau = np.clip(t - tf - 0.8 * flip_duration_s, 0.0, None)
         x = tau / (0.15 * flip_duration_s)
-        bump = overshoot_frac * x ** 3 * np.exp(3.0 * (1.0 - x))  # peak 1 at x = 1, C2 at 0
+        bump = overshoot_frac * x**3 * np.exp(3.0 * (1.0 - x))  # peak 1 at x = 1, C2 at 0
         sign = 1.0 if up else -1.0
         phi = phi + sign * math.pi * (step + bump * (t >= tf))
         mode[t >= tf] = 0.0 if not up else 1.0
@@ -352,10 +370,25 @@ def synthetic_flip_log(
     eso = np.zeros((n, 3))
     eso[:, 0] = 2.0 * np.sin(2 * math.pi * 0.7 * t)
     eso[:, 1] = 1.5 * np.cos(2 * math.pi * 0.4 * t)
-    data = np.column_stack([
-        t, np.zeros(n), np.zeros(n), z, np.zeros(n), np.zeros(n), vz, quat,
-        omega_x, np.zeros(n), np.zeros(n), motors, motors, mode, eso,
-    ])
+    data = np.column_stack(
+        [
+            t,
+            np.zeros(n),
+            np.zeros(n),
+            z,
+            np.zeros(n),
+            np.zeros(n),
+            vz,
+            quat,
+            omega_x,
+            np.zeros(n),
+            np.zeros(n),
+            motors,
+            motors,
+            mode,
+            eso,
+        ]
+    )
     return FlightLog(
         data=data,
         flips=tuple(FlipEvent(float(tf), "command") for tf in flip_times_s),

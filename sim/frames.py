@@ -19,6 +19,7 @@ s = 1/sqrt2, q_F = (0, 1, 0, 0).
 
 Everything here works on a single vector/quaternion or on stacks shaped (..., 3) / (..., 4).
 """
+
 from __future__ import annotations
 
 import math
@@ -122,11 +123,15 @@ def quat_to_rotmat(q, *, normalize: bool = True) -> np.ndarray:
     """Rotation matrix (..., 3, 3) of a quaternion, w-first; normalize=False for a quaternion
     already of unit norm (the matrix of q as it is, one division fewer)."""
     q = quat_normalize(q) if normalize else np.asarray(q, dtype=float)
-    if q.ndim == 1:   # one quaternion (every tick of the plant and the baselines): Python floats
+    if q.ndim == 1:  # one quaternion (every tick of the plant and the baselines): Python floats
         w, x, y, z = q.tolist()
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     r = np.empty(q.shape[:-1] + (3, 3))
     r[..., 0, 0] = 1 - 2 * (y * y + z * z)

@@ -1,6 +1,7 @@
 """The one JSON encoding of run outputs (metrics.json, results.json, wcet.json, ...): numpy
 scalars and arrays become numbers and lists, non-finite floats become null (valid JSON), paths
 become strings, objects with to_dict() their dict."""
+
 from __future__ import annotations
 
 import json

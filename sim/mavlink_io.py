@@ -17,6 +17,7 @@ Default rates: state messages 50 Hz, named values 10 Hz, heartbeat 1 Hz (in sim 
 A .tlog record is an 8-byte big-endian timestamp in microseconds followed by the raw frame
 (pymavlink's setup_logfile() does nothing on UDP links, so the file is written here).
 """
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,8 @@ os.environ["MAVLINK20"] = "1"  # before any pymavlink import: MAVLink 2 with ext
 import math  # noqa: E402
 import struct  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Callable, Sequence  # noqa: E402
 
 import numpy as np  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
@@ -79,13 +80,15 @@ class MavlinkEncoder:
 
     def heartbeat(self, mode: int) -> bytes:
         m = mavlink2
-        return self._pack(self.mav.heartbeat_encode(
-            m.MAV_TYPE_QUADROTOR,
-            m.MAV_AUTOPILOT_GENERIC,
-            m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            int(mode),
-            m.MAV_STATE_ACTIVE,
-        ))
+        return self._pack(
+            self.mav.heartbeat_encode(
+                m.MAV_TYPE_QUADROTOR,
+                m.MAV_AUTOPILOT_GENERIC,
+                m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                int(mode),
+                m.MAV_STATE_ACTIVE,
+            )
+        )
 
     def state(self, t_s, pos, vel, quat, omega, motors, motors_cmd) -> list[bytes]:
         tb_ms = int(round(t_s * 1e3)) & 0xFFFFFFFF
@@ -98,14 +101,10 @@ class MavlinkEncoder:
         act[0:4] = [float(x) for x in motors]
         act[4:8] = [float(x) for x in motors_cmd]
         return [
-            self._pack(self.mav.attitude_quaternion_encode(
-                tb_ms, *(float(x) for x in q), *(float(x) for x in w))),
-            self._pack(self.mav.attitude_encode(
-                tb_ms, *(float(x) for x in rpy), *(float(x) for x in w))),
-            self._pack(self.mav.local_position_ned_encode(
-                tb_ms, *(float(x) for x in p), *(float(x) for x in v))),
-            self._pack(self.mav.actuator_output_status_encode(
-                int(round(t_s * 1e6)), 0xFF, act)),
+            self._pack(self.mav.attitude_quaternion_encode(tb_ms, *(float(x) for x in q), *(float(x) for x in w))),
+            self._pack(self.mav.attitude_encode(tb_ms, *(float(x) for x in rpy), *(float(x) for x in w))),
+            self._pack(self.mav.local_position_ned_encode(tb_ms, *(float(x) for x in p), *(float(x) for x in v))),
+            self._pack(self.mav.actuator_output_status_encode(int(round(t_s * 1e6)), 0xFF, act)),
         ]
 
     def named(self, t_s, mode: int, eso) -> list[bytes]:
@@ -159,8 +158,7 @@ def write_tlog(
     for i in range(len(log)):
         r = d[i]
         t_s = float(r[0])
-        frames = sender.frames(t_s, r[1:4], r[4:7], r[7:11], r[11:14], r[14:18], r[18:22],
-                               int(r[22]), r[23:26])
+        frames = sender.frames(t_s, r[1:4], r[4:7], r[7:11], r[11:14], r[14:18], r[18:22], int(r[22]), r[23:26])
         if frames:
             stamp = struct.pack(">Q", int(round((start_unix_s + t_s) * 1e6)))
             for f in frames:
@@ -197,11 +195,10 @@ class MavlinkStreamer:
         from pymavlink import mavutil  # MAVLINK20 is set at the top of this module
 
         if url.startswith("udp:"):
-            url = "udpout:" + url[len("udp:"):]
+            url = "udpout:" + url[len("udp:") :]
         self.url = url
         self._sender = _TickSender(rates_hz, system_id, component_id)
-        self._conn = mavutil.mavlink_connection(
-            url, source_system=system_id, source_component=component_id)
+        self._conn = mavutil.mavlink_connection(url, source_system=system_id, source_component=component_id)
         self.realtime = realtime
         self._clock = clock
         self._sleep = sleep
@@ -244,8 +241,7 @@ class MavlinkStreamer:
     def tick_row(self, row: Sequence[float]) -> int:
         """tick() from a FlightLog row (COLUMNS order)."""
         r = np.asarray(row, dtype=float)
-        return self.tick(float(r[0]), r[1:4], r[4:7], r[7:11], r[11:14], r[14:18], r[18:22],
-                         int(r[22]), r[23:26])
+        return self.tick(float(r[0]), r[1:4], r[4:7], r[7:11], r[11:14], r[14:18], r[18:22], int(r[22]), r[23:26])
 
     def close(self) -> None:
         if self._tlog is not None:

@@ -22,6 +22,7 @@ Definitions (all angles from the logged attitude, world ENU z-up):
   of its speed, the largest of the four (also as a fraction of the log's w_max), and the tilt
   error's RMS and maximum. A calm hover has std <= 5 % of w_max.
 """
+
 from __future__ import annotations
 
 import math
@@ -194,8 +195,12 @@ def compute_metrics(
 
 def _hover_metrics(log: FlightLog, tilt_err: np.ndarray, window_s: float) -> dict:
     t = log.t
-    keys = ("hover_motor_speed_std_rad_s", "hover_motor_speed_std_fraction", "hover_tilt_error_rms_deg",
-            "hover_tilt_error_max_deg")
+    keys = (
+        "hover_motor_speed_std_rad_s",
+        "hover_motor_speed_std_fraction",
+        "hover_tilt_error_rms_deg",
+        "hover_tilt_error_max_deg",
+    )
     t0 = float(t[-1]) - window_s
     events = [e.t_s for e in log.commanded_flips()]
     if log.disturbance_onset_s is not None:
@@ -206,8 +211,12 @@ def _hover_metrics(log: FlightLog, tilt_err: np.ndarray, window_s: float) -> dic
     std = float(np.max(np.std(log.motors[i0:], axis=0)))
     err = np.degrees(tilt_err[i0:])
     w_max = log.w_max_rad_s
-    return {keys[0]: std, keys[1]: std / w_max if w_max else None,
-            keys[2]: float(np.sqrt(np.mean(err ** 2))), keys[3]: float(np.max(err))}
+    return {
+        keys[0]: std,
+        keys[1]: std / w_max if w_max else None,
+        keys[2]: float(np.sqrt(np.mean(err**2))),
+        keys[3]: float(np.max(err)),
+    }
 
 
 def flip_windows(log: FlightLog, flip_window_s: float = 3.0) -> list[tuple[float, int, int, float]]:

@@ -43,11 +43,13 @@ frame's other points may dip below the plane when tilted: no tipping model).
 - A plant made at or below the plane (`PlantState.landed`) starts landed; thrust above the
   weight takes off.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -60,25 +62,27 @@ from sim.sim_config import PlantParams
 @dataclass(frozen=True)
 class ExternalWrench:
     """An external load held over one substep. All parts add."""
-    force_world_N: tuple[float, float, float] = (0.0, 0.0, 0.0)        # at the centre of mass
+
+    force_world_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # at the centre of mass
     torque_body_N_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     point_force_world_N: tuple[float, float, float] = (0.0, 0.0, 0.0)  # acting at point_body_m
-    point_body_m: tuple[float, float, float] = (0.0, 0.0, 0.0)         # body frame, from O
+    point_body_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # body frame, from O
 
 
 class Disturbance(Protocol):
     """Something acting on the plant during a step (see sim.disturbances)."""
 
-    def wrench(self, plant: "Plant") -> ExternalWrench | None:
+    def wrench(self, plant: Plant) -> ExternalWrench | None:
         """The load over the substep starting at plant.t_s."""
 
-    def after_substep(self, plant: "Plant") -> None:
+    def after_substep(self, plant: Plant) -> None:
         """Called at the end of each substep (plant.t_s updated): contacts, impulses."""
 
 
 @dataclass(frozen=True)
 class PlantState:
     """A snapshot of the plant at the body origin O."""
+
     t_s: float
     p_m: np.ndarray
     v_m_s: np.ndarray
@@ -87,8 +91,9 @@ class PlantState:
     motor_speed_rad_s: np.ndarray
 
     @staticmethod
-    def hover(params: PlantParams, p_m: Sequence[float] = (0.0, 0.0, 1.0), yaw_rad: float = 0.0,
-              t_s: float = 0.0) -> "PlantState":
+    def hover(
+        params: PlantParams, p_m: Sequence[float] = (0.0, 0.0, 1.0), yaw_rad: float = 0.0, t_s: float = 0.0
+    ) -> PlantState:
         """Level at rest at p_m with the rotor speeds whose thrusts hold the weight (h = M^-1 [0,0,0,mg])."""
         h = np.linalg.solve(allocation_matrix(params), [0.0, 0.0, 0.0, params.mass_kg * GRAVITY_M_S2])
         if not params.reversible and np.any(h < 0.0):
@@ -104,8 +109,9 @@ class PlantState:
         return PlantState(t_s, np.array(p_m, float), np.zeros(3), q, np.zeros(3), w)
 
     @staticmethod
-    def landed(params: PlantParams, p_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0,
-               t_s: float = 0.0) -> "PlantState":
+    def landed(
+        params: PlantParams, p_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0, t_s: float = 0.0
+    ) -> PlantState:
         """Level on the ground plane at (x, y), motors stopped: a Plant made from it starts landed."""
         q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
         p = np.array([float(p_xy_m[0]), float(p_xy_m[1]), params.ground_z_m])
@@ -123,24 +129,25 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
     force = np.zeros(3)
     torque = np.zeros(3)
     for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s):
-        h = thrust_N(float(w), params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2,
-                     params.max_speed_rad_s if params.thrust_model == "linear" else 0.0)
+        h = thrust_N(
+            float(w),
+            params.thrust_coeff_pos_N_s2,
+            params.thrust_coeff_neg_N_s2,
+            params.max_speed_rad_s if params.thrust_model == "linear" else 0.0,
+        )
         f = np.array([0.0, 0.0, h])
         force += f
         torque += np.cross(d, f) + np.array([0.0, 0.0, -s * params.yaw_moment_per_thrust_m * h])
     return force, torque
 
 
-def _rotate(qw: float, qx: float, qy: float, qz: float, x: float, y: float, z: float
-            ) -> tuple[float, float, float]:
+def _rotate(qw: float, qx: float, qy: float, qz: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """R(q) (x, y, z) for a unit quaternion, in float math: v + 2 w (u x v) + 2 u x (u x v).
     The hot path's inlined rotation (sim.frames.quat_to_rotmat is the reference; tests/test_frames.py)."""
     tx = 2.0 * (qy * z - qz * y)
     ty = 2.0 * (qz * x - qx * z)
     tz = 2.0 * (qx * y - qy * x)
-    return (x + qw * tx + qy * tz - qz * ty,
-            y + qw * ty + qz * tx - qx * tz,
-            z + qw * tz + qx * ty - qy * tx)
+    return (x + qw * tx + qy * tz - qz * ty, y + qw * ty + qz * tx - qx * tz, z + qw * tz + qx * ty - qy * tx)
 
 
 def _make_derivative(inv_m: float, J: np.ndarray, Jinv: np.ndarray):
@@ -159,14 +166,19 @@ def _make_derivative(inv_m: float, J: np.ndarray, Jinv: np.ndarray):
         rx = tx - (wy * lz - wz * ly)
         ry = ty - (wz * lx - wx * lz)
         rz = tz - (wx * ly - wy * lx)
-        return ((b3x * T + fx) * inv_m, (b3y * T + fy) * inv_m, (b3z * T + fz) * inv_m - g,
-                -0.5 * (qx * wx + qy * wy + qz * wz),
-                0.5 * (qw * wx + qy * wz - qz * wy),
-                0.5 * (qw * wy + qz * wx - qx * wz),
-                0.5 * (qw * wz + qx * wy - qy * wx),
-                k00 * rx + k01 * ry + k02 * rz,
-                k10 * rx + k11 * ry + k12 * rz,
-                k20 * rx + k21 * ry + k22 * rz)
+        return (
+            (b3x * T + fx) * inv_m,
+            (b3y * T + fy) * inv_m,
+            (b3z * T + fz) * inv_m - g,
+            -0.5 * (qx * wx + qy * wy + qz * wz),
+            0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            k00 * rx + k01 * ry + k02 * rz,
+            k10 * rx + k11 * ry + k12 * rz,
+            k20 * rx + k21 * ry + k22 * rz,
+        )
+
     return f
 
 
@@ -181,7 +193,7 @@ class Plant:
         self.crash_reason = ""
         self.resting = False
         self._payload: list[tuple[float, np.ndarray]] = []
-        self._last_load = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # world force on C, body torque about C
+        self._last_load = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # world force on C, body torque about C
         q = np.asarray(state0.q_wxyz, float)
         q = q / np.linalg.norm(q)
         self._qw, self._qx, self._qy, self._qz = q.tolist()
@@ -214,8 +226,8 @@ class Plant:
         self._f = _make_derivative(1.0 / M, J, self._inertia_c_inv)
         d = np.array(self.params.motor_positions_m) - c
         kappa = self.params.yaw_moment_per_thrust_m
-        self._arm_x = d[:, 1].tolist()           # tau_x per newton of rotor thrust
-        self._arm_y = (-d[:, 0]).tolist()        # tau_y
+        self._arm_x = d[:, 1].tolist()  # tau_x per newton of rotor thrust
+        self._arm_y = (-d[:, 0]).tolist()  # tau_y
         self._arm_z = (-self.params.spin_sign * kappa).tolist()  # tau_z (drag)
 
     def _place_origin(self, p_o: np.ndarray, v_o: np.ndarray) -> None:
@@ -332,8 +344,9 @@ class Plant:
             return np.zeros(3)
         T, a, b, c = self._rotor_load()
         fx, fy, fz, ex, ey, ez = self._last_load
-        dv = self._f(self._qw, self._qx, self._qy, self._qz, self._wx, self._wy, self._wz,
-                     T, a + ex, b + ey, c + ez, fx, fy, fz)
+        dv = self._f(
+            self._qw, self._qx, self._qy, self._qz, self._wx, self._wy, self._wz, T, a + ex, b + ey, c + ez, fx, fy, fz
+        )
         w = self.omega
         r = np.asarray(point_body_m, float) - self._c
         rel = np.cross(np.array(dv[7:10]), r) + np.cross(w, np.cross(w, r))
@@ -358,8 +371,7 @@ class Plant:
         self.resting = False
 
     # ------------------------------------------------------------------ stepping
-    def step(self, w_cmd_rad_s: Sequence[float], dt_s: float,
-             ext: ExternalWrench | Disturbance | None = None) -> None:
+    def step(self, w_cmd_rad_s: Sequence[float], dt_s: float, ext: ExternalWrench | Disturbance | None = None) -> None:
         """Advance by dt_s with the motor command held, under an optional external load."""
         if self.crashed:
             return
@@ -400,7 +412,7 @@ class Plant:
             p_o, v_o = self.p, self.v
             p_o[2] = self.params.ground_z_m
             vh = math.hypot(v_o[0], v_o[1])
-            dv = self.params.ground_friction * max(down_speed, 0.0)   # friction impulse / M
+            dv = self.params.ground_friction * max(down_speed, 0.0)  # friction impulse / M
             k = 0.0 if vh <= dv else 1.0 - dv / vh
             self._wx = self._wy = self._wz = 0.0
             self._place_origin(p_o, np.array([k * v_o[0], k * v_o[1], 0.0]))
@@ -442,10 +454,12 @@ class Plant:
     def _rotor_load(self) -> tuple[float, float, float, float]:
         h0, h1, h2, h3 = self.rotors.thrusts_N()
         ax, ay, az = self._arm_x, self._arm_y, self._arm_z
-        return (h0 + h1 + h2 + h3,
-                ax[0] * h0 + ax[1] * h1 + ax[2] * h2 + ax[3] * h3,
-                ay[0] * h0 + ay[1] * h1 + ay[2] * h2 + ay[3] * h3,
-                az[0] * h0 + az[1] * h1 + az[2] * h2 + az[3] * h3)
+        return (
+            h0 + h1 + h2 + h3,
+            ax[0] * h0 + ax[1] * h1 + ax[2] * h2 + ax[3] * h3,
+            ay[0] * h0 + ay[1] * h1 + ay[2] * h2 + ay[3] * h3,
+            az[0] * h0 + az[1] * h1 + az[2] * h2 + az[3] * h3,
+        )
 
     def _substep(self, target: list[float], h: float, load: ExternalWrench | None) -> None:
         fx, fy, fz, ex, ey, ez = self._last_load = self._load(load)
@@ -456,9 +470,15 @@ class Plant:
         T4, a4, b4, c4 = self._rotor_load()
         if self.resting and self._landed_substep(h, (T1 + 4.0 * T2 + T4) / 6.0, fx, fy, fz):
             return
-        a1 += ex; b1 += ey; c1 += ez
-        a2 += ex; b2 += ey; c2 += ez
-        a4 += ex; b4 += ey; c4 += ez
+        a1 += ex
+        b1 += ey
+        c1 += ez
+        a2 += ex
+        b2 += ey
+        c2 += ez
+        a4 += ex
+        b4 += ey
+        c4 += ez
         f = self._f
         hh = 0.5 * h
         px, py, pz = self._px, self._py, self._pz
@@ -468,14 +488,56 @@ class Plant:
 
         k1 = f(qw, qx, qy, qz, wx, wy, wz, T1, a1, b1, c1, fx, fy, fz)
         v2x, v2y, v2z = vx + hh * k1[0], vy + hh * k1[1], vz + hh * k1[2]
-        k2 = f(qw + hh * k1[3], qx + hh * k1[4], qy + hh * k1[5], qz + hh * k1[6],
-               wx + hh * k1[7], wy + hh * k1[8], wz + hh * k1[9], T2, a2, b2, c2, fx, fy, fz)
+        k2 = f(
+            qw + hh * k1[3],
+            qx + hh * k1[4],
+            qy + hh * k1[5],
+            qz + hh * k1[6],
+            wx + hh * k1[7],
+            wy + hh * k1[8],
+            wz + hh * k1[9],
+            T2,
+            a2,
+            b2,
+            c2,
+            fx,
+            fy,
+            fz,
+        )
         v3x, v3y, v3z = vx + hh * k2[0], vy + hh * k2[1], vz + hh * k2[2]
-        k3 = f(qw + hh * k2[3], qx + hh * k2[4], qy + hh * k2[5], qz + hh * k2[6],
-               wx + hh * k2[7], wy + hh * k2[8], wz + hh * k2[9], T2, a2, b2, c2, fx, fy, fz)
+        k3 = f(
+            qw + hh * k2[3],
+            qx + hh * k2[4],
+            qy + hh * k2[5],
+            qz + hh * k2[6],
+            wx + hh * k2[7],
+            wy + hh * k2[8],
+            wz + hh * k2[9],
+            T2,
+            a2,
+            b2,
+            c2,
+            fx,
+            fy,
+            fz,
+        )
         v4x, v4y, v4z = vx + h * k3[0], vy + h * k3[1], vz + h * k3[2]
-        k4 = f(qw + h * k3[3], qx + h * k3[4], qy + h * k3[5], qz + h * k3[6],
-               wx + h * k3[7], wy + h * k3[8], wz + h * k3[9], T4, a4, b4, c4, fx, fy, fz)
+        k4 = f(
+            qw + h * k3[3],
+            qx + h * k3[4],
+            qy + h * k3[5],
+            qz + h * k3[6],
+            wx + h * k3[7],
+            wy + h * k3[8],
+            wz + h * k3[9],
+            T4,
+            a4,
+            b4,
+            c4,
+            fx,
+            fy,
+            fz,
+        )
         s = h / 6.0
         self._px = px + s * (vx + 2.0 * (v2x + v3x) + v4x)
         self._py = py + s * (vy + 2.0 * (v2y + v3y) + v4y)

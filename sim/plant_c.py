@@ -10,10 +10,11 @@ Plant's Python code, reading and writing the C state through the attributes belo
 
 `make_plant(params, state0)` gives a CPlant, or the Python Plant if the extension is missing.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from sim.sim_config import PlantParams
 
 def _lib():
     from sim import _bdq_plant
+
     return _bdq_plant.ffi, _bdq_plant.lib
 
 
@@ -45,13 +47,14 @@ def _item(field: str, i: int):
 
     def put(self, v):
         getattr(self._s, field)[i] = v
+
     return property(get, put)
 
 
 class _CRotors:
     """RotorBank's state as the Python plant reads it (speeds, hold timers, thrusts)."""
 
-    def __init__(self, plant: "CPlant"):
+    def __init__(self, plant: CPlant):
         self._p = plant
 
     @property
@@ -120,7 +123,7 @@ class CPlant(Plant):
         return _CRotors(self)
 
     @rotors.setter
-    def rotors(self, bank) -> None:      # Plant.__init__ builds a RotorBank: take its (clamped) state
+    def rotors(self, bank) -> None:  # Plant.__init__ builds a RotorBank: take its (clamped) state
         self._s.speed = list(bank.speeds)
         self._s.hold = list(bank.hold_left_s)
 
@@ -133,9 +136,10 @@ class CPlant(Plant):
         """Plant.state from one C call (O = C - R c as there)."""
         self._lib.bdq_plant_snapshot(self._pp, self._s, self._snap)
         a = self._snap_np.copy()
-        st = object.__new__(PlantState)     # the frozen dataclass's fields, without its per-field __init__
-        st.__dict__.update(t_s=self._s.t_s, p_m=a[1:4], v_m_s=a[4:7], q_wxyz=a[7:11], omega_rad_s=a[11:14],
-                           motor_speed_rad_s=a[14:18])
+        st = object.__new__(PlantState)  # the frozen dataclass's fields, without its per-field __init__
+        st.__dict__.update(
+            t_s=self._s.t_s, p_m=a[1:4], v_m_s=a[4:7], q_wxyz=a[7:11], omega_rad_s=a[11:14], motor_speed_rad_s=a[14:18]
+        )
         return st
 
     @property
@@ -202,8 +206,9 @@ class CPlant(Plant):
         cmd = self._cmd
         cmd[0], cmd[1], cmd[2], cmd[3] = w_cmd_rad_s
         if ext is None or isinstance(ext, ExternalWrench):
-            self._lib.bdq_plant_step(self._pp, s, cmd, dt_s, self._substep_h,
-                                     self._ffi.NULL if ext is None else self._c_load(ext))
+            self._lib.bdq_plant_step(
+                self._pp, s, cmd, dt_s, self._substep_h, self._ffi.NULL if ext is None else self._c_load(ext)
+            )
             return
         lib, pp = self._lib, self._pp
         n = max(1, math.ceil(dt_s / self._substep_h - 1e-9))

@@ -31,11 +31,12 @@ External loads (sim.disturbances.Wind, ExternalWrench) are held over each subste
 built-in plant: world force through xfrc_applied, body torque through three body-frame torque
 actuators at the centre of mass.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -45,9 +46,9 @@ from sim.plant import ExternalWrench, PlantState
 from sim.rotors import RotorBank
 from sim.sim_config import ImpactParams, PlantParams
 
-FRAME_HALF_THICKNESS_M = 0.005   # the frame's collision cylinder: +-5 mm about the rotor plane
+FRAME_HALF_THICKNESS_M = 0.005  # the frame's collision cylinder: +-5 mm about the rotor plane
 CONTACT_TIME_CONSTANT_S = 0.002  # MuJoCo solref time constant of every contact (stiff, >= 2 h)
-_PARK = (1e4, 1e4, 1e3)          # where the sphere waits before its release (no contact)
+_PARK = (1e4, 1e4, 1e3)  # where the sphere waits before its release (no contact)
 _G = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
 
@@ -56,7 +57,7 @@ def damping_ratio(restitution: float) -> float:
     if restitution <= 0.0:
         return 1.0
     a = -math.log(restitution)
-    return a / math.sqrt(math.pi ** 2 + a * a)
+    return a / math.sqrt(math.pi**2 + a * a)
 
 
 def model_xml(params: PlantParams, impact: ImpactParams | None = None, substep_s: float | None = None) -> str:
@@ -64,13 +65,18 @@ def model_xml(params: PlantParams, impact: ImpactParams | None = None, substep_s
     h = substep_s or params.max_substep_s
     J = params.inertia
     full = " ".join(f"{x:.17g}" for x in (J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]))
-    sites = "\n".join(f'      <site name="rotor{i}" pos="{d[0]:.17g} {d[1]:.17g} {d[2]:.17g}"/>'
-                      for i, d in enumerate(params.motor_positions_m))
+    sites = "\n".join(
+        f'      <site name="rotor{i}" pos="{d[0]:.17g} {d[1]:.17g} {d[2]:.17g}"/>'
+        for i, d in enumerate(params.motor_positions_m)
+    )
     kappa = params.yaw_moment_per_thrust_m
-    acts = "\n".join(f'    <general site="rotor{i}" gear="0 0 1 0 0 {-s * kappa:.17g}" ctrllimited="false"/>'
-                     for i, s in enumerate(params.spin_sign))
-    acts += "".join(f'\n    <general site="com" gear="0 0 0 {g}" ctrllimited="false"/>'
-                    for g in ("1 0 0", "0 1 0", "0 0 1"))
+    acts = "\n".join(
+        f'    <general site="rotor{i}" gear="0 0 1 0 0 {-s * kappa:.17g}" ctrllimited="false"/>'
+        for i, s in enumerate(params.spin_sign)
+    )
+    acts += "".join(
+        f'\n    <general site="com" gear="0 0 0 {g}" ctrllimited="false"/>' for g in ("1 0 0", "0 1 0", "0 0 1")
+    )
     sol = f'solref="{CONTACT_TIME_CONSTANT_S:g} 1"'
     sphere = ""
     if impact is not None:
@@ -106,6 +112,7 @@ def model_xml(params: PlantParams, impact: ImpactParams | None = None, substep_s
 @dataclass(frozen=True)
 class SphereContact:
     """First touch of the sphere on the frame (the disturbance onset)."""
+
     t_s: float
     point_world_m: np.ndarray
     captured: bool = False
@@ -114,14 +121,14 @@ class SphereContact:
 class MujocoSphere:
     """The sphere of an impact in the MuJoCo world: launch, and what it did (for the metrics)."""
 
-    def __init__(self, plant: "MujocoPlant", params: ImpactParams, plant_params: PlantParams):
+    def __init__(self, plant: MujocoPlant, params: ImpactParams, plant_params: PlantParams):
         self.params = params
         self._plant = plant
         self._hit_body = np.array(params.hit_point_body_m(plant_params))
         self._t_release = params.t_s - params.lead_s
         self._launched = False
         self.contacts: list[SphereContact] = []
-        self.captured = False       # there is no capture rule here: it rolls, slides or bounces
+        self.captured = False  # there is no capture rule here: it rolls, slides or bounces
         self.in_contact = False
         #: last time the sphere touched the frame (its release, once it has left for good)
         self.last_contact_s: float | None = None
@@ -131,7 +138,7 @@ class MujocoSphere:
         """When the sphere left the frame (None while it still touches it or never did)."""
         return None if self.in_contact else self.last_contact_s
 
-    def before_substep(self, plant: "MujocoPlant") -> None:
+    def before_substep(self, plant: MujocoPlant) -> None:
         if not self._launched and plant.t_s >= self._t_release - 1e-12:
             T = self.params.t_s - plant.t_s
             v_hit = np.array(self.params.hit_velocity_m_s)
@@ -139,14 +146,14 @@ class MujocoSphere:
             plant.set_sphere(x_hit - v_hit * T + 0.5 * _G * T * T, v_hit - _G * T)
             self._launched = True
 
-    def after_substep(self, plant: "MujocoPlant", touching: bool, point) -> None:
+    def after_substep(self, plant: MujocoPlant, touching: bool, point) -> None:
         if touching:
             if not self.contacts:
                 self.contacts.append(SphereContact(plant.t_s, np.array(point)))
             self.last_contact_s = plant.t_s
         self.in_contact = touching
 
-    def position_m(self, plant: "MujocoPlant") -> np.ndarray | None:
+    def position_m(self, plant: MujocoPlant) -> np.ndarray | None:
         return plant.sphere_position() if self._launched else None
 
 
@@ -155,6 +162,7 @@ class MujocoPlant:
 
     def __init__(self, params: PlantParams, state0: PlantState, impact: ImpactParams | None = None):
         import mujoco
+
         self._mj = mujoco
         self.params = params
         self.model = mujoco.MjModel.from_xml_string(model_xml(params, impact))
@@ -174,7 +182,7 @@ class MujocoPlant:
         p = np.array(state0.p_m, float)
         R = quat_to_rotmat(q)
         low = self._lowest_frame_z(p, R)
-        if low < params.ground_z_m:         # start landed: lift the frame onto the plane
+        if low < params.ground_z_m:  # start landed: lift the frame onto the plane
             p[2] += params.ground_z_m - low
             self.resting = True
         d = self.data
@@ -183,8 +191,8 @@ class MujocoPlant:
         d.qvel[0:3] = state0.v_m_s
         d.qvel[3:6] = state0.omega_rad_s
         if impact is not None:
-            d.qpos[self._sphere_q:self._sphere_q + 3] = _PARK
-            d.qpos[self._sphere_q + 3:self._sphere_q + 7] = (1.0, 0.0, 0.0, 0.0)
+            d.qpos[self._sphere_q : self._sphere_q + 3] = _PARK
+            d.qpos[self._sphere_q + 3 : self._sphere_q + 7] = (1.0, 0.0, 0.0, 0.0)
         mujoco.mj_forward(self.model, d)
         self._touching_ground = self.resting
         #: the sphere (the run's impact tracker), None without an impact
@@ -224,8 +232,14 @@ class MujocoPlant:
     @property
     def state(self) -> PlantState:
         d = self.data
-        return PlantState(self.t_s, d.qpos[0:3].copy(), d.qvel[0:3].copy(), d.qpos[3:7].copy(),
-                          d.qvel[3:6].copy(), np.array(self.rotors.speeds))
+        return PlantState(
+            self.t_s,
+            d.qpos[0:3].copy(),
+            d.qvel[0:3].copy(),
+            d.qpos[3:7].copy(),
+            d.qvel[3:6].copy(),
+            np.array(self.rotors.speeds),
+        )
 
     def rotation(self) -> np.ndarray:
         return quat_to_rotmat(self.data.qpos[3:7], normalize=False)
@@ -235,14 +249,14 @@ class MujocoPlant:
 
     def set_sphere(self, x_m, v_m_s) -> None:
         a, b = self._sphere_q, self._sphere_v
-        self.data.qpos[a:a + 3] = x_m
-        self.data.qpos[a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
-        self.data.qvel[b:b + 3] = v_m_s
-        self.data.qvel[b + 3:b + 6] = 0.0
+        self.data.qpos[a : a + 3] = x_m
+        self.data.qpos[a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.data.qvel[b : b + 3] = v_m_s
+        self.data.qvel[b + 3 : b + 6] = 0.0
 
     def sphere_position(self) -> np.ndarray:
         a = self._sphere_q
-        return self.data.qpos[a:a + 3].copy()
+        return self.data.qpos[a : a + 3].copy()
 
     # ------------------------------------------------------------------ stepping
     def _apply_load(self, load: ExternalWrench | None) -> None:
@@ -283,14 +297,14 @@ class MujocoPlant:
                 self.sphere.before_substep(self)
             if wrench_of is not None:
                 self._apply_load(wrench_of(self))
-            elif held is not None:      # body torque and point moment follow the body per substep
+            elif held is not None:  # body torque and point moment follow the body per substep
                 self._apply_load(held)
             t1 = self.rotors.thrusts_N()
             self.rotors.advance(target, 0.5 * h)
             t2 = self.rotors.thrusts_N()
             self.rotors.advance(target, 0.5 * h)
             t4 = self.rotors.thrusts_N()
-            for i in range(4):      # the thrust impulse over the substep by Simpson's rule (rotor i)
+            for i in range(4):  # the thrust impulse over the substep by Simpson's rule (rotor i)
                 ctrl[i] = (t1[i] + 4.0 * t2[i] + t4[i]) / 6.0
             self._mj.mj_step(self.model, self.data)
             if self._unstable():
@@ -306,8 +320,11 @@ class MujocoPlant:
         """MuJoCo resets a diverged simulation to its initial state with a warning; here that
         ends the flight instead (crashed, with the reason), so no reset state is ever flown."""
         w = self.data.warning
-        bad = [name for name in ("BADQACC", "BADQPOS", "BADQVEL", "BADCTRL")
-               if w[getattr(self._mj.mjtWarning, "mjWARN_" + name)].number > 0]
+        bad = [
+            name
+            for name in ("BADQACC", "BADQPOS", "BADQVEL", "BADCTRL")
+            if w[getattr(self._mj.mjtWarning, "mjWARN_" + name)].number > 0
+        ]
         if bad:
             self.crashed, self.crash_reason = True, f"MuJoCo: diverged ({', '.join(bad)})"
         return bool(bad)
@@ -323,7 +340,7 @@ class MujocoPlant:
                 ground = True
             elif self._frame in pair and self._ball in pair:
                 sphere, point = True, c.pos.copy()
-        if ground and not self._touching_ground:   # touchdown: judged as the built-in plant does
+        if ground and not self._touching_ground:  # touchdown: judged as the built-in plant does
             down = -float(d.qvel[2])
             cos_tilt = float(self.rotation()[2, 2])
             if down > self.params.crash_speed_m_s:

@@ -5,11 +5,12 @@ safe headless and inside other programs.
 
     paths = plot_run(log, metrics, "out/run1")   # -> [.../run_timeseries.png, .../run_snapshots.png]
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -56,8 +57,9 @@ def _event_lines(ax, log: FlightLog, label: bool):
             lab, first_d = "disturbance flip", False
         ax.axvline(e.t_s, color=color, lw=0.8, ls=":", label=lab)
     if log.disturbance_onset_s is not None:
-        ax.axvline(log.disturbance_onset_s, color="tab:brown", lw=1.0, ls="-.",
-                   label="disturbance onset" if label else None)
+        ax.axvline(
+            log.disturbance_onset_s, color="tab:brown", lw=1.0, ls="-.", label="disturbance onset" if label else None
+        )
 
 
 def _fmt(v, spec: str) -> str:
@@ -73,8 +75,7 @@ def _summary(metrics: dict | None) -> str:
         return ""
     parts = []
     if metrics.get("recovered") is not None:
-        parts.append(f"recovered={metrics['recovered']}"
-                     f" in {_fmt(metrics.get('recovery_time_s'), '.2f')} s")
+        parts.append(f"recovered={metrics['recovered']} in {_fmt(metrics.get('recovery_time_s'), '.2f')} s")
     parts.append(f"crashed={metrics.get('crashed')}")
     parts.append(f"final mode={metrics.get('final_mode')}")
     if metrics.get("eso_peak_rad_s2") is not None:
@@ -104,10 +105,14 @@ def timeseries_figure(
     axs = fig.subplots(4, 1, sharex=True)
 
     ax = axs[0]
-    ax.plot(t, np.degrees(display_elevation_rad(log)), color="tab:blue", lw=1.4,
-            label="elevation of body z over world xy-plane")
-    ax.plot(t, np.degrees(tilt_error_rad(log)), color="0.6", lw=0.9,
-            label="tilt error to desired axis")
+    ax.plot(
+        t,
+        np.degrees(display_elevation_rad(log)),
+        color="tab:blue",
+        lw=1.4,
+        label="elevation of body z over world xy-plane",
+    )
+    ax.plot(t, np.degrees(tilt_error_rad(log)), color="0.6", lw=0.9, label="tilt error to desired axis")
     for y in (90.0, -90.0):
         ax.axhline(y, color="k", lw=0.8, ls="--")
     _event_lines(ax, log, label=True)
@@ -121,8 +126,7 @@ def timeseries_figure(
     for j in range(4):
         ax.plot(t, log.motors[:, j], color=_MOTOR_COLORS[j], lw=1.0, label=f"M{j + 1}")
     thr = motor_speed_fraction * w_max_rad_s
-    ax.axhline(thr, color="k", lw=0.9, ls="--",
-               label=f"±{motor_speed_fraction:.0%} w_max = ±{thr:.0f} rad/s")
+    ax.axhline(thr, color="k", lw=0.9, ls="--", label=f"±{motor_speed_fraction:.0%} w_max = ±{thr:.0f} rad/s")
     ax.axhline(-thr, color="k", lw=0.9, ls="--")
     ax.axhline(0.0, color="0.7", lw=0.6)
     _event_lines(ax, log, label=False)
@@ -134,8 +138,7 @@ def timeseries_figure(
     ax = axs[2]
     eso_xy = np.hypot(log.eso[:, 0], log.eso[:, 1])
     ax.plot(t, eso_xy, color="tab:red", lw=1.2, label="‖ESO estimate‖ xy")
-    ax.axhline(eso_threshold_rad_s2, color="k", lw=0.9, ls="--",
-               label=f"threshold {eso_threshold_rad_s2:g} rad/s²")
+    ax.axhline(eso_threshold_rad_s2, color="k", lw=0.9, ls="--", label=f"threshold {eso_threshold_rad_s2:g} rad/s²")
     _event_lines(ax, log, label=False)
     ax.set_ylim(0.0, max(1.25 * eso_threshold_rad_s2, 1.1 * float(np.nanmax(eso_xy))))
     ax.set_ylabel("disturbance [rad/s²]")
@@ -150,8 +153,9 @@ def timeseries_figure(
             if d is None:
                 continue
             z_c = float(np.interp(e.t_s, t, log["pz"]))
-            ax.annotate(f"-{d:.2f} m", xy=(e.t_s, z_c - d), xytext=(4, -2),
-                        textcoords="offset points", fontsize=7, va="top")
+            ax.annotate(
+                f"-{d:.2f} m", xy=(e.t_s, z_c - d), xytext=(4, -2), textcoords="offset points", fontsize=7, va="top"
+            )
     zr = float(np.nanmax(log["pz"]) - np.nanmin(log["pz"]))
     pad = max(0.1, 0.15 * zr)
     ax.set_ylim(float(np.nanmin(log["pz"])) - pad, float(np.nanmax(log["pz"])) + pad)
@@ -193,7 +197,7 @@ def _snapshot_window(log: FlightLog) -> tuple[float, float]:
         left = np.flatnonzero(err > math.radians(20.0))
         t_end = tf + 2.0
         if len(left):
-            back = np.flatnonzero(err[left[0]:] < math.radians(5.0))
+            back = np.flatnonzero(err[left[0] :] < math.radians(5.0))
             if len(back):
                 t_end = min(t_end, float(t[i0 + left[0] + back[0]]) + 0.2)
         t1 = min([t_end] + later)
@@ -226,7 +230,7 @@ def snapshots_figure(
 
     # flip direction: horizontal direction of b3 where it is most tilted in the window
     i_a, i_b = int(np.searchsorted(t, t_a)), int(np.searchsorted(t, t_b, side="right"))
-    b3w = body_z_axis(log.quat[i_a:max(i_b, i_a + 1)])
+    b3w = body_z_axis(log.quat[i_a : max(i_b, i_a + 1)])
     k = int(np.argmax(np.hypot(b3w[:, 0], b3w[:, 1])))
     d = b3w[k, :2]
     d = d / np.hypot(*d) if np.hypot(*d) > 1e-6 else np.array([1.0, 0.0])
@@ -245,9 +249,13 @@ def snapshots_figure(
     # projection the strip then has no depth, so heights along it read true
     azim = math.degrees(math.atan2(-d[0], d[1]))
     elev = 15.0
-    view = np.array([math.cos(math.radians(azim)) * math.cos(math.radians(elev)),
-                     math.sin(math.radians(azim)) * math.cos(math.radians(elev)),
-                     math.sin(math.radians(elev))])
+    view = np.array(
+        [
+            math.cos(math.radians(azim)) * math.cos(math.radians(elev)),
+            math.sin(math.radians(azim)) * math.cos(math.radians(elev)),
+            math.sin(math.radians(elev)),
+        ]
+    )
 
     # strip-offset trajectory (thin) through the window
     sel = slice(i_a, max(i_b, i_a + 1))
@@ -263,12 +271,10 @@ def snapshots_figure(
         b3 = r[:, 2]
         for m in range(n_m):
             front = arms[m, 0] > 0
-            ax.plot(*np.stack([p, motors_w[m]]).T, color="tab:orange" if front else "0.15",
-                    lw=2.0, clip_on=False)
+            ax.plot(*np.stack([p, motors_w[m]]).T, color="tab:orange" if front else "0.15", lw=2.0, clip_on=False)
             w = log.motors[i, m] if m < 4 else 0.0
             col = "tab:blue" if w > 20 else ("tab:red" if w < -20 else "0.6")
-            circ = (motors_w[m][:, None] + r[:, 0:1] * (r_disc * np.cos(ring))
-                    + r[:, 1:2] * (r_disc * np.sin(ring)))
+            circ = motors_w[m][:, None] + r[:, 0:1] * (r_disc * np.cos(ring)) + r[:, 1:2] * (r_disc * np.sin(ring))
             ax.plot(*circ, color=col, lw=1.2, clip_on=False)
         tip = p + z_len * b3
         ax.plot(*np.stack([p, tip]).T, color="tab:green", lw=2.0, clip_on=False)
@@ -279,8 +285,7 @@ def snapshots_figure(
             barb = tip - 0.08 * b3 + sgn * 0.035 * side
             ax.plot(*np.stack([tip, barb]).T, color="tab:green", lw=2.0, clip_on=False)
         z_low = min(float(motors_w[:, 2].min()), float(tip[2]), float(p[2])) - 0.1
-        ax.text(p[0], p[1], z_low, f"{t[i]:.2f} s\nz {p[2]:.2f} m", fontsize=7, ha="center",
-                va="top", color="0.2")
+        ax.text(p[0], p[1], z_low, f"{t[i]:.2f} s\nz {p[2]:.2f} m", fontsize=7, ha="center", va="top", color="0.2")
         pts.append(np.vstack([motors_w, tip[None, :], [p[0], p[1], z_low - 0.2]]))
 
     allp = np.vstack(pts)
@@ -303,11 +308,15 @@ def snapshots_figure(
     name = title or str(log.meta.get("scenario", "run"))
     fig.suptitle(f"{name}: snapshots {t_a:.2f}–{t_b:.2f} s", fontsize=10)
     fig.text(
-        0.5, 0.03,
+        0.5,
+        0.03,
         f"time → (snapshots spread {spacing_m:g} m apart along the direction the body z axis "
         "tips; altitude true).  green: body z axis;  rotor discs: blue w > 0, red w < 0;  "
         "orange: front arms",
-        ha="center", fontsize=8, color="0.25")
+        ha="center",
+        fontsize=8,
+        color="0.25",
+    )
     fig.subplots_adjust(left=0.0, right=0.97, bottom=0.0, top=1.0)
     return fig
 
@@ -342,9 +351,15 @@ def plot_run(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [
-        plot_timeseries(log, metrics, out / f"{prefix}_timeseries.png", w_max_rad_s=w_max,
-                        eso_threshold_rad_s2=eso_threshold_rad_s2,
-                        motor_speed_fraction=motor_speed_fraction, dpi=dpi),
+        plot_timeseries(
+            log,
+            metrics,
+            out / f"{prefix}_timeseries.png",
+            w_max_rad_s=w_max,
+            eso_threshold_rad_s2=eso_threshold_rad_s2,
+            motor_speed_fraction=motor_speed_fraction,
+            dpi=dpi,
+        ),
         plot_snapshots(log, out / f"{prefix}_snapshots.png", n_snapshots=n_snapshots, dpi=dpi),
     ]
 
@@ -369,6 +384,7 @@ def flight_figure(log: FlightLog, flight: dict, metrics: dict | None = None, *, 
                 if gs[i0] != 0:
                     ax.axvspan(ft[i0], ft[min(i, len(ft) - 1)], color=_GROUND_COLORS[int(gs[i0])], alpha=0.25, lw=0)
                 i0 = i
+
     ax = axs[0]
     shade(ax)
     ax.plot(t, log.pz, label="altitude (plant)")
@@ -397,9 +413,11 @@ def flight_figure(log: FlightLog, flight: dict, metrics: dict | None = None, *, 
     f = (metrics or {}).get("flight", {})
     head = title or (metrics or {}).get("description", "")
     if f:
-        head += (f"\nlift-off {_fmt(f.get('liftoff_s'), '.2f')} s, hover error {_fmt(f.get('hover_error_m'), '.3f')} m,"
-                 f" touchdown {_fmt(f.get('touchdown_s'), '.2f')} s, landed detected {_fmt(f.get('landed_detected_s'), '.2f')} s,"
-                 f" disarmed {_fmt(f.get('disarmed_s'), '.2f')} s, max tilt {_fmt(f.get('max_tilt_deg'), '.1f')} deg")
+        head += (
+            f"\nlift-off {_fmt(f.get('liftoff_s'), '.2f')} s, hover error {_fmt(f.get('hover_error_m'), '.3f')} m,"
+            f" touchdown {_fmt(f.get('touchdown_s'), '.2f')} s, landed detected {_fmt(f.get('landed_detected_s'), '.2f')} s,"
+            f" disarmed {_fmt(f.get('disarmed_s'), '.2f')} s, max tilt {_fmt(f.get('max_tilt_deg'), '.1f')} deg"
+        )
     fig.suptitle(head, fontsize=10)
     return fig
 

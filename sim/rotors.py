@@ -23,10 +23,11 @@ is still turning, however slowly, goes through the hold before it can turn the o
 Since |c| <= w_max the lag never leaves [-w_max, w_max]. The model is exact in time, so one
 interval of dt equals two of dt/2 (the plant relies on this).
 """
+
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from sim.sim_config import PlantParams
 
@@ -102,9 +103,15 @@ class RotorBank:
         w0, w1, w2, w3 = self.speeds
         if self._linear_w_max > 0.0:
             cp, cn = cp * self._linear_w_max, cn * self._linear_w_max
-            return (cp * w0 if w0 >= 0.0 else cn * w0, cp * w1 if w1 >= 0.0 else cn * w1,
-                    cp * w2 if w2 >= 0.0 else cn * w2, cp * w3 if w3 >= 0.0 else cn * w3)
-        return (cp * w0 * w0 if w0 >= 0.0 else -cn * w0 * w0,
-                cp * w1 * w1 if w1 >= 0.0 else -cn * w1 * w1,
-                cp * w2 * w2 if w2 >= 0.0 else -cn * w2 * w2,
-                cp * w3 * w3 if w3 >= 0.0 else -cn * w3 * w3)
+            return (
+                cp * w0 if w0 >= 0.0 else cn * w0,
+                cp * w1 if w1 >= 0.0 else cn * w1,
+                cp * w2 if w2 >= 0.0 else cn * w2,
+                cp * w3 if w3 >= 0.0 else cn * w3,
+            )
+        return (
+            cp * w0 * w0 if w0 >= 0.0 else -cn * w0 * w0,
+            cp * w1 * w1 if w1 >= 0.0 else -cn * w1 * w1,
+            cp * w2 * w2 if w2 >= 0.0 else -cn * w2 * w2,
+            cp * w3 * w3 if w3 >= 0.0 else -cn * w3 * w3,
+        )

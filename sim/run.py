@@ -10,6 +10,7 @@ EKF2 output; with the data ages), its command is held over the tick while the pl
 The plant (`--plant`, `run(plant=...)`, PLANTS) is the built-in model with its C core (default),
 the same model in Python, or MuJoCo; metrics.json records which.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,15 +26,15 @@ from codegen import config as config_mod
 from sim import jsonio, sim_config
 from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
+from sim.estimator import Estimator
 from sim.flightlog import NCOL, FlightLog, FlightLogRecorder
 from sim.plant import Plant, PlantState
-from sim.estimator import Estimator
 from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball", "takeoff", "takeoff-hit")
 # controllers that handle the ground (bdq_output.ground): the generated C, directly or in PX4
 FLIGHT_CONTROLLERS = ("proposed", "paper-rule", "no-eso", "no-flip", "one-way", "px4-module")
-CONTROLLERS = registry.names()   # sim/controllers/registry.py
+CONTROLLERS = registry.names()  # sim/controllers/registry.py
 #: builtin: sim/plant.py's model with its hot loop in C (sim/plant_c.py); python: the same model
 #: all in Python (the readable reference, equal to 1e-9); mujoco: sim/plant_mujoco.py
 PLANTS = ("builtin", "mujoco", "python")
@@ -42,38 +43,52 @@ PLANTS = ("builtin", "mujoco", "python")
 @dataclass(frozen=True)
 class Scenario:
     """What a scenario flies: duration, commanded mode changes and disturbances."""
+
     name: str
     duration_s: float
-    mode_requests: tuple = ()          # ((t_s, mode), ...) edge commands
+    mode_requests: tuple = ()  # ((t_s, mode), ...) edge commands
     impact: bool = False
     basketball: bool = False
-    flight: bool = False               # a whole flight from the ground (sim/flight.py)
+    flight: bool = False  # a whole flight from the ground (sim/flight.py)
     description: str = ""
-    start_landed: bool = False         # start on the ground, motors stopped (else hovering)
+    start_landed: bool = False  # start on the ground, motors stopped (else hovering)
 
 
 def scenario(name: str, params: sim_config.SimParams) -> Scenario:
     if name == "hover":
         return Scenario(name, 5.0, description="hover")
     if name == "flip":
-        return Scenario(name, 5.0, ((1.0, 1), (3.0, 0)),
-                        description="step +pi/2 -> -pi/2 -> +pi/2 (Fig. 4a)")
+        return Scenario(name, 5.0, ((1.0, 1), (3.0, 0)), description="step +pi/2 -> -pi/2 -> +pi/2 (Fig. 4a)")
     if name == "flips":
         times = tuple((1.0 + 2.0 * k, (k + 1) % 2) for k in range(8))
         return Scenario(name, 18.0, times, description="continuous flips every 2 s (Fig. 4b-c)")
     if name == "impact":
-        return Scenario(name, params.impact.t_s + 5.0, impact=True,
-                        description=f"{params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m "
-                                    f"on the edge (Fig. 4d-g)")
+        return Scenario(
+            name,
+            params.impact.t_s + 5.0,
+            impact=True,
+            description=f"{params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m "
+            f"on the edge (Fig. 4d-g)",
+        )
     if name in ("takeoff", "takeoff-hit"):
         hit = name == "takeoff-hit"
-        return Scenario(name, 0.0, impact=hit, flight=True,
-                        description="from the ground: arm, take off, hover" +
-                                    (f", {params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m" if hit else "")
-                                    + ", land, disarm")
+        return Scenario(
+            name,
+            0.0,
+            impact=hit,
+            flight=True,
+            description="from the ground: arm, take off, hover"
+            + (f", {params.impact.mass_kg:g} kg sphere from {params.impact.height_m:g} m" if hit else "")
+            + ", land, disarm",
+        )
     if name == "basketball":
-        return Scenario(name, params.impact.t_s + 3.0, impact=True, basketball=True,
-                        description="600 g basketball thrown at the edge (Fig. 6)")
+        return Scenario(
+            name,
+            params.impact.t_s + 3.0,
+            impact=True,
+            basketball=True,
+            description="600 g basketball thrown at the edge (Fig. 6)",
+        )
     raise ValueError(f"scenario: {name!r} is not one of {', '.join(SCENARIOS)}")
 
 
@@ -82,9 +97,16 @@ def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParam
     Speed and angle are not given: 3.5 m/s, 20 deg downward, from the side, chosen so that the
     ESO peak matches the paper's reported ~30 rad/s^2 (Fig. 6c)."""
     v, a = 3.5, math.radians(20.0)
-    return replace(impact, mass_kg=0.6, radius_m=0.12, capture=False, restitution=0.6,
-                   velocity_m_s=(0.0, -v * math.cos(a), -v * math.sin(a)), azimuth_deg=90.0,
-                   offset_m=None if impact.offset_m is None else impact.offset_m)
+    return replace(
+        impact,
+        mass_kg=0.6,
+        radius_m=0.12,
+        capture=False,
+        restitution=0.6,
+        velocity_m_s=(0.0, -v * math.cos(a), -v * math.sin(a)),
+        azimuth_deg=90.0,
+        offset_m=None if impact.offset_m is None else impact.offset_m,
+    )
 
 
 def make_controller(name: str, cfg):
@@ -106,13 +128,14 @@ class SetupError(ValueError):
 class RunResult:
     log: FlightLog
     metrics: dict
-    inputs: dict = field(default_factory=dict)     # recorded controller inputs (for the M7 harness)
+    inputs: dict = field(default_factory=dict)  # recorded controller inputs (for the M7 harness)
     step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    flight: dict = field(default_factory=dict)     # takeoff flights: setpoint, armed, ground state per tick
+    flight: dict = field(default_factory=dict)  # takeoff flights: setpoint, armed, ground state per tick
 
 
 class _Disarmed:
     """The output while disarmed (the direct controller is not stepped): rotors stopped."""
+
     motor_cmd_rad_s = (0.0, 0.0, 0.0, 0.0)
     eso_accel_rad_s2 = (0.0, 0.0, 0.0)
     f_xi_N = (0.0, 0.0, 0.0)
@@ -126,9 +149,21 @@ _DISARMED = _Disarmed()
 
 class _InputRecorder:
     """Every controller input of a run, as arrays (replayed bit-exactly on the emulated M7)."""
-    KEYS = (("dt_s", 1), ("q_wxyz", 4), ("omega_rad_s", 3), ("pos_m", 3), ("vel_m_s", 3),
-            ("gyro_age_s", 1), ("pose_age_s", 1), ("pos_sp_m", 3), ("vel_sp_m_s", 3), ("yaw_sp_rad", 1),
-            ("mode_request", 1), ("flip_axis", 2))
+
+    KEYS = (
+        ("dt_s", 1),
+        ("q_wxyz", 4),
+        ("omega_rad_s", 3),
+        ("pos_m", 3),
+        ("vel_m_s", 3),
+        ("gyro_age_s", 1),
+        ("pose_age_s", 1),
+        ("pos_sp_m", 3),
+        ("vel_sp_m_s", 3),
+        ("yaw_sp_rad", 1),
+        ("mode_request", 1),
+        ("flip_axis", 2),
+    )
 
     def __init__(self):
         self.rows: dict[str, list] = {k: [] for k, _ in self.KEYS}
@@ -141,16 +176,25 @@ class _InputRecorder:
         return {k: np.array(v) for k, v in self.rows.items()}
 
 
-def run(scenario_name: str, controller: str = "proposed", *, config_path=None, overrides=None,
-        seed: int | None = None, duration_s: float | None = None, mavlink: str | None = None,
-        record_inputs: bool = False, progress: bool = False, controller_instance=None,
-        plant: str = "builtin") -> RunResult:
+def run(
+    scenario_name: str,
+    controller: str = "proposed",
+    *,
+    config_path=None,
+    overrides=None,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    mavlink: str | None = None,
+    record_inputs: bool = False,
+    progress: bool = False,
+    controller_instance=None,
+    plant: str = "builtin",
+) -> RunResult:
     """Fly one scenario. plant: one of PLANTS. controller_instance: fly this object (a Controller
     or Px4ModuleInLoop built from another config's generated C) instead of making `controller` from
     generated/; `controller` then only names the run and selects its handling (e.g. "px4-module")."""
     try:
-        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s,
-                       controller_instance, plant)
+        setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance, plant)
     except SetupError:
         raise
     except ValueError as e:
@@ -158,14 +202,21 @@ def run(scenario_name: str, controller: str = "proposed", *, config_path=None, o
         if keys and not any(msg.startswith(k) for k in keys):  # name what was overridden
             msg += " (with --set " + ", ".join(f"{k}={overrides[k]}" for k in keys) + ")"
         raise SetupError(msg) from None
-    res = _fly(*setup, scenario_name=scenario_name, controller=controller, mavlink=mavlink,
-               record_inputs=record_inputs, progress=progress)
+    res = _fly(
+        *setup,
+        scenario_name=scenario_name,
+        controller=controller,
+        mavlink=mavlink,
+        record_inputs=record_inputs,
+        progress=progress,
+    )
     res.metrics["plant"] = plant
     return res
 
 
-def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance=None,
-           plant_kind="builtin"):
+def _setup(
+    scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance=None, plant_kind="builtin"
+):
     """Everything before the first tick (all validation happens here)."""
     if plant_kind not in PLANTS:
         raise ValueError(f"--plant: {plant_kind!r} is not one of {', '.join(PLANTS)}")
@@ -184,9 +235,12 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
     plan = None
     if sc.flight:
         from sim.flight import FlightPlan
+
         if controller not in FLIGHT_CONTROLLERS:
-            raise ValueError(f"--controller: {controller!r} has no ground handling; a flight from the ground "
-                             f"needs one of {', '.join(FLIGHT_CONTROLLERS)}")
+            raise ValueError(
+                f"--controller: {controller!r} has no ground handling; a flight from the ground "
+                f"needs one of {', '.join(FLIGHT_CONTROLLERS)}"
+            )
         # with a hit the hover lasts until the recovery is over (paper: ~3.5 s)
         plan = FlightPlan(altitude_m=params.altitude_m, hover_s=7.0 if sc.impact else 4.0)
         sc = replace(sc, duration_s=plan.max_duration_s)
@@ -194,33 +248,42 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
             params = replace(params, impact=replace(params.impact, t_s=plan.hit_s))
         idle = cfg.ground.idle_speed_fraction * cfg.rotor.max_speed_rad_s
         if idle <= params.plant.esc_deadband_rad_s:
-            raise ValueError(f"ground.idle_speed_fraction: idle speed {idle:g} rad/s must exceed the ESC deadband "
-                             f"plant.esc_deadband_rad_s = {params.plant.esc_deadband_rad_s:g} rad/s")
+            raise ValueError(
+                f"ground.idle_speed_fraction: idle speed {idle:g} rad/s must exceed the ESC deadband "
+                f"plant.esc_deadband_rad_s = {params.plant.esc_deadband_rad_s:g} rad/s"
+            )
     duration = sc.duration_s if duration_s is None else duration_s
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
     if duration > MAX_DURATION_S:
-        raise ValueError(f"--duration: {duration_s!r} s is above {MAX_DURATION_S:g} s (the flight log is "
-                         f"preallocated, ~{8 * NCOL} B per tick: {MAX_DURATION_S:g} s at "
-                         f"{cfg.control.attitude_rate_hz:g} Hz is "
-                         f"{MAX_DURATION_S * cfg.control.attitude_rate_hz * 8 * NCOL / 1e6:.0f} MB)")
+        raise ValueError(
+            f"--duration: {duration_s!r} s is above {MAX_DURATION_S:g} s (the flight log is "
+            f"preallocated, ~{8 * NCOL} B per tick: {MAX_DURATION_S:g} s at "
+            f"{cfg.control.attitude_rate_hz:g} Hz is "
+            f"{MAX_DURATION_S * cfg.control.attitude_rate_hz * 8 * NCOL / 1e6:.0f} MB)"
+        )
 
     if params.start_landed is not None:
         sc = replace(sc, start_landed=params.start_landed)
     rng = np.random.default_rng(params.seed)
-    start_landed = sc.start_landed or sc.flight   # a flight: landed and disarmed, rotors at rest
-    state0 = PlantState.landed(params.plant) if start_landed else \
-        PlantState.hover(params.plant, p_m=(0.0, 0.0, params.altitude_m))
+    start_landed = sc.start_landed or sc.flight  # a flight: landed and disarmed, rotors at rest
+    state0 = (
+        PlantState.landed(params.plant)
+        if start_landed
+        else PlantState.hover(params.plant, p_m=(0.0, 0.0, params.altitude_m))
+    )
     sensors = Sensors(params.sensors, rng)
     parts = []
     impact = None
     ip = (basketball_params(params.impact) if sc.basketball else params.impact) if sc.impact else None
     if plant_kind == "mujoco":
         from sim.plant_mujoco import MujocoPlant
+
         plant = MujocoPlant(params.plant, state0, ip)
         impact = plant.sphere
     else:
         from sim.plant_c import make_plant
+
         plant = make_plant(params.plant, state0) if plant_kind == "builtin" else Plant(params.plant, state0)
         if ip is not None:
             impact = SphereImpact(ip, params.plant)
@@ -237,23 +300,52 @@ def _setup(scenario_name, controller, config_path, overrides, seed, duration_s, 
     return cfg, params, sc, params.altitude_m, duration, plant, sensors, impact, ext, ctl, plan
 
 
-def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, plan, *, scenario_name,
-         controller, mavlink, record_inputs, progress) -> RunResult:
+def _fly(
+    cfg,
+    params,
+    sc,
+    altitude,
+    duration,
+    plant,
+    sensors,
+    impact,
+    ext,
+    ctl,
+    plan,
+    *,
+    scenario_name,
+    controller,
+    mavlink,
+    record_inputs,
+    progress,
+) -> RunResult:
     dt = cfg.control.dt_s
     w_max = params.plant.max_speed_rad_s
-    rec = FlightLogRecorder(capacity=int(duration / dt) + 8, w_max_rad_s=w_max,
-                            meta={"scenario": scenario_name, "controller": controller, "seed": params.seed})
+    rec = FlightLogRecorder(
+        capacity=int(duration / dt) + 8,
+        w_max_rad_s=w_max,
+        meta={"scenario": scenario_name, "controller": controller, "seed": params.seed},
+    )
     inputs = _InputRecorder() if record_inputs else None
     streamer = None
     if mavlink:
         from sim.mavlink_io import MavlinkStreamer
+
         streamer = MavlinkStreamer(mavlink, realtime=True)
     n = int(round(duration / dt))
     bar = None
     if progress and duration > 3.0:
-        from tqdm import tqdm   # shown only if the run takes longer than `delay` seconds
-        bar = tqdm(total=n, desc=f"{scenario_name}/{controller}", unit="tick", leave=False, file=sys.stderr,
-                   delay=2.0, mininterval=0.5)
+        from tqdm import tqdm  # shown only if the run takes longer than `delay` seconds
+
+        bar = tqdm(
+            total=n,
+            desc=f"{scenario_name}/{controller}",
+            unit="tick",
+            leave=False,
+            file=sys.stderr,
+            delay=2.0,
+            mininterval=0.5,
+        )
     requests = sorted(sc.mode_requests)
     req_idx, mode_request = 0, -1
     step_us = np.zeros(n)
@@ -261,10 +353,11 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
     mode = 0
     wall0 = time.perf_counter()
     estimator = Estimator()
-    state = plant.state            # one snapshot per tick: read by the sensors, then logged
+    state = plant.state  # one snapshot per tick: read by the sensors, then logged
     mission = flight = None
     if plan is not None:
         from sim.flight import Mission
+
         mission = Mission(plan, params.plant.ground_z_m)
         flight = {k: [] for k in ("t", "z_sp", "armed", "ground", "f_xi_z", "resting")}
     armed, ground_state = True, None
@@ -280,11 +373,17 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
             was_armed, armed = armed, mission.update(t, ground_state)
             z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
             if hasattr(ctl, "set_armed") and (k == 0 or armed != was_armed):
-                ctl.set_armed(armed)   # PX4: commander's actuator_armed and vehicle_control_mode
+                ctl.set_armed(armed)  # PX4: commander's actuator_armed and vehicle_control_mode
                 ctl.publish_control_mode(armed=armed, rates=False, allocation=False)
-        kw = dict(dt_s=dt, **est,
-                  pos_sp_m=(0.0, 0.0, z_sp), vel_sp_m_s=(0.0, 0.0, vz_sp), yaw_sp_rad=0.0,
-                  mode_request=mode_request, flip_axis=(1.0, 0.0))
+        kw = dict(
+            dt_s=dt,
+            **est,
+            pos_sp_m=(0.0, 0.0, z_sp),
+            vel_sp_m_s=(0.0, 0.0, vz_sp),
+            yaw_sp_rad=0.0,
+            mode_request=mode_request,
+            flip_axis=(1.0, 0.0),
+        )
         if controller == "px4-module":
             # PX4's land detector, stood in for by the plant's ground contact (landed while
             # resting; the other scenarios start in the air)
@@ -295,13 +394,19 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
             t0 = time.perf_counter_ns()
             out = ctl.step(**kw)
             step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
-        else:      # the direct controller does not run disarmed; a fresh one starts at arming
+        else:  # the direct controller does not run disarmed; a fresh one starts at arming
             out = _DISARMED
-        cmd = np.nan_to_num(np.asarray(out.motor_cmd_rad_s, float), nan=0.0)   # NaN: stopped
+        cmd = np.nan_to_num(np.asarray(out.motor_cmd_rad_s, float), nan=0.0)  # NaN: stopped
         ground_state = out.ground if armed else None
         if flight is not None:
-            for key, v in (("t", t), ("z_sp", z_sp), ("armed", armed), ("ground", -1 if not armed else out.ground),
-                           ("f_xi_z", out.f_xi_N[2] if armed else 0.0), ("resting", plant.resting)):
+            for key, v in (
+                ("t", t),
+                ("z_sp", z_sp),
+                ("armed", armed),
+                ("ground", -1 if not armed else out.ground),
+                ("f_xi_z", out.f_xi_N[2] if armed else 0.0),
+                ("resting", plant.resting),
+            ):
                 flight[key].append(v)
         if out.flip:
             rec.add_flip(t, "command" if out.flip == 1 else "disturbance")
@@ -311,15 +416,33 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
             rec.set_disturbance_onset(impact.contacts[0].t_s if hasattr(impact.contacts[0], "t_s") else t)
             onset_set = True
         state = plant.state
-        rec.append(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s, state.motor_speed_rad_s,
-                   cmd, mode, out.eso_accel_rad_s2)
+        rec.append(
+            t + dt,
+            state.p_m,
+            state.v_m_s,
+            state.q_wxyz,
+            state.omega_rad_s,
+            state.motor_speed_rad_s,
+            cmd,
+            mode,
+            out.eso_accel_rad_s2,
+        )
         if streamer is not None:
-            streamer.tick(t + dt, state.p_m, state.v_m_s, state.q_wxyz, state.omega_rad_s,
-                          state.motor_speed_rad_s, cmd, mode, out.eso_accel_rad_s2)
+            streamer.tick(
+                t + dt,
+                state.p_m,
+                state.v_m_s,
+                state.q_wxyz,
+                state.omega_rad_s,
+                state.motor_speed_rad_s,
+                cmd,
+                mode,
+                out.eso_accel_rad_s2,
+            )
         if bar is not None and (k + 1) % 250 == 0:
             bar.update(250)
         if plant.crashed or (mission is not None and mission.done(t + dt)):
-            step_us = step_us[:k + 1]
+            step_us = step_us[: k + 1]
             break
     wall = time.perf_counter() - wall0
     if bar is not None:
@@ -328,32 +451,54 @@ def _fly(cfg, params, sc, altitude, duration, plant, sensors, impact, ext, ctl, 
         streamer.close()
     log = rec.finish()
     from sim.metrics import compute_metrics
+
     # the plant judges touchdowns itself; below-ground is the fallback crash rule of a hovering start
     m = compute_metrics(log, ground_z_m=None if (sc.start_landed or sc.flight) else params.plant.ground_z_m + 0.02)
     m["crashed"] = bool(m.get("crashed") or plant.crashed)
     if plant.crashed:
         m["crash_reason"] = plant.crash_reason
     sim_t = len(log) * dt
-    m.update({
-        "scenario": scenario_name, "controller": controller, "seed": params.seed,
-        "description": sc.description,
-        "controller_config_sha256": _config_sha256(ctl),
-        "realtime_factor": sim_t / wall if wall > 0 else None,
-        "controller_step_us": {"median": float(np.median(step_us)), "p99": float(np.percentile(step_us, 99)),
-                               "max": float(np.max(step_us))} if len(step_us) else None,
-    })
+    m.update(
+        {
+            "scenario": scenario_name,
+            "controller": controller,
+            "seed": params.seed,
+            "description": sc.description,
+            "controller_config_sha256": _config_sha256(ctl),
+            "realtime_factor": sim_t / wall if wall > 0 else None,
+            "controller_step_us": {
+                "median": float(np.median(step_us)),
+                "p99": float(np.percentile(step_us, 99)),
+                "max": float(np.max(step_us)),
+            }
+            if len(step_us)
+            else None,
+        }
+    )
     if impact is not None:
-        m["impact"] = {"mass_kg": impact.params.mass_kg, "height_m": impact.params.height_m,
-                       "captured": impact.captured, "contacts": len(impact.contacts),
-                       "released_s": impact.released_s, "release_reason": getattr(impact, "release_reason", None)}
+        m["impact"] = {
+            "mass_kg": impact.params.mass_kg,
+            "height_m": impact.params.height_m,
+            "captured": impact.captured,
+            "contacts": len(impact.contacts),
+            "released_s": impact.released_s,
+            "release_reason": getattr(impact, "release_reason", None),
+        }
     if mission is not None:
         from sim.flight import flight_metrics
-        m["flight"] = flight_metrics(mission, {k: np.asarray(v) for k, v in flight.items()}, log,
-                                     plant_resting=plant.resting)
-        if impact is not None:   # the landing is no altitude loss: measured up to the land command
+
+        m["flight"] = flight_metrics(
+            mission, {k: np.asarray(v) for k, v in flight.items()}, log, plant_resting=plant.resting
+        )
+        if impact is not None:  # the landing is no altitude loss: measured up to the land command
             m["altitude_loss_m"] = m["flight"]["hit_altitude_loss_m"]
-    return RunResult(log, m, inputs.arrays() if inputs is not None else {}, step_us,
-                     {k: np.asarray(v) for k, v in flight.items()} if flight is not None else {})
+    return RunResult(
+        log,
+        m,
+        inputs.arrays() if inputs is not None else {},
+        step_us,
+        {k: np.asarray(v) for k, v in flight.items()} if flight is not None else {},
+    )
 
 
 def _config_sha256(ctl) -> str | None:
@@ -366,11 +511,19 @@ def _config_sha256(ctl) -> str | None:
     return None
 
 
-def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_threshold: float,
-                  motor_fraction: float, plots: bool = True) -> list[Path]:
+def write_outputs(
+    res: RunResult,
+    out_dir: Path,
+    *,
+    w_max_rad_s: float,
+    eso_threshold: float,
+    motor_fraction: float,
+    plots: bool = True,
+) -> list[Path]:
     from sim.flightlog import write_csv
     from sim.mavlink_io import write_tlog
     from sim.ulog_writer import write_ulog
+
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "metrics.json"]
     paths[0].write_text(jsonio.dumps(res.metrics, indent=2, sort_keys=True) + "\n")
@@ -383,12 +536,22 @@ def write_outputs(res: RunResult, out_dir: Path, *, w_max_rad_s: float, eso_thre
         paths.append(out_dir / "inputs.npz")
     if plots:
         from sim.plots import plot_run
-        paths += plot_run(res.log, res.metrics, out_dir, w_max_rad_s=w_max_rad_s,
-                          eso_threshold_rad_s2=eso_threshold, motor_speed_fraction=motor_fraction,
-                          prefix=res.metrics["scenario"])
+
+        paths += plot_run(
+            res.log,
+            res.metrics,
+            out_dir,
+            w_max_rad_s=w_max_rad_s,
+            eso_threshold_rad_s2=eso_threshold,
+            motor_speed_fraction=motor_fraction,
+            prefix=res.metrics["scenario"],
+        )
         if res.flight:
             from sim.plots import plot_flight
-            paths.append(plot_flight(res.log, res.flight, res.metrics, out_dir / f"{res.metrics['scenario']}_flight.png"))
+
+            paths.append(
+                plot_flight(res.log, res.flight, res.metrics, out_dir / f"{res.metrics['scenario']}_flight.png")
+            )
     return paths
 
 
@@ -397,22 +560,30 @@ def summary(m: dict) -> str:
         if x is None:
             return "-"
         return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else str(x)
-    lines = [f"{m['scenario']} / {m['controller']} (seed {m['seed']}): {m.get('description', '')}",
-             f"  crashed {m['crashed']}" + (f" ({m['crash_reason']})" if m.get("crash_reason") else "") +
-             f"   recovered {f(m.get('recovered'))}   recovery {f(m.get('recovery_time_s'))} s"
-             f"   final mode {m.get('final_mode')}",
-             f"  max tilt error {f(m.get('max_tilt_error_deg'))} deg   altitude loss {f(m.get('altitude_loss_m'))} m"
-             f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
-             f"  flips {[(round(e['t_s'], 3), e['cause']) for e in m.get('flips', [])]}"
-             f"   motor reversals {m.get('motor_reversals')}"
-             f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, {f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s"]
+
+    lines = [
+        f"{m['scenario']} / {m['controller']} (seed {m['seed']}): {m.get('description', '')}",
+        f"  crashed {m['crashed']}"
+        + (f" ({m['crash_reason']})" if m.get("crash_reason") else "")
+        + f"   recovered {f(m.get('recovered'))}   recovery {f(m.get('recovery_time_s'))} s"
+        f"   final mode {m.get('final_mode')}",
+        f"  max tilt error {f(m.get('max_tilt_error_deg'))} deg   altitude loss {f(m.get('altitude_loss_m'))} m"
+        f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
+        f"  flips {[(round(e['t_s'], 3), e['cause']) for e in m.get('flips', [])]}"
+        f"   motor reversals {m.get('motor_reversals')}"
+        f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, {f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s",
+    ]
     if m.get("flip_rise_90_s"):
-        lines.append(f"  flip rise 90 % {[round(x, 3) for x in m['flip_rise_90_s']]} s   overshoot "
-                     f"{[round(x, 2) for x in m['flip_overshoot_pct']]} %   altitude drop "
-                     f"{[round(x, 3) for x in m['altitude_drop_per_flip_m']]} m")
+        lines.append(
+            f"  flip rise 90 % {[round(x, 3) for x in m['flip_rise_90_s']]} s   overshoot "
+            f"{[round(x, 2) for x in m['flip_overshoot_pct']]} %   altitude drop "
+            f"{[round(x, 3) for x in m['altitude_drop_per_flip_m']]} m"
+        )
     st = m.get("controller_step_us") or {}
-    lines.append(f"  realtime x{f(m.get('realtime_factor'), '.1f')}   controller step median {f(st.get('median'), '.1f')} us"
-                 f"  p99 {f(st.get('p99'), '.1f')} us")
+    lines.append(
+        f"  realtime x{f(m.get('realtime_factor'), '.1f')}   controller step median {f(st.get('median'), '.1f')} us"
+        f"  p99 {f(st.get('p99'), '.1f')} us"
+    )
     return "\n".join(lines)
 
 
@@ -428,7 +599,8 @@ def _parse_sets(items: list[str]) -> dict:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from sim.cli import check_mavlink, check_out_dir
-    out = check_out_dir(args.out or f"out/{args.scenario}-{args.controller}")   # before flying
+
+    out = check_out_dir(args.out or f"out/{args.scenario}-{args.controller}")  # before flying
     if args.mavlink:
         check_mavlink(args.mavlink)
     try:
@@ -436,16 +608,29 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             overrides = _parse_sets(args.set or [])
         except ValueError as e:
             raise SetupError(str(e)) from None
-        res = run(args.scenario, args.controller, config_path=args.config, overrides=overrides, seed=args.seed,
-                  duration_s=args.duration, mavlink=args.mavlink, record_inputs=args.record_inputs,
-                  progress=not args.no_progress, plant=args.plant)
-    except SetupError as e:   # a bad --set key/value, scenario or config value: before any tick
+        res = run(
+            args.scenario,
+            args.controller,
+            config_path=args.config,
+            overrides=overrides,
+            seed=args.seed,
+            duration_s=args.duration,
+            mavlink=args.mavlink,
+            record_inputs=args.record_inputs,
+            progress=not args.no_progress,
+            plant=args.plant,
+        )
+    except SetupError as e:  # a bad --set key/value, scenario or config value: before any tick
         print(f"bdq sim: {e}", file=sys.stderr)
         return 2
     cfg = config_mod.load(args.config)
-    write_outputs(res, out, w_max_rad_s=cfg.rotor.max_speed_rad_s,
-                  eso_threshold=cfg.eso_threshold_rad_s2(),
-                  motor_fraction=cfg.switching.motor_speed_fraction)
+    write_outputs(
+        res,
+        out,
+        w_max_rad_s=cfg.rotor.max_speed_rad_s,
+        eso_threshold=cfg.eso_threshold_rad_s2(),
+        motor_fraction=cfg.switching.motor_speed_fraction,
+    )
     print(summary(res.metrics))
     print(f"  outputs in {out}/")
     return 0
@@ -455,20 +640,31 @@ def register(sub) -> None:
     p = sub.add_parser("sim", help="fly a scenario in closed loop (the generated C in the loop)")
     p.add_argument("scenario", choices=SCENARIOS)
     p.add_argument("--controller", default="proposed", choices=CONTROLLERS)
-    p.add_argument("--config", default=None,
-                   help="vehicle/controller TOML: the plant, and the controller C generated from it "
-                        "(built once into ~/.cache/bdq or $BDQ_CACHE_DIR, keyed by the config hash)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
-                        "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "
-                        "wind.<field> (speed_m_s, ...), sim.altitude_m, sim.start_landed, seed")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="vehicle/controller TOML: the plant, and the controller C generated from it "
+        "(built once into ~/.cache/bdq or $BDQ_CACHE_DIR, keyed by the config hash)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a parameter (repeatable): impact.<field> (mass_kg, height_m, offset_m, "
+        "azimuth_deg, restitution, capture, ...), plant.<field>, sensors.<field>, "
+        "wind.<field> (speed_m_s, ...), sim.altitude_m, sim.start_landed, seed",
+    )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--out", default=None, help="output folder (default out/SCENARIO-CONTROLLER)")
     p.add_argument("--mavlink", default=None, help="stream live, e.g. udp:127.0.0.1:14550")
     p.add_argument("--record-inputs", action="store_true", help="also write inputs.npz (M7 replay)")
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--plant", default="builtin", choices=PLANTS,
-                   help="the physics: builtin (sim/plant.py, hot loop in C), mujoco (the MuJoCo engine, "
-                        "free sphere) or python (the built-in model all in Python, the reference)")
+    p.add_argument(
+        "--plant",
+        default="builtin",
+        choices=PLANTS,
+        help="the physics: builtin (sim/plant.py, hot loop in C), mujoco (the MuJoCo engine, "
+        "free sphere) or python (the built-in model all in Python, the reference)",
+    )
     p.set_defaults(func=_cmd_sim)

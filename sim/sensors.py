@@ -18,6 +18,7 @@ Motion capture (pose of the body origin O):
 All randomness comes from the one `numpy.random.Generator` given, in a fixed order, so a run is
 reproducible from its seed.
 """
+
 from __future__ import annotations
 
 import math
@@ -34,8 +35,8 @@ _EPS_S = 1e-9  # time comparisons tolerate float round-off of accumulated time
 
 @dataclass(frozen=True)
 class GyroSample:
-    stamp_s: float          # when the plant was sampled
-    age_s: float            # read time - stamp_s
+    stamp_s: float  # when the plant was sampled
+    age_s: float  # read time - stamp_s
     omega_rad_s: np.ndarray
 
 
@@ -51,6 +52,7 @@ class PoseSample:
 @dataclass(frozen=True)
 class SensorReadout:
     """Newest delivered sample of each sensor; None until its first one arrives."""
+
     gyro: GyroSample | None
     pose: PoseSample | None
 
@@ -88,8 +90,9 @@ class Sensors:
         self._gyro_sigma = params.gyro_noise_density_rad_s_sqrt_hz * math.sqrt(params.gyro_rate_hz)
         self._bias_step_sigma = params.gyro_bias_random_walk_rad_s2_sqrt_hz / math.sqrt(params.gyro_rate_hz)
         #: the current gyro bias [rad/s] (truth, for logs and tests)
-        self.gyro_bias_rad_s = rng.normal(0.0, params.gyro_bias_std_rad_s, 3) if params.gyro_bias_std_rad_s > 0 \
-            else np.zeros(3)
+        self.gyro_bias_rad_s = (
+            rng.normal(0.0, params.gyro_bias_std_rad_s, 3) if params.gyro_bias_std_rad_s > 0 else np.zeros(3)
+        )
         self._last_p: tuple[float, np.ndarray] | None = None
 
     def read(self, t_s: float, state: PlantState) -> SensorReadout:
@@ -132,7 +135,7 @@ class Sensors:
 def _quat_mul_exp(q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
     """quat_mul(q, _quat_exp(dtheta)) in scalar float math (the same operations in the same
     order, so the same bits; this runs at the motion-capture rate)."""
-    a = math.sqrt(float(dtheta.dot(dtheta)))     # np.linalg.norm's own formula for a vector
+    a = math.sqrt(float(dtheta.dot(dtheta)))  # np.linalg.norm's own formula for a vector
     if a == 0.0:
         bw, bx, by, bz = 1.0, 0.0, 0.0, 0.0
     else:
@@ -141,7 +144,11 @@ def _quat_mul_exp(q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         dx, dy, dz = dtheta.tolist()
         bx, by, bz = k * dx, k * dy, k * dz
     aw, ax, ay, az = q.tolist()
-    return np.array([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw])
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )

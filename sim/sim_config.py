@@ -13,14 +13,16 @@ and may then differ from it (parameter mismatch) through the TOML `[sim.plant]` 
 Every field is validated in `__post_init__`; an invalid one raises `ValueError` whose message
 starts with `section.field` (the key `--set` uses), e.g. `plant.mass_kg: ...`.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import tomllib
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -31,12 +33,20 @@ THROW_LEAD_S = 0.25
 
 
 # ----------------------------------------------------------------------------- validators
-def _num(sec: str, name: str, v: Any, lo: float = -math.inf, hi: float = math.inf, *,
-         lo_open: bool = False, hi_open: bool = False) -> float:
+def _num(
+    sec: str,
+    name: str,
+    v: Any,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{sec}.{name}: expected a number, got {v!r}")
     v = float(v)
-    ok = (math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi))
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
     if not ok:
         rng = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
         raise ValueError(f"{sec}.{name}: {v!r} outside allowed range {rng}")
@@ -75,6 +85,7 @@ class PlantParams:
     along +b3 and torque d_i x (h_i e_z) - s_i kappa h_i e_z, exactly the columns of
     `ControllerConfig.allocation_matrix()`.
     """
+
     SECTION: typing.ClassVar[str] = "plant"
 
     mass_kg: float
@@ -87,15 +98,15 @@ class PlantParams:
     max_speed_rad_s: float
     reversible: bool
     motor_time_constant_s: float = 0.03
-    esc_deadband_rad_s: float = 50.0      # |command| below this -> the ESC commands zero
-    esc_zero_hold_s: float = 0.02         # rest at zero before spinning up the other way
-    ground_z_m: float = 0.0               # world height of the ground plane
-    ground_friction: float = 0.5          # Coulomb coefficient between the landing point and the ground
-    crash_speed_m_s: float = 1.0          # touchdown faster than this (downwards) is a crash
-    crash_tilt_deg: float = 60.0          # touchdown tilted more than this is a crash
-    max_substep_s: float = 0.0005         # RK4 substep bound
+    esc_deadband_rad_s: float = 50.0  # |command| below this -> the ESC commands zero
+    esc_zero_hold_s: float = 0.02  # rest at zero before spinning up the other way
+    ground_z_m: float = 0.0  # world height of the ground plane
+    ground_friction: float = 0.5  # Coulomb coefficient between the landing point and the ground
+    crash_speed_m_s: float = 1.0  # touchdown faster than this (downwards) is a crash
+    crash_tilt_deg: float = 60.0  # touchdown tilted more than this is a crash
+    max_substep_s: float = 0.0005  # RK4 substep bound
     contact_radius_m: float | None = None  # radius of the hit-able disc; None: the arm length
-    thrust_model: str = "quadratic"       # "quadratic" c w|w|, or "linear" c w_max w (PX4 SIH)
+    thrust_model: str = "quadratic"  # "quadratic" c w|w|, or "linear" c w_max w (PX4 SIH)
 
     def __post_init__(self) -> None:
         s = self.SECTION
@@ -110,18 +121,25 @@ class PlantParams:
         _set(self, "motor_positions_m", _mat(s, "motor_positions_m", self.motor_positions_m, 4, 3))
         spin = self.motor_spin
         if not isinstance(spin, (list, tuple)) or len(spin) != 4 or any(x not in ("ccw", "cw") for x in spin):
-            raise ValueError(f"{s}.motor_spin: expected 4 entries of \"ccw\" or \"cw\", got {spin!r}")
+            raise ValueError(f'{s}.motor_spin: expected 4 entries of "ccw" or "cw", got {spin!r}')
         _set(self, "motor_spin", tuple(spin))
         for name in ("thrust_coeff_pos_N_s2", "thrust_coeff_neg_N_s2"):
             _set(self, name, _num(s, name, getattr(self, name), 0.0, 1.0, lo_open=True))
-        _set(self, "yaw_moment_per_thrust_m",
-             _num(s, "yaw_moment_per_thrust_m", self.yaw_moment_per_thrust_m, 0.0, 1.0))
+        _set(
+            self, "yaw_moment_per_thrust_m", _num(s, "yaw_moment_per_thrust_m", self.yaw_moment_per_thrust_m, 0.0, 1.0)
+        )
         _set(self, "max_speed_rad_s", _num(s, "max_speed_rad_s", self.max_speed_rad_s, 1.0, 1e5))
         _set(self, "reversible", _bool(s, "reversible", self.reversible))
-        _set(self, "motor_time_constant_s",
-             _num(s, "motor_time_constant_s", self.motor_time_constant_s, 0.0, 1.0, lo_open=True))
-        _set(self, "esc_deadband_rad_s", _num(s, "esc_deadband_rad_s", self.esc_deadband_rad_s,
-                                              0.0, self.max_speed_rad_s, hi_open=True))
+        _set(
+            self,
+            "motor_time_constant_s",
+            _num(s, "motor_time_constant_s", self.motor_time_constant_s, 0.0, 1.0, lo_open=True),
+        )
+        _set(
+            self,
+            "esc_deadband_rad_s",
+            _num(s, "esc_deadband_rad_s", self.esc_deadband_rad_s, 0.0, self.max_speed_rad_s, hi_open=True),
+        )
         _set(self, "esc_zero_hold_s", _num(s, "esc_zero_hold_s", self.esc_zero_hold_s, 0.0, 1.0))
         _set(self, "ground_z_m", _num(s, "ground_z_m", self.ground_z_m, -1e6, 1e6))
         _set(self, "ground_friction", _num(s, "ground_friction", self.ground_friction, 0.0, 10.0))
@@ -131,8 +149,7 @@ class PlantParams:
         if self.thrust_model not in ("quadratic", "linear"):
             raise ValueError(f"{s}.thrust_model: {self.thrust_model!r} is not one of quadratic, linear")
         if self.contact_radius_m is not None:
-            _set(self, "contact_radius_m",
-                 _num(s, "contact_radius_m", self.contact_radius_m, 0.0, 100.0, lo_open=True))
+            _set(self, "contact_radius_m", _num(s, "contact_radius_m", self.contact_radius_m, 0.0, 100.0, lo_open=True))
 
     @property
     def inertia(self) -> np.ndarray:
@@ -156,25 +173,30 @@ class PlantParams:
 @dataclass(frozen=True)
 class SensorParams:
     """IMU gyro and motion capture. Noise is white Gaussian from the run's seeded generator."""
+
     SECTION: typing.ClassVar[str] = "sensors"
 
-    gyro_rate_hz: float = 500.0                              # default: the attitude rate
-    gyro_noise_density_rad_s_sqrt_hz: float = 1e-3           # per-sample std = density * sqrt(rate)
-    gyro_bias_std_rad_s: float = 0.005                       # initial bias ~ N(0, std) per axis
-    gyro_bias_random_walk_rad_s2_sqrt_hz: float = 0.0        # 0: constant bias
+    gyro_rate_hz: float = 500.0  # default: the attitude rate
+    gyro_noise_density_rad_s_sqrt_hz: float = 1e-3  # per-sample std = density * sqrt(rate)
+    gyro_bias_std_rad_s: float = 0.005  # initial bias ~ N(0, std) per axis
+    gyro_bias_random_walk_rad_s2_sqrt_hz: float = 0.0  # 0: constant bias
     gyro_latency_s: float = 0.0
     mocap_rate_hz: float = 100.0
     mocap_position_noise_m: float = 5e-4
-    mocap_attitude_noise_rad: float = 2e-3                   # std of a small body-frame rotation
+    mocap_attitude_noise_rad: float = 2e-3  # std of a small body-frame rotation
     mocap_latency_s: float = 0.01
 
     def __post_init__(self) -> None:
         s = self.SECTION
         for name in ("gyro_rate_hz", "mocap_rate_hz"):
             _set(self, name, _num(s, name, getattr(self, name), 0.0, 1e5, lo_open=True))
-        for name in ("gyro_noise_density_rad_s_sqrt_hz", "gyro_bias_std_rad_s",
-                     "gyro_bias_random_walk_rad_s2_sqrt_hz", "mocap_position_noise_m",
-                     "mocap_attitude_noise_rad"):
+        for name in (
+            "gyro_noise_density_rad_s_sqrt_hz",
+            "gyro_bias_std_rad_s",
+            "gyro_bias_random_walk_rad_s2_sqrt_hz",
+            "mocap_position_noise_m",
+            "mocap_attitude_noise_rad",
+        ):
             _set(self, name, _num(s, name, getattr(self, name), 0.0, 1e3))
         for name in ("gyro_latency_s", "mocap_latency_s"):
             _set(self, name, _num(s, name, getattr(self, name), 0.0, 1.0))
@@ -199,6 +221,7 @@ class ImpactParams:
     frame tilts past atan(friction_coeff) while hovering. release_tilt_deg (a number) restores
     the old rule instead: it lets go once the frame tilts more than that from upright (180: never).
     """
+
     SECTION: typing.ClassVar[str] = "impact"
 
     mass_kg: float = 1.0
@@ -210,8 +233,8 @@ class ImpactParams:
     capture: bool = True
     t_s: float = 1.0
     velocity_m_s: tuple[float, float, float] | None = None
-    release_tilt_deg: float | None = None     # None: release by contact mechanics (see above)
-    friction_coeff: float = 0.5               # Coulomb coefficient between sphere and frame
+    release_tilt_deg: float | None = None  # None: release by contact mechanics (see above)
+    friction_coeff: float = 0.5  # Coulomb coefficient between sphere and frame
 
     def __post_init__(self) -> None:
         s = self.SECTION
@@ -234,11 +257,12 @@ class ImpactParams:
                 raise ValueError(f"{s}.velocity_m_s: a thrown ball needs a non-zero velocity")
             _set(self, "velocity_m_s", v)
         if self.capture and self.restitution != 0.0:
-            raise ValueError(f"{s}.restitution: must be 0 when {s}.capture is true "
-                             f"(a captured sphere does not bounce)")
+            raise ValueError(f"{s}.restitution: must be 0 when {s}.capture is true (a captured sphere does not bounce)")
         if self.t_s < self.lead_s:
-            raise ValueError(f"{s}.t_s: {self.t_s} is before the ball could be released: it needs "
-                             f"{self.lead_s:.4f} s of flight (height_m / thrown lead)")
+            raise ValueError(
+                f"{s}.t_s: {self.t_s} is before the ball could be released: it needs "
+                f"{self.lead_s:.4f} s of flight (height_m / thrown lead)"
+            )
 
     @property
     def lead_s(self) -> float:
@@ -268,6 +292,7 @@ class WindParams:
     (north). The vehicle feels the quadratic drag F = c |u - v| (u - v) at its centre of mass,
     c = drag_coeff_N_s2_m2 (= rho C_d A / 2, lumped).
     """
+
     SECTION: typing.ClassVar[str] = "wind"
 
     speed_m_s: float = 0.0
@@ -292,7 +317,7 @@ class SimParams:
     impact: ImpactParams
     wind: WindParams
     seed: int = 0
-    altitude_m: float = 5.0     # [sim] altitude_m: where every scenario starts and holds
+    altitude_m: float = 5.0  # [sim] altitude_m: where every scenario starts and holds
     #: [sim] start_landed: start on the ground, motors stopped (None: the scenario decides)
     start_landed: bool | None = None
 
@@ -304,21 +329,26 @@ class SimParams:
         _set(self, "altitude_m", _num("sim", "altitude_m", self.altitude_m, 0.5, 1000.0))
 
 
-_SECTIONS: dict[str, type] = {"plant": PlantParams, "sensors": SensorParams,
-                              "impact": ImpactParams, "wind": WindParams}
+_SECTIONS: dict[str, type] = {"plant": PlantParams, "sensors": SensorParams, "impact": ImpactParams, "wind": WindParams}
 
 
 # ----------------------------------------------------------------------------- loading
 def plant_params_from_config(cfg: ControllerConfig, **overrides: Any) -> PlantParams:
     """The plant equal to the controller's model (then `overrides` applied, validated)."""
     v, r = cfg.vehicle, cfg.rotor
-    base = dict(mass_kg=v.mass_kg, inertia_kg_m2=v.inertia_kg_m2,
-                motor_positions_m=v.motor_positions_m, motor_spin=v.motor_spin,
-                thrust_coeff_pos_N_s2=r.thrust_coeff_pos_N_s2,
-                thrust_coeff_neg_N_s2=r.thrust_coeff_neg_N_s2,
-                yaw_moment_per_thrust_m=r.yaw_moment_per_thrust_m,
-                max_speed_rad_s=r.max_speed_rad_s, reversible=r.reversible,
-                motor_time_constant_s=max(r.time_constant_s, 1e-4), thrust_model=r.thrust_model)
+    base = dict(
+        mass_kg=v.mass_kg,
+        inertia_kg_m2=v.inertia_kg_m2,
+        motor_positions_m=v.motor_positions_m,
+        motor_spin=v.motor_spin,
+        thrust_coeff_pos_N_s2=r.thrust_coeff_pos_N_s2,
+        thrust_coeff_neg_N_s2=r.thrust_coeff_neg_N_s2,
+        yaw_moment_per_thrust_m=r.yaw_moment_per_thrust_m,
+        max_speed_rad_s=r.max_speed_rad_s,
+        reversible=r.reversible,
+        motor_time_constant_s=max(r.time_constant_s, 1e-4),
+        thrust_model=r.thrust_model,
+    )
     base.update(overrides)
     return PlantParams(**base)
 
@@ -341,13 +371,15 @@ def load_sim_params(cfg: ControllerConfig, doc: Mapping[str, Any]) -> SimParams:
     if not isinstance(sim, dict):
         raise ValueError("sim: expected a table [sim]")
     sensors = {"gyro_rate_hz": cfg.control.attitude_rate_hz, **_table(sim, "sensors")}
-    return SimParams(plant=plant_params_from_config(cfg, **_table(sim, "plant")),
-                     sensors=SensorParams(**sensors),
-                     impact=ImpactParams(**_table(sim, "impact")),
-                     wind=WindParams(**_table(sim, "wind")),
-                     seed=sim.get("seed", 0),
-                     altitude_m=sim.get("altitude_m", SimParams.altitude_m),
-                     start_landed=sim.get("start_landed"))
+    return SimParams(
+        plant=plant_params_from_config(cfg, **_table(sim, "plant")),
+        sensors=SensorParams(**sensors),
+        impact=ImpactParams(**_table(sim, "impact")),
+        wind=WindParams(**_table(sim, "wind")),
+        seed=sim.get("seed", 0),
+        altitude_m=sim.get("altitude_m", SimParams.altitude_m),
+        start_landed=sim.get("start_landed"),
+    )
 
 
 # ----------------------------------------------------------------------------- --set overrides
@@ -375,8 +407,12 @@ def _parse(key: str, hint: Any, text: str) -> Any:
                 raise ValueError
             return _to_tuple(value)
     except (ValueError, tomllib.TOMLDecodeError):
-        kind = {bool: "true or false", float: "a number", int: "an integer",
-                tuple: "a TOML array such as [1.0, 2.0, 3.0]"}[origin]
+        kind = {
+            bool: "true or false",
+            float: "a number",
+            int: "an integer",
+            tuple: "a TOML array such as [1.0, 2.0, 3.0]",
+        }[origin]
         raise ValueError(f"{key}: cannot read {text!r} as {kind}") from None
     raise TypeError(f"{key}: field type {hint} has no --set conversion")  # a programming error
 
@@ -403,8 +439,10 @@ def apply_overrides(params: SimParams, overrides: Mapping[str, str]) -> SimParam
             continue
         section, _, field = key.partition(".")
         if section not in _SECTIONS or not field:
-            raise ValueError(f"{key}: unknown key (expected seed, sim.altitude_m, sim.start_landed or one of "
-                             f"{', '.join(s + '.<field>' for s in _SECTIONS)})")
+            raise ValueError(
+                f"{key}: unknown key (expected seed, sim.altitude_m, sim.start_landed or one of "
+                f"{', '.join(s + '.<field>' for s in _SECTIONS)})"
+            )
         cls = _SECTIONS[section]
         hints = typing.get_type_hints(cls)
         names = [f.name for f in dataclasses.fields(cls)]

@@ -21,25 +21,26 @@ Flip events and the disturbance onset are Logging messages (level INFO).
 
 Timestamps: t0_us + round(t_s * 1e6) microseconds.
 """
+
 from __future__ import annotations
 
 import math
 import re
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
 from .flightlog import FlightLog
-from .frames import euler_zyx_from_quat, enu_to_ned, flu_to_frd, quat_flu_enu_to_frd_ned
+from .frames import enu_to_ned, euler_zyx_from_quat, flu_to_frd, quat_flu_enu_to_frd_ned
 
 __all__ = ["write_ulog", "TOPIC_FIELDS", "ULOG_TOPICS"]
 
 _MAGIC = b"\x55\x4c\x6f\x67\x01\x12\x35"
 _VERSION = 1
-_SYNC = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
+_SYNC = b"\x2f\x73\x13\x20\x25\x0c\xbb\x12"
 
 _NP = {
     "uint64_t": "<u8",
@@ -113,9 +114,7 @@ class _Topic:
     fields: tuple[tuple[str, str, int], ...]
 
     def format_message(self) -> bytes:
-        parts = [
-            f"{typ}[{n}] {name};" if n else f"{typ} {name};" for typ, name, n in self.fields
-        ]
+        parts = [f"{typ}[{n}] {name};" if n else f"{typ} {name};" for typ, name, n in self.fields]
         return f"{self.name}:{''.join(parts)}".encode("ascii")
 
     def dtype(self) -> np.dtype:
@@ -236,7 +235,7 @@ def write_ulog(
         raw = a.tobytes()
         size = dt.itemsize
         for k in range(len(idx)):
-            messages.append((int(ts[idx[k]]), order, raw[k * size:(k + 1) * size]))
+            messages.append((int(ts[idx[k]]), order, raw[k * size : (k + 1) * size]))
 
     # events as logged strings
     def _logmsg(t_s: float, text: str) -> tuple[int, int, bytes]:
@@ -247,9 +246,7 @@ def write_ulog(
     for e in log.flips:
         messages.append(_logmsg(e.t_s, f"flip ({e.cause}) at t={e.t_s:.3f} s"))
     if log.disturbance_onset_s is not None:
-        messages.append(
-            _logmsg(log.disturbance_onset_s,
-                    f"disturbance onset at t={log.disturbance_onset_s:.3f} s"))
+        messages.append(_logmsg(log.disturbance_onset_s, f"disturbance onset at t={log.disturbance_onset_s:.3f} s"))
 
     # a sync marker once per second of log time (helps readers resynchronise)
     t_first, t_last = int(ts[0]), int(ts[-1])

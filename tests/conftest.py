@@ -1,4 +1,5 @@
 """Shared fixtures: the paper config, its OCPs and the cffi-wrapped generated C."""
+
 from __future__ import annotations
 
 import os
@@ -30,10 +31,12 @@ def pos_ocp(cfg):
 @pytest.fixture(scope="session")
 def C():
     from sim.controller import Components
+
     return Components("double")
 
 
 @pytest.fixture(scope="session")
 def Cf():
     from sim.controller import Components
+
     return Components("float")

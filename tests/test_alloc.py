@@ -1,4 +1,5 @@
 """Bidirectional allocation (eqs. 3-7) with the saturation priority tilt > thrust > yaw."""
+
 from __future__ import annotations
 
 import numpy as np

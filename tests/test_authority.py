@@ -1,6 +1,7 @@
 """Vehicle-relative limits and the authority switching rule, against independent references:
 the torque envelope and the directional torque against LPs over the rotor thrusts (scipy), the
 authority condition against its closed form, the window against single absurd samples."""
+
 from __future__ import annotations
 
 import math
@@ -23,9 +24,11 @@ def _rotor_lp(cfg, c_obj, T=None, fix_other=None):
     bounds = [(-cfg.max_thrust_neg_N(), cfg.max_thrust_pos_N())] * 4
     A_eq, b_eq = [M[2]], [0.0]
     if T is not None:
-        A_eq.append(M[3]); b_eq.append(T)
+        A_eq.append(M[3])
+        b_eq.append(T)
     if fix_other is not None:
-        A_eq.append(M[fix_other[0]]); b_eq.append(fix_other[1])
+        A_eq.append(M[fix_other[0]])
+        b_eq.append(fix_other[1])
     c = -(c_obj[0] * M[0] + c_obj[1] * M[1])
     r = linprog(c, A_eq=np.array(A_eq), b_eq=np.array(b_eq), bounds=bounds, method="highs")
     assert r.status == 0
@@ -56,8 +59,7 @@ def test_derived_limits_follow_the_vehicle(name):
     assert hi[2] == pytest.approx(4 * cfg.position_mpc.collective_fraction * cfg.max_thrust_pos_N())
     assert lo[2] == pytest.approx(-4 * cfg.position_mpc.collective_fraction * cfg.max_thrust_neg_N())
     J = cfg.vehicle.inertia
-    assert cfg.tilt_accel_authority_rad_s2() == pytest.approx(
-        min(cfg.tilt_torque_envelope_N_m() / np.diag(J)[:2]))
+    assert cfg.tilt_accel_authority_rad_s2() == pytest.approx(min(cfg.tilt_torque_envelope_N_m() / np.diag(J)[:2]))
 
 
 def test_paper_rule_threshold_is_the_papers_60(cfg):
@@ -68,6 +70,7 @@ def test_input_weights_are_inertia_relative():
     """Same weights on two vehicles whose inertia differs by k: the torque weight scales 1/k^2,
     so the condensed attitude QP in angular-acceleration units is the same."""
     from codegen import ocp
+
     a = config.load(ROOT / "configs" / "paper.toml")
     b = config.load(ROOT / "configs" / "fpv_3d.toml")
     for c in (a, b):
@@ -89,7 +92,8 @@ def test_tilt_max_along_is_the_rotor_lp(C, cfg, T, deg):
     Tc = min(T, T_max)
     M = cfg.allocation_matrix()
     # maximise lambda: variables (h1..h4, lambda); M[0:2] h = lambda u, M[2] h = 0, M[3] h = T
-    A_eq = np.zeros((4, 5)); b_eq = np.zeros(4)
+    A_eq = np.zeros((4, 5))
+    b_eq = np.zeros(4)
     A_eq[0, :4], A_eq[0, 4] = M[0], -u[0]
     A_eq[1, :4], A_eq[1, 4] = M[1], -u[1]
     A_eq[2, :4] = M[2]
@@ -98,7 +102,7 @@ def test_tilt_max_along_is_the_rotor_lp(C, cfg, T, deg):
     r = linprog(np.r_[0, 0, 0, 0, -1.0], A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
     ref = -r.fun if r.status == 0 else 0.0
     assert lam == pytest.approx(ref, rel=1e-9, abs=1e-9)
-    if deg == 45.0 and T == 0.0:   # quad-X: the diagonal gets 1/sqrt(2) of the on-axis envelope
+    if deg == 45.0 and T == 0.0:  # quad-X: the diagonal gets 1/sqrt(2) of the on-axis envelope
         assert lam == pytest.approx(cfg.tilt_torque_envelope_N_m()[0] / math.sqrt(2), rel=1e-9)
 
 
@@ -106,9 +110,9 @@ def _closed_form(frac, limit, d, tau_av, J, tilt, rate):
     dn = float(np.hypot(*d))
     if rate <= 0 or dn == 0:
         return False
-    Jd = (d[0] ** 2 * J[0] + d[1] ** 2 * J[1]) / dn ** 2
+    Jd = (d[0] ** 2 * J[0] + d[1] ** 2 * J[1]) / dn**2
     a = (frac * tau_av - dn) / Jd
-    return a <= 0 or tilt + rate ** 2 / (2 * a) > limit
+    return a <= 0 or tilt + rate**2 / (2 * a) > limit
 
 
 def test_authority_condition_is_the_closed_form(C):
@@ -122,15 +126,16 @@ def test_authority_condition_is_the_closed_form(C):
         got = C.switch_authority(p, d, tau_av, J, tilt, rate)
         ref = _closed_form(frac, limit, d, tau_av, J, tilt, rate)
         # skip the measure-zero boundary
-        dn = float(np.hypot(*d)); Jd = (d[0] ** 2 * J[0] + d[1] ** 2 * J[1]) / dn ** 2
+        dn = float(np.hypot(*d))
+        Jd = (d[0] ** 2 * J[0] + d[1] ** 2 * J[1]) / dn**2
         a = (frac * tau_av - dn) / Jd
-        if a > 0 and abs(tilt + rate ** 2 / (2 * a) - limit) < 1e-9:
+        if a > 0 and abs(tilt + rate**2 / (2 * a) - limit) < 1e-9:
             continue
         assert got == ref
     # a disturbance exactly at the available torque leaves no deceleration: lost while tilting
     p = C.switch_params(rule="authority", authority_fraction=1.0)
     assert C.switch_authority(p, (5.0, 0.0), 5.0, J, 0.1, 0.01)
-    assert not C.switch_authority(p, (5.0, 0.0), 5.0, J, 0.1, -0.01)   # returning: not lost
+    assert not C.switch_authority(p, (5.0, 0.0), 5.0, J, 0.1, -0.01)  # returning: not lost
     for bad in (math.nan, math.inf):
         assert not C.switch_authority(p, (bad, 0.0), 5.0, J, 0.1, 1.0)
         assert not C.switch_authority(p, (1.0, 0.0), 5.0, J, bad, 1.0)
@@ -148,7 +153,7 @@ def test_authority_rule_needs_the_window_not_a_sample(C):
     # the condition held without a break for the window flips, in the disturbance's direction
     causes = [C.switch_update(sw, p, (0.0, -30.0, 0), 100.0, dt=dt, authority_lost=True) for _ in range(12)]
     first = next(i for i, (c, _) in enumerate(causes) if c == 2)
-    assert first == 9    # the 10th tick in a row: 10 x 2 ms >= 19 ms > 9 x 2 ms
+    assert first == 9  # the 10th tick in a row: 10 x 2 ms >= 19 ms > 9 x 2 ms
     assert np.allclose(causes[first][1], [-1.0, 0.0])
     # the paper rule ignores the authority signal
     q = C.switch_params(rule="paper")
@@ -158,6 +163,7 @@ def test_authority_rule_needs_the_window_not_a_sample(C):
 
 def test_configs_pick_the_rule(cfg):
     from sim.controller import Controller
+
     c = Controller()
     assert c.params.switching.rule == (1 if cfg.switching.rule == "authority" else 0)
     assert c.params.switching.eso_threshold_rad_s2 == pytest.approx(cfg.eso_threshold_rad_s2())

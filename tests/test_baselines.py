@@ -1,5 +1,6 @@
 """Baselines (sim/controllers/lee.py, px4_cascade.py, base.py): Lee SE(3) and the PX4 cascade, flown on the plant through the
 generated allocator; their building blocks against hand-computed values."""
+
 from __future__ import annotations
 
 import math
@@ -9,10 +10,10 @@ import numpy as np
 import pytest
 
 from sim import frames
+from sim.controller import BAD_INPUT_BITS, StepOutput
 from sim.controllers import base, lee, registry
 from sim.controllers import px4_cascade as px4
 from sim.controllers.protocol import StepController
-from sim.controller import BAD_INPUT_BITS, StepOutput
 from sim.plant import Plant, PlantState
 from sim.sim_config import plant_params_from_config
 
@@ -65,8 +66,9 @@ def fly(ctl, params, T, q0=None, sp=(0.0, 0.0, Z0), kick=None):
         assert np.all(np.isfinite(out.u_request)) and np.all(np.isfinite(out.u_applied))
         pl.step(w, DT)
         R = pl.rotation()
-        rows.append([(k + 1) * DT, *pl.p, math.degrees(math.acos(min(1.0, max(-1.0, R[2, 2])))),
-                     np.linalg.norm(pl.omega)])
+        rows.append(
+            [(k + 1) * DT, *pl.p, math.degrees(math.acos(min(1.0, max(-1.0, R[2, 2])))), np.linalg.norm(pl.omega)]
+        )
         assert not pl.crashed
     return np.array(rows)
 
@@ -81,9 +83,10 @@ def test_hovers_3s(name, cfg, plant_params):
     r = fly(ctl, plant_params, 3.0)
     assert np.max(np.abs(r[:, 3] - Z0)) < 1e-3
     assert np.max(np.hypot(r[:, 1], r[:, 2])) < 1e-3
-    assert np.max(r[:, 4]) < 0.05                       # deg
-    out = ctl.step(dt_s=DT, q_wxyz=(1, 0, 0, 0), omega_rad_s=(0, 0, 0), pos_m=(0, 0, Z0),
-                   vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0))
+    assert np.max(r[:, 4]) < 0.05  # deg
+    out = ctl.step(
+        dt_s=DT, q_wxyz=(1, 0, 0, 0), omega_rad_s=(0, 0, 0), pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0)
+    )
     w_hover = math.sqrt(cfg.vehicle.mass_kg * 9.81 / 4 / cfg.rotor.thrust_coeff_pos_N_s2)
     assert np.allclose(out.motor_cmd_rad_s, w_hover, rtol=2e-3)
     assert out.status == 0 and out.mode == 0 and out.flip == 0 and out.bad_input == 0
@@ -110,10 +113,10 @@ def test_tracks_1m_step_with_bounded_overshoot(name, axis, cfg, plant_params):
     t, x = r[:, 0], r[:, 1 + axis] - (0.0 if axis != 2 else Z0)
     t90 = t[np.argmax(x > 0.9)]
     assert x.max() > 0.9 and t90 < 2.5
-    assert x.max() < 1.25                               # overshoot < 25 %
+    assert x.max() < 1.25  # overshoot < 25 %
     assert abs(x[-1] - 1.0) < 0.05
     if axis != 2:
-        assert np.max(np.abs(r[:, 3] - Z0)) < 0.2       # altitude kept while translating
+        assert np.max(np.abs(r[:, 3] - Z0)) < 0.2  # altitude kept while translating
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -128,21 +131,33 @@ def test_recovers_from_a_5_rad_s_roll_rate_kick(name, cfg, plant_params):
 @pytest.mark.parametrize("name", NAMES)
 def test_bad_input_never_gives_nan(name, cfg):
     ctl = registry.make(name, cfg)
-    good = dict(dt_s=DT, q_wxyz=(1.0, 0, 0, 0), omega_rad_s=(0.0, 0, 0), pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0),
-                pos_sp_m=(0, 0, Z0))
+    good = dict(
+        dt_s=DT,
+        q_wxyz=(1.0, 0, 0, 0),
+        omega_rad_s=(0.0, 0, 0),
+        pos_m=(0, 0, Z0),
+        vel_m_s=(0, 0, 0),
+        pos_sp_m=(0, 0, Z0),
+    )
     for _ in range(20):
         held = ctl.step(**good).motor_cmd_rad_s
-    cases = [("omega_rad_s", (math.nan, 0, 0), "gyro", 2), ("q_wxyz", (2.0, 0, 0, 0), "attitude", 2),
-             ("pos_m", (0, math.inf, 1), "position", 1), ("pos_sp_m", (math.nan, 0, 1), "setpoint", 1),
-             ("dt_s", math.nan, "dt", 1), ("gyro_age_s", 1.0, "gyro", 2), ("pose_age_s", math.nan, "attitude", 2),
-             ("motor_speed_rad_s", (math.nan, 0, 0, 0), "motor_speed", 1)]
+    cases = [
+        ("omega_rad_s", (math.nan, 0, 0), "gyro", 2),
+        ("q_wxyz", (2.0, 0, 0, 0), "attitude", 2),
+        ("pos_m", (0, math.inf, 1), "position", 1),
+        ("pos_sp_m", (math.nan, 0, 1), "setpoint", 1),
+        ("dt_s", math.nan, "dt", 1),
+        ("gyro_age_s", 1.0, "gyro", 2),
+        ("pose_age_s", math.nan, "attitude", 2),
+        ("motor_speed_rad_s", (math.nan, 0, 0, 0), "motor_speed", 1),
+    ]
     for field, value, bit, status in cases:
         out = ctl.step(**dict(good, **{field: value}))
         assert np.all(np.isfinite(out.motor_cmd_rad_s)) and np.all(np.isfinite(out.u_applied)), field
         assert out.bad_input & BAD_INPUT_BITS[bit], field
         assert out.status == status, field
         if status == 2:
-            assert np.array_equal(out.motor_cmd_rad_s, held)   # held within failsafe.hold_s
+            assert np.array_equal(out.motor_cmd_rad_s, held)  # held within failsafe.hold_s
         assert ctl.step(**good).status == 0
     # then: level, zero torque, 0.8 m g
     for _ in range(100):
@@ -174,7 +189,7 @@ def test_lee_desired_rotation_and_its_rate():
     assert np.allclose(Rd.T @ Rd, np.eye(3), atol=1e-14) and np.isclose(np.linalg.det(Rd), 1.0)
     assert np.allclose(Rd[:, 2], F0 / np.linalg.norm(F0))
     b1c = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    assert abs(Rd[:, 1] @ b1c) < 1e-14                  # b1_d in the plane of b1_c and b3_d
+    assert abs(Rd[:, 1] @ b1c) < 1e-14  # b1_d in the plane of b1_c and b3_d
     # Omega_d = vee(R_d^T dR_d/dt) against central differences of R_d(F0 + Fd t)
     h = 1e-6
     Rp = lee.lee_desired_rotation((F0 + h * Fd) / np.linalg.norm(F0 + h * Fd), yaw)
@@ -194,8 +209,9 @@ def test_lee_thrust_is_f_dot_b3_and_negative_only_when_reversible(cfg):
     q_inv = quat((1, 0, 0), math.pi)
     for rev, expect in [(True, -cfg.vehicle.mass_kg * 9.81), (False, 0.0)]:
         ctl = lee.LeeController(base.VehicleModel.from_config(cfg, reversible=rev))
-        out = ctl.step(dt_s=DT, q_wxyz=q_inv, omega_rad_s=(0, 0, 0), pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0),
-                       pos_sp_m=(0, 0, Z0))
+        out = ctl.step(
+            dt_s=DT, q_wxyz=q_inv, omega_rad_s=(0, 0, 0), pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0)
+        )
         assert out.u_request[3] == pytest.approx(expect, abs=1e-9)
         assert ctl.reversible is rev
 
@@ -205,15 +221,16 @@ def test_px4_rate_control_matches_a_hand_computed_update():
     """RateControl::update + updateIntegral, values computed by hand from the formula:
     torque = P e + int - D accel + FF sp;  e clipped by the saturation flags;
     int += max(0, 1 - (e / rad(400))^2) I e dt, clamped to +-lim."""
-    rc = px4.Px4RateControl(P=(0.15, 0.15, 0.2), I=(0.2, 0.2, 0.1), D=(0.003, 0.003, 0.0), FF=(0.01, 0.0, 0.0),
-                          lim_int=(0.3, 0.3, 0.3))
+    rc = px4.Px4RateControl(
+        P=(0.15, 0.15, 0.2), I=(0.2, 0.2, 0.1), D=(0.003, 0.003, 0.0), FF=(0.01, 0.0, 0.0), lim_int=(0.3, 0.3, 0.3)
+    )
     rc.rate_int = np.array([0.05, -0.29, 0.0])
     rc.set_saturation_status(positive=(False, True, False), negative=(True, False, False))
     tq = rc.update(rate=(0.1, -0.2, 0.3), rate_sp=(1.0, 0.5, 8.0), angular_accel=(2.0, -1.0, 0.5), dt=0.004)
     # e = (0.9, 0.7, 7.7)
-    assert tq[0] == pytest.approx(0.15 * 0.9 + 0.05 - 0.003 * 2.0 + 0.01 * 1.0, abs=1e-15)   # 0.189
-    assert tq[1] == pytest.approx(0.15 * 0.7 - 0.29 + 0.003 * 1.0, abs=1e-15)                # -0.182
-    assert tq[2] == pytest.approx(0.2 * 7.7, abs=1e-15)                                      # 1.54
+    assert tq[0] == pytest.approx(0.15 * 0.9 + 0.05 - 0.003 * 2.0 + 0.01 * 1.0, abs=1e-15)  # 0.189
+    assert tq[1] == pytest.approx(0.15 * 0.7 - 0.29 + 0.003 * 1.0, abs=1e-15)  # -0.182
+    assert tq[2] == pytest.approx(0.2 * 7.7, abs=1e-15)  # 1.54
     assert (tq[0], tq[1], tq[2]) == pytest.approx((0.189, -0.182, 1.54), abs=1e-12)
     r400 = 400.0 * math.pi / 180.0
     # x: negative saturation does not stop a positive error; i_factor = 1 - (0.9 / 6.98)^2
@@ -252,8 +269,8 @@ def test_px4_attitude_control_by_hand():
 
 def test_px4_attitude_control_is_frame_covariant():
     """The same law in NED/FRD (PX4's frames) gives the FRD image of the ENU/FLU rate set point."""
-    T = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])       # NED -> ENU (a rotation)
-    F = np.diag([1.0, -1.0, -1.0])                           # FLU -> FRD
+    T = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])  # NED -> ENU (a rotation)
+    F = np.diag([1.0, -1.0, -1.0])  # FLU -> FRD
     rng = np.random.default_rng(3)
     ac = px4.Px4AttitudeControl((6.5, 6.5, 2.8), 0.4)
     for _ in range(20):
@@ -277,7 +294,7 @@ def test_px4_position_control_by_hand():
     a = 1.8 * 0.95
     bz = np.array([-a, 0, g]) / math.hypot(a, g)
     assert np.allclose(thr, bz * (-th / bz[2]), atol=1e-12)
-    assert np.allclose(pc.vel_int, [0.4 * 0.95 * 0.02, 0, 0], atol=1e-15)     # unsaturated: I e dt
+    assert np.allclose(pc.vel_int, [0.4 * 0.95 * 0.02, 0, 0], atol=1e-15)  # unsaturated: I e dt
     # the tilt limit (45 deg) on a large error
     pc = px4.Px4PositionControl(px4.Px4PositionGains(), hover_thrust=th)
     thr = pc.update(0.02, np.zeros(3), np.zeros(3), np.zeros(3), np.array([100.0, 0, 0]), np.zeros(3))
@@ -304,15 +321,21 @@ def test_px4_gains_scaled_by_the_torque_per_unit(cfg):
     assert np.allclose(gains["D"], [0.003 * s_rp, 0.003 * s_rp, 0.0])
     assert np.allclose(gains["lim_int"], [0.3 * s_rp, 0.3 * s_rp, 0.3 * s_y])
     # c_t+ = 3.68e-6 (docs/design.md §5): x 1.984 (roll/pitch), x 1.848 (yaw)
-    veh368 = replace(veh, max_rotor_thrust_N=3.68e-6 * 1750.0 ** 2)
+    veh368 = replace(veh, max_rotor_thrust_N=3.68e-6 * 1750.0**2)
     assert np.allclose(px4.Px4Gains.scaled_to(veh368).scale, [1.984, 1.984, 1.848], atol=1e-3)
 
 
 def test_px4_saturation_feedback_reaches_the_rate_integrator(cfg):
     ctl = registry.make("px4", cfg)
     # a large roll rate: the roll torque request saturates the allocator
-    out = ctl.step(dt_s=DT, q_wxyz=(1.0, 0, 0, 0), omega_rad_s=(-8.0, 0, 0), pos_m=(0, 0, Z0),
-                   vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0))
+    out = ctl.step(
+        dt_s=DT,
+        q_wxyz=(1.0, 0, 0, 0),
+        omega_rad_s=(-8.0, 0, 0),
+        pos_m=(0, 0, Z0),
+        vel_m_s=(0, 0, 0),
+        pos_sp_m=(0, 0, Z0),
+    )
     assert out.u_request[0] > out.u_applied[0] + 1e-6
     assert ctl.rate_control.sat_pos[0] and not ctl.rate_control.sat_neg[0]
 
@@ -340,7 +363,7 @@ def test_px4_quaternion_from_dcm_is_the_rotation_of_the_frames_module():
 
 def test_registry_names_and_protocol(cfg):
     assert registry.names()[:7] == ("proposed", "paper-rule", "lee", "px4", "no-eso", "no-flip", "one-way")
-    assert "px4-module" in registry.names(demo="optional")   # registered by firmware_shim (entry point)
+    assert "px4-module" in registry.names(demo="optional")  # registered by firmware_shim (entry point)
     assert set(registry.titles()) == set(registry.names())
     for name in registry.names(demo="default"):
         assert isinstance(registry.make(name, cfg), StepController), name
@@ -350,12 +373,17 @@ def test_registry_names_and_protocol(cfg):
 
 def test_make_controller(cfg):
     from sim.controller import Controller
+
     c_lee = registry.make("lee", cfg)
     c_px4 = registry.make("px4", cfg)
     assert isinstance(c_lee, lee.LeeController) and isinstance(c_px4, px4.Px4CascadeController)
     assert c_lee.reversible is cfg.rotor.reversible and c_px4.reversible is cfg.rotor.reversible
-    for name, eso, flip, rev in [("proposed", 1, 1, 1), ("no-eso", 0, 1, 1), ("no-flip", 1, 0, 1),
-                                 ("one-way", 1, 1, 0)]:
+    for name, eso, flip, rev in [
+        ("proposed", 1, 1, 1),
+        ("no-eso", 0, 1, 1),
+        ("no-flip", 1, 0, 1),
+        ("one-way", 1, 1, 0),
+    ]:
         c = registry.make(name, cfg)
         assert isinstance(c, Controller)
         assert (c.params.eso_enabled, c.params.switching.enabled, c.params.reversible) == (eso, flip, rev), name
@@ -370,7 +398,8 @@ def test_make_controller(cfg):
 
 
 def test_output_is_a_step_output(cfg):
-    out = registry.make("lee", cfg).step(dt_s=DT, q_wxyz=(1.0, 0, 0, 0), omega_rad_s=(0, 0, 0),
-                                             pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0))
+    out = registry.make("lee", cfg).step(
+        dt_s=DT, q_wxyz=(1.0, 0, 0, 0), omega_rad_s=(0, 0, 0), pos_m=(0, 0, Z0), vel_m_s=(0, 0, 0), pos_sp_m=(0, 0, Z0)
+    )
     assert isinstance(out, StepOutput)
     assert out.tilt_error_rad == pytest.approx(0.0) and np.allclose(out.s, [0, 0, 1])

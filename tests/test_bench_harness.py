@@ -1,11 +1,12 @@
 """The benchmark's own machinery: the controller's QPs as recorded and condensed, our
 solver's C harness reproducing the controller bit for bit, the condensing harness, the M7 driver.
 Small and fast; no timing is asserted. Builds are cached under .cache/bench."""
+
 import numpy as np
 import pytest
 
 from bench import ours, peers, problems, variants
-from bench.qpdata import load_qpset, save_qpset, make_meta
+from bench.qpdata import load_qpset, make_meta, save_qpset
 from bench.reference import compute_reference
 
 
@@ -18,6 +19,7 @@ def test_set_horizon_changes_only_that_horizon():
     assert len(a) == len(b) and len(diff) == 1
     assert diff[0][1].startswith("horizon = 40")
     import tomllib
+
     doc = tomllib.loads(out)
     assert doc["attitude_mpc"]["horizon"] == 40
     assert doc["position_mpc"]["horizon"] == tomllib.loads(text)["position_mpc"]["horizon"]
@@ -33,11 +35,11 @@ def closed_loop(default, tmp_path_factory):
     d = tmp_path_factory.mktemp("cl")
     out = {}
     for prob in ("attitude", "position"):
-        qps, extra, infos = problems.record_closed_loop(default, prob, scenarios=(("flip", None),),
-                                                        duration_s=1.3)
+        qps, extra, infos = problems.record_closed_loop(default, prob, scenarios=(("flip", None),), duration_s=1.3)
         qps.meta = make_meta(prob, default.N(prob), qps.n, "closed_loop", True, name=f"cl_{prob}")
         path = d / f"cl_{prob}.npz"
         import numpy as _np
+
         _np.savez_compressed(problems.extra_path(path), **extra)
         save_qpset(path, qps)
         out[prob] = path
@@ -49,13 +51,13 @@ def test_recorded_qps_are_the_controllers(closed_loop, prob):
     qps = load_qpset(closed_loop[prob])
     ex = problems.load_extra(closed_loop[prob])
     assert qps.K > 10 and qps.meta["sequence"] is True
-    assert np.all(np.linalg.eigvalsh(qps.H)[:, 0] > 0)            # failsafe ticks (no solve) left out
+    assert np.all(np.linalg.eigvalsh(qps.H)[:, 0] > 0)  # failsafe ticks (no solve) left out
     assert ex["reset"][0] == 1 and np.all(np.diff(qps.seq_id) == ex["reset"][1:])
-    if prob == "attitude":                                         # the commanded flip at 1 s restarts
+    if prob == "attitude":  # the commanded flip at 1 s restarts
         assert ex["reset"].sum() == 2
     ref = compute_reference(qps)
     assert ref["ok"].all()
-    assert np.max(np.abs(ex["ctl_z"] - ref["z"])) < 1e-8           # the controller's own solutions
+    assert np.max(np.abs(ex["ctl_z"] - ref["z"])) < 1e-8  # the controller's own solutions
 
 
 @pytest.mark.parametrize("prob", ["attitude", "position"])
@@ -92,6 +94,7 @@ def test_random_sets_and_condensing_harness(default, prob, tmp_path):
 @pytest.mark.slow
 def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
     from bench import m7
+
     why = m7.available()
     if why:
         pytest.skip(why)
@@ -102,13 +105,14 @@ def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
     path = closed_loop["attitude"]
     qps = load_qpset(path)
     ex = problems.load_extra(path)
-    idx = np.arange(495, 503)                                       # around the flip command
+    idx = np.arange(495, 503)  # around the flip command
     sub = qps.subset(idx)
     ref = compute_reference(sub)
     for solver in ("bdq", "daqp"):
         for prec, tol in (("double", 1e-8), ("float", 1e-3)):
-            r = m7.run_m7(solver, default, "attitude", sub, ex["reset"][idx] | (np.arange(8) == 0),
-                          ex["z_init"][0], prec, "warm")
+            r = m7.run_m7(
+                solver, default, "attitude", sub, ex["reset"][idx] | (np.arange(8) == 0), ex["z_init"][0], prec, "warm"
+            )
             assert r["success"].all(), (solver, prec, r["status"])
             assert np.max(np.abs(r["z"] - ref["z"])) < tol, (solver, prec)
             assert np.all(r["counts"] > 1000)
@@ -117,14 +121,14 @@ def test_m7_ours_and_daqp_agree_with_reference(default, closed_loop):
 def test_prototype_other_order_same_iterations(default, closed_loop):
     """bench/proto.py: the generated solver without factor updates takes the same iterations."""
     from bench import proto
+
     name, src = proto.proto_source(default)
     assert name == "bdq_refactor" and src.exists()
     path = closed_loop["attitude"]
     qps = load_qpset(path)
     b = ours.build_bdq(default, "attitude")
     bp = ours.build_bdq(default, "attitude", qp_source=src, tag=name)
-    res = peers.run_peers(["bdq", "proto"], path, "warm", rounds=1, qps=qps,
-                          extra_builds={"bdq": b, "proto": bp})
+    res = peers.run_peers(["bdq", "proto"], path, "warm", rounds=1, qps=qps, extra_builds={"bdq": b, "proto": bp})
     assert np.array_equal(res["bdq"]["iters_per_qp"], res["proto"]["iters_per_qp"])
     assert np.max(np.abs(res["bdq"]["solutions"] - res["proto"]["solutions"])) < 1e-12
     assert res["proto"]["wrong_solutions"] == 0 and res["proto"]["failures"] == 0

@@ -3,12 +3,12 @@ builds here, and our generated solver, solving a few QPs to its tolerance class.
 asserted.
 
 Builds are cached under .cache/bench (first run ~10-20 s for all peers, then ~0)."""
+
 import numpy as np
 import pytest
 
 from bench import peers
-from bench.qpdata import (QPSet, export_bin, generate_random_set, load_qpset, make_meta,
-                          save_qpset, BIN_MAGIC)
+from bench.qpdata import BIN_MAGIC, QPSet, export_bin, generate_random_set, load_qpset, make_meta, save_qpset
 from bench.reference import compute_reference, verify_solution
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.network, pytest.mark.slow]
@@ -21,8 +21,9 @@ def qpsets(tmp_path_factory):
     d = tmp_path_factory.mktemp("qpsets")
     # moderately conditioned, so that the first-order peers (OSQP) can meet their class
     rnd = generate_random_set(K, N=10, problem="attitude", seed=11, r_rel_range=(0.02, 0.1))
-    seq = generate_random_set(K, N=10, problem="position", seed=12, sequence=True, episode_len=K,
-                              r_rel_range=(0.02, 0.1))
+    seq = generate_random_set(
+        K, N=10, problem="position", seed=12, sequence=True, episode_len=K, r_rel_range=(0.02, 0.1)
+    )
     return {"random": save_qpset(d / "rnd.npz", rnd), "sequence": save_qpset(d / "seq.npz", seq)}
 
 
@@ -31,7 +32,7 @@ def test_qpset_roundtrip_and_export(qpsets, tmp_path):
     assert q.H.shape == (K, 20, 20) and q.g.shape == (K, 20)
     assert q.meta["kind"] == "random" and q.meta["sequence"] is False and q.meta["N"] == 10
     fr = q.meta["active_fraction"]
-    assert 0.3 <= fr["min"] and fr["max"] <= 0.7
+    assert fr["min"] >= 0.3 and fr["max"] <= 0.7
     assert np.all(np.linalg.eigvalsh(q.H) > 0)
     s = load_qpset(qpsets["sequence"])
     assert s.meta["sequence"] is True and s.seq_id is not None
@@ -40,13 +41,11 @@ def test_qpset_roundtrip_and_export(qpsets, tmp_path):
     assert len(b) == 8 + 16 + 8 * K * (20 * 20 + 3 * 20)
     # a user-made closed-loop set in the same format
     H = np.stack([np.eye(3) * 2.0] * 2)
-    cl = QPSet(H, np.ones((2, 3)), -np.ones((2, 3)), np.ones((2, 3)),
-               make_meta("attitude", 1, 3, "closed_loop", True))
+    cl = QPSet(H, np.ones((2, 3)), -np.ones((2, 3)), np.ones((2, 3)), make_meta("attitude", 1, 3, "closed_loop", True))
     back = load_qpset(save_qpset(tmp_path / "cl.npz", cl))
     assert back.meta["kind"] == "closed_loop" and np.array_equal(back.H, H)
     with pytest.raises(ValueError):
-        QPSet(H, np.ones((2, 3)), np.ones((2, 3)), -np.ones((2, 3)),
-              make_meta("x", 1, 3, "random", False)).validate()
+        QPSet(H, np.ones((2, 3)), np.ones((2, 3)), -np.ones((2, 3)), make_meta("x", 1, 3, "random", False)).validate()
 
 
 def test_reference_verifies_and_repairs_active_sets(qpsets):
@@ -75,6 +74,7 @@ def test_peer_versions():
 def _bdq_build(problem, N):
     """Our solver's harness for the generated C of that horizon (bench/ours.py, bench/variants.py)."""
     from bench import ours, variants
+
     return ours.build_bdq(variants.variant(problem, N), problem)
 
 

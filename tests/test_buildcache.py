@@ -1,5 +1,6 @@
 """codegen/buildcache.py: a product is rebuilt exactly when an input changes; a failed build
 leaves nothing behind."""
+
 from pathlib import Path
 
 import pytest

@@ -1,4 +1,5 @@
 """The `bdq` command as a user runs it (subprocesses): outputs, exit codes, error messages."""
+
 from __future__ import annotations
 
 import json
@@ -16,8 +17,7 @@ BDQ = [str(_BDQ)] if _BDQ.exists() else [sys.executable, "-m", "sim.cli"]
 
 def bdq(*args, timeout=120):
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    return subprocess.run([*BDQ, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env=env)
+    return subprocess.run([*BDQ, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def test_sim_hover_writes_all_outputs(tmp_path):
@@ -36,21 +36,24 @@ def test_sim_hover_writes_all_outputs(tmp_path):
     assert len(p.stdout.splitlines()) <= 12
 
 
-@pytest.mark.parametrize("item, key", [
-    ("foo.bar=1", "foo.bar"),                      # unknown section
-    ("impact.mass=1", "impact.mass"),              # unknown field
-    ("impact.mass_kg=abc", "impact.mass_kg"),      # not a number
-    ("plant.mass_kg=-1", "plant.mass_kg"),         # out of range
-    ("impact.capture=maybe", "impact.capture"),    # not a bool
-    ("wind.speed_m_s=-3", "wind.speed_m_s"),
-    ("sim.altitude_m=high", "sim.altitude_m"),
-    ("sim.altitude_m=0.1", "sim.altitude_m"),
-    ("sim.start_landed=maybe", "sim.start_landed"),
-    ("impact.friction_coeff=-0.1", "impact.friction_coeff"),
-    ("impact.release_tilt_deg=200", "impact.release_tilt_deg"),
-    ("plant.ground_friction=nan", "plant.ground_friction"),
-    ("impact.offset_m", "impact.offset_m"),        # not KEY=VALUE
-])
+@pytest.mark.parametrize(
+    "item, key",
+    [
+        ("foo.bar=1", "foo.bar"),  # unknown section
+        ("impact.mass=1", "impact.mass"),  # unknown field
+        ("impact.mass_kg=abc", "impact.mass_kg"),  # not a number
+        ("plant.mass_kg=-1", "plant.mass_kg"),  # out of range
+        ("impact.capture=maybe", "impact.capture"),  # not a bool
+        ("wind.speed_m_s=-3", "wind.speed_m_s"),
+        ("sim.altitude_m=high", "sim.altitude_m"),
+        ("sim.altitude_m=0.1", "sim.altitude_m"),
+        ("sim.start_landed=maybe", "sim.start_landed"),
+        ("impact.friction_coeff=-0.1", "impact.friction_coeff"),
+        ("impact.release_tilt_deg=200", "impact.release_tilt_deg"),
+        ("plant.ground_friction=nan", "plant.ground_friction"),
+        ("impact.offset_m", "impact.offset_m"),  # not KEY=VALUE
+    ],
+)
 def test_bad_set_is_exit_2_naming_the_key(tmp_path, item, key):
     p = bdq("sim", "impact", "--duration", "0.1", "--set", item, "--out", tmp_path / "x")
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
@@ -61,19 +64,29 @@ def test_bad_set_is_exit_2_naming_the_key(tmp_path, item, key):
 
 def test_all_documented_set_keys_are_accepted(tmp_path):
     out = tmp_path / "sets"
-    sets = ["impact.mass_kg=0.5", "impact.height_m=1.5", "impact.offset_m=0.1", "impact.azimuth_deg=45",
-            "impact.restitution=0.3", "impact.capture=false", "plant.esc_zero_hold_s=0.02",
-            "plant.thrust_coeff_pos_N_s2=4.5e-6", "wind.speed_m_s=2", "sim.altitude_m=4", "seed=3"]
+    sets = [
+        "impact.mass_kg=0.5",
+        "impact.height_m=1.5",
+        "impact.offset_m=0.1",
+        "impact.azimuth_deg=45",
+        "impact.restitution=0.3",
+        "impact.capture=false",
+        "plant.esc_zero_hold_s=0.02",
+        "plant.thrust_coeff_pos_N_s2=4.5e-6",
+        "wind.speed_m_s=2",
+        "sim.altitude_m=4",
+        "seed=3",
+    ]
     p = bdq("sim", "impact", "--duration", "0.1", "--out", out, *[a for s in sets for a in ("--set", s)])
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["impact"]["mass_kg"] == 0.5 and m["impact"]["height_m"] == 1.5 and m["seed"] == 3
     from sim.flightlog import read_csv
-    assert read_csv(out / "log.csv")["pz"][0] == pytest.approx(4.0, abs=0.05)   # sim.altitude_m
+
+    assert read_csv(out / "log.csv")["pz"][0] == pytest.approx(4.0, abs=0.05)  # sim.altitude_m
 
 
-@pytest.mark.parametrize("args", [("sim", "nowhere"), ("sim", "hover", "--controller", "nobody"),
-                                  ("nosuchcommand",)])
+@pytest.mark.parametrize("args", [("sim", "nowhere"), ("sim", "hover", "--controller", "nobody"), ("nosuchcommand",)])
 def test_unknown_scenario_or_controller_fails(tmp_path, args):
     p = bdq(*args, "--out", tmp_path / "x") if len(args) > 1 else bdq(*args)
     assert p.returncode != 0
@@ -83,14 +96,14 @@ def test_unknown_scenario_or_controller_fails(tmp_path, args):
 def test_mujoco_plant_from_a_landed_start_and_metrics_say_which_plant_flew(tmp_path):
     pytest.importorskip("mujoco")
     out = tmp_path / "mj"
-    p = bdq("sim", "hover", "--plant", "mujoco", "--set", "sim.start_landed=true", "--duration", "3",
-            "--out", out)
+    p = bdq("sim", "hover", "--plant", "mujoco", "--set", "sim.start_landed=true", "--duration", "3", "--out", out)
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant"] == "mujoco" and m["crashed"] is False
     from sim.flightlog import read_csv
+
     pz = read_csv(out / "log.csv")["pz"]
-    assert pz[0] < 0.01 and pz[-1] > 3.0           # it took off from the ground towards 5 m
+    assert pz[0] < 0.01 and pz[-1] > 3.0  # it took off from the ground towards 5 m
     bad = bdq("sim", "hover", "--plant", "bullet", "--out", tmp_path / "x")
     assert bad.returncode == 2 and "--plant" in bad.stderr and not (tmp_path / "x").exists()
 
@@ -98,8 +111,7 @@ def test_mujoco_plant_from_a_landed_start_and_metrics_say_which_plant_flew(tmp_p
 def test_crash_is_a_result_not_an_error(tmp_path):
     # the plant 2.46x heavier than the controller's model (98 % of the rotors' thrust), 1 m above the ground: it falls
     out = tmp_path / "crash"
-    p = bdq("sim", "hover", "--set", "plant.mass_kg=5.65", "--set", "sim.altitude_m=1", "--duration", "2",
-            "--out", out)
+    p = bdq("sim", "hover", "--set", "plant.mass_kg=5.65", "--set", "sim.altitude_m=1", "--duration", "2", "--out", out)
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["crashed"] is True and "touchdown" in m["crash_reason"]
@@ -110,8 +122,20 @@ def test_crash_is_a_result_not_an_error(tmp_path):
 @pytest.mark.slow
 def test_demo_small(tmp_path):
     out = tmp_path / "demo"
-    p = bdq("demo", "--out", out, "--jobs", "2", "--experiments", "basketball,flip", "--controllers",
-            "proposed,one-way", "--no-sensitivity", "--no-profile", timeout=300)
+    p = bdq(
+        "demo",
+        "--out",
+        out,
+        "--jobs",
+        "2",
+        "--experiments",
+        "basketball,flip",
+        "--controllers",
+        "proposed,one-way",
+        "--no-sensitivity",
+        "--no-profile",
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     rep = (out / "report.md").read_text()
     assert "| **600 g basketball (Fig. 6)** |" in rep and "| **Flip step (Fig. 4a)** |" in rep
@@ -141,8 +165,9 @@ def _codegen_case(tmp_path, name):
     cfg = tmp_path / "cfg.toml"
     text = _paper_text()
     if name == "coincident motors":
-        text = text.replace("[-0.14849242404917498, 0.14849242404917498, 0.0],",
-                            "[0.14849242404917498, -0.14849242404917498, 0.0],", 1)
+        text = text.replace(
+            "[-0.14849242404917498, 0.14849242404917498, 0.0],", "[0.14849242404917498, -0.14849242404917498, 0.0],", 1
+        )
         cfg.write_text(text)
         return ["--config", cfg], "coincident"
     if name == "non-UTF-8 file":
@@ -163,8 +188,13 @@ def _codegen_case(tmp_path, name):
         cfg.write_text(text.replace("step_s = 0.002", "step_s = 0.5", 1))
         return ["--config", cfg], "lkt.step_s"
     if name == "gyro range below the flip rate":
-        cfg.write_text(text.replace("thrust_tilt_compensation_max_deg = 60.0",
-                                    "thrust_tilt_compensation_max_deg = 60.0\ngyro_range_rad_s = 5.0", 1))
+        cfg.write_text(
+            text.replace(
+                "thrust_tilt_compensation_max_deg = 60.0",
+                "thrust_tilt_compensation_max_deg = 60.0\ngyro_range_rad_s = 5.0",
+                1,
+            )
+        )
         return ["--config", cfg], "control.gyro_range_rad_s"
     if name == "missing config":
         return ["--config", tmp_path / "nope.toml"], "not found"
@@ -175,9 +205,18 @@ def _codegen_case(tmp_path, name):
     raise KeyError(name)
 
 
-CODEGEN_CASES = ["coincident motors", "non-UTF-8 file", "directory as config", "attitude horizon 200",
-                 "ESO bandwidth 600", "force ESO bandwidth 50", "LKT step 0.5",
-                 "gyro range below the flip rate", "missing config", "--out is a file"]
+CODEGEN_CASES = [
+    "coincident motors",
+    "non-UTF-8 file",
+    "directory as config",
+    "attitude horizon 200",
+    "ESO bandwidth 600",
+    "force ESO bandwidth 50",
+    "LKT step 0.5",
+    "gyro range below the flip rate",
+    "missing config",
+    "--out is a file",
+]
 
 
 @pytest.mark.parametrize("case", CODEGEN_CASES)
@@ -191,17 +230,20 @@ def test_codegen_failure_is_exit_2_naming_the_field_writing_nothing(tmp_path, ca
     assert not (tmp_path / "gen").exists()
 
 
-@pytest.mark.parametrize("args, key", [
-    (["--duration", "1e9"], "--duration"),
-    (["--duration", "nan"], "--duration"),
-    (["--duration", "-1"], "--duration"),
-    (["--mavlink", "garbage"], "--mavlink"),
-    (["--mavlink", "udp:127.0.0.1:99999"], "--mavlink"),
-    (["--mavlink", "udp::14550"], "--mavlink"),
-    (["--mavlink", "/dev/no-such-serial"], "--mavlink"),
-    (["--out", "FILE"], "--out"),
-    (["--out", "FILE/sub"], "--out"),
-])
+@pytest.mark.parametrize(
+    "args, key",
+    [
+        (["--duration", "1e9"], "--duration"),
+        (["--duration", "nan"], "--duration"),
+        (["--duration", "-1"], "--duration"),
+        (["--mavlink", "garbage"], "--mavlink"),
+        (["--mavlink", "udp:127.0.0.1:99999"], "--mavlink"),
+        (["--mavlink", "udp::14550"], "--mavlink"),
+        (["--mavlink", "/dev/no-such-serial"], "--mavlink"),
+        (["--out", "FILE"], "--out"),
+        (["--out", "FILE/sub"], "--out"),
+    ],
+)
 def test_sim_bad_argument_is_exit_2_before_flying(tmp_path, args, key):
     f = tmp_path / "afile"
     f.write_text("x")
@@ -212,15 +254,16 @@ def test_sim_bad_argument_is_exit_2_before_flying(tmp_path, args, key):
     assert p.returncode == 2, (args, p.returncode, p.stderr)
     assert key in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not (tmp_path / "o").exists()
-    assert "hover / proposed" not in p.stdout          # it did not fly
+    assert "hover / proposed" not in p.stdout  # it did not fly
 
 
 def test_mavlink_and_out_checks_accept_the_documented_forms(tmp_path):
     from sim.cli import check_mavlink, check_out_dir
+
     for url in ("udp:127.0.0.1:14550", "udpout:localhost:14550", "tcp:10.0.0.2:5760", "tcpin:0.0.0.0:5760"):
         assert check_mavlink(url) == url
     assert check_out_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
-    assert not (tmp_path / "a").exists()              # checked, not created
+    assert not (tmp_path / "a").exists()  # checked, not created
 
 
 def test_demo_bad_out_is_exit_2(tmp_path):

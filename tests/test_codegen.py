@@ -1,4 +1,5 @@
 """generated/ is reproducible from the config and compiles warning-free on its own."""
+
 from __future__ import annotations
 
 import hashlib
@@ -22,8 +23,9 @@ ARM = list(toolchain.M7_ARCH)
 def test_codegen_check_byte_identical(tmp_path):
     """What `make codegen-check` does: regenerate into a fresh folder, compare every byte."""
     out = tmp_path / "gen"
-    subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT,
-                   capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT, capture_output=True
+    )
     ours = sorted(p.name for p in GEN.iterdir())
     fresh = sorted(p.name for p in out.iterdir())
     assert ours == fresh
@@ -38,8 +40,13 @@ def test_render_is_deterministic_across_processes_and_hash_seeds(tmp_path):
     for seed in ("0", "4242"):
         out = tmp_path / f"gen-{seed}"
         env = {**os.environ, "PYTHONHASHSEED": seed}
-        subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)], check=True, cwd=ROOT,
-                       capture_output=True, env=env)
+        subprocess.run(
+            [sys.executable, "-m", "sim.cli", "codegen", "--out", str(out)],
+            check=True,
+            cwd=ROOT,
+            capture_output=True,
+            env=env,
+        )
         outs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
     assert outs[0].keys() == outs[1].keys() and len(outs[0]) > 1
     for name in outs[0]:
@@ -58,8 +65,7 @@ def _compile(cc, flags, src_dir, tmp_path):
     objs = []
     for c in sorted(src_dir.glob("*.c")):
         o = tmp_path / (c.stem + ".o")
-        r = subprocess.run([cc, *flags, "-I", str(src_dir), "-c", str(c), "-o", str(o)],
-                           capture_output=True, text=True)
+        r = subprocess.run([cc, *flags, "-I", str(src_dir), "-c", str(c), "-o", str(o)], capture_output=True, text=True)
         assert r.returncode == 0, f"{cc} {c.name}:\n{r.stderr}"
         assert r.stderr == "", r.stderr
         objs.append(o)
@@ -83,20 +89,25 @@ def test_generated_compiles_arm(tmp_path, is_float):
 def test_float_codegen_compiles_and_links_without_python(tmp_path):
     """--precision float output, compiled and linked by a plain C program (no Python involved)."""
     out = tmp_path / "genf"
-    subprocess.run([sys.executable, "-m", "sim.cli", "codegen", "--precision", "float", "--out", str(out)],
-                   check=True, cwd=ROOT, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "sim.cli", "codegen", "--precision", "float", "--out", str(out)],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+    )
     assert "#define BDQ_REAL_IS_FLOAT 1" in (out / "bdq_common.h").read_text()
     main = tmp_path / "main.c"
     main.write_text(
         '#include "bdq_controller.h"\n#include <stdio.h>\n'
-        'static bdq_controller c;\n'
-        'int main(void) {\n'
-        '  bdq_input in = {0}; bdq_setpoint sp = {0}; bdq_output o; int k;\n'
-        '  bdq_controller_init(&c); in.dt_s = BDQ_TICK_DT_S; in.q_wxyz[0] = 1.0f; sp.pos_m[2] = 1.0f;\n'
-        '  in.pos_m[2] = 1.0f; sp.mode_request = -1;\n'
-        '  for (k = 0; k < 100; ++k) { if (bdq_controller_step(&c, &in, &sp, &o) != BDQ_OK) return 1; }\n'
+        "static bdq_controller c;\n"
+        "int main(void) {\n"
+        "  bdq_input in = {0}; bdq_setpoint sp = {0}; bdq_output o; int k;\n"
+        "  bdq_controller_init(&c); in.dt_s = BDQ_TICK_DT_S; in.q_wxyz[0] = 1.0f; sp.pos_m[2] = 1.0f;\n"
+        "  in.pos_m[2] = 1.0f; sp.mode_request = -1;\n"
+        "  for (k = 0; k < 100; ++k) { if (bdq_controller_step(&c, &in, &sp, &o) != BDQ_OK) return 1; }\n"
         '  printf("%d\\n", (int)(o.motor_cmd_rad_s[0]));\n'
-        '  return (o.motor_cmd_rad_s[0] > 900.0f && o.motor_cmd_rad_s[0] < 1300.0f) ? 0 : 2;\n}\n')
+        "  return (o.motor_cmd_rad_s[0] > 900.0f && o.motor_cmd_rad_s[0] < 1300.0f) ? 0 : 2;\n}\n"
+    )
     exe = tmp_path / "a.out"
     srcs = sorted(str(p) for p in out.glob("*.c"))
     subprocess.run(["gcc", *FLAGS, "-I", str(out), str(main), *srcs, "-lm", "-o", str(exe)], check=True)
@@ -106,6 +117,7 @@ def test_float_codegen_compiles_and_links_without_python(tmp_path):
 
 def test_plain_c_sources_are_copied_as_they_are_and_hashed(cfg):
     from codegen import render
+
     files = render.render(cfg)
     man = json.loads(files["manifest.json"])
     plain = sorted(p.name for p in render.CSRC_DIR.glob("bdq_*"))
@@ -117,6 +129,7 @@ def test_plain_c_sources_are_copied_as_they_are_and_hashed(cfg):
 
 def test_a_jinja_tag_in_a_plain_c_source_is_an_error(tmp_path, monkeypatch):
     from codegen import render
+
     (tmp_path / "csrc").mkdir()
     (tmp_path / "csrc" / "bdq_x.c").write_text("int x = {{ n }};\n")
     monkeypatch.setattr(render, "CSRC_DIR", tmp_path / "csrc")

@@ -1,5 +1,6 @@
 """Bad input to the step never yields a NaN or out-of-range motor command; the step says which
 input was bad and what it did (bdq_controller.h)."""
+
 from __future__ import annotations
 
 import math
@@ -10,8 +11,14 @@ import pytest
 from sim.controller import BAD_INPUT_BITS, Controller
 
 W_MAX = 1750.0
-NOMINAL = dict(dt_s=0.002, q_wxyz=(1.0, 0.0, 0.0, 0.0), omega_rad_s=(0.0, 0.0, 0.0),
-               pos_m=(0.0, 0.0, 1.0), vel_m_s=(0.0, 0.0, 0.0), pos_sp_m=(0.0, 0.0, 1.0))
+NOMINAL = dict(
+    dt_s=0.002,
+    q_wxyz=(1.0, 0.0, 0.0, 0.0),
+    omega_rad_s=(0.0, 0.0, 0.0),
+    pos_m=(0.0, 0.0, 1.0),
+    vel_m_s=(0.0, 0.0, 0.0),
+    pos_sp_m=(0.0, 0.0, 1.0),
+)
 
 
 def _warm(c: Controller, n=50):
@@ -64,9 +71,9 @@ def test_bad_field(field):
         _assert_safe(out)
         assert out.bad_input & BAD_INPUT_BITS[bit_name], (field, v, out.bad_input)
         if bit_name in ("gyro", "attitude"):
-            assert out.status == 2       # failsafe
+            assert out.status == 2  # failsafe
         else:
-            assert out.status == 1       # degraded, handled
+            assert out.status == 1  # degraded, handled
         # and recovers when the input is good again
         out = c.step(**NOMINAL)
         assert out.bad_input == 0 and out.status == 0
@@ -76,13 +83,13 @@ def test_failsafe_holds_then_descends():
     c = Controller()
     held = _warm(c).motor_cmd_rad_s
     bad = dict(NOMINAL, omega_rad_s=(math.nan, 0, 0))
-    outs = [c.step(**bad) for _ in range(200)]   # 0.4 s
+    outs = [c.step(**bad) for _ in range(200)]  # 0.4 s
     hold_ticks = int(round(0.1 / 0.002))
-    for o in outs[:hold_ticks - 1]:
+    for o in outs[: hold_ticks - 1]:
         assert np.array_equal(o.motor_cmd_rad_s, held)
     last = outs[-1]
     _assert_safe(last)
-    assert last.u_applied[3] == pytest.approx(0.8 * 2.3 * 9.81, rel=1e-9)   # zero torque, 80 % weight
+    assert last.u_applied[3] == pytest.approx(0.8 * 2.3 * 9.81, rel=1e-9)  # zero torque, 80 % weight
     assert np.allclose(last.u_applied[:3], 0, atol=1e-9)
 
 
@@ -112,8 +119,13 @@ def test_random_garbage_never_nan():
     for _ in range(2000):
         kw = dict(NOMINAL)
         f = rng.choice(sorted(FIELDS))
-        defaults = {"vel_sp_m_s": (0.0, 0.0, 0.0), "yaw_sp_rad": 0.0, "gyro_age_s": 0.0, "pose_age_s": 0.0,
-                    "motor_speed_rad_s": (1000.0,) * 4}
+        defaults = {
+            "vel_sp_m_s": (0.0, 0.0, 0.0),
+            "yaw_sp_rad": 0.0,
+            "gyro_age_s": 0.0,
+            "pose_age_s": 0.0,
+            "motor_speed_rad_s": (1000.0,) * 4,
+        }
         base = kw.get(f, defaults.get(f))
         if isinstance(base, tuple):
             v = list(base)

@@ -1,5 +1,6 @@
 """Sphere impacts (momentum through contact, magnitudes against hand formulas), wind, combined
 loads, and the simulation parameters (loading, --set overrides, mismatch)."""
+
 import math
 
 import numpy as np
@@ -8,8 +9,7 @@ import pytest
 from codegen.config import GRAVITY_M_S2, load, load_document
 from sim.disturbances import Ball, Combined, SphereImpact, Wind, resolve_contact
 from sim.plant import ExternalWrench, Plant, PlantState
-from sim.sim_config import (ImpactParams, WindParams, apply_overrides, load_sim_params,
-                            plant_params_from_config)
+from sim.sim_config import ImpactParams, WindParams, apply_overrides, load_sim_params, plant_params_from_config
 
 CFG = load()
 PP = plant_params_from_config(CFG)
@@ -18,16 +18,21 @@ I0 = PP.inertia
 
 def rotmat(q):
     w, x, y, z = q
-    return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    return np.array(
+        [
+            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        ]
+    )
 
 
 def moving_plant():
     q = np.array([0.97, 0.1, -0.2, 0.1])
     q /= np.linalg.norm(q)
-    s = PlantState(0.0, np.array([0.3, -0.2, 2.0]), np.array([0.4, -0.1, 0.2]), q,
-                   np.array([1.5, -2.0, 0.7]), np.zeros(4))
+    s = PlantState(
+        0.0, np.array([0.3, -0.2, 2.0]), np.array([0.4, -0.1, 0.2]), q, np.array([1.5, -2.0, 0.7]), np.zeros(4)
+    )
     return Plant(PP, s)
 
 
@@ -59,7 +64,7 @@ def test_bounce_conserves_linear_and_angular_momentum(restitution):
     np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * np.linalg.norm(P0))
     np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-12 * np.linalg.norm(L0))
     if restitution == 1.0:
-        assert E1 == pytest.approx(E0, rel=1e-12)
+        assert pytest.approx(E0, rel=1e-12) == E1
     else:
         assert E1 < E0
     # Newton's law along the normal (level-ish disc, normal = b3 here)
@@ -111,8 +116,9 @@ def hover_and_hit(impact: ImpactParams, t_end=1.2):
 
 def test_dropped_sphere_bounces_as_the_hand_formula_says():
     e, h, rb, mb = 0.5, 1.0, 0.05, 1.0
-    plant, hit, (d_omega, d_v) = hover_and_hit(ImpactParams(mass_kg=mb, radius_m=rb, height_m=h,
-                                                            restitution=e, capture=False))
+    plant, hit, (d_omega, d_v) = hover_and_hit(
+        ImpactParams(mass_kg=mb, radius_m=rb, height_m=h, restitution=e, capture=False)
+    )
     assert len(hit.contacts) == 1
     assert hit.contacts[0].t_s == pytest.approx(1.0 - rb / math.sqrt(2 * GRAVITY_M_S2 * h), abs=0.001)
     # vertical hit at arm r of a level body at rest: 1/m_eff = 1/m_b + 1/m + r^2 / I_perp
@@ -131,7 +137,7 @@ def test_captured_sphere_from_1m_and_2m_gives_several_rad_s():
     _, hit1, (dw1, _) = hover_and_hit(ImpactParams(height_m=1.0, release_tilt_deg=180.0))
     plant2, hit2, (dw2, _) = hover_and_hit(ImpactParams(height_m=2.0, release_tilt_deg=180.0))
     assert hit1.captured and hit2.captured
-    assert 4.0 < np.linalg.norm(dw1) < 7.0          # docs/design.md §5: a jump of several rad/s
+    assert 4.0 < np.linalg.norm(dw1) < 7.0  # docs/design.md §5: a jump of several rad/s
     assert np.linalg.norm(dw2) / np.linalg.norm(dw1) == pytest.approx(math.sqrt(2), rel=0.05)
     assert plant2.mass_kg == pytest.approx(PP.mass_kg + 1.0)
     # the attached sphere rides on the body at its hit point
@@ -140,8 +146,9 @@ def test_captured_sphere_from_1m_and_2m_gives_several_rad_s():
 
 def test_thrown_ball_on_the_rim_pushes_the_vehicle_sideways():
     e, mb, rb, u = 0.6, 0.6, 0.12, 3.0
-    imp = ImpactParams(mass_kg=mb, radius_m=rb, restitution=e, capture=False, azimuth_deg=0.0,
-                       velocity_m_s=(-u, 0.0, 0.0))
+    imp = ImpactParams(
+        mass_kg=mb, radius_m=rb, restitution=e, capture=False, azimuth_deg=0.0, velocity_m_s=(-u, 0.0, 0.0)
+    )
     _, hit, (d_omega, d_v) = hover_and_hit(imp)
     assert len(hit.contacts) == 1
     J = hit.contacts[0].impulse_on_vehicle_N_s
@@ -153,8 +160,11 @@ def test_thrown_ball_on_the_rim_pushes_the_vehicle_sideways():
 
 # ----------------------------------------------------------------------------- wind and combination
 def test_wind_drag_force():
-    wind = Wind(WindParams(speed_m_s=4.0, direction_deg=90.0, gust_amplitude_m_s=1.0,
-                           gust_frequency_hz=2.0, drag_coeff_N_s2_m2=0.05))
+    wind = Wind(
+        WindParams(
+            speed_m_s=4.0, direction_deg=90.0, gust_amplitude_m_s=1.0, gust_frequency_hz=2.0, drag_coeff_N_s2_m2=0.05
+        )
+    )
     plant = Plant(PP, PlantState.hover(PP))
     plant.t_s = 0.125  # quarter gust period: u = 5 m/s towards +y
     np.testing.assert_allclose(wind.air_velocity_m_s(plant.t_s), [0.0, 5.0, 0.0], atol=1e-12)
@@ -178,8 +188,12 @@ class _PointLoad:
 
 
 def test_combined_point_loads_equal_the_direct_load():
-    load_ = ExternalWrench(force_world_N=(0.1, 0, 0), torque_body_N_m=(0, 0.01, 0),
-                           point_force_world_N=(0.0, 0.5, 2.0), point_body_m=(0.2, 0.1, 0.0))
+    load_ = ExternalWrench(
+        force_world_N=(0.1, 0, 0),
+        torque_body_N_m=(0, 0.01, 0),
+        point_force_world_N=(0.0, 0.5, 2.0),
+        point_body_m=(0.2, 0.1, 0.0),
+    )
     a, b = moving_plant(), moving_plant()
     both = Combined(_PointLoad(load_), Wind(WindParams(speed_m_s=0.0, drag_coeff_N_s2_m2=0.0)))
     for _ in range(100):
@@ -195,8 +209,7 @@ def test_load_sim_params_copies_the_vehicle_and_reads_the_sim_tables():
     assert sp.plant.mass_kg == CFG.vehicle.mass_kg
     assert sp.plant.inertia_kg_m2 == CFG.vehicle.inertia_kg_m2
     assert sp.sensors.gyro_rate_hz == CFG.control.attitude_rate_hz
-    doc = {"sim": {"seed": 4, "plant": {"mass_kg": 2.5}, "impact": {"height_m": 2.0},
-                   "scenarios": {"anything": 1}}}
+    doc = {"sim": {"seed": 4, "plant": {"mass_kg": 2.5}, "impact": {"height_m": 2.0}, "scenarios": {"anything": 1}}}
     sp = load_sim_params(CFG, doc)
     assert (sp.seed, sp.plant.mass_kg, sp.impact.height_m) == (4, 2.5, 2.0)
     with pytest.raises(ValueError, match=r"plant\.mass_kgg"):
@@ -207,10 +220,20 @@ def test_load_sim_params_copies_the_vehicle_and_reads_the_sim_tables():
 
 def test_apply_overrides_converts_types():
     sp = load_sim_params(CFG, load_document())
-    out = apply_overrides(sp, {"impact.mass_kg": "2", "plant.mass_kg": "2.5", "wind.speed_m_s": "3",
-                               "impact.capture": "false", "impact.velocity_m_s": "[1, 0, -3]",
-                               "impact.offset_m": "0.1", "sensors.mocap_latency_s": "0.02",
-                               "plant.inertia_kg_m2": "[[0.1,0,0],[0,0.1,0],[0,0,0.2]]", "seed": "9"})
+    out = apply_overrides(
+        sp,
+        {
+            "impact.mass_kg": "2",
+            "plant.mass_kg": "2.5",
+            "wind.speed_m_s": "3",
+            "impact.capture": "false",
+            "impact.velocity_m_s": "[1, 0, -3]",
+            "impact.offset_m": "0.1",
+            "sensors.mocap_latency_s": "0.02",
+            "plant.inertia_kg_m2": "[[0.1,0,0],[0,0.1,0],[0,0,0.2]]",
+            "seed": "9",
+        },
+    )
     assert out.impact.mass_kg == 2.0 and out.impact.capture is False
     assert out.impact.velocity_m_s == (1.0, 0.0, -3.0) and out.impact.offset_m == 0.1
     assert out.plant.mass_kg == 2.5 and out.plant.inertia_kg_m2[2][2] == 0.2
@@ -219,20 +242,23 @@ def test_apply_overrides_converts_types():
     assert apply_overrides(out, {"impact.offset_m": "none"}).impact.offset_m is None
 
 
-@pytest.mark.parametrize("key, value, message", [
-    ("impact.masss_kg", "2", r"impact\.masss_kg: unknown field"),
-    ("foo.bar", "1", r"foo\.bar: unknown key"),
-    ("impact", "1", r"impact: unknown key"),
-    ("plant.mass_kg", "heavy", r"plant\.mass_kg: cannot read 'heavy' as a number"),
-    ("plant.mass_kg", "-1", r"plant\.mass_kg: -1\.0 outside allowed range"),
-    ("impact.capture", "maybe", r"impact\.capture: cannot read 'maybe' as true or false"),
-    ("plant.inertia_kg_m2", "[[1,0],[0,1]]", r"plant\.inertia_kg_m2"),
-    ("plant.inertia_kg_m2", "[[1,0,0],[0,-1,0],[0,0,1]]", r"plant\.inertia_kg_m2: must be positive definite"),
-    ("impact.restitution", "0.5", r"impact\.restitution: must be 0 when impact\.capture"),
-    ("impact.height_m", "20", r"impact\.t_s"),
-    ("plant.max_substep_s", "0.001", r"plant\.max_substep_s"),
-    ("seed", "x", r"seed: cannot read 'x' as an integer"),
-])
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("impact.masss_kg", "2", r"impact\.masss_kg: unknown field"),
+        ("foo.bar", "1", r"foo\.bar: unknown key"),
+        ("impact", "1", r"impact: unknown key"),
+        ("plant.mass_kg", "heavy", r"plant\.mass_kg: cannot read 'heavy' as a number"),
+        ("plant.mass_kg", "-1", r"plant\.mass_kg: -1\.0 outside allowed range"),
+        ("impact.capture", "maybe", r"impact\.capture: cannot read 'maybe' as true or false"),
+        ("plant.inertia_kg_m2", "[[1,0],[0,1]]", r"plant\.inertia_kg_m2"),
+        ("plant.inertia_kg_m2", "[[1,0,0],[0,-1,0],[0,0,1]]", r"plant\.inertia_kg_m2: must be positive definite"),
+        ("impact.restitution", "0.5", r"impact\.restitution: must be 0 when impact\.capture"),
+        ("impact.height_m", "20", r"impact\.t_s"),
+        ("plant.max_substep_s", "0.001", r"plant\.max_substep_s"),
+        ("seed", "x", r"seed: cannot read 'x' as an integer"),
+    ],
+)
 def test_apply_overrides_rejects_bad_keys_and_values(key, value, message):
     sp = load_sim_params(CFG, load_document())
     with pytest.raises(ValueError, match=message):
@@ -247,12 +273,16 @@ def test_captured_sphere_lets_go_past_release_tilt_conserving_momentum():
     m_b = 1.0
     p_before = plant.mass_kg * plant.com_velocity
     L_before = plant.rotation() @ plant.inertia_com_kg_m2 @ plant.omega + plant.mass_kg * np.cross(
-        plant.com_position, plant.com_velocity)
+        plant.com_position, plant.com_velocity
+    )
     m, x, v = plant.detach_point_mass()
     assert m == m_b and plant.mass_kg == pytest.approx(PP.mass_kg)
     p_after = plant.mass_kg * plant.com_velocity + m * v
-    L_after = plant.rotation() @ plant.inertia_com_kg_m2 @ plant.omega + plant.mass_kg * np.cross(
-        plant.com_position, plant.com_velocity) + m * np.cross(x, v)
+    L_after = (
+        plant.rotation() @ plant.inertia_com_kg_m2 @ plant.omega
+        + plant.mass_kg * np.cross(plant.com_position, plant.com_velocity)
+        + m * np.cross(x, v)
+    )
     np.testing.assert_allclose(p_after, p_before, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(L_after, L_before, rtol=1e-12, atol=1e-12)
 
@@ -277,14 +307,24 @@ def plate_with_sphere(tilt_deg, mu, extra_N=(0.0, 0.0, 0.0), point=(0.1, 0.05), 
     """A vehicle tilted by tilt_deg about x, at rest, rotors off, held still by _Support, with
     a 1 kg sphere resting on its disc (normal = b3) at a body point: the captured state."""
     a = math.radians(tilt_deg) / 2.0
-    plant = Plant(PP, PlantState(0.0, np.array([0.0, 0.0, 3.0]), np.zeros(3),
-                                 np.array([math.cos(a), math.sin(a), 0.0, 0.0]), np.zeros(3), np.zeros(4)))
+    plant = Plant(
+        PP,
+        PlantState(
+            0.0,
+            np.array([0.0, 0.0, 3.0]),
+            np.zeros(3),
+            np.array([math.cos(a), math.sin(a), 0.0, 0.0]),
+            np.zeros(3),
+            np.zeros(4),
+        ),
+    )
     imp = ImpactParams(friction_coeff=mu, **impact_kw)
     hit = SphereImpact(imp, PP)
     r = np.array([point[0], point[1], imp.radius_m])
     plant.attach_point_mass(imp.mass_kg, r)
     hit.hold(plant, r, (0.0, 0.0, 1.0))
     from sim.disturbances import Combined
+
     return plant, hit, Combined(_Support(extra_N), hit)
 
 
@@ -295,7 +335,7 @@ def test_sphere_on_a_still_tilted_plate_slides_exactly_when_tan_tilt_exceeds_mu(
     crit = math.degrees(math.atan(mu))
     for tilt, slides in ((crit - 0.5, False), (crit + 0.5, True)):
         plant, hit, ext = plate_with_sphere(tilt, mu)
-        if not slides:   # held still: the plate carries the weight, F = -m g
+        if not slides:  # held still: the plate carries the weight, F = -m g
             plant.step([0.0] * 4, 0.002, ext)
             np.testing.assert_allclose(hit.contact_force_N(plant), [0.0, 0.0, GRAVITY_M_S2], atol=1e-9)
         for _ in range(50):
@@ -329,12 +369,12 @@ def test_released_sphere_slides_off_the_frame_and_does_not_pass_through_it():
         plant.step([0.0] * 4, 0.002, ext)
         if hit.ball is not None:
             b = plant.to_body(hit.ball.x_m)
-            if math.hypot(b[0], b[1]) < PP.disc_radius_m - hit.params.radius_m:   # well inside the rim
+            if math.hypot(b[0], b[1]) < PP.disc_radius_m - hit.params.radius_m:  # well inside the rim
                 above.append(float(b[2]))
             else:
                 left = True
     assert hit.release_reason == "slide" and hit.sliding_contacts > 10 and left
-    assert min(above) > 0.98 * hit.params.radius_m   # inside the rim the centre stays a radius above it
+    assert min(above) > 0.98 * hit.params.radius_m  # inside the rim the centre stays a radius above it
     # frictionless slide down the 60 deg plate: along-plate acceleration g sin(60)
     assert hit.ball is None or np.linalg.norm(hit.ball.v_m_s) > 0.5 * GRAVITY_M_S2 * math.sin(math.radians(60)) * 0.2
 
@@ -343,7 +383,7 @@ def test_release_conserves_momentum_and_kinetic_energy_of_a_spinning_composite()
     """Letting go is impulse-free: the sphere leaves with its point's velocity, so linear and
     angular momentum and the kinetic energy of body + sphere are the same before and after."""
     plant, hit, ext = plate_with_sphere(10.0, 0.5)
-    plant.apply_impulse([0.3, -0.2, 0.5], plant.to_world([0.1, -0.1, 0.0]))   # spin and move it
+    plant.apply_impulse([0.3, -0.2, 0.5], plant.to_world([0.1, -0.1, 0.0]))  # spin and move it
     M, c = plant.mass_kg, plant.com_velocity
     J_c = plant.inertia_com_kg_m2
     w = plant.omega
@@ -358,7 +398,7 @@ def test_release_conserves_momentum_and_kinetic_energy_of_a_spinning_composite()
     E1 = 0.5 * plant.mass_kg * c1 @ c1 + 0.5 * w1 @ J1 @ w1 + 0.5 * m * v @ v
     np.testing.assert_allclose(P1, P0, atol=1e-12)
     np.testing.assert_allclose(L1, L0, atol=1e-12)
-    assert E1 == pytest.approx(E0, rel=1e-12) and np.linalg.norm(w) > 0.5
+    assert pytest.approx(E0, rel=1e-12) == E1 and np.linalg.norm(w) > 0.5
 
 
 def test_release_tilt_restores_the_old_fixed_tilt_rule():

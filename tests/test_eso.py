@@ -1,4 +1,5 @@
 """ESO (eq. 8): converges to a known disturbance; matches a NumPy reference written from eq. 8."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,9 +28,13 @@ def _rigid_body(I, tau_dist, torque_fn, dt, n, omega0):
     for k in range(n):
         u = torque_fn(k * dt)
         for _ in range(10):
-            k1 = f(w, u); k2 = f(w + h / 2 * k1, u); k3 = f(w + h / 2 * k2, u); k4 = f(w + h * k3, u)
+            k1 = f(w, u)
+            k2 = f(w + h / 2 * k1, u)
+            k3 = f(w + h / 2 * k2, u)
+            k4 = f(w + h * k3, u)
             w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        ws.append(w.copy()); us.append(u)
+        ws.append(w.copy())
+        us.append(u)
     return np.array(ws), np.array(us)
 
 

@@ -1,5 +1,6 @@
 """The cffi wrapper's declarations are read from the generated headers (sim/build_ffi.py): what a
 header declares, the wrapper has; nothing is copied by hand."""
+
 from __future__ import annotations
 
 import re
@@ -38,16 +39,17 @@ def test_a_header_change_reaches_the_wrapper(tmp_path):
     h = gen / "bdq_controller.h"
     s = h.read_text()
     s = s.replace("    uint32_t bad_input;", "    uint32_t bad_input;\n    bdq_real new_field_s;", 1)
-    s = s.replace("#endif /* BDQ_CONTROLLER_H */",
-                  "#define BDQ_NEW_CONSTANT (3u << 2)\nint bdq_new_function(const bdq_real x[3]);\n"
-                  "#endif /* BDQ_CONTROLLER_H */")
+    s = s.replace(
+        "#endif /* BDQ_CONTROLLER_H */",
+        "#define BDQ_NEW_CONSTANT (3u << 2)\nint bdq_new_function(const bdq_real x[3]);\n#endif /* BDQ_CONTROLLER_H */",
+    )
     h.write_text(s)
     decl = build_ffi.cdef("double", gen)
     assert "bdq_new_function" in decl and "#define BDQ_NEW_CONSTANT ..." in decl
     ffi = cffi.FFI()
     ffi.cdef(decl)
     assert "new_field_s" in dict(ffi.typeof("bdq_output").fields)
-    assert "new_field_s" not in build_ffi.cdef("double")     # the real headers are untouched
+    assert "new_field_s" not in build_ffi.cdef("double")  # the real headers are untouched
 
 
 def test_float_constants_are_declared_as_reals_not_integers():
@@ -55,8 +57,9 @@ def test_float_constants_are_declared_as_reals_not_integers():
     assert "#define BDQ_ATT_NZ ..." in decl and "#define BDQ_BAD_DT ..." in decl
     assert "#define BDQ_MASS_KG" not in decl and "#define BDQ_TICK_DT_S" not in decl
     assert "static const double BDQ_MASS_KG;" in decl and "static const double BDQ_TICK_DT_S;" in decl
-    from sim.controller import Controller
     from codegen.config import load
+    from sim.controller import Controller
+
     cfg = load()
-    lib = Controller().lib       # the value is the C compiler's, not a parse of the header
-    assert lib.BDQ_MASS_KG == cfg.vehicle.mass_kg and lib.BDQ_TICK_DT_S == cfg.control.dt_s
+    lib = Controller().lib  # the value is the C compiler's, not a parse of the header
+    assert cfg.vehicle.mass_kg == lib.BDQ_MASS_KG and cfg.control.dt_s == lib.BDQ_TICK_DT_S

@@ -4,6 +4,7 @@ fields (firmware_shim/m7/firmware.py; `python -m firmware_shim.build firmware`).
 
 Skipped (with the reason) where arm-none-eabi-gcc/g++ are missing, unless BDQ_REQUIRE_M7=1.
 """
+
 from __future__ import annotations
 
 import json
@@ -22,8 +23,11 @@ from firmware_shim.m7 import firmware  # noqa: E402
 _missing = firmware.tools_missing_reason()
 if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the cross toolchain is missing: {_missing}")
-pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
-              pytest.mark.skipif(_missing is not None, reason=f"cross toolchain: {_missing}")]
+pytestmark = [
+    pytest.mark.toolchain,
+    pytest.mark.slow,
+    pytest.mark.skipif(_missing is not None, reason=f"cross toolchain: {_missing}"),
+]
 
 FIELDS = ("text", "data", "bss", "step_stack_bytes", "position_stack_bytes")
 

@@ -6,6 +6,7 @@ paper's vehicle and PX4 SIH's quad (configs/px4_sih_quadx.toml).
 The SIH controller is generated from its config into a temporary folder and built there (cffi
 and the host module): nothing is cached between runs.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -63,12 +64,14 @@ PLANT: dict = {}
 def res_plan(cfg, f):
     """(end of the climb, start of the hover's end) from the recorded flight."""
     from sim.flight import FlightPlan
+
     plan = FlightPlan(altitude_m=f["altitude_sp_m"])
     return plan.climb_end_s, min(plan.hit_s, plan.land_s)
 
 
 def fly(scenario, controller, config=None, instance=None):
     from sim import sim_config
+
     res = run.run(scenario, controller, config_path=config, controller_instance=instance)
     cfg = config_mod.load(config)
     PLANT[id(res)] = sim_config.load_sim_params(cfg, config_mod.load_document(config)).plant
@@ -87,7 +90,7 @@ def test_paper_takeoff_hit_land_module_in_the_loop():
     f = res.flight
     i_arm = int(np.flatnonzero(f["armed"])[0])
     n = round(cfg.ground.spoolup_s / cfg.control.dt_s)
-    w = res.log.motors_cmd[i_arm:i_arm + n + 5, 0]
+    w = res.log.motors_cmd[i_arm : i_arm + n + 5, 0]
     idle = cfg.ground.idle_speed_fraction * cfg.rotor.max_speed_rad_s
     assert w[0] < 0.05 * idle and w[n // 2] == pytest.approx(idle / 2, rel=0.1)
     assert w[-1] == pytest.approx(idle, rel=1e-3)
@@ -99,6 +102,7 @@ def sih(tmp_path_factory):
     the PX4 host module built from the same generated C."""
     from firmware_shim.host.build import build_host_module
     from sim.build_ffi import cached_module
+
     d = tmp_path_factory.mktemp("sih")
     mod = cached_module(config_mod.load(SIH))
     host = build_host_module("float", generated_dir=mod.generated_dir, build_root=d / "host")
@@ -115,8 +119,13 @@ def test_sih_config_is_sih():
     L, T_MAX, Q_MAX = 0.2, 5.0, 0.1
     u = np.array([0.3, 0.5, 0.7, 0.2])
     h = T_MAX * u
-    tau_frd = np.array([L * T_MAX * (-u[0] + u[1] + u[2] - u[3]), L * T_MAX * (u[0] - u[1] + u[2] - u[3]),
-                        Q_MAX * (u[0] + u[1] - u[2] - u[3])])
+    tau_frd = np.array(
+        [
+            L * T_MAX * (-u[0] + u[1] + u[2] - u[3]),
+            L * T_MAX * (u[0] - u[1] + u[2] - u[3]),
+            Q_MAX * (u[0] + u[1] - u[2] - u[3]),
+        ]
+    )
     np.testing.assert_allclose((M @ h)[:3], tau_frd * [1, -1, -1], atol=1e-12)
     assert cfg.max_thrust_pos_N() == pytest.approx(T_MAX)
 
@@ -130,13 +139,14 @@ def test_sih_linear_thrust_in_the_c(sih):
 
 def test_sih_takeoff_hit_land_direct(sih):
     ffi, lib, _ = sih
-    res, cfg = fly("takeoff-hit", "proposed", SIH)     # the config-keyed build of its C
+    res, cfg = fly("takeoff-hit", "proposed", SIH)  # the config-keyed build of its C
     check_flight(res, cfg, hit=True, land_detector=False)
-    assert res.metrics["min_motor_speed_rad_s"] >= 0.0     # one-way: never reversed
+    assert res.metrics["min_motor_speed_rad_s"] >= 0.0  # one-way: never reversed
 
 
 def test_sih_takeoff_hit_land_module_in_the_loop(sih):
     from firmware_shim.host.sitl import Px4ModuleInLoop
+
     _, _, host = sih
     ctl = Px4ModuleInLoop(lib_path=host, params={"BDQ_REVERSIBLE": 0, "BDQ_FLIP_EN": 0})
     res, cfg = fly("takeoff-hit", "px4-module", SIH, ctl)

@@ -5,24 +5,30 @@ import pytest
 
 from sim.flightlog import (
     COLUMNS,
-    FlipEvent,
     FlightLog,
     FlightLogRecorder,
+    FlipEvent,
     read_csv,
     synthetic_flip_log,
     write_csv,
 )
 
-EXPECTED_COLUMNS = (
-    "t_s px py pz vx vy vz qw qx qy qz wx wy wz m1 m2 m3 m4 "
-    "m1_cmd m2_cmd m3_cmd m4_cmd mode eso_x eso_y eso_z"
-).split()
+EXPECTED_COLUMNS = ["t_s", "px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz", "m1", "m2", "m3", "m4", "m1_cmd", "m2_cmd", "m3_cmd", "m4_cmd", "mode", "eso_x", "eso_y", "eso_z"]
 
 
 def _tick(rec, k):
     t = 0.002 * k
-    rec.append(t, [k, 2 * k, 3 * k], [0.1, 0.2, 0.3], [1, 0, 0, 0], [k % 7, -1, 2],
-               [100 + k, -200, 300, -400], [1, 2, 3, 4], k % 2, [5, 6, 7 + k])
+    rec.append(
+        t,
+        [k, 2 * k, 3 * k],
+        [0.1, 0.2, 0.3],
+        [1, 0, 0, 0],
+        [k % 7, -1, 2],
+        [100 + k, -200, 300, -400],
+        [1, 2, 3, 4],
+        k % 2,
+        [5, 6, 7 + k],
+    )
 
 
 def test_columns_exact():
@@ -35,7 +41,7 @@ def test_recorder_grows_by_doubling_and_keeps_values():
     for k in range(1000):
         _tick(rec, k)
         caps.add(rec.capacity)
-    assert caps == {3 * 2 ** i for i in range(10)}  # 3, 6, ..., 768, 1536
+    assert caps == {3 * 2**i for i in range(10)}  # 3, 6, ..., 768, 1536
     log = rec.finish()
     assert len(log) == 1000 and log.data.shape == (1000, 26)
     k = np.arange(1000)
@@ -96,9 +102,13 @@ def test_csv_round_trip_exact(tmp_path):
     rng = np.random.default_rng(1)
     data = log.data.copy()
     data[:, 1:4] += rng.normal(size=(len(log), 3)) * 1e-3  # non-round numbers
-    log = FlightLog(data, flips=log.flips + (FlipEvent(0.7, "disturbance"),),
-                    disturbance_onset_s=0.65, w_max_rad_s=1750.0,
-                    meta={"scenario": "s", "seed": 3})
+    log = FlightLog(
+        data,
+        flips=log.flips + (FlipEvent(0.7, "disturbance"),),
+        disturbance_onset_s=0.65,
+        w_max_rad_s=1750.0,
+        meta={"scenario": "s", "seed": 3},
+    )
     p = write_csv(log, tmp_path / "sub" / "run.csv")
     back = read_csv(p)
     assert np.array_equal(back.data, log.data)

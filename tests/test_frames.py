@@ -1,4 +1,5 @@
 """sim.frames against constructions made here by hand (not with sim.frames' own helpers)."""
+
 import math
 
 import numpy as np
@@ -173,6 +174,7 @@ def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
     """sim/plant.py inlines R(q) v and b3 = R(q) e_z in float math; sim.frames is the reference
     (a single quaternion and a stack give the same matrices, too)."""
     from sim import plant
+
     rng = np.random.default_rng(100 + seed)
     qs = F.quat_normalize(rng.normal(size=(20, 4)))
     stack = F.quat_to_rotmat(qs)
@@ -190,5 +192,4 @@ def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
     w = np.array([0.3, -0.2, 0.5])
     d = np.array(f(*q, *w, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     assert np.allclose(d[:3], 0.5 * 3.0 * F.body_z_axis(q) - [0.0, 0.0, plant.GRAVITY_M_S2], atol=1e-12)
-    assert np.allclose(d[3:7], 0.5 * F.quat_mul(q, [0.0, *w]), atol=1e-15)   # q' = q (x) (0, w) / 2
-
+    assert np.allclose(d[3:7], 0.5 * F.quat_mul(q, [0.0, *w]), atol=1e-15)  # q' = q (x) (0, w) / 2

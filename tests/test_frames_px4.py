@@ -2,6 +2,7 @@
 conversion, compiled with g++ (strict flags, double and float) into a tiny program that prints
 conversions, checked against numpy constructions (the constant rotations T, F applied to
 rotation matrices and vectors) and against sim/frames.py (the Python side's conversions)."""
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,19 @@ if str(REPO) not in sys.path:
 from sim import frames  # noqa: E402
 
 FRAMES_HPP = REPO / "firmware_shim" / "src" / "modules" / "bdq_control" / "frames.hpp"
-CXXFLAGS = ["-std=c++17", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal",
-            "-Wconversion", "-fno-exceptions", "-fno-rtti", "-O2"]
+CXXFLAGS = [
+    "-std=c++17",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-Wdouble-promotion",
+    "-Wshadow",
+    "-Wfloat-equal",
+    "-Wconversion",
+    "-fno-exceptions",
+    "-fno-rtti",
+    "-O2",
+]
 
 DRIVER = r"""
 #include "frames.hpp"
@@ -76,8 +88,12 @@ def frames_prog(request, tmp_path_factory):
     src = d / "frames_test.cpp"
     src.write_text(DRIVER)
     exe = d / "frames_test"
-    subprocess.run(["g++", *CXXFLAGS, f"-DREAL={real}", "-I", str(FRAMES_HPP.parent), str(src), "-o", str(exe)],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        ["g++", *CXXFLAGS, f"-DREAL={real}", "-I", str(FRAMES_HPP.parent), str(src), "-o", str(exe)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
 
     def run(lines: list[str]) -> dict:
         r = subprocess.run([str(exe)], input="\n".join(lines) + "\n", capture_output=True, text=True, check=True)

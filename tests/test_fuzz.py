@@ -4,6 +4,7 @@ ASan + UBSan, double and float. The longer campaign is `make fuzz`.
 
 Needs clang with libFuzzer (Debian: clang libclang-rt-14-dev, installed by .ci/run); skipped with
 the reason otherwise, unless BDQ_REQUIRE_FUZZ=1 (CI), which makes a missing clang a failure."""
+
 from __future__ import annotations
 
 import os
@@ -13,7 +14,7 @@ import pytest
 from tests.fuzz import build as fb
 from tests.fuzz import make_corpus
 
-SHORT_CAMPAIGN_S = 10   # per binary: 4 binaries, 40 s in all
+SHORT_CAMPAIGN_S = 10  # per binary: 4 binaries, 40 s in all
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """The controller on the ground (bdq_input.landed, bdq_output.ground): spool-up, observers reset,
 takeoff ramp, its own land detection, and no false landing in the air. The generated C, driven
 directly with hand-made inputs (no plant), against the config's numbers."""
+
 from __future__ import annotations
 
 import math
@@ -9,8 +10,16 @@ import numpy as np
 import pytest
 
 from codegen import config as config_mod
-from sim.controller import (GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF, LANDED_NO, LANDED_UNKNOWN,
-                            LANDED_YES, Components, Controller)
+from sim.controller import (
+    GROUND_FLYING,
+    GROUND_LANDED,
+    GROUND_TAKEOFF,
+    LANDED_NO,
+    LANDED_UNKNOWN,
+    LANDED_YES,
+    Components,
+    Controller,
+)
 
 CFG = config_mod.load()
 DT = CFG.control.dt_s
@@ -27,14 +36,13 @@ def still(z=0.0, omega=(0.0, 0.0, 0.0)):
 def test_landed_input_spools_up_to_idle_and_resets_the_observers():
     c = Controller()
     n_spool = round(G.spoolup_s / DT)
-    outs = [c.step(**still(omega=(0.2, -0.2, 0.0)), pos_sp_m=(0, 0, 0), landed=LANDED_YES)
-            for _ in range(n_spool + 50)]
+    outs = [c.step(**still(omega=(0.2, -0.2, 0.0)), pos_sp_m=(0, 0, 0), landed=LANDED_YES) for _ in range(n_spool + 50)]
     assert all(o.ground == GROUND_LANDED for o in outs)
     w = np.array([o.motor_cmd_rad_s for o in outs])
     # the speed ramps linearly from 0 to the idle speed over spoolup_s, equal on all four rotors
-    expect = IDLE * np.clip(np.arange(len(outs)) * DT / G.spoolup_s, 0.0, 1.0)   # 0 at arming
+    expect = IDLE * np.clip(np.arange(len(outs)) * DT / G.spoolup_s, 0.0, 1.0)  # 0 at arming
     np.testing.assert_allclose(w, np.repeat(expect[:, None], 4, axis=1), rtol=0, atol=1e-9)
-    assert IDLE > 50.0   # above configs/paper.toml's ESC deadband (sim.plant.esc_deadband_rad_s)
+    assert IDLE > 50.0  # above configs/paper.toml's ESC deadband (sim.plant.esc_deadband_rad_s)
     # a rate the commanded (zero) torque cannot explain would wind the ESO up: reset instead
     assert all(np.all(np.asarray(o.eso_accel_rad_s2) == 0.0) for o in outs)
     assert all(np.all(np.asarray(o.f_xi_N) == 0.0) for o in outs)
@@ -51,7 +59,7 @@ def test_takeoff_ramps_the_collective_from_idle():
     idle_T = Components().wrench([IDLE] * 4)[3]
     ts, T = [], []
     for k in range(round(G.takeoff_ramp_s / DT) + 20):
-        o = c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES)   # the land detector lags
+        o = c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES)  # the land detector lags
         ts.append(o.ground)
         T.append(o.u_request[3])
     assert ts[0] == GROUND_TAKEOFF and ts[-1] == GROUND_FLYING
@@ -61,7 +69,7 @@ def test_takeoff_ramps_the_collective_from_idle():
     # ramp: starts at the idle thrust, grows monotonically, never above the controller's demand
     assert T[0] == pytest.approx(idle_T, rel=0.05)
     assert np.all(np.diff(T[: n_ramp - 1]) > -1e-6)
-    assert T[n_ramp - 2] > WEIGHT      # by the end of the ramp it lifts the vehicle
+    assert T[n_ramp - 2] > WEIGHT  # by the end of the ramp it lifts the vehicle
 
 
 def test_takeoff_called_off_when_the_setpoint_comes_back_down():
@@ -125,11 +133,13 @@ def test_out_of_range_landed_is_unknown(landed):
 
 def test_ground_config_validation():
     doc = config_mod.load_document()
-    for table, field, what in [({"idle_speed_fraction": 0.6}, "idle_speed_fraction", "outside allowed range"),
-                               ({"land_detect_s": -1.0}, "land_detect_s", "outside allowed range"),
-                               ({"bogus": 1.0}, "bogus", "unknown field"),
-                               # idle thrust 1.27 N above 0.05 x weight: the ground would never be found
-                               ({"land_thrust_fraction": 0.05}, "idle_speed_fraction", "idle thrust")]:
+    for table, field, what in [
+        ({"idle_speed_fraction": 0.6}, "idle_speed_fraction", "outside allowed range"),
+        ({"land_detect_s": -1.0}, "land_detect_s", "outside allowed range"),
+        ({"bogus": 1.0}, "bogus", "unknown field"),
+        # idle thrust 1.27 N above 0.05 x weight: the ground would never be found
+        ({"land_thrust_fraction": 0.05}, "idle_speed_fraction", "idle thrust"),
+    ]:
         with pytest.raises(config_mod.ConfigError, match=f"ground.{field}: .*{what}"):
             config_mod.from_dict({**doc, "ground": table})
     bad = {**doc, "rotor": {**doc["rotor"], "thrust_model": "cubic"}}

@@ -5,6 +5,7 @@ a flagged input or fault bit, a safe command (finite, |w| <= w_max, thrust near 
 zero), no flip, and a status that is OK again within a few clean ticks. The limits come from the
 vehicle (codegen/config.py, bdq_common.h); the tests recompute them independently.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,15 +19,21 @@ from sim.controller import Controller
 
 W_MAX = 1750.0
 MG = 2.3 * 9.81
-NOMINAL = dict(dt_s=0.002, q_wxyz=(1.0, 0.0, 0.0, 0.0), omega_rad_s=(0.0, 0.0, 0.0),
-               pos_m=(0.0, 0.0, 1.0), vel_m_s=(0.0, 0.0, 0.0), pos_sp_m=(0.0, 0.0, 1.0))
+NOMINAL = dict(
+    dt_s=0.002,
+    q_wxyz=(1.0, 0.0, 0.0, 0.0),
+    omega_rad_s=(0.0, 0.0, 0.0),
+    pos_m=(0.0, 0.0, 1.0),
+    vel_m_s=(0.0, 0.0, 0.0),
+    pos_sp_m=(0.0, 0.0, 1.0),
+)
 HOVER_SPEED = math.sqrt(MG / 4 / 4.6e-6)
-RECOVER_TICKS = 20   # bound on clean ticks to OK after any finding (position tick every 10)
+RECOVER_TICKS = 20  # bound on clean ticks to OK after any finding (position tick every 10)
 
 
 def _ctl(precision="double") -> Controller:
     c = Controller(precision)
-    c.params.force_eso_bandwidth_rad_s = 0.0   # frozen inputs: see test_controller_inputs
+    c.params.force_eso_bandwidth_rad_s = 0.0  # frozen inputs: see test_controller_inputs
     for _ in range(50):
         c.step(**NOMINAL)
     return c
@@ -36,7 +43,7 @@ def _safe(out, *, thrust=True):
     w = np.asarray(out.motor_cmd_rad_s)
     assert np.all(np.isfinite(w)) and np.all(np.abs(w) <= W_MAX), w
     assert np.all(np.isfinite(out.u_applied))
-    if thrust:   # never a zero-thrust command: near the hover collective
+    if thrust:  # never a zero-thrust command: near the hover collective
         assert 0.5 * MG < out.u_applied[3] < 1.5 * MG, out.u_applied
     assert out.flip == 0, "uncommanded flip"
     # the status and the bits agree: OK exactly when nothing was flagged
@@ -69,24 +76,35 @@ PREC = ["double", "float"]
 def test_limits_are_derived_from_the_vehicle(cfg):
     lib = Controller().lib
     # tilt acceleration: two rotors per side, c_t w_max^2 each way, arm 0.1485 m, I_xx 0.083
-    h = 2 * 4.6e-6 * 1750.0 ** 2
-    assert lib.BDQ_ANG_ACCEL_MAX_RAD_S2 == pytest.approx(2 * 0.14849242404917498 * h / 0.083, rel=1e-12)
+    h = 2 * 4.6e-6 * 1750.0**2
+    assert pytest.approx(2 * 0.14849242404917498 * h / 0.083, rel=1e-12) == lib.BDQ_ANG_ACCEL_MAX_RAD_S2
     # 10 N s at the motor radius 0.21 m about I_min = 0.083
-    assert lib.BDQ_GYRO_STEP_MAX_RAD_S == pytest.approx(10.0 * 0.21 / 0.083, rel=1e-9)
-    assert lib.BDQ_MOTOR_SPEED_PLAUSIBLE_RAD_S == pytest.approx(1.2 * 1750.0)
-    assert lib.BDQ_GYRO_RANGE_RAD_S == pytest.approx(math.radians(2000.0), rel=1e-3)
+    assert pytest.approx(10.0 * 0.21 / 0.083, rel=1e-9) == lib.BDQ_GYRO_STEP_MAX_RAD_S
+    assert pytest.approx(1.2 * 1750.0) == lib.BDQ_MOTOR_SPEED_PLAUSIBLE_RAD_S
+    assert pytest.approx(math.radians(2000.0), rel=1e-3) == lib.BDQ_GYRO_RANGE_RAD_S
 
 
 @pytest.mark.parametrize("precision", PREC)
-@pytest.mark.parametrize("omega", [(40.0, 0, 0), (0, -40.0, 0), (1e200, 0, 0), (1e200, -1e197, 0),
-                                   (1e38, 1e38, 0), (1e154, 0, 0), (1e15, 0, 0), (30.0, 0, 0)])
+@pytest.mark.parametrize(
+    "omega",
+    [
+        (40.0, 0, 0),
+        (0, -40.0, 0),
+        (1e200, 0, 0),
+        (1e200, -1e197, 0),
+        (1e38, 1e38, 0),
+        (1e154, 0, 0),
+        (1e15, 0, 0),
+        (30.0, 0, 0),
+    ],
+)
 def test_implausible_gyro_sample_is_flagged_not_flown(precision, omega):
     c = _ctl(precision)
     if precision == "float" and max(abs(x) for x in omega) > 3e38:
         omega = tuple(3e38 if x > 3e38 else x for x in omega)
     held = c.step(**NOMINAL).motor_cmd_rad_s
     out = c.step(**dict(NOMINAL, omega_rad_s=omega))
-    assert out.bad_input & BAD["gyro"] and out.status == 2      # failsafe: last command held
+    assert out.bad_input & BAD["gyro"] and out.status == 2  # failsafe: last command held
     assert np.array_equal(out.motor_cmd_rad_s, held)
     _safe(out)
     assert _ticks_to_ok(c) == 1
@@ -115,11 +133,11 @@ def test_implausible_motor_speed_is_flagged_and_not_used(precision, speed):
     c = _ctl(precision)
     if precision == "float":
         speed = float(np.clip(speed, -3e38, 3e38))
-    for _ in range(5):   # even held for several ticks
+    for _ in range(5):  # even held for several ticks
         out = c.step(**dict(NOMINAL, motor_speed_rad_s=(speed, HOVER_SPEED, HOVER_SPEED, HOVER_SPEED)))
         assert out.bad_input & BAD["motor_speed"] and out.status == 1
         _safe(out)
-        assert np.all(np.abs(out.eso_accel_rad_s2) < 1.0)      # the lag model fed the ESO
+        assert np.all(np.abs(out.eso_accel_rad_s2) < 1.0)  # the lag model fed the ESO
     assert _ticks_to_ok(c) == 1
     # a plausible measured speed (within 1.2 w_max) is used
     out = c.step(**dict(NOMINAL, motor_speed_rad_s=(HOVER_SPEED,) * 4))
@@ -129,7 +147,7 @@ def test_implausible_motor_speed_is_flagged_and_not_used(precision, speed):
 @pytest.mark.parametrize("precision", PREC)
 def test_pose_jump_is_flagged_unless_it_persists(precision):
     c = _ctl(precision)
-    out = c.step(**dict(NOMINAL, pos_m=(0.0, 0.0, 30.0)))   # 29 m in 2 ms
+    out = c.step(**dict(NOMINAL, pos_m=(0.0, 0.0, 30.0)))  # 29 m in 2 ms
     assert out.bad_input & BAD["position"] and out.status == 1
     _safe(out)
     assert _ticks_to_ok(c) == 1
@@ -149,15 +167,28 @@ def test_pose_jump_is_flagged_unless_it_persists(precision):
 
 
 @pytest.mark.parametrize("precision", PREC)
-@pytest.mark.parametrize("sp", [dict(pos_sp_m=(0, 0, 1e305)), dict(pos_sp_m=(0, 0, 1e37)),
-                                dict(pos_sp_m=(1001.0, 0, 1)), dict(vel_sp_m_s=(0, 0, 51.0)),
-                                dict(yaw_sp_rad=1e30)])
+@pytest.mark.parametrize(
+    "sp",
+    [
+        dict(pos_sp_m=(0, 0, 1e305)),
+        dict(pos_sp_m=(0, 0, 1e37)),
+        dict(pos_sp_m=(1001.0, 0, 1)),
+        dict(vel_sp_m_s=(0, 0, 51.0)),
+        dict(yaw_sp_rad=1e30),
+    ],
+)
 def test_setpoint_outside_the_flight_box_is_held(precision, sp):
     c = _ctl(precision)
     if precision == "float":
-        sp = {k: (tuple(float(np.clip(x, -3e38, 3e38)) for x in v) if isinstance(v, tuple)
-                  else float(np.clip(v, -3e38, 3e38))) for k, v in sp.items()}
-    for k in range(40):   # across several position ticks: the held setpoint flies, not zero thrust
+        sp = {
+            k: (
+                tuple(float(np.clip(x, -3e38, 3e38)) for x in v)
+                if isinstance(v, tuple)
+                else float(np.clip(v, -3e38, 3e38))
+            )
+            for k, v in sp.items()
+        }
+    for k in range(40):  # across several position ticks: the held setpoint flies, not zero thrust
         out = c.step(**dict(NOMINAL, **sp))
         assert out.bad_input == BAD["setpoint"] and out.status == 1
         _safe(out)
@@ -170,9 +201,9 @@ def test_bad_flip_axis_does_not_poison_later_ticks_nor_the_position_setpoint(pre
     c = _ctl(precision)
     out = c.step(**dict(NOMINAL, pos_sp_m=(0.0, 0.0, 1.5), flip_axis=(math.nan, 0.0), mode_request=1))
     assert out.bad_input == BAD["setpoint"] and out.flip == 0 and c.c.sw.mode == 0
-    assert c.c.sp.pos_m[2] == pytest.approx(1.5)            # the position part was taken
+    assert c.c.sp.pos_m[2] == pytest.approx(1.5)  # the position part was taken
     out = c.step(**dict(NOMINAL, pos_sp_m=(0.0, 0.0, 1.5)))
-    assert out.bad_input == 0 and out.status == 0           # the next tick is clean
+    assert out.bad_input == 0 and out.status == 0  # the next tick is clean
     for axis, req in (((1e300, 0.0), 1), ((0.0, 0.0), 5)):
         out = c.step(**dict(NOMINAL, flip_axis=axis, mode_request=req))
         assert out.bad_input == BAD["setpoint"] and out.flip == 0
@@ -210,7 +241,7 @@ def test_poisoned_force_eso_is_restarted(precision):
     for _ in range(50):
         c.step(**NOMINAL)
     c.c.force_eso.f_hat_N[2] = math.nan
-    outs = [c.step(**NOMINAL) for _ in range(10)]   # one position tick among them
+    outs = [c.step(**NOMINAL) for _ in range(10)]  # one position tick among them
     assert any(o.fault & FAULT["force_eso"] for o in outs)
     for o in outs:
         _safe(o)
@@ -232,14 +263,14 @@ def test_gyroscopic_overflow_no_longer_poisons_the_eso(precision):
 @pytest.mark.parametrize("precision", PREC)
 def test_position_qp_failure_flies_the_hover_force(precision):
     c = _ctl(precision)
-    c.c.pos.lb[0] = math.nan          # the next position solve gets BAD_INPUT
+    c.c.pos.lb[0] = math.nan  # the next position solve gets BAD_INPUT
     outs = [c.step(**NOMINAL) for _ in range(10)]
     bad = [o for o in outs if o.fault & FAULT["pos_qp"]]
     assert bad and all(o.status == 1 for o in bad)
     for o in bad:
         _safe(o)
-        assert o.u_tran_N[2] == pytest.approx(MG, rel=1e-6)   # hover force, never zero
-    assert _ticks_to_ok(c) <= 11       # the next position tick solves again
+        assert o.u_tran_N[2] == pytest.approx(MG, rel=1e-6)  # hover force, never zero
+    assert _ticks_to_ok(c) <= 11  # the next position tick solves again
 
 
 @pytest.mark.parametrize("precision", PREC)
@@ -258,7 +289,7 @@ def test_attitude_qp_failure_keeps_the_last_good_torque(precision):
     c.c.lkt = bad_lkt
     out = c.step(**tilted)
     assert out.att_qp_status == 3 and out.fault & FAULT["att_qp"] and out.status == 1
-    assert out.u_request[:2] == pytest.approx(good.u_request[:2], rel=1e-5)   # last good torque
+    assert out.u_request[:2] == pytest.approx(good.u_request[:2], rel=1e-5)  # last good torque
     _safe(out)
     c.c.lkt = keep
     assert _ticks_to_ok(c) <= 2
@@ -268,27 +299,29 @@ def test_attitude_qp_failure_keeps_the_last_good_torque(precision):
 @pytest.mark.parametrize("problem", ["att", "pos"])
 def test_qp_rejects_non_finite_iterates(precision, problem):
     from sim.controller import Components
+
     C = Components(precision)
     n = C.dims[problem][3]
     big = 1.7e308 if precision == "double" else 3.4e38
     rng = np.random.default_rng(5)
     statuses = []
-    for _ in range(50):   # g near the largest finite number: H z + g overflows to inf - inf = NaN
+    for _ in range(50):  # g near the largest finite number: H z + g overflows to inf - inf = NaN
         A = rng.standard_normal((n, n))
         H = A @ A.T / n + 1e-3 * np.eye(n)
         g = rng.choice([-big, big], n) * rng.uniform(0.5, 1.0, n)
         st, z, _, _ = C.qp_solve(problem, H, g, -np.full(n, big), np.full(n, big))
         assert np.all(np.isfinite(z)), st
         statuses.append(st)
-    assert statuses.count(3) >= 45, statuses   # BAD_INPUT, not OPTIMAL with NaN
+    assert statuses.count(3) >= 45, statuses  # BAD_INPUT, not OPTIMAL with NaN
     st, z, _, _ = C.qp_solve(problem, 2.0 * np.eye(n), -np.ones(n), -np.ones(n), np.ones(n))
-    assert st == 0 and np.allclose(z, 0.5, atol=1e-6)   # an ordinary problem still solves
+    assert st == 0 and np.allclose(z, 0.5, atol=1e-6)  # an ordinary problem still solves
 
 
 # ------------------------------------------------------------------ 4. gains x steps, parameters
 @pytest.mark.parametrize("precision", PREC)
 def test_eso_is_stable_for_every_accepted_dt(precision):
     from sim.controller import Components
+
     C = Components(precision)
     # forward Euler with l dt clamped to 0.25: bounded for any l and dt (unclamped, l dt > 2 diverges)
     for l in (30.0, 600.0, 2000.0):
@@ -300,11 +333,19 @@ def test_eso_is_stable_for_every_accepted_dt(precision):
 
 
 @pytest.mark.parametrize("precision", PREC)
-@pytest.mark.parametrize("field, value, clamped", [
-    ("eso_bandwidth_rad_s", 600.0, 125.0), ("eso_bandwidth_rad_s", 5000.0, 125.0),
-    ("eso_bandwidth_rad_s", math.nan, 30.0), ("eso_bandwidth_rad_s", -30.0, 0.1),
-    ("force_eso_bandwidth_rad_s", 50.0, 12.5), ("force_eso_bandwidth_rad_s", math.nan, 4.0),
-    ("yaw_kp_1_s2", math.nan, 16.0), ("yaw_kd_1_s", -30.0, 0.0)])
+@pytest.mark.parametrize(
+    "field, value, clamped",
+    [
+        ("eso_bandwidth_rad_s", 600.0, 125.0),
+        ("eso_bandwidth_rad_s", 5000.0, 125.0),
+        ("eso_bandwidth_rad_s", math.nan, 30.0),
+        ("eso_bandwidth_rad_s", -30.0, 0.1),
+        ("force_eso_bandwidth_rad_s", 50.0, 12.5),
+        ("force_eso_bandwidth_rad_s", math.nan, 4.0),
+        ("yaw_kp_1_s2", math.nan, 16.0),
+        ("yaw_kd_1_s", -30.0, 0.0),
+    ],
+)
 def test_params_are_clamped_and_reported(precision, field, value, clamped):
     c = _ctl(precision)
     setattr(c.params, field, value)
@@ -318,7 +359,7 @@ def test_params_are_clamped_and_reported(precision, field, value, clamped):
 @pytest.mark.parametrize("precision", PREC)
 def test_switching_params_are_clamped(precision):
     c = _ctl(precision)
-    c.params.switching.eso_threshold_rad_s2 = -30.0     # would flip on any estimate
+    c.params.switching.eso_threshold_rad_s2 = -30.0  # would flip on any estimate
     c.params.switching.motor_speed_fraction = math.nan
     c.params.switching.lockout_s = 5000.0
     out = c.step(**NOMINAL)
@@ -335,7 +376,7 @@ def test_long_external_position_period_does_not_destabilise_the_force_eso(precis
     for _ in range(20):
         c.step(**NOMINAL)
     c.lib.bdq_controller_position_update(c.c, c._in)
-    for gap_ticks in (150, 500, 5000):          # 0.3 s, 1 s, 10 s without a position tick
+    for gap_ticks in (150, 500, 5000):  # 0.3 s, 1 s, 10 s without a position tick
         for _ in range(gap_ticks):
             out = c.step(**NOMINAL)
         assert c.c.since_pos_s == pytest.approx(gap_ticks * 0.002, rel=1e-2)
@@ -349,21 +390,28 @@ def test_long_external_position_period_does_not_destabilise_the_force_eso(precis
 
 def test_set_lkt_rejects_bad_tables(C):
     from sim.controller import Controller as Ctl
+
     c = Ctl()
     st, _, t = C.lkt_generate(34.0, 0.002, 0.002)
     assert st == 0
-    c.set_lkt(t)                                      # a good one is taken
-    for k, field, v in ((5, "tilt_rad", math.nan), (5, "rate_rad_s", math.nan), (5, "sin_tilt", math.inf),
-                        (3, "tilt_rad", 3.5), (7, "rate_rad_s", 20.0), (8, "tilt_rad", 3.0)):
+    c.set_lkt(t)  # a good one is taken
+    for k, field, v in (
+        (5, "tilt_rad", math.nan),
+        (5, "rate_rad_s", math.nan),
+        (5, "sin_tilt", math.inf),
+        (3, "tilt_rad", 3.5),
+        (7, "rate_rad_s", 20.0),
+        (8, "tilt_rad", 3.0),
+    ):
         st, _, t = C.lkt_generate(34.0, 0.002, 0.002)
         getattr(t, field)[k] = v
         with pytest.raises(ValueError):
             c.set_lkt(t)
-    st, _, t = C.lkt_generate(8000.0, 0.002, 0.002)    # peaks at 158 rad/s: beyond half the gyro range
+    st, _, t = C.lkt_generate(8000.0, 0.002, 0.002)  # peaks at 158 rad/s: beyond half the gyro range
     assert st == 0
     with pytest.raises(ValueError):
         c.set_lkt(t)
-    st, _, t = C.lkt_generate(34.0, 0.002, 0.001)     # a valid table of another step
+    st, _, t = C.lkt_generate(34.0, 0.002, 0.001)  # a valid table of another step
     assert st == 0
     with pytest.raises(ValueError):
         c.set_lkt(t)
@@ -371,10 +419,16 @@ def test_set_lkt_rejects_bad_tables(C):
 
 def test_lkt_generate_rejects_steps_outside_the_validated_range(C, cfg):
     _, _, t = C.lkt_generate(cfg.lkt.r_rad_s2, cfg.lkt.h0_s, cfg.lkt.step_s)
-    for r, h0, step in ((34.0, 0.5, 0.5), (34.0, 0.03, 0.021), (34.0, 0.002, 1e-6), (1e5, 0.002, 0.002),
-                        (0.01, 0.002, 0.002), (34.0, 2.0, 0.002)):
+    for r, h0, step in (
+        (34.0, 0.5, 0.5),
+        (34.0, 0.03, 0.021),
+        (34.0, 0.002, 1e-6),
+        (1e5, 0.002, 0.002),
+        (0.01, 0.002, 0.002),
+        (34.0, 2.0, 0.002),
+    ):
         assert C.lib.bdq_lkt_generate(t, r, h0, step) != 0, (r, h0, step)
-    assert C.lib.bdq_lkt_generate(t, 34.0, 0.02, 0.02) == 0   # the range's edge
+    assert C.lib.bdq_lkt_generate(t, 34.0, 0.02, 0.02) == 0  # the range's edge
 
 
 # ------------------------------------------------------------------ closed loop
@@ -382,11 +436,16 @@ def test_closed_loop_spikes_do_not_flip_or_crash(monkeypatch):
     """Hover in the simulation with the issue's inputs injected for one tick each."""
     from sim import controller as ctl_mod
     from sim import run as R
+
     orig = ctl_mod.Controller.step
-    events = {300: dict(omega_rad_s=(40.0, 0.0, 0.0)), 400: dict(omega_rad_s=(1e200, -1e197, 0.0)),
-              500: dict(motor_speed_rad_s=(6000.0, 1000.0, 1000.0, 1000.0)),
-              600: dict(motor_speed_rad_s=(1e300,) * 4), 700: dict(pos_sp_m=(0.0, 0.0, 1e305)),
-              800: dict(flip_axis=(math.nan, 0.0), mode_request=1)}
+    events = {
+        300: dict(omega_rad_s=(40.0, 0.0, 0.0)),
+        400: dict(omega_rad_s=(1e200, -1e197, 0.0)),
+        500: dict(motor_speed_rad_s=(6000.0, 1000.0, 1000.0, 1000.0)),
+        600: dict(motor_speed_rad_s=(1e300,) * 4),
+        700: dict(pos_sp_m=(0.0, 0.0, 1e305)),
+        800: dict(flip_axis=(math.nan, 0.0), mode_request=1),
+    }
     seen = {"n": 0, "status": []}
 
     def step(self, **kw):
@@ -400,7 +459,7 @@ def test_closed_loop_spikes_do_not_flip_or_crash(monkeypatch):
     monkeypatch.setattr(ctl_mod.Controller, "step", step)
     res = R.run("hover", "proposed", duration_s=2.5)
     assert res.metrics["crashed"] is False
-    assert not any(f for *_, f in seen["status"])                      # no flip at all
+    assert not any(f for *_, f in seen["status"])  # no flip at all
     flagged = {k for k, st, b, f, _ in seen["status"] if b or f}
     assert set(events) <= flagged
     # OK again right after each event (the startup ticks before the first gyro sample aside)

@@ -1,5 +1,6 @@
 """The codebase's shape: data flows one way (config -> codegen -> generated C -> cffi | firmware
 shim -> sim -> sweeps/bench), read from the import statements of every module."""
+
 from __future__ import annotations
 
 import ast

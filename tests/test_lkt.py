@@ -1,4 +1,5 @@
 """fhan, Algorithm 2 and the LKT: C vs the Python codegen implementation, and the paper's numbers."""
+
 from __future__ import annotations
 
 import math
@@ -61,8 +62,7 @@ def test_runtime_generation_new_parameters(C):
 
 def test_runtime_generation_rejects_bad_input_and_keeps_table(C, cfg):
     _, before, t = C.lkt_generate(cfg.lkt.r_rad_s2, cfg.lkt.h0_s, cfg.lkt.step_s)
-    for r, h0, step in ((0.01, 0.002, 0.002), (float("nan"), 0.002, 0.002), (30.0, 0.001, 0.002),
-                        (-1.0, 0.002, 0.002)):
+    for r, h0, step in ((0.01, 0.002, 0.002), (float("nan"), 0.002, 0.002), (30.0, 0.001, 0.002), (-1.0, 0.002, 0.002)):
         assert C.lib.bdq_lkt_generate(t, r, h0, step) != 0
         assert t.n == before["n"] and t.tilt_rad[5] == before["tilt"][5]
 

@@ -6,6 +6,7 @@
 (c) the float build compiles under -Wdouble-promotion (and a promotion is an error);
 (d) everything is skipped, with the reason, where the cross toolchain/qemu is missing.
 """
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,11 @@ from firmware_shim.m7 import harness as h  # noqa: E402
 _missing = h.toolchain_missing_reason()
 if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":  # set by .ci/run
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the M7 harness cannot run: {_missing}")
-pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
-              pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
+pytestmark = [
+    pytest.mark.toolchain,
+    pytest.mark.slow,
+    pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}"),
+]
 
 N_CHOL = 20
 DESIGN_CHOL_REF = 10_257  # docs/design.md §9, 20x20 double Cholesky on the emulated M7
@@ -126,8 +130,11 @@ def test_asm_loop_count_is_exact(loop_run, capsys):
     assert sorted(checked) == [1, 10, 500, 1000, 2000, 65535]
     assert c["outer"][0] > c["inner"][0]
     assert c["asm2000"][0] - c["asm1000"][0] == 2 * 1000
-    _say(capsys, f"asm loop: counts = disassembly (1+2N, N=1..65535) exactly; empty pair 0 "
-                 f"(fixed overhead {loop_run.overhead} subtracted); {loop_run.run_seconds:.2f} s in qemu")
+    _say(
+        capsys,
+        f"asm loop: counts = disassembly (1+2N, N=1..65535) exactly; empty pair 0 "
+        f"(fixed overhead {loop_run.overhead} subtracted); {loop_run.run_seconds:.2f} s in qemu",
+    )
 
 
 def _loop_body_length(elf: Path, func: str) -> int:
@@ -165,7 +172,7 @@ def test_counts_are_repeatable_across_runs(loop_run):
 def test_count_past_the_fine_timer_wrap_is_exact():
     """TIMER0 wraps after 2^32 ticks = 167.7 M instructions; the /256 dual timer counts
     the wraps. 85.2 M iterations of a 2-instruction loop: 170.4 M (+2) instructions."""
-    src = r'''
+    src = r"""
 #include "bdq_m7.h"
 int main(void)
 {
@@ -173,7 +180,7 @@ int main(void)
                                           "1: subs r0, r0, #1\n bne 1b" ::: "r0", "cc"));
     return 0;
 }
-'''
+"""
     r = h.run_counted([], driver_c=src)
     n = 1300 << 16
     assert r.count("long") == 2 + 2 * n
@@ -266,16 +273,15 @@ def _chol_project(tmp: Path, precision: str) -> Path:
     (d / "chol.h").write_text(CHOL_H)
     (d / "chol.c").write_text(CHOL_C)
     (d / "chol_input.h").write_text(
-        "static const bdq_test_real chol_input[CHOL_N * CHOL_N] = {\n"
-        + ",\n".join(vals) + "\n};\n")
+        "static const bdq_test_real chol_input[CHOL_N * CHOL_N] = {\n" + ",\n".join(vals) + "\n};\n"
+    )
     (d / "driver.c").write_text(CHOL_DRIVER)
     return d
 
 
 def _chol_runs(tmp: Path, precision: str) -> tuple[h.M7Result, h.HostResult]:
     d = _chol_project(tmp, precision)
-    args = dict(c_sources=[d / "chol.c"], include_dirs=[d], driver_c=d / "driver.c",
-                precision=precision)
+    args = dict(c_sources=[d / "chol.c"], include_dirs=[d], driver_c=d / "driver.c", precision=precision)
     return h.run_counted(**args), h.run_host(**args)
 
 
@@ -303,8 +309,11 @@ def test_cholesky_double_bit_identical_to_host(chol_double, capsys):
     counts = m7.counts["chol"]
     assert len(counts) == 3 and len(set(counts)) == 1, counts  # deterministic per call
     assert 0.5 * DESIGN_CHOL_REF < counts[0] < 2 * DESIGN_CHOL_REF, counts
-    _say(capsys, f"20x20 Cholesky double: {counts[0]} instructions per call "
-                 f"(DESIGN ref {DESIGN_CHOL_REF}); L bit-identical to host; text {m7.sizes['text']} B")
+    _say(
+        capsys,
+        f"20x20 Cholesky double: {counts[0]} instructions per call "
+        f"(DESIGN ref {DESIGN_CHOL_REF}); L bit-identical to host; text {m7.sizes['text']} B",
+    )
 
 
 # ---------------------------------------------------------------- (c) float
@@ -336,7 +345,7 @@ def test_nonzero_exit_status_raises():
 
 
 def test_fault_is_reported_and_raises():
-    src = "int main(void) { __asm__ volatile(\"udf #0\"); return 0; }\n"
+    src = 'int main(void) { __asm__ volatile("udf #0"); return 0; }\n'
     with pytest.raises(h.M7HarnessError, match=r"@@bdq_fault exception=3 pc="):
         h.run_counted([], driver_c=src)
 
@@ -362,6 +371,7 @@ def test_unicorn_counts_agree_with_qemu(loop_run, chol_double):
     """Optional: the same ELFs in unicorn, counting every instruction with a code hook."""
     pytest.importorskip("unicorn")
     from firmware_shim.m7 import crosscheck_unicorn as cu
+
     for r in (loop_run, chol_double[0]):
         u = cu.run(r.elf)
         assert u.exit_status == 0

@@ -1,4 +1,5 @@
 """MAVLink 2 tlog and live stream, read back with pymavlink's own parser (loopback only)."""
+
 import math
 import socket
 import struct
@@ -12,11 +13,11 @@ from sim import mavlink_io  # sets MAVLINK20=1 before pymavlink is imported
 from sim.flightlog import FlightLog
 from sim.mavlink_io import MavlinkStreamer, write_tlog
 
-from pymavlink import mavutil  # noqa: E402  (after sim.mavlink_io on purpose)
+# isort: split
+from pymavlink import mavutil  # after sim.mavlink_io on purpose: MAVLINK20 must be set first
 
 S = math.sqrt(0.5)
-EXPECTED = {"HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS",
-            "NAMED_VALUE_FLOAT"}
+EXPECTED = {"HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS", "NAMED_VALUE_FLOAT"}
 
 
 def hand_log(duration_s=2.0, dt=0.002):
@@ -60,7 +61,7 @@ def test_tlog_messages_and_values(tmp_path):
     by = defaultdict(list)
     for m in msgs:
         by[m.get_type()].append(m)
-    assert EXPECTED <= set(by)
+    assert set(by) >= EXPECTED
     cnt = Counter(m.get_type() for m in msgs)
     assert cnt["HEARTBEAT"] == 2  # 1 Hz over 2 s
     assert cnt["ATTITUDE_QUATERNION"] == 100 and cnt["LOCAL_POSITION_NED"] == 100  # 50 Hz
@@ -124,8 +125,7 @@ def test_streamer_realtime_pacing_with_fake_clock():
         now[0] += dt
 
     port = _free_udp_port()
-    st = MavlinkStreamer(f"udpout:127.0.0.1:{port}", realtime=True,
-                         clock=lambda: now[0], sleep=sleep)
+    st = MavlinkStreamer(f"udpout:127.0.0.1:{port}", realtime=True, clock=lambda: now[0], sleep=sleep)
     try:
         log = hand_log(0.1)
         for r in log.data[:10]:
@@ -154,21 +154,20 @@ def test_loopback_stream_received(tmp_path):
                 if m is None:
                     break
                 seen[m.get_type()].append(m)
-            if EXPECTED <= set(seen) or time.monotonic() > deadline:
+            if set(seen) >= EXPECTED or time.monotonic() > deadline:
                 break
         end = time.monotonic() + 1.0
-        while not EXPECTED <= set(seen) and time.monotonic() < end:
+        while not set(seen) >= EXPECTED and time.monotonic() < end:
             m = listener.recv_match(blocking=True, timeout=0.1)
             if m is not None:
                 seen[m.get_type()].append(m)
     finally:
         st.close()
         listener.close()
-    assert EXPECTED <= set(seen), set(seen)
+    assert set(seen) >= EXPECTED, set(seen)
     lp = seen["LOCAL_POSITION_NED"][0]
     assert (lp.x, lp.y, lp.z) == pytest.approx((2.0, 1.0, -3.0))
-    assert any(m.name == "eso" and m.value == pytest.approx(50.0)
-               for m in seen["NAMED_VALUE_FLOAT"])
+    assert any(m.name == "eso" and m.value == pytest.approx(50.0) for m in seen["NAMED_VALUE_FLOAT"])
     # the optional live tlog is readable too
     types = {m.get_type() for m in read_all(mavutil.mavlink_connection(str(tmp_path / "live.tlog")))}
     assert {"HEARTBEAT", "ATTITUDE_QUATERNION"} <= types

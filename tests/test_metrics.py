@@ -1,19 +1,21 @@
 """compute_metrics on hand-made logs whose answers are known by construction."""
+
 import json
 import math
 
 import numpy as np
 import pytest
 
-from sim.flightlog import FlipEvent, FlightLog, synthetic_flip_log
+from sim.flightlog import FlightLog, FlipEvent, synthetic_flip_log
 from sim.metrics import compute_metrics, count_sign_changes, elevation_rad, tilt_error_rad
 
 DT = 0.002
 TICK = DT + 1e-9
 
 
-def make_log(t, *, phi=None, axis=(1.0, 0.0, 0.0), pz=None, omega=None, motors=None,
-             mode=None, eso=None, flips=(), onset=None):
+def make_log(
+    t, *, phi=None, axis=(1.0, 0.0, 0.0), pz=None, omega=None, motors=None, mode=None, eso=None, flips=(), onset=None
+):
     """phi: rotation angle about a fixed horizontal world axis (0 = upright, pi = inverted)."""
     n = len(t)
     phi = np.zeros(n) if phi is None else np.asarray(phi, float)
@@ -83,13 +85,17 @@ def test_flip_overshoot_both_directions_on_a_skew_axis(through):
         phi += ramp(t, 3.0, 4.0, 0.0, 1.03 * math.pi) + ramp(t, 4.0, 4.3, 0, -0.03 * math.pi)
     mode = ((t >= 1.0) & (t < 3.0)).astype(int)
     yaw = math.radians(30)
-    log = make_log(t, phi=phi, axis=(math.cos(yaw), math.sin(yaw), 0.0), mode=mode,
-                   flips=[FlipEvent(1.0, "command"), FlipEvent(3.0, "command")])
+    log = make_log(
+        t,
+        phi=phi,
+        axis=(math.cos(yaw), math.sin(yaw), 0.0),
+        mode=mode,
+        flips=[FlipEvent(1.0, "command"), FlipEvent(3.0, "command")],
+    )
     m = compute_metrics(log)
     assert m["flip_overshoot_pct"] == [pytest.approx(4.0, abs=1e-6), pytest.approx(3.0, abs=1e-6)]
     # first: progress 0.9 pi at 0.9/1.04 of the ramp; second: 0.9/1.03
-    assert m["flip_rise_90_s"] == [pytest.approx(0.9 / 1.04, abs=1e-9),
-                                   pytest.approx(0.9 / 1.03, abs=1e-9)]
+    assert m["flip_rise_90_s"] == [pytest.approx(0.9 / 1.04, abs=1e-9), pytest.approx(0.9 / 1.03, abs=1e-9)]
     assert m["final_mode"] == "normal"
     assert m["max_tilt_error_deg"] == pytest.approx(180.0, abs=0.5)
 
@@ -104,8 +110,7 @@ def test_flip_rise_on_a_curved_profile():
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if smoother(mid) < 0.9 else (lo, mid)
     expect = 0.6 * lo  # ~0.452 s
-    log = synthetic_flip_log((1.0, 3.0), duration_s=5.0, flip_duration_s=0.6,
-                             altitude_drop_m=0.6)
+    log = synthetic_flip_log((1.0, 3.0), duration_s=5.0, flip_duration_s=0.6, altitude_drop_m=0.6)
     m = compute_metrics(log)
     assert m["flip_rise_90_s"] == [pytest.approx(expect, abs=2e-5)] * 2
     assert m["flip_overshoot_pct"] == [pytest.approx(0.0, abs=1e-9)] * 2
@@ -134,11 +139,15 @@ def test_altitude_drop_per_flip_uses_its_own_window():
     bump2 = np.maximum(0.0, 1 - np.abs(t - 3.5) / 0.3)
     pz = 3.0 - 0.45 * bump1 - 0.6 * bump2
     phi = ramp(t, 1.0, 1.6, 0, math.pi) + ramp(t, 3.0, 3.6, 0, -math.pi)
-    log = make_log(t, phi=phi, pz=pz, mode=((t >= 1.0) & (t < 3.0)).astype(int),
-                   flips=[FlipEvent(1.0, "command"), FlipEvent(3.0, "command")])
+    log = make_log(
+        t,
+        phi=phi,
+        pz=pz,
+        mode=((t >= 1.0) & (t < 3.0)).astype(int),
+        flips=[FlipEvent(1.0, "command"), FlipEvent(3.0, "command")],
+    )
     m = compute_metrics(log)
-    assert m["altitude_drop_per_flip_m"] == [pytest.approx(0.45, abs=1e-12),
-                                             pytest.approx(0.6, abs=1e-12)]
+    assert m["altitude_drop_per_flip_m"] == [pytest.approx(0.45, abs=1e-12), pytest.approx(0.6, abs=1e-12)]
     # a disturbance flip is an event, but gets no rise/overshoot/drop entries
     log2 = FlightLog(log.data, flips=log.flips + (FlipEvent(5.0, "disturbance"),))
     m2 = compute_metrics(log2)
@@ -209,8 +218,7 @@ def test_compliant_flip_recovers_inverted():
     w = np.zeros((len(t), 3))
     w[(t >= 1.05) & (t < 1.65), 0] = math.pi / 0.6
     mode = (t >= 1.05).astype(int)
-    log = make_log(t, phi=phi, omega=w, mode=mode, onset=1.0,
-                   flips=[FlipEvent(1.05, "disturbance")])
+    log = make_log(t, phi=phi, omega=w, mode=mode, onset=1.0, flips=[FlipEvent(1.05, "disturbance")])
     m = compute_metrics(log)
     assert m["recovered"] is True
     assert abs(m["recovery_time_s"] - 0.65) <= TICK
@@ -252,14 +260,12 @@ def test_eso_peak_uses_xy_norm_after_onset():
 def test_motor_reversals_and_extremes():
     t = grid(0.02)  # 11 ticks
     m1 = np.array([500, 5, 500, -500, -3, -500, 500, 500, 500, 500, 500], float)
-    motors = np.column_stack([m1, np.full(11, 800.0), np.full(11, -1700.0),
-                              np.array([10, -10] * 5 + [0], float)])
+    motors = np.column_stack([m1, np.full(11, 800.0), np.full(11, -1700.0), np.array([10, -10] * 5 + [0], float)])
     m = compute_metrics(make_log(t, motors=motors))
     assert m["motor_reversals"] == 2
     assert m["motor_reversals_per_motor"] == [2, 0, 0, 0]
     assert m["min_motor_speed_rad_s"] == -1700.0 and m["max_motor_speed_rad_s"] == 800.0
-    assert compute_metrics(make_log(t, motors=motors), motor_deadband_rad_s=5.0)[
-        "motor_reversals"] == 2 + 9
+    assert compute_metrics(make_log(t, motors=motors), motor_deadband_rad_s=5.0)["motor_reversals"] == 2 + 9
 
 
 def test_crash_detection():

@@ -1,5 +1,6 @@
 """Both MPCs, as generated C, vs CasADi's qrqp on the multiple-shooting OCP and vs DAQP on the
 condensed QP, on random parameter sets with many active bounds; condensing vs CasADi."""
+
 from __future__ import annotations
 
 import daqp
@@ -18,10 +19,11 @@ def _att_params(C, rng):
     nx, nu, N, nz, nth, nP = C.dims["att"]
     s = rng.standard_normal(3)
     s /= np.linalg.norm(s)
-    if rng.random() < 0.3:          # near the antipode: flips
-        s = np.array([*rng.normal(0, 0.05, 2), -1.0]); s /= np.linalg.norm(s)
+    if rng.random() < 0.3:  # near the antipode: flips
+        s = np.array([*rng.normal(0, 0.05, 2), -1.0])
+        s /= np.linalg.norm(s)
     _, rs, rw, _ = C.lkt_segment(s, [0.0, 1.0], N + 1, C.lib.BDQ_ATT_LKT_STRIDE)
-    theta = np.hstack([rs, rw])                               # (N+1) x nth
+    theta = np.hstack([rs, rw])  # (N+1) x nth
     x0 = np.concatenate([s, rng.normal(0, 4, 2), rng.normal(0, 2, 2)])
     P = np.concatenate([[rng.normal(0, 2), rng.normal(0, 0.3)], rng.normal(0, 3, 3), rng.normal(0, 3, 3)])
     return x0, theta, P
@@ -42,8 +44,7 @@ def _pos_params(C, rng, k):
 @pytest.fixture(scope="module")
 def sets(C, att_ocp, pos_ocp):
     rng = np.random.default_rng(2024)
-    return {"att": [_att_params(C, rng) for _ in range(N_SETS)],
-            "pos": [_pos_params(C, rng, k) for k in range(N_SETS)]}
+    return {"att": [_att_params(C, rng) for _ in range(N_SETS)], "pos": [_pos_params(C, rng, k) for k in range(N_SETS)]}
 
 
 @pytest.mark.parametrize("problem", ["att", "pos"])
@@ -76,12 +77,12 @@ def test_mpc_vs_qrqp_and_daqp(C, att_ocp, pos_ocp, sets, problem):
         u_ref = qrqp(x0, theta.T, P).T.ravel()
         z_daqp, _, flag, _ = daqp.solve(H, g, np.zeros((0, nz)), ub, lb, primal_tol=1e-12)
         assert flag == 1
-        worst_qrqp = max(worst_qrqp, np.max(np.abs(z[:o.nu] - u_ref[:o.nu])))
+        worst_qrqp = max(worst_qrqp, np.max(np.abs(z[: o.nu] - u_ref[: o.nu])))
         worst_daqp = max(worst_daqp, np.max(np.abs(z - z_daqp)))
     assert worst_qrqp <= TOL_DOUBLE, worst_qrqp
     assert worst_daqp <= TOL_DOUBLE, worst_daqp
-    assert with_active >= 0.5 * N_SETS        # many sets with active bounds
-    assert max(iters) <= o.max_iterations     # the cap was never the answer
+    assert with_active >= 0.5 * N_SETS  # many sets with active bounds
+    assert max(iters) <= o.max_iterations  # the cap was never the answer
 
 
 @pytest.mark.parametrize("problem", ["att", "pos"])
@@ -96,7 +97,7 @@ def test_float_build_agrees(C, Cf, att_ocp, pos_ocp, sets, problem):
         _, Hf, gf = Cf.condense(problem, x0, theta, P)
         stf, zf, _, _ = Cf.qp_solve(problem, Hf, gf, lb, ub)
         assert stf in (0, 1)
-        worst = max(worst, np.max(np.abs(zf[:o.nu] - z[:o.nu])) / scale)
+        worst = max(worst, np.max(np.abs(zf[: o.nu] - z[: o.nu])) / scale)
     assert worst <= TOL_FLOAT_REL, worst
 
 
@@ -108,8 +109,11 @@ def test_attitude_mpc_glue_matches_components(C, cfg):
     nz = C.dims["att"][3]
     lim = cfg.tilt_torque_max_N_m()
     for _ in range(20):
-        s = rng.standard_normal(3); s /= np.linalg.norm(s)
-        om = rng.normal(0, 3, 3); tau_z = 0.1; tau_hat = rng.normal(0, 1, 3)
+        s = rng.standard_normal(3)
+        s /= np.linalg.norm(s)
+        om = rng.normal(0, 3, 3)
+        tau_z = 0.1
+        tau_hat = rng.normal(0, 1, 3)
         C.lib.bdq_att_mpc_init(m)
         C.lib.bdq_att_mpc_reference(m, C.ffi.addressof(C.lib.bdq_lkt_default), C.buf(s, 3))
         out = C.out(2)

@@ -1,6 +1,7 @@
 """Rigid-body plant against closed forms: torque-free motion, free fall, hover, reversed thrust,
 rotor geometry, ground contact, and attached point masses.
 The cost of a step is a benchmark (`make bench-sim`), not a test."""
+
 import math
 
 import numpy as np
@@ -22,14 +23,19 @@ def params(**kw):
 def rotmat(q):
     """R(q), w-first Hamilton, written out independently of the plant."""
     w, x, y, z = q
-    return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    return np.array(
+        [
+            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        ]
+    )
 
 
 def state(p=(0, 0, 10), v=(0, 0, 0), q=(1, 0, 0, 0), omega=(0, 0, 0), w=(0, 0, 0, 0)):
-    return PlantState(0.0, np.array(p, float), np.array(v, float), np.array(q, float),
-                      np.array(omega, float), np.array(w, float))
+    return PlantState(
+        0.0, np.array(p, float), np.array(v, float), np.array(q, float), np.array(omega, float), np.array(w, float)
+    )
 
 
 def hover_speed(p):
@@ -157,8 +163,8 @@ def test_single_front_right_rotor_lifts_its_corner_and_yaws_clockwise():
     assert d1[0] > 0 > d1[1]
     v_fr = plant.point_velocity(plant.to_world(d1))
     v_rl = plant.point_velocity(plant.to_world(d2))
-    assert v_fr[2] - v_rl[2] > 0.1        # the pushed corner rises relative to the other
-    assert plant.omega[2] < 0.0           # CCW propeller drag turns the body clockwise
+    assert v_fr[2] - v_rl[2] > 0.1  # the pushed corner rises relative to the other
+    assert plant.omega[2] < 0.0  # CCW propeller drag turns the body clockwise
     # right side up is a rotation about -x, nose up one about -y (FLU: y left, z up)
     assert plant.omega[0] < 0.0 and plant.omega[1] < 0.0
 
@@ -228,12 +234,12 @@ def test_landed_vehicle_under_a_side_push_obeys_coulomb_friction(push_factor):
     p, plant = landed_plant(mu)
     W = p.mass_kg * GRAVITY_M_S2
     F = push_factor * mu * W
-    for _ in range(250):                                   # 0.5 s
+    for _ in range(250):  # 0.5 s
         plant.step([0.0] * 4, 0.002, ExternalWrench(force_world_N=(F, 0.0, 0.0)))
     a = max(0.0, (F - mu * W) / p.mass_kg)
-    assert plant.resting and plant.p[2] == 0.0 and plant.v[2] == 0.0       # no penetration, no lift
+    assert plant.resting and plant.p[2] == 0.0 and plant.v[2] == 0.0  # no penetration, no lift
     assert plant.v[0] == pytest.approx(a * 0.5, abs=1e-12)
-    assert plant.p[0] == pytest.approx(0.5 * a * 0.25, abs=1e-12)          # trapezoid is exact here
+    assert plant.p[0] == pytest.approx(0.5 * a * 0.25, abs=1e-12)  # trapezoid is exact here
     np.testing.assert_allclose(plant.omega, 0.0)
 
 
@@ -242,9 +248,9 @@ def test_normal_force_carries_part_of_the_weight_and_sets_the_friction_limit():
     mu = 0.5
     p, plant = landed_plant(mu)
     W = p.mass_kg * GRAVITY_M_S2
-    w = math.sqrt(0.6 * W / 4 / p.thrust_coeff_pos_N_s2)   # T = 0.6 W: N = 0.4 W
+    w = math.sqrt(0.6 * W / 4 / p.thrust_coeff_pos_N_s2)  # T = 0.6 W: N = 0.4 W
     plant.rotors.speeds = [w] * 4
-    F = 0.3 * W                                             # < mu W, > mu N = 0.2 W
+    F = 0.3 * W  # < mu W, > mu N = 0.2 W
     for _ in range(100):
         plant.step([w] * 4, 0.002, ExternalWrench(force_world_N=(0.0, F, 0.0)))
     assert plant.resting
@@ -310,8 +316,11 @@ def test_composite_body_in_free_fall_conserves_momentum_about_its_centre_of_mass
         np.testing.assert_allclose(a, b, atol=1e-15)
     M = p.mass_kg + m_b
     c = m_b * r / M
-    I_c = p.inertia + p.mass_kg * (c @ c * np.eye(3) - np.outer(c, c)) \
+    I_c = (
+        p.inertia
+        + p.mass_kg * (c @ c * np.eye(3) - np.outer(c, c))
         + m_b * ((r - c) @ (r - c) * np.eye(3) - np.outer(r - c, r - c))
+    )
 
     def com_and_L():
         R = rotmat(plant.q)

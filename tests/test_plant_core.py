@@ -3,6 +3,7 @@
 Held equal to 1e-9 over seconds of flight with varied commands and reversals, an external
 wrench, ground contact (touchdown, sliding, lift-off, a crash) and a sphere impact (capture,
 release by contact mechanics, the composite body)."""
+
 import dataclasses
 import math
 import subprocess
@@ -27,9 +28,22 @@ W0 = PlantState.hover(PP).motor_speed_rad_s
 
 def state_vec(pl):
     st = pl.state
-    return np.concatenate([[pl.t_s, st.t_s], pl.p, pl.v, pl.q, pl.omega, st.p_m, st.v_m_s, st.q_wxyz,
-                           st.omega_rad_s, st.motor_speed_rad_s, pl.rotors.hold_left_s,
-                           [pl.resting, pl.crashed, pl.mass_kg]])
+    return np.concatenate(
+        [
+            [pl.t_s, st.t_s],
+            pl.p,
+            pl.v,
+            pl.q,
+            pl.omega,
+            st.p_m,
+            st.v_m_s,
+            st.q_wxyz,
+            st.omega_rad_s,
+            st.motor_speed_rad_s,
+            pl.rotors.hold_left_s,
+            [pl.resting, pl.crashed, pl.mass_kg],
+        ]
+    )
 
 
 def fly(params, s0, cmds, ext_of=lambda k: None):
@@ -56,29 +70,47 @@ def varied(seed, ticks, scale=0.2, reversals=(5, 13)):
 
 
 def test_free_flight_with_reversals_and_an_external_wrench_matches_the_python_plant():
-    s0 = PlantState(0.0, np.array([0.0, 0.0, 50.0]), np.array([0.5, 0.0, -0.3]),
-                    np.array([0.98, 0.1, -0.1, 0.15]) / np.linalg.norm([0.98, 0.1, -0.1, 0.15]),
-                    np.array([0.5, -0.3, 0.2]), W0)
-    load_ = ExternalWrench(force_world_N=(0.5, -1.0, 3.0), torque_body_N_m=(0.01, -0.02, 0.005),
-                           point_force_world_N=(0.0, 2.0, 1.0), point_body_m=(0.15, 0.1, 0.0))
-    a, _, worst = fly(PP, s0, varied(1, 1500), lambda pl: load_)   # 3 s
-    assert np.abs(a.omega).max() > 0.5 and np.linalg.norm(a.v) > 1.0   # it flew about
+    s0 = PlantState(
+        0.0,
+        np.array([0.0, 0.0, 50.0]),
+        np.array([0.5, 0.0, -0.3]),
+        np.array([0.98, 0.1, -0.1, 0.15]) / np.linalg.norm([0.98, 0.1, -0.1, 0.15]),
+        np.array([0.5, -0.3, 0.2]),
+        W0,
+    )
+    load_ = ExternalWrench(
+        force_world_N=(0.5, -1.0, 3.0),
+        torque_body_N_m=(0.01, -0.02, 0.005),
+        point_force_world_N=(0.0, 2.0, 1.0),
+        point_body_m=(0.15, 0.1, 0.0),
+    )
+    a, _, worst = fly(PP, s0, varied(1, 1500), lambda pl: load_)  # 3 s
+    assert np.abs(a.omega).max() > 0.5 and np.linalg.norm(a.v) > 1.0  # it flew about
     assert worst < 1e-9, worst
 
 
 def test_ground_landing_sliding_liftoff_and_crash_match_the_python_plant():
     p = dataclasses.replace(PP, ground_friction=0.3)
     # a gentle sideways touchdown that slides, idles, then lifts off with uneven thrust
-    s0 = PlantState(0.0, np.array([0.0, 0.0, 0.02]), np.array([1.5, -0.8, -0.5]),
-                    np.array([math.cos(0.1), math.sin(0.1), 0.0, 0.0]), np.zeros(3), 0.9 * W0)
-    cmds = [list(0.9 * W0)] * 300 + [list(W0 * [0.6, 0.7, 0.5, 0.6])] * 200 \
+    s0 = PlantState(
+        0.0,
+        np.array([0.0, 0.0, 0.02]),
+        np.array([1.5, -0.8, -0.5]),
+        np.array([math.cos(0.1), math.sin(0.1), 0.0, 0.0]),
+        np.zeros(3),
+        0.9 * W0,
+    )
+    cmds = (
+        [list(0.9 * W0)] * 300
+        + [list(W0 * [0.6, 0.7, 0.5, 0.6])] * 200
         + [list(1.2 * W0 * np.array(c) / W0) for c in varied(2, 600, 0.05, ())]
+    )
     load_ = ExternalWrench(force_world_N=(2.0, 0.0, 0.0))
     a, b, worst = fly(p, s0, cmds[:300], lambda pl: load_)
-    assert a.resting and np.linalg.norm(a.v) > 0.1      # landed and sliding (thrust tilted + the push)
+    assert a.resting and np.linalg.norm(a.v) > 0.1  # landed and sliding (thrust tilted + the push)
     a, b, worst = fly(p, s0, cmds, lambda pl: load_)
     assert worst < 1e-9, worst
-    assert not a.crashed and a.p[2] > 0.1          # it landed, slid, idled and took off again
+    assert not a.crashed and a.p[2] > 0.1  # it landed, slid, idled and took off again
     # a hard touchdown: both crash at the same moment for the same reason
     s1 = PlantState(0.0, np.array([0.0, 0.0, 0.5]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(4))
     a, b, worst = fly(PP, s1, [[0.0] * 4] * 300)
@@ -99,6 +131,7 @@ def test_sphere_impact_capture_and_release_match_the_python_plant(height_m):
     def ext_of(pl):
         hits[id(pl)] = SphereImpact(imp, PP)
         return Combined(hits[id(pl)], Wind(wind))
+
     cmds = [list(W0)] * 500 + varied(3, 1000, 0.3, (4,))
     a, b, worst = fly(PP, s0, cmds, ext_of)
     ha, hb = hits[id(a)], hits[id(b)]
@@ -109,14 +142,32 @@ def test_sphere_impact_capture_and_release_match_the_python_plant(height_m):
 
 def test_plant_core_is_warning_free_c99():
     src = Path(__file__).resolve().parent.parent / "sim" / "plant_core.c"
-    r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion",
-                        "-Wshadow", "-O2", "-c", str(src), "-o", "/dev/null"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            "gcc",
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Wpedantic",
+            "-Werror",
+            "-Wdouble-promotion",
+            "-Wshadow",
+            "-O2",
+            "-c",
+            str(src),
+            "-o",
+            "/dev/null",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
 
 
 def test_closed_loop_runs_are_the_same_with_the_c_core_and_the_python_plant():
     """The whole pipeline (sensors, estimator, controller) on either engine: the same flight."""
     from sim.run import run
+
     kw = dict(duration_s=2.0, overrides={"impact.height_m": "2"})
     # the paper's switching rule: the 2 m hit flips (the authority rule recovers it upright)
     a, b = run("impact", "paper-rule", plant="python", **kw), run("impact", "paper-rule", plant="builtin", **kw)
@@ -124,11 +175,12 @@ def test_closed_loop_runs_are_the_same_with_the_c_core_and_the_python_plant():
     np.testing.assert_allclose(b.log.motors, a.log.motors, rtol=0, atol=1e-6)
     for key in ("max_tilt_error_deg", "eso_peak_rad_s2", "altitude_loss_m"):
         assert b.metrics[key] == pytest.approx(a.metrics[key], rel=1e-9, abs=1e-12), key
-    assert b.metrics["flips"] == a.metrics["flips"] and a.metrics["flips"]      # the 2 m compliant flip
+    assert b.metrics["flips"] == a.metrics["flips"] and a.metrics["flips"]  # the 2 m compliant flip
 
 
 def test_a_landed_start_takes_off_to_the_set_altitude():
     from sim.run import run
+
     res = run("hover", overrides={"sim.start_landed": "true", "sim.altitude_m": "2"}, duration_s=4.0)
     pz = res.log["pz"]
     assert pz[0] == pytest.approx(0.0, abs=1e-9) and not res.metrics["crashed"]

@@ -26,11 +26,11 @@ def disturbance_log():
     th = np.radians(25) * np.clip((t - 1.0) / 0.1, 0, 1) * np.exp(-np.clip(t - 1.1, 0, None) / 0.2)
     d = np.zeros((len(t), 26))
     d[:, 0] = t
-    d[:, 3] = 2.0 - 0.15 * np.exp(-((t - 1.3) / 0.15) ** 2)
+    d[:, 3] = 2.0 - 0.15 * np.exp(-(((t - 1.3) / 0.15) ** 2))
     d[:, 7] = np.cos(th / 2)
     d[:, 8] = np.sin(th / 2)
     d[:, 11] = np.gradient(th, t)
-    hit = np.exp(-((t - 1.05) / 0.05) ** 2)
+    hit = np.exp(-(((t - 1.05) / 0.05) ** 2))
     d[:, 14:18] = 1240.0 + np.outer(hit, [400.0, -1500.0, 400.0, -1500.0])
     d[:, 18:22] = d[:, 14:18]
     d[:, 23] = 50.0 * hit
@@ -55,8 +55,9 @@ def test_plot_run_disturbance_log(tmp_path):
 
 def test_thresholds_are_drawn_dashed():
     log = synthetic_flip_log((0.5,), duration_s=1.5)
-    fig = timeseries_figure(log, compute_metrics(log), w_max_rad_s=1750.0,
-                            eso_threshold_rad_s2=60.0, motor_speed_fraction=0.9)
+    fig = timeseries_figure(
+        log, compute_metrics(log), w_max_rad_s=1750.0, eso_threshold_rad_s2=60.0, motor_speed_fraction=0.9
+    )
     ax_att, ax_mot, ax_eso, ax_alt = fig.axes[:4]
 
     def dashed_levels(ax):
@@ -86,8 +87,7 @@ def test_snapshots_draw_the_attitude(tmp_path):
     ax = fig.axes[0]
     green = [ln for ln in ax.get_lines() if ln.get_color() == "tab:green"]
     # body-z arrow shafts: 0.3 m long (the rest are arrow-head barbs)
-    green = [ln for ln in green
-             if abs(np.linalg.norm(np.diff(np.array(ln.get_data_3d()), axis=1)) - 0.3) < 1e-9]
+    green = [ln for ln in green if abs(np.linalg.norm(np.diff(np.array(ln.get_data_3d()), axis=1)) - 0.3) < 1e-9]
     assert len(green) == 5  # one body-z arrow per snapshot
     # first snapshot upright: arrow points up; last one inverted: arrow points down
     z0 = green[0].get_data_3d()[2]

@@ -1,6 +1,7 @@
 """How bdq_control takes over from PX4's stack (firmware_shim/README.md, "Taking over"):
 vehicle_control_mode (BDQ_TAKEOVER), disarm / kill / termination, the arming refusal, the land
 detector as the controller's landed input, and the setpoints it publishes for PX4's consumers."""
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,14 @@ STEP_NOT_RUN = 3
 
 
 def hover_kw(z=5.0):
-    return dict(dt_s=DT, q_wxyz=(1.0, 0.0, 0.0, 0.0), omega_rad_s=(0.0, 0.0, 0.0), pos_m=(0.0, 0.0, z),
-                vel_m_s=(0.0, 0.0, 0.0), pos_sp_m=(0.0, 0.0, z))
+    return dict(
+        dt_s=DT,
+        q_wxyz=(1.0, 0.0, 0.0, 0.0),
+        omega_rad_s=(0.0, 0.0, 0.0),
+        pos_m=(0.0, 0.0, z),
+        vel_m_s=(0.0, 0.0, 0.0),
+        pos_sp_m=(0.0, 0.0, z),
+    )
 
 
 @pytest.fixture()
@@ -36,7 +43,7 @@ def generation(m):
 
 def test_takeover_0_flies_only_when_px4_hands_the_actuators_over(mod):
     mod.set_param("BDQ_TAKEOVER", 0)
-    mod.step(**hover_kw())            # parameter_update is read at most once a second
+    mod.step(**hover_kw())  # parameter_update is read at most once a second
     mod.set_time_us(mod.t_us + 1_100_000)
     # a stock mode (e.g. Position): rates and allocation are PX4's -> actuator_motors stays theirs
     mod.publish_control_mode(armed=True, rates=True, allocation=True)
@@ -82,7 +89,7 @@ def test_refuses_to_fly_when_armed_with_a_stale_gyro(mod):
     out = mod.step(**{**hover_kw(), "gyro_age_s": 0.05})
     st = mod.status()
     assert np.all(np.isnan(out.motor_cmd_rad_s)) and st.flags & FLAG_NOT_READY and not st.ready
-    for _ in range(10):   # fresh data does not lift the refusal of this arming
+    for _ in range(10):  # fresh data does not lift the refusal of this arming
         assert np.all(np.isnan(mod.step(**hover_kw()).motor_cmd_rad_s))
     mod.set_armed(False)
     mod.step(**hover_kw())
@@ -110,11 +117,11 @@ def test_thrust_and_torque_setpoints_for_px4s_consumers(mod):
     for _ in range(30):
         out = mod.step(**hover_kw())
     thr, _ = mod.read("vehicle_thrust_setpoint")
-    T_max = Components().wrench([CFG.rotor.max_speed_rad_s] * 4)[3]     # four rotors at full thrust
+    T_max = Components().wrench([CFG.rotor.max_speed_rad_s] * 4)[3]  # four rotors at full thrust
     assert thr.xyz[0] == 0.0 and thr.xyz[1] == 0.0
     assert -thr.xyz[2] == pytest.approx(out.u_applied[3] / T_max, rel=1e-5)
     weight = CFG.vehicle.mass_kg * config_mod.GRAVITY_M_S2
-    assert -thr.xyz[2] == pytest.approx(weight / T_max, rel=0.1)       # hovering
+    assert -thr.xyz[2] == pytest.approx(weight / T_max, rel=0.1)  # hovering
     tq, _ = mod.read("vehicle_torque_setpoint")
     assert all(math.isfinite(tq.xyz[i]) and abs(tq.xyz[i]) <= 1.0 + 1e-6 for i in range(3))
 
@@ -134,5 +141,5 @@ def test_no_refusal_in_the_air(mod):
     mod.set_armed(True)
     out = mod.step(**{**hover_kw(), "pose_age_s": 0.5}, landed=2)
     st = mod.status()
-    assert not st.flags & FLAG_NOT_READY and st.step_status == 2     # STEP_FAILSAFE: holding
+    assert not st.flags & FLAG_NOT_READY and st.step_status == 2  # STEP_FAILSAFE: holding
     assert np.all(np.isfinite(out.motor_cmd_rad_s))

@@ -13,6 +13,7 @@ Input handling: stale or missing topics, NaN in every field of every input messa
 range, disarmed / lockdown, no setpoint, lost gyro (watchdog): each gives the documented output
 (README "Input handling"), and an armed module never publishes a NaN motor command.
 """
+
 from __future__ import annotations
 
 import math
@@ -73,9 +74,15 @@ def reference(precision: str, m: Px4ModuleInLoop | None = None, **kw) -> Control
         p.switching.lockout_s = f32("BDQ_FLIP_LOCK")
         p.yaw_kp_1_s2, p.yaw_kd_1_s = f32("BDQ_YAW_KP"), f32("BDQ_YAW_KD")
     else:  # the config's defaults as float32 parameters
-        for obj, name in ((p, "eso_bandwidth_rad_s"), (p, "force_eso_bandwidth_rad_s"), (p, "yaw_kp_1_s2"),
-                          (p, "yaw_kd_1_s"), (p.switching, "eso_threshold_rad_s2"),
-                          (p.switching, "motor_speed_fraction"), (p.switching, "lockout_s")):
+        for obj, name in (
+            (p, "eso_bandwidth_rad_s"),
+            (p, "force_eso_bandwidth_rad_s"),
+            (p, "yaw_kp_1_s2"),
+            (p, "yaw_kd_1_s"),
+            (p.switching, "eso_threshold_rad_s2"),
+            (p.switching, "motor_speed_fraction"),
+            (p.switching, "lockout_s"),
+        ):
             setattr(obj, name, float(np.float32(getattr(obj, name))))
     return c
 
@@ -146,7 +153,9 @@ def assert_same(a, b, w_max: float, ctx: str = "") -> None:
     ulp = np.spacing(np.float32(1.0)) * w_max  # one float32 ulp of |w / w_max| <= 1, in rad/s
     assert np.all(np.isfinite(a.motor_cmd_rad_s)), f"{ctx}: NaN motor command while armed"
     err = np.max(np.abs(a.motor_cmd_rad_s - b.motor_cmd_rad_s))
-    assert err <= ulp, f"{ctx}: motor commands differ by {err} rad/s (> {ulp})\n{a.motor_cmd_rad_s}\n{b.motor_cmd_rad_s}"
+    assert err <= ulp, (
+        f"{ctx}: motor commands differ by {err} rad/s (> {ulp})\n{a.motor_cmd_rad_s}\n{b.motor_cmd_rad_s}"
+    )
     assert (a.status, a.mode, a.flip) == (b.status, b.mode, b.flip), ctx
     assert a.bad_input == b.bad_input, f"{ctx}: bad_input {a.bad_input:#x} vs {b.bad_input:#x}"
     np.testing.assert_allclose(a.eso_accel_rad_s2, b.eso_accel_rad_s2, rtol=1e-6, atol=1e-4, err_msg=ctx)
@@ -170,9 +179,18 @@ def hover_sequence(n=250, seed=0):
     rng = np.random.default_rng(seed)
     for k in range(n):
         q = frames.quat_normalize(np.array([1.0, *(rng.normal(size=3) * 0.01)]))
-        yield dict(dt_s=DT, q_wxyz=q, omega_rad_s=rng.normal(size=3) * 0.05,
-                   pos_m=np.array(HOVER) + rng.normal(size=3) * 0.02, vel_m_s=rng.normal(size=3) * 0.05,
-                   pos_sp_m=HOVER, vel_sp_m_s=(0, 0, 0), yaw_sp_rad=0.3, mode_request=-1, flip_axis=(1.0, 0.0))
+        yield dict(
+            dt_s=DT,
+            q_wxyz=q,
+            omega_rad_s=rng.normal(size=3) * 0.05,
+            pos_m=np.array(HOVER) + rng.normal(size=3) * 0.02,
+            vel_m_s=rng.normal(size=3) * 0.05,
+            pos_sp_m=HOVER,
+            vel_sp_m_s=(0, 0, 0),
+            yaw_sp_rad=0.3,
+            mode_request=-1,
+            flip_axis=(1.0, 0.0),
+        )
 
 
 def flip_sequence(n=400):
@@ -182,10 +200,18 @@ def flip_sequence(n=400):
         t = k * DT
         phi = math.pi * min(1.0, max(0.0, (t - 0.1) / 0.5))
         rate = math.pi / 0.5 if 0.1 < t < 0.6 else 0.0
-        yield dict(dt_s=DT, q_wxyz=quat_axis_angle((1, 0, 0), phi), omega_rad_s=(rate, 0.0, 0.0),
-                   pos_m=(0.0, 0.0, 1.0 - 0.3 * min(t, 0.6)), vel_m_s=(0.0, 0.0, -0.3 if t < 0.6 else 0.0),
-                   pos_sp_m=HOVER, vel_sp_m_s=(0, 0, 0), yaw_sp_rad=0.0, mode_request=0 if t < 0.1 else 1,
-                   flip_axis=(1.0, 0.0))
+        yield dict(
+            dt_s=DT,
+            q_wxyz=quat_axis_angle((1, 0, 0), phi),
+            omega_rad_s=(rate, 0.0, 0.0),
+            pos_m=(0.0, 0.0, 1.0 - 0.3 * min(t, 0.6)),
+            vel_m_s=(0.0, 0.0, -0.3 if t < 0.6 else 0.0),
+            pos_sp_m=HOVER,
+            vel_sp_m_s=(0, 0, 0),
+            yaw_sp_rad=0.0,
+            mode_request=0 if t < 0.1 else 1,
+            flip_axis=(1.0, 0.0),
+        )
 
 
 def perturbation_sequence(n=300, seed=4, with_speeds=False):
@@ -193,10 +219,18 @@ def perturbation_sequence(n=300, seed=4, with_speeds=False):
     for k in range(n):
         axis = rng.normal(size=3)
         q = quat_axis_angle(axis, rng.uniform(0, 1.2))
-        kw = dict(dt_s=DT, q_wxyz=q, omega_rad_s=rng.normal(size=3) * 2.0,
-                  pos_m=rng.normal(size=3) * 0.5 + HOVER, vel_m_s=rng.normal(size=3) * 0.5,
-                  pos_sp_m=HOVER, vel_sp_m_s=rng.normal(size=3) * 0.1, yaw_sp_rad=float(rng.uniform(-1.4, 1.4)),
-                  mode_request=-1, flip_axis=(0.0, 1.0))
+        kw = dict(
+            dt_s=DT,
+            q_wxyz=q,
+            omega_rad_s=rng.normal(size=3) * 2.0,
+            pos_m=rng.normal(size=3) * 0.5 + HOVER,
+            vel_m_s=rng.normal(size=3) * 0.5,
+            pos_sp_m=HOVER,
+            vel_sp_m_s=rng.normal(size=3) * 0.1,
+            yaw_sp_rad=float(rng.uniform(-1.4, 1.4)),
+            mode_request=-1,
+            flip_axis=(0.0, 1.0),
+        )
         if with_speeds:
             kw["motor_speed_rad_s"] = rng.uniform(-1750, 1750, size=4) if k % 50 else None
         yield kw
@@ -275,9 +309,19 @@ def test_parameters_map_onto_bdq_params(libs):
         m = module(libs, "double", **kw)
         c = reference("double", None, **kw)  # the ablation constructor, not the module's values
         run_pair(m, c, perturbation_sequence(60, seed=2), Seen("double"), f"params {kw}")
-    m = module(libs, "double", params={"BDQ_FLIP_ACC": 30.0, "BDQ_FLIP_WFRAC": 0.5, "BDQ_FLIP_LOCK": 0.25,
-                                       "BDQ_ESO_BW": 40.0, "BDQ_FESO_BW": 0.0, "BDQ_YAW_KP": 9.0,
-                                       "BDQ_YAW_KD": 3.0})
+    m = module(
+        libs,
+        "double",
+        params={
+            "BDQ_FLIP_ACC": 30.0,
+            "BDQ_FLIP_WFRAC": 0.5,
+            "BDQ_FLIP_LOCK": 0.25,
+            "BDQ_ESO_BW": 40.0,
+            "BDQ_FESO_BW": 0.0,
+            "BDQ_YAW_KP": 9.0,
+            "BDQ_YAW_KD": 3.0,
+        },
+    )
     c = reference("double", m)
     p = c.params
     assert (p.switching.eso_threshold_rad_s2, p.switching.lockout_s, p.eso_bandwidth_rad_s) == (30.0, 0.25, 40.0)
@@ -384,7 +428,7 @@ def test_attitude_lost_in_flight_is_failsafe(libs):
         m.publish_gyro(kw["omega_rad_s"])
         assert m.run() == 1
         a = m.output()
-        if k >= 60:   # older than BDQ_POSE_TIMEOUT_S (0.1 s) -> failsafe, past the hold -> descend
+        if k >= 60:  # older than BDQ_POSE_TIMEOUT_S (0.1 s) -> failsafe, past the hold -> descend
             assert a.status == STEP_FAILSAFE and a.bad_input & BAD_ATT
     assert np.ptp(a.motor_cmd_rad_s) < 1e-3 and np.all(a.motor_cmd_rad_s > 0)
 
@@ -466,8 +510,16 @@ def test_no_trajectory_setpoint_holds_position_at_arming(libs):
         m.publish_gyro(kw["omega_rad_s"])
         assert m.run() == 1
         a = m.output()
-        b = c.step(**dict(seen(kw), pos_sp_m=hold_pos, vel_sp_m_s=(0, 0, 0), yaw_sp_rad=hold_yaw,
-                          mode_request=-1, flip_axis=(1.0, 0.0)))
+        b = c.step(
+            **dict(
+                seen(kw),
+                pos_sp_m=hold_pos,
+                vel_sp_m_s=(0, 0, 0),
+                yaw_sp_rad=hold_yaw,
+                mode_request=-1,
+                flip_axis=(1.0, 0.0),
+            )
+        )
         # the hold yaw is computed in C++ (atan2 of the quaternion): allow its rounding
         assert np.max(np.abs(a.motor_cmd_rad_s - b.motor_cmd_rad_s)) < 1e-3, k
         assert (a.status, a.mode, a.bad_input) == (b.status, b.mode, b.bad_input)
@@ -526,18 +578,20 @@ def _float_fields(m: Px4ModuleInLoop, topic: str):
 
 def _nan_cases():
     """(topic, field, index, how the direct controller sees it)."""
-    return [
-        ("vehicle_angular_velocity", "xyz", i, ("omega_rad_s", i)) for i in range(3)
-    ] + [("vehicle_angular_velocity", "xyz_derivative", i, None) for i in range(3)] + [
-        ("vehicle_attitude", "q", i, ("q_wxyz", i)) for i in range(4)
-    ] + [("vehicle_attitude", "delta_q_reset", i, None) for i in range(4)] + [
-        ("trajectory_setpoint", "position", i, ("pos_sp_m", [1, 0, 2][i])) for i in range(3)
-    ] + [("trajectory_setpoint", "velocity", i, ("vel_sp_m_s", "zero")) for i in range(3)] + [
-        ("trajectory_setpoint", "yaw", None, ("yaw_sp_rad", "hold")),
-        ("trajectory_setpoint", "yawspeed", None, None),
-    ] + [("trajectory_setpoint", f, i, None) for f in ("acceleration", "jerk") for i in range(3)] + [
-        ("bdq_command", "flip_axis", i, ("flip_axis", "ignored")) for i in range(2)
-    ]
+    return (
+        [("vehicle_angular_velocity", "xyz", i, ("omega_rad_s", i)) for i in range(3)]
+        + [("vehicle_angular_velocity", "xyz_derivative", i, None) for i in range(3)]
+        + [("vehicle_attitude", "q", i, ("q_wxyz", i)) for i in range(4)]
+        + [("vehicle_attitude", "delta_q_reset", i, None) for i in range(4)]
+        + [("trajectory_setpoint", "position", i, ("pos_sp_m", [1, 0, 2][i])) for i in range(3)]
+        + [("trajectory_setpoint", "velocity", i, ("vel_sp_m_s", "zero")) for i in range(3)]
+        + [
+            ("trajectory_setpoint", "yaw", None, ("yaw_sp_rad", "hold")),
+            ("trajectory_setpoint", "yawspeed", None, None),
+        ]
+        + [("trajectory_setpoint", f, i, None) for f in ("acceleration", "jerk") for i in range(3)]
+        + [("bdq_command", "flip_axis", i, ("flip_axis", "ignored")) for i in range(2)]
+    )
 
 
 def _publish_step(m: Px4ModuleInLoop, kw: dict, nan: tuple | None):
@@ -548,16 +602,36 @@ def _publish_step(m: Px4ModuleInLoop, kw: dict, nan: tuple | None):
     q = frames.quat_flu_enu_to_frd_ned(np.asarray(kw["q_wxyz"], float))
     p, v = frames.enu_to_ned(np.asarray(kw["pos_m"], float)), frames.enu_to_ned(np.asarray(kw["vel_m_s"], float))
     msgs["vehicle_attitude"] = dict(timestamp=m.t_us, timestamp_sample=m.t_us, q=list(q), delta_q_reset=[0.0] * 4)
-    lpos = dict(timestamp=m.t_us, timestamp_sample=m.t_us, xy_valid=True, z_valid=True, v_xy_valid=True,
-                v_z_valid=True, x=p[0], y=p[1], z=p[2], vx=v[0], vy=v[1], vz=v[2])
+    lpos = dict(
+        timestamp=m.t_us,
+        timestamp_sample=m.t_us,
+        xy_valid=True,
+        z_valid=True,
+        v_xy_valid=True,
+        v_z_valid=True,
+        x=p[0],
+        y=p[1],
+        z=p[2],
+        vx=v[0],
+        vy=v[1],
+        vz=v[2],
+    )
     msgs["vehicle_local_position"] = lpos
     sp = frames.enu_to_ned(np.asarray(kw["pos_sp_m"], float))
-    msgs["trajectory_setpoint"] = dict(position=list(sp), velocity=[0.0] * 3, acceleration=[0.0] * 3,
-                                       jerk=[0.0] * 3, yaw=math.remainder(math.pi / 2 - kw["yaw_sp_rad"], 2 * math.pi),
-                                       yawspeed=0.0)
+    msgs["trajectory_setpoint"] = dict(
+        position=list(sp),
+        velocity=[0.0] * 3,
+        acceleration=[0.0] * 3,
+        jerk=[0.0] * 3,
+        yaw=math.remainder(math.pi / 2 - kw["yaw_sp_rad"], 2 * math.pi),
+        yawspeed=0.0,
+    )
     msgs["bdq_command"] = dict(mode_request=kw["mode_request"], flip_axis=[kw["flip_axis"][0], -kw["flip_axis"][1]])
-    msgs["vehicle_angular_velocity"] = dict(timestamp_sample=m.t_us, xyz=list(frames.flu_to_frd(
-        np.asarray(kw["omega_rad_s"], float))), xyz_derivative=[0.0] * 3)
+    msgs["vehicle_angular_velocity"] = dict(
+        timestamp_sample=m.t_us,
+        xyz=list(frames.flu_to_frd(np.asarray(kw["omega_rad_s"], float))),
+        xyz_derivative=[0.0] * 3,
+    )
     if topic:
         msg = msgs[topic]
         if idx is None:
@@ -566,8 +640,13 @@ def _publish_step(m: Px4ModuleInLoop, kw: dict, nan: tuple | None):
             arr = list(msg.get(field, [0.0] * (idx + 1)))
             arr[idx] = math.nan
             msg[field] = arr
-    for t in ("vehicle_attitude", "vehicle_local_position", "trajectory_setpoint", "bdq_command",
-              "vehicle_angular_velocity"):
+    for t in (
+        "vehicle_attitude",
+        "vehicle_local_position",
+        "trajectory_setpoint",
+        "bdq_command",
+        "vehicle_angular_velocity",
+    ):
         m.publish(t, **msgs[t])
     assert m.run() == 1
     return m.output()
@@ -579,8 +658,14 @@ def test_nan_in_any_field_of_each_input_message(libs, precision):
     seq = list(hover_sequence(30, seed=21))
     probe = module(libs, precision)
     lpos_cases = []
-    enu_index = {"x": ("pos_m", 1), "y": ("pos_m", 0), "z": ("pos_m", 2),
-                 "vx": ("vel_m_s", 1), "vy": ("vel_m_s", 0), "vz": ("vel_m_s", 2)}
+    enu_index = {
+        "x": ("pos_m", 1),
+        "y": ("pos_m", 0),
+        "z": ("pos_m", 2),
+        "vx": ("vel_m_s", 1),
+        "vy": ("vel_m_s", 0),
+        "vz": ("vel_m_s", 2),
+    }
     for f, i in _float_fields(probe, "vehicle_local_position"):
         lpos_cases.append(("vehicle_local_position", f, i, enu_index.get(f)))
     probe.close()
@@ -656,12 +741,62 @@ def test_instances_are_independent(libs):
 
 
 # ------------------------------------------------------------------------------ module.yaml, msgs, build
-ALLOWED_UNITS = {"%", "Hz", "mAh", "rad", "%/rad", "rad/s", "rad/s^2", "%/rad/s", "rad s^2/m", "rad s/m", "bit/s",
-                 "B/s", "deg", "deg*1e7", "deg/s", "celcius", "gauss", "gauss/s", "mgauss", "mgauss^2", "hPa", "kg",
-                 "kg/m^2", "kg m^2", "mm", "m", "m/s", "m^2", "m/s^2", "m/s^3", "m/s^2/sqrt(Hz)", "m/s/rad", "Ohm",
-                 "V", "us", "ms", "s", "S", "A/%", "(m/s^2)^2", "m/m", "tan(rad)^2", "(m/s)^2", "m/rad",
-                 "m/s^3/sqrt(Hz)", "m/s/sqrt(Hz)", "s/(1000*PWM)", "%m/s", "min", "us/C", "N/(m/s)",
-                 "Nm/(rad/s)", "Nm", "N"}  # PX4 validation/module_schema.yaml
+ALLOWED_UNITS = {
+    "%",
+    "Hz",
+    "mAh",
+    "rad",
+    "%/rad",
+    "rad/s",
+    "rad/s^2",
+    "%/rad/s",
+    "rad s^2/m",
+    "rad s/m",
+    "bit/s",
+    "B/s",
+    "deg",
+    "deg*1e7",
+    "deg/s",
+    "celcius",
+    "gauss",
+    "gauss/s",
+    "mgauss",
+    "mgauss^2",
+    "hPa",
+    "kg",
+    "kg/m^2",
+    "kg m^2",
+    "mm",
+    "m",
+    "m/s",
+    "m^2",
+    "m/s^2",
+    "m/s^3",
+    "m/s^2/sqrt(Hz)",
+    "m/s/rad",
+    "Ohm",
+    "V",
+    "us",
+    "ms",
+    "s",
+    "S",
+    "A/%",
+    "(m/s^2)^2",
+    "m/m",
+    "tan(rad)^2",
+    "(m/s)^2",
+    "m/rad",
+    "m/s^3/sqrt(Hz)",
+    "m/s/sqrt(Hz)",
+    "s/(1000*PWM)",
+    "%m/s",
+    "min",
+    "us/C",
+    "N/(m/s)",
+    "Nm/(rad/s)",
+    "Nm",
+    "N",
+}  # PX4 validation/module_schema.yaml
 
 
 def test_module_yaml_follows_px4_schema_and_generated_defaults():
@@ -684,18 +819,33 @@ def test_module_yaml_follows_px4_schema_and_generated_defaults():
                 assert d["default"] <= d["max"], name
             if d["type"] == "enum":
                 assert int(d["default"]) in [int(k) for k in d["values"]], name
-    assert {"BDQ_ESO_BW", "BDQ_FLIP_EN", "BDQ_FLIP_ACC", "BDQ_FLIP_WFRAC", "BDQ_FLIP_LOCK", "BDQ_REVERSIBLE",
-            "BDQ_ESO_EN"} <= seen
+    assert {
+        "BDQ_ESO_BW",
+        "BDQ_FLIP_EN",
+        "BDQ_FLIP_ACC",
+        "BDQ_FLIP_WFRAC",
+        "BDQ_FLIP_LOCK",
+        "BDQ_REVERSIBLE",
+        "BDQ_ESO_EN",
+    } <= seen
     # the defaults are the generated config's: `python -m firmware_shim.host.params_sync` after codegen
     assert sync_module_yaml(check=True) == [], "run python -m firmware_shim.host.params_sync"
     p = Controller("double").params  # and the macros are what bdq_params_default uses
     g = generated_defaults()
-    assert (g["BDQ_ESO_EN"], g["BDQ_REVERSIBLE"], g["BDQ_FLIP_EN"]) == (p.eso_enabled, p.reversible,
-                                                                          p.switching.enabled)
-    for name, v in (("BDQ_ESO_BW", p.eso_bandwidth_rad_s), ("BDQ_FESO_BW", p.force_eso_bandwidth_rad_s),
-                    ("BDQ_FLIP_ACC", p.switching.eso_threshold_rad_s2),
-                    ("BDQ_FLIP_WFRAC", p.switching.motor_speed_fraction), ("BDQ_FLIP_LOCK", p.switching.lockout_s),
-                    ("BDQ_YAW_KP", p.yaw_kp_1_s2), ("BDQ_YAW_KD", p.yaw_kd_1_s)):
+    assert (g["BDQ_ESO_EN"], g["BDQ_REVERSIBLE"], g["BDQ_FLIP_EN"]) == (
+        p.eso_enabled,
+        p.reversible,
+        p.switching.enabled,
+    )
+    for name, v in (
+        ("BDQ_ESO_BW", p.eso_bandwidth_rad_s),
+        ("BDQ_FESO_BW", p.force_eso_bandwidth_rad_s),
+        ("BDQ_FLIP_ACC", p.switching.eso_threshold_rad_s2),
+        ("BDQ_FLIP_WFRAC", p.switching.motor_speed_fraction),
+        ("BDQ_FLIP_LOCK", p.switching.lockout_s),
+        ("BDQ_YAW_KP", p.yaw_kp_1_s2),
+        ("BDQ_YAW_KD", p.yaw_kd_1_s),
+    ):
         assert g[name] == pytest.approx(v), name
     # every parameter is read by the module
     src = (hb.MODULE_DIR / "BdqControl.hpp").read_text()
@@ -715,6 +865,7 @@ def test_module_yaml_mini_parser_agrees_with_pyyaml():
         if isinstance(x, list):
             return [norm(v) for v in x]
         return x
+
     assert norm(mine) == norm(ref)
 
 
@@ -736,14 +887,23 @@ def test_messages_and_module_layout():
     assert "px4::wq_configurations::rate_ctrl" in cpp and "SubscriptionCallbackWorkItem" in cpp
     assert "math::constrain(dt_raw, BDQ_R(0.000125), BDQ_R(0.02))" in cpp
     # the module converts frames only through frames.hpp
-    assert cpp.count("#include \"frames.hpp\"") == 1
+    assert cpp.count('#include "frames.hpp"') == 1
     assert not re.search(r"\bned\b.*=.*-\s*\w+\.z\b", cpp)
 
 
-ARM = [*toolchain.M7_ARCH, "-O2", *toolchain.NO_FP_CONTRACT,
-       "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
-PX4_C_WARNINGS = ["-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal",
-                  "-Wbad-function-cast", "-Wmissing-prototypes", "-Wstrict-prototypes", "-Wnested-externs"]
+ARM = [*toolchain.M7_ARCH, "-O2", *toolchain.NO_FP_CONTRACT, "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
+PX4_C_WARNINGS = [
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-Wdouble-promotion",
+    "-Wshadow",
+    "-Wfloat-equal",
+    "-Wbad-function-cast",
+    "-Wmissing-prototypes",
+    "-Wstrict-prototypes",
+    "-Wnested-externs",
+]
 
 
 def test_module_cross_compiles_for_cortex_m7(libs, tmp_path):
@@ -754,32 +914,79 @@ def test_module_cross_compiles_for_cortex_m7(libs, tmp_path):
     gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib)."""
     import shutil
     import subprocess
+
     if shutil.which("arm-none-eabi-g++") is None:
         pytest.skip("arm-none-eabi-g++ not installed")
-    probe = subprocess.run(["arm-none-eabi-g++", "-x", "c++", "-E", "-", "-o", "/dev/null"], input="#include <cmath>\n",
-                           capture_output=True, text=True)
+    probe = subprocess.run(
+        ["arm-none-eabi-g++", "-x", "c++", "-E", "-", "-o", "/dev/null"],
+        input="#include <cmath>\n",
+        capture_output=True,
+        text=True,
+    )
     if probe.returncode != 0:
         pytest.skip("arm-none-eabi libstdc++ headers missing (libstdc++-arm-none-eabi-newlib)")
     gen = libs["float"].parent / "gen" / "include"
     stub = tmp_path / "stub"
     stub.mkdir()
     # newlib has no POSIX threads: ModuleBase's host lock only needs the type to compile
-    (stub / "pthread.h").write_text("#pragma once\ntypedef int pthread_mutex_t;\n"
-                                    "static inline int pthread_mutex_lock(pthread_mutex_t *m) { (void)m; return 0; }\n"
-                                    "static inline int pthread_mutex_unlock(pthread_mutex_t *m) { (void)m; return 0; }\n")
+    (stub / "pthread.h").write_text(
+        "#pragma once\ntypedef int pthread_mutex_t;\n"
+        "static inline int pthread_mutex_lock(pthread_mutex_t *m) { (void)m; return 0; }\n"
+        "static inline int pthread_mutex_unlock(pthread_mutex_t *m) { (void)m; return 0; }\n"
+    )
     frames_by_fn = {}
     for is_float in (1, 0):
         d = tmp_path / f"f{is_float}"
         d.mkdir()
-        subprocess.run(["arm-none-eabi-g++", *ARM, *hb.CXX_STRICT, "-Wframe-larger-than=2048",
-                        f"-DBDQ_REAL_IS_FLOAT={is_float}", '-DMODULE_NAME="bdq_control"', "-I", str(stub),
-                        "-I", str(hb.HOST_DIR / "include"), "-I", str(gen), "-I", str(hb.MODULE_DIR),
-                        "-I", str(hb.GENERATED_DIR), "-c", str(hb.MODULE_DIR / "BdqControl.cpp"), "-o", "m.o"],
-                       cwd=d, check=True, capture_output=True, text=True)
+        subprocess.run(
+            [
+                "arm-none-eabi-g++",
+                *ARM,
+                *hb.CXX_STRICT,
+                "-Wframe-larger-than=2048",
+                f"-DBDQ_REAL_IS_FLOAT={is_float}",
+                '-DMODULE_NAME="bdq_control"',
+                "-I",
+                str(stub),
+                "-I",
+                str(hb.HOST_DIR / "include"),
+                "-I",
+                str(gen),
+                "-I",
+                str(hb.MODULE_DIR),
+                "-I",
+                str(hb.GENERATED_DIR),
+                "-c",
+                str(hb.MODULE_DIR / "BdqControl.cpp"),
+                "-o",
+                "m.o",
+            ],
+            cwd=d,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         for src in sorted(hb.GENERATED_DIR.glob("bdq_*.c")):
-            subprocess.run(["arm-none-eabi-gcc", *ARM, "-std=c99", *PX4_C_WARNINGS, "-Wno-bad-function-cast",
-                            f"-DBDQ_REAL_IS_FLOAT={is_float}", "-I", str(hb.GENERATED_DIR), "-c", str(src),
-                            "-o", f"{src.stem}.o"], cwd=d, check=True, capture_output=True, text=True)
+            subprocess.run(
+                [
+                    "arm-none-eabi-gcc",
+                    *ARM,
+                    "-std=c99",
+                    *PX4_C_WARNINGS,
+                    "-Wno-bad-function-cast",
+                    f"-DBDQ_REAL_IS_FLOAT={is_float}",
+                    "-I",
+                    str(hb.GENERATED_DIR),
+                    "-c",
+                    str(src),
+                    "-o",
+                    f"{src.stem}.o",
+                ],
+                cwd=d,
+                check=True,
+                capture_output=True,
+                text=True,
+            )
         if is_float:
             for su in d.glob("*.su"):
                 for line in su.read_text().splitlines():
@@ -803,8 +1010,12 @@ FAULT_PARAMS = 128
 def test_param_ranges_in_the_module_are_module_yaml_s():
     """BdqControl.cpp clamps each float parameter to module.yaml's min/max (PX4 does not)."""
     src = (hb.MODULE_DIR / "BdqControl.cpp").read_text()
-    found = dict((m.group(3), (float(m.group(1)), float(m.group(2)))) for m in re.finditer(
-        r"param_in_range\([^,]+,\s*([-0-9.e]+)f,\s*([-0-9.e]+)f,.*?PARAM_RANGE (BDQ_[A-Z_]+)", src, re.S))
+    found = dict(
+        (m.group(3), (float(m.group(1)), float(m.group(2))))
+        for m in re.finditer(
+            r"param_in_range\([^,]+,\s*([-0-9.e]+)f,\s*([-0-9.e]+)f,.*?PARAM_RANGE (BDQ_[A-Z_]+)", src, re.S
+        )
+    )
     floats = {p.name: p for p in hb.module_params() if p.is_float}
     assert set(found) == set(floats)
     for name, (lo, hi) in found.items():
@@ -814,8 +1025,15 @@ def test_param_ranges_in_the_module_are_module_yaml_s():
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_out_of_range_and_nan_parameters_are_clamped(libs, precision):
     """The issue: BDQ_* values of 5000, NaN, -30 were copied unclamped and flown."""
-    bad = {"BDQ_ESO_BW": 5000.0, "BDQ_FESO_BW": float("nan"), "BDQ_YAW_KP": -30.0, "BDQ_FLIP_ACC": -30.0,
-           "BDQ_FLIP_WFRAC": float("nan"), "BDQ_FLIP_LOCK": 5000.0, "BDQ_YAW_KD": float("inf")}
+    bad = {
+        "BDQ_ESO_BW": 5000.0,
+        "BDQ_FESO_BW": float("nan"),
+        "BDQ_YAW_KP": -30.0,
+        "BDQ_FLIP_ACC": -30.0,
+        "BDQ_FLIP_WFRAC": float("nan"),
+        "BDQ_FLIP_LOCK": 5000.0,
+        "BDQ_YAW_KD": float("inf"),
+    }
     m = module(libs, precision, params=bad)
     c = reference(precision, None)
     p = c.params
@@ -839,10 +1057,10 @@ def test_bdq_command_with_nan_axis_is_ignored_and_does_not_stick(libs, precision
     seq = list(hover_sequence(60, seed=4))
     run_pair(m, c, seq[:20], seen, "before")
     a = m.step(**dict(seq[20], mode_request=1, flip_axis=(math.nan, 0.0)))
-    b = c.step(**seen(dict(seq[20], mode_request=-1, flip_axis=(1.0, 0.0))))   # ignored as a whole
+    b = c.step(**seen(dict(seq[20], mode_request=-1, flip_axis=(1.0, 0.0))))  # ignored as a whole
     assert_same(a, b, m.w_max, "nan axis")
     assert m.status().flags & FLAG_COMMAND_REJECTED and not a.bad_input & BAD_SP and a.flip == 0
-    run_pair(m, c, seq[21:], seen, "after")          # every later tick is clean again
+    run_pair(m, c, seq[21:], seen, "after")  # every later tick is clean again
     assert not m.status().flags & FLAG_COMMAND_REJECTED and m.status().step_status == STEP_OK
 
 
@@ -851,7 +1069,7 @@ def test_bdq_command_times_out(libs):
     seq = list(hover_sequence(700, seed=6))
     for kw in seq[:10]:
         m.step(**kw)
-    m.publish_mode_request(-1)      # published once, then never again
+    m.publish_mode_request(-1)  # published once, then never again
     for k, kw in enumerate(seq[10:]):
         m.set_time_us(m.t_us + 2000)
         m.publish_pose(kw["q_wxyz"], kw["pos_m"], kw["vel_m_s"])
@@ -872,4 +1090,4 @@ def test_trajectory_setpoint_far_outside_the_flight_box_is_held(libs, precision)
     for kw in seq[30:]:
         a = m.step(**dict(kw, pos_sp_m=(0.0, 0.0, 1e37)))
         assert a.status == STEP_DEGRADED and a.bad_input == BAD_SP
-        assert 0.8 * 2.3 * 9.81 < a.u_applied[3] < 1.2 * 2.3 * 9.81, a.u_applied   # hover, never zero
+        assert 0.8 * 2.3 * 9.81 < a.u_applied[3] < 1.2 * 2.3 * 9.81, a.u_applied  # hover, never zero

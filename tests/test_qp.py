@@ -1,5 +1,6 @@
 """The generated box-QP solver: exact vs DAQP on hard random problems, convergence within the
 iteration cap (cold and warm), fallback and bad-input behaviour."""
+
 from __future__ import annotations
 
 import daqp
@@ -67,21 +68,28 @@ def test_iteration_cap_returns_feasible_point(C):
 
 def test_bad_input(C):
     n = C.dims["att"][3]
-    H = np.eye(n); g = np.ones(n); lb = -np.ones(n); ub = np.ones(n)
-    g_bad = g.copy(); g_bad[3] = np.nan
+    H = np.eye(n)
+    g = np.ones(n)
+    lb = -np.ones(n)
+    ub = np.ones(n)
+    g_bad = g.copy()
+    g_bad[3] = np.nan
     st, z, _, _ = C.qp_solve("att", H, g_bad, lb, ub)
     assert st == 3 and np.all(np.isfinite(z)) and np.all(z >= lb) and np.all(z <= ub)
-    H_bad = H.copy(); H_bad[2, 2] = np.inf
+    H_bad = H.copy()
+    H_bad[2, 2] = np.inf
     st, z, _, _ = C.qp_solve("att", H_bad, g, lb, ub)
     assert st == 3 and np.all(np.isfinite(z))
-    lb_bad = lb.copy(); lb_bad[0] = 2.0
+    lb_bad = lb.copy()
+    lb_bad[0] = 2.0
     st, z, _, _ = C.qp_solve("att", H, g, lb_bad, ub)
     assert st == 3 and np.all(np.isfinite(z))
 
 
 def test_not_convex_reported(C):
     n = C.dims["att"][3]
-    H = np.eye(n); H[0, 0] = -1.0
+    H = np.eye(n)
+    H[0, 0] = -1.0
     st, z, _, _ = C.qp_solve("att", H, np.zeros(n), -np.ones(n), np.ones(n))
     assert st == 2 and np.all(np.isfinite(z))
 
@@ -102,12 +110,12 @@ def test_all_bounds_active_then_free(C):
     n = C.dims["pos"][3]
     rng = np.random.default_rng(21)
     H, g, lb, ub = _random_qp(rng, n)
-    g = 1e6 * np.sign(rng.standard_normal(n))         # drives every variable to a bound
+    g = 1e6 * np.sign(rng.standard_normal(n))  # drives every variable to a bound
     st, z, W, _ = C.qp_solve("pos", H, g, lb, ub)
     assert st == 0 and np.all(W != 0)
     zr, _, _, _ = daqp.solve(H, g, np.zeros((0, n)), ub, lb, primal_tol=1e-12)
     assert np.allclose(z, zr, atol=1e-9)
-    g2 = -H @ np.zeros(n)                              # now the optimum is interior (z = 0)
+    g2 = -H @ np.zeros(n)  # now the optimum is interior (z = 0)
     st, z, W, _ = C.qp_solve("pos", H, g2, lb, ub, z0=z, W0=W)
     assert st == 0 and np.all(W == 0) and np.allclose(z, 0, atol=1e-12)
 
@@ -132,5 +140,5 @@ def test_factor_updates_from_wrong_warm_sets_vs_daqp(C, problem):
         worst = max(worst, np.max(np.abs(z - zr)) / (1 + np.max(np.abs(zr))))
         grad = H @ z + g
         assert np.max(np.abs(grad[W == 0]), initial=0) <= 1e-8 * (1 + np.max(np.abs(g)))
-    assert multi > 20          # the update path was exercised
+    assert multi > 20  # the update path was exercised
     assert worst < 1e-9

@@ -3,6 +3,7 @@
 References are the closed forms of the documented model (sim/rotors.py docstring), computed
 here independently of the implementation.
 """
+
 import math
 
 import pytest
@@ -37,8 +38,7 @@ def test_thrust_is_signed_with_separate_coefficients():
     assert thrust_N(1000.0, 3e-6, 2e-6) == pytest.approx(3.0)
     assert thrust_N(-1000.0, 3e-6, 2e-6) == pytest.approx(-2.0)
     assert thrust_N(0.0, 3e-6, 2e-6) == 0.0
-    bank = RotorBank(params(thrust_coeff_pos_N_s2=3e-6, thrust_coeff_neg_N_s2=2e-6),
-                     [1000.0, -1000.0, 500.0, -500.0])
+    bank = RotorBank(params(thrust_coeff_pos_N_s2=3e-6, thrust_coeff_neg_N_s2=2e-6), [1000.0, -1000.0, 500.0, -500.0])
     assert bank.thrusts_N() == pytest.approx((3.0, -2.0, 0.75, -0.5), rel=1e-15)
 
 
@@ -99,8 +99,12 @@ def test_zero_hold_reduces_to_the_plain_lag_through_zero():
 
 def test_deadband_commands_zero():
     bank = RotorBank(params(), [300.0] * 4)
-    assert bank.command([0.9 * DEADBAND, -0.9 * DEADBAND, DEADBAND, -1.1 * DEADBAND]) == \
-        [0.0, 0.0, DEADBAND, -1.1 * DEADBAND]
+    assert bank.command([0.9 * DEADBAND, -0.9 * DEADBAND, DEADBAND, -1.1 * DEADBAND]) == [
+        0.0,
+        0.0,
+        DEADBAND,
+        -1.1 * DEADBAND,
+    ]
     # a command inside the deadband lets the rotor coast down without reversing
     for t, w in run(bank, [-0.5 * DEADBAND] * 4, 0.2):
         assert w == pytest.approx(300.0 * math.exp(-t / TAU), rel=1e-9)

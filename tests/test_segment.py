@@ -1,4 +1,5 @@
 """Algorithm 1's corrected segment, checked geometrically for random tilts up to 180 degrees."""
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """Sensors: sampling rates, latency and age, noise levels, finite-difference velocity, seeds."""
+
 import math
 
 import numpy as np
@@ -8,16 +9,26 @@ from sim.plant import PlantState
 from sim.sensors import Sensors
 from sim.sim_config import SensorParams
 
-QUIET = dict(gyro_noise_density_rad_s_sqrt_hz=0.0, gyro_bias_std_rad_s=0.0,
-             mocap_position_noise_m=0.0, mocap_attitude_noise_rad=0.0)
+QUIET = dict(
+    gyro_noise_density_rad_s_sqrt_hz=0.0,
+    gyro_bias_std_rad_s=0.0,
+    mocap_position_noise_m=0.0,
+    mocap_attitude_noise_rad=0.0,
+)
 
 
 def truth(t):
     """A vehicle moving at (1, -2, 0.5) m/s, yawing at 0.3 rad/s."""
     v = np.array([1.0, -2.0, 0.5])
     a = 0.3 * t
-    return PlantState(t, np.array([0.0, 0.0, 1.0]) + v * t, v, np.array([math.cos(a / 2), 0, 0, math.sin(a / 2)]),
-                      np.array([0.0, 0.0, 0.3 + math.sin(t)]), np.zeros(4))
+    return PlantState(
+        t,
+        np.array([0.0, 0.0, 1.0]) + v * t,
+        v,
+        np.array([math.cos(a / 2), 0, 0, math.sin(a / 2)]),
+        np.array([0.0, 0.0, 0.3 + math.sin(t)]),
+        np.zeros(4),
+    )
 
 
 def run(params, seed=0, t_end=1.0, dt=0.002):
@@ -65,9 +76,15 @@ def test_gyro_latency_delays_samples():
 
 
 def test_noise_levels_match_the_parameters():
-    p = SensorParams(gyro_rate_hz=500.0, gyro_noise_density_rad_s_sqrt_hz=2e-3, gyro_bias_std_rad_s=0.0,
-                     mocap_rate_hz=500.0, mocap_position_noise_m=1e-3, mocap_attitude_noise_rad=5e-3,
-                     mocap_latency_s=0.0)
+    p = SensorParams(
+        gyro_rate_hz=500.0,
+        gyro_noise_density_rad_s_sqrt_hz=2e-3,
+        gyro_bias_std_rad_s=0.0,
+        mocap_rate_hz=500.0,
+        mocap_position_noise_m=1e-3,
+        mocap_attitude_noise_rad=5e-3,
+        mocap_latency_s=0.0,
+    )
     s = Sensors(p, np.random.default_rng(1))
     n = 20000
     gyro_err, pos_err, ang = [], [], []
@@ -99,7 +116,9 @@ def test_runs_are_reproducible_from_the_seed():
     first, again, other = run(p, seed=11, t_end=0.2), run(p, seed=11, t_end=0.2), run(p, seed=12, t_end=0.2)
 
     def flat(out):
-        return np.concatenate([np.r_[r.gyro.omega_rad_s, r.pose.p_m, r.pose.q_wxyz]
-                               for _, r in out if r.pose is not None])
+        return np.concatenate(
+            [np.r_[r.gyro.omega_rad_s, r.pose.p_m, r.pose.q_wxyz] for _, r in out if r.pose is not None]
+        )
+
     np.testing.assert_array_equal(flat(first), flat(again))
     assert not np.allclose(flat(first), flat(other))

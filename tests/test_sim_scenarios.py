@@ -1,5 +1,6 @@
 """Short closed-loop runs of the paper's scenarios (the generated C in the loop), asserting
 what the vehicle actually does. Whole file: well under a minute."""
+
 from __future__ import annotations
 
 import math
@@ -13,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink import mavutil  # noqa: E402
 
 from sim import mavlink_io  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from sim.frames import body_z_axis
 from sim.run import run
-
-from pymavlink import mavutil  # noqa: E402
 
 pytestmark = [pytest.mark.slow]
 
@@ -35,17 +35,17 @@ def test_hover_holds_altitude_and_level():
     b3z = body_z_axis(log.quat)[:, 2]
     assert np.degrees(np.max(np.arccos(np.clip(b3z, -1, 1)))) < 3.0
     assert np.all(log.mode == 0) and not m["flips"]
-    assert np.all(log.motors > 0)   # no reason to reverse a motor in hover
+    assert np.all(log.motors > 0)  # no reason to reverse a motor in hover
 
 
 def test_commanded_flip_reaches_reversed_attitude_within_0_8_s():
-    res = run("flip", duration_s=2.2)   # the command is at 1.0 s (the flip back at 3.0 s is not flown)
+    res = run("flip", duration_s=2.2)  # the command is at 1.0 s (the flip back at 3.0 s is not flown)
     log, m = res.log, res.metrics
     assert not m["crashed"]
     assert [(e["t_s"], e["cause"]) for e in m["flips"]] == [(1.0, "command")]
     t = log.t
     b3z = body_z_axis(log.quat)[:, 2]
-    inverted = np.flatnonzero((t > 1.0) & (b3z < math.cos(math.radians(170.0))))   # within 10 deg of -e_z
+    inverted = np.flatnonzero((t > 1.0) & (b3z < math.cos(math.radians(170.0))))  # within 10 deg of -e_z
     assert len(inverted), "never reached the reversed attitude"
     assert t[inverted[0]] - 1.0 < 0.8
     assert m["flip_rise_90_s"][0] < 0.8
@@ -64,7 +64,7 @@ def test_impact_1m_eso_peak_and_no_flip():
     assert not m["crashed"]
     assert m["impact"]["captured"] and m["impact"]["mass_kg"] == 1.0 and m["impact"]["height_m"] == 1.0
     assert log.disturbance_onset_s == pytest.approx(1.0, abs=0.05)
-    assert 40.0 <= m["eso_peak_rad_s2"] <= 60.0       # paper: ~50, below the 60 flip threshold
+    assert 40.0 <= m["eso_peak_rad_s2"] <= 60.0  # paper: ~50, below the 60 flip threshold
     assert m["flips"] == [] and np.all(log.mode == 0)
     assert m["max_tilt_error_deg"] < 45.0
     # motors briefly reverse after the hit, and all spin forward again at the end
@@ -87,10 +87,25 @@ def test_mavlink_stream_to_listener(tmp_path):
     listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
     bdq = Path(sys.executable).with_name("bdq")
     cmd = [str(bdq)] if bdq.exists() else [sys.executable, "-m", "sim.cli"]
-    proc = subprocess.Popen([*cmd, "sim", "hover", "--duration", "1.5", "--mavlink", f"udp:127.0.0.1:{port}",
-                             "--out", str(tmp_path / "live"), "--no-progress"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MPLBACKEND": "Agg"})
+    proc = subprocess.Popen(
+        [
+            *cmd,
+            "sim",
+            "hover",
+            "--duration",
+            "1.5",
+            "--mavlink",
+            f"udp:127.0.0.1:{port}",
+            "--out",
+            str(tmp_path / "live"),
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
     seen: Counter = Counter()
     first: dict = {}
     deadline = time.monotonic() + 30.0
@@ -109,9 +124,9 @@ def test_mavlink_stream_to_listener(tmp_path):
         listener.close()
     assert proc.returncode == 0, err
     assert {"HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS"} <= set(seen), seen
-    assert seen["ATTITUDE_QUATERNION"] >= 50        # 50 Hz over 1.5 s of sim (some may be lost)
+    assert seen["ATTITUDE_QUATERNION"] >= 50  # 50 Hz over 1.5 s of sim (some may be lost)
     lp = first["LOCAL_POSITION_NED"]
-    assert lp.z == pytest.approx(-ALT, abs=0.1)     # NED: 5 m up
+    assert lp.z == pytest.approx(-ALT, abs=0.1)  # NED: 5 m up
     hb = first["HEARTBEAT"]
     assert hb.type == mavutil.mavlink.MAV_TYPE_QUADROTOR
     assert "realtime" in out

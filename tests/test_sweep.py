@@ -1,6 +1,7 @@
 """`bdq sweep`: spec validation (exit 2 naming the key, nothing written), a tiny real sweep on a
 2-worker LocalCluster (parquet + sweep.json + report, rows equal to the same runs flown directly),
 resume, an injected failing run, and the outcome classification against hand-built metrics."""
+
 from __future__ import annotations
 
 import json
@@ -13,7 +14,8 @@ import pytest
 
 from sim.cli import main as bdq_main
 from sim.flightlog import FlightLogRecorder
-from sim.sweep import engine, outcome, spec as spec_mod
+from sim.sweep import engine, outcome
+from sim.sweep import spec as spec_mod
 
 BASE = """
 scenario = "impact"
@@ -30,18 +32,18 @@ def _write(tmp_path, text: str):
 
 # ----------------------------------------------------------------------------- validation
 BAD_SPECS = [
-    ("controler = ['lee']\n", "controler"),                                     # misspelt top-level key
-    ('[grid]\n"impact.hieght_m" = [1.0]\n', "impact.hieght_m"),                 # misspelt --set field
-    ('[grid]\n"impakt.height_m" = [1.0]\n', "impakt.height_m"),                 # unknown section
-    ('[grid]\n"impact.height_m" = [1.0, -2.0]\n', "impact.height_m"),           # out of range
-    ('[grid]\n"impact.capture" = ["maybe"]\n', "impact.capture"),               # wrong type
-    ('[grid]\n"impact.height_m" = []\n', "impact.height_m"),                    # empty list
-    ('[grid]\n"impact.restitution" = [0.5]\n', "impact.restitution"),           # bad combination (capture)
+    ("controler = ['lee']\n", "controler"),  # misspelt top-level key
+    ('[grid]\n"impact.hieght_m" = [1.0]\n', "impact.hieght_m"),  # misspelt --set field
+    ('[grid]\n"impakt.height_m" = [1.0]\n', "impakt.height_m"),  # unknown section
+    ('[grid]\n"impact.height_m" = [1.0, -2.0]\n', "impact.height_m"),  # out of range
+    ('[grid]\n"impact.capture" = ["maybe"]\n', "impact.capture"),  # wrong type
+    ('[grid]\n"impact.height_m" = []\n', "impact.height_m"),  # empty list
+    ('[grid]\n"impact.restitution" = [0.5]\n', "impact.restitution"),  # bad combination (capture)
     ('[random]\nn = 3\n"plant.mass_kg" = { uniform = [2.6, 2.0] }\n', "plant.mass_kg"),
     ('[random]\nn = 3\n"plant.mass_kg" = { normal = [2.3, 0.1], mean = 1 }\n', "mean"),
     ('[random]\nn = 0\n"plant.mass_kg" = { uniform = [2.0, 2.6] }\n', "n"),
     ('[random]\nn = 50\n"plant.mass_kg" = { normal = [0.1, 1.0] }\n', "plant.mass_kg"),  # draws <= 0 kg
-    ('duration_s = -1\n', "duration_s"),
+    ("duration_s = -1\n", "duration_s"),
     ('plant = "bogus"\n', "plant"),
     ('config = "no/such/config.toml"\n', "config"),
 ]
@@ -57,13 +59,16 @@ def test_bad_spec_exits_2_naming_the_key_and_writes_nothing(tmp_path, capsys, ex
     assert not out.exists()
 
 
-@pytest.mark.parametrize("text,key", [
-    ('scenario = "impakt"\ncontrollers = ["lee"]\nseeds = [1]\n', "scenario"),
-    ('scenario = "impact"\ncontrollers = ["lee", "pid"]\nseeds = [1]\n', "controllers[1]"),
-    ('scenario = "impact"\ncontrollers = ["lee"]\nseeds = [1, -3]\n', "seeds[1]"),
-    ('scenario = "impact"\nseeds = [1]\n', "controllers"),
-    ('scenario = "impact"\ncontrollers = ["lee"]\nseeds = [1]\n[grid]\nseed = [1, 2]\n', "seed"),
-])
+@pytest.mark.parametrize(
+    "text,key",
+    [
+        ('scenario = "impakt"\ncontrollers = ["lee"]\nseeds = [1]\n', "scenario"),
+        ('scenario = "impact"\ncontrollers = ["lee", "pid"]\nseeds = [1]\n', "controllers[1]"),
+        ('scenario = "impact"\ncontrollers = ["lee"]\nseeds = [1, -3]\n', "seeds[1]"),
+        ('scenario = "impact"\nseeds = [1]\n', "controllers"),
+        ('scenario = "impact"\ncontrollers = ["lee"]\nseeds = [1]\n[grid]\nseed = [1, 2]\n', "seed"),
+    ],
+)
 def test_bad_top_level_values(tmp_path, capsys, text, key):
     p = _write(tmp_path, text)
     out = tmp_path / "out"
@@ -93,7 +98,10 @@ def test_plant_key_selects_the_engine_and_an_unknown_plant_is_refused(tmp_path, 
 
 
 def test_parameter_sets_grid_times_draws(tmp_path):
-    p = _write(tmp_path, BASE + """
+    p = _write(
+        tmp_path,
+        BASE
+        + """
         [grid]
         "impact.height_m" = [0.5, 1.0, 2.0]
         "plant.inertia_kg_m2" = [[[0.083, 0.0, 0.0], [0.0, 0.083, 0.0], [0.0, 0.0, 0.1]]]
@@ -102,7 +110,8 @@ def test_parameter_sets_grid_times_draws(tmp_path):
         seed = 3
         "plant.mass_kg" = { uniform = [2.0, 2.6] }
         "plant.motor_time_constant_s" = { normal = [0.03, 0.01], min = 0.025 }
-        """)
+        """,
+    )
     sp = spec_mod.load(p)
     sets = sp.parameter_sets()
     assert len(sets) == 3 * 400
@@ -113,17 +122,22 @@ def test_parameter_sets_grid_times_draws(tmp_path):
     mass = np.array(by_h[0.5])
     tau = np.array([s.values["plant.motor_time_constant_s"] for s in sets[:400]])
     assert mass.min() >= 2.0 and mass.max() <= 2.6 and abs(mass.mean() - 2.3) < 0.03
-    assert tau.min() >= 0.025              # truncated, not clipped: no pile-up at the bound
+    assert tau.min() >= 0.025  # truncated, not clipped: no pile-up at the bound
     assert np.mean(tau < 0.0255) < 0.05
     # the --set text of a matrix is parsed back by the simulation's own override parser
     from sim import sim_config
+
     text = sets[0].overrides()["plant.inertia_kg_m2"]
-    assert sim_config._parse("plant.inertia_kg_m2", tuple, text) == ((0.083, 0.0, 0.0), (0.0, 0.083, 0.0),
-                                                                     (0.0, 0.0, 0.1))
+    assert sim_config._parse("plant.inertia_kg_m2", tuple, text) == (
+        (0.083, 0.0, 0.0),
+        (0.0, 0.083, 0.0),
+        (0.0, 0.0, 0.1),
+    )
 
 
 def test_shipped_specs_are_valid():
     from pathlib import Path
+
     root = Path(__file__).resolve().parent.parent
     for name in ("envelope.toml", "mismatch.toml"):
         sp = spec_mod.load(root / "sweeps" / name)
@@ -157,7 +171,7 @@ def _hand_log(n=1000, dt=0.004, onset=1.0, tilt_until=2.0, drift_after=None, flo
 
 def test_settle_metrics_on_a_hand_built_log():
     m = outcome.settle_metrics(_hand_log(), (0.0, 0.0, 5.0), 0.0)
-    assert m["settled_time_s"] == pytest.approx(1.0, abs=0.005)   # calm from t = 2.0, onset 1.0
+    assert m["settled_time_s"] == pytest.approx(1.0, abs=0.005)  # calm from t = 2.0, onset 1.0
     assert m["touchdown_speed_m_s"] is None
     # a relapse into a position error at the end: never settled
     m = outcome.settle_metrics(_hand_log(drift_after=3.8), (0.0, 0.0, 5.0), 0.0)
@@ -169,18 +183,42 @@ def test_settle_metrics_on_a_hand_built_log():
     assert m["touchdown_speed_m_s"] == pytest.approx(2.5)
 
 
-@pytest.mark.parametrize("m,expected", [
-    ({"error": True}, "error"),
-    ({"crashed": True, "settled_time_s": 1.0}, "crashed"),
-    ({"crashed": False, "settled_time_s": None}, "survived"),
-    ({"crashed": False, "settled_time_s": 0.8, "final_mode": "normal", "flips": []}, "recovered"),
-    ({"crashed": False, "settled_time_s": 0.8, "final_mode": "reversed",
-      "flips": [{"t_s": 1.1, "cause": "disturbance"}]}, "recovered_reversed"),
-    ({"crashed": False, "settled_time_s": 0.8, "final_mode": "reversed",       # commanded: plain
-      "flips": [{"t_s": 1.1, "cause": "command"}]}, "recovered"),
-    ({"crashed": False, "settled_time_s": 0.8, "final_mode": "normal",         # flipped back
-      "flips": [{"t_s": 1.1, "cause": "disturbance"}, {"t_s": 2.1, "cause": "command"}]}, "recovered"),
-])
+@pytest.mark.parametrize(
+    "m,expected",
+    [
+        ({"error": True}, "error"),
+        ({"crashed": True, "settled_time_s": 1.0}, "crashed"),
+        ({"crashed": False, "settled_time_s": None}, "survived"),
+        ({"crashed": False, "settled_time_s": 0.8, "final_mode": "normal", "flips": []}, "recovered"),
+        (
+            {
+                "crashed": False,
+                "settled_time_s": 0.8,
+                "final_mode": "reversed",
+                "flips": [{"t_s": 1.1, "cause": "disturbance"}],
+            },
+            "recovered_reversed",
+        ),
+        (
+            {
+                "crashed": False,
+                "settled_time_s": 0.8,
+                "final_mode": "reversed",  # commanded: plain
+                "flips": [{"t_s": 1.1, "cause": "command"}],
+            },
+            "recovered",
+        ),
+        (
+            {
+                "crashed": False,
+                "settled_time_s": 0.8,
+                "final_mode": "normal",  # flipped back
+                "flips": [{"t_s": 1.1, "cause": "disturbance"}, {"t_s": 2.1, "cause": "command"}],
+            },
+            "recovered",
+        ),
+    ],
+)
 def test_classify(m, expected):
     assert outcome.classify(m) == expected
     r = outcome.row(m)
@@ -209,7 +247,8 @@ def _failing(run):
 
 def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     import cloudpickle
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])   # the workers need not import tests/
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import tests/
     p = _write(tmp_path, TINY)
     out = tmp_path / "out"
     sp = spec_mod.load(p)
@@ -220,6 +259,7 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     assert s1["engine"] == "dask" and s1["workers"] == 2 and s1["scheduler"].startswith("tcp://")
     assert (s1["runs_total"], s1["runs_new"], s1["runs_failed"]) == (8, 8, 1)
     import pyarrow.parquet as pq
+
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert len(rows) == 8 and not (out / "parts").exists()
     bad = [r for r in rows if r["outcome"] == "error"]
@@ -233,13 +273,15 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
 
     # an independent reference: the same run flown directly gives the same row
     from sim import run as run_mod
+
     ref = next(r for r in rows if r["controller"] == "px4" and r["seed"] == 1 and r["impact.height_m"] == 1.0)
-    direct = run_mod.run("impact", "px4", overrides={"impact.height_m": "1.0", "impact.t_s": "0.5"},
-                         seed=1, duration_s=2.0)
+    direct = run_mod.run(
+        "impact", "px4", overrides={"impact.height_m": "1.0", "impact.t_s": "0.5"}, seed=1, duration_s=2.0
+    )
     assert ref["altitude_loss_m"] == pytest.approx(direct.metrics["altitude_loss_m"], rel=1e-12)
     assert ref["eso_peak_rad_s2"] == pytest.approx(direct.metrics["eso_peak_rad_s2"], rel=1e-12)
     low = next(r for r in rows if r["controller"] == "px4" and r["seed"] == 1 and r["impact.height_m"] == 0.3)
-    assert low["max_tilt_deg"] < ref["max_tilt_deg"]        # the height reached the run
+    assert low["max_tilt_deg"] < ref["max_tilt_deg"]  # the height reached the run
     assert ref["max_tilt_deg"] == pytest.approx(direct.metrics["max_tilt_error_deg"], rel=1e-12)
 
     # a rerun flies nothing and writes the report
@@ -256,9 +298,9 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
     # --retry-errors flies the failed run again (now with the real task), this time submitted to
     # a running cluster by its address (--scheduler: the same path as a remote one)
     from distributed import LocalCluster
+
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
-        s3 = engine.run_sweep(sp, runs, out, scheduler=cluster.scheduler_address, progress=False,
-                              retry_errors=True)
+        s3 = engine.run_sweep(sp, runs, out, scheduler=cluster.scheduler_address, progress=False, retry_errors=True)
     assert s3["scheduler"] == cluster.scheduler_address and s3["workers"] == 1
     assert (s3["runs_new"], s3["runs_failed"]) == (1, 0)
     assert not (out / "errors" / f"{bad[0]['run_id']}.txt").exists()
@@ -268,6 +310,7 @@ def test_tiny_sweep_resume_and_error(tmp_path, capsys):
 
 def test_worker_with_other_code_refuses_the_run(tmp_path):
     from dataclasses import replace
+
     p = _write(tmp_path, 'scenario = "hover"\ncontrollers = ["lee"]\nseeds = [1]\nduration_s = 0.1\n')
     run = spec_mod.plan(spec_mod.load(p))[0]
     r = engine.fly(replace(run, code_version="0" * 16))
@@ -277,8 +320,9 @@ def test_worker_with_other_code_refuses_the_run(tmp_path):
 def test_undisturbed_hover_counts_as_recovered_for_every_controller(tmp_path):
     """The 'recovered' tolerances must be met by each controller's own undisturbed hover (else a
     controller could never recover by construction), and a run's row comes from sim.run.run."""
-    p = _write(tmp_path, 'scenario = "hover"\ncontrollers = ["proposed", "lee", "px4"]\nseeds = [2]\n'
-                         'duration_s = 2.5\n')
+    p = _write(
+        tmp_path, 'scenario = "hover"\ncontrollers = ["proposed", "lee", "px4"]\nseeds = [2]\nduration_s = 2.5\n'
+    )
     for run in spec_mod.plan(spec_mod.load(p)):
         r = engine.fly(run)
         assert r["outcome"] == "recovered", (run.controller, r)

@@ -1,4 +1,5 @@
 """Switching strategy: both conditions on the same tick, lockout, direction, command edges."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,9 +10,14 @@ W_MAX = 1750.0
 
 def test_triggers_only_when_both_hold(C):
     p = C.switch_params(threshold=60.0, fraction=0.9, lockout=1.0)
-    for acc, speed, expect in [((70, 0, 0), 1600, 2), ((70, 0, 0), 1500, 0), ((50, 0, 0), 1700, 0),
-                               ((45, 45, 0), 1600, 2), ((0, 0, 500), 1700, 0),  # yaw does not count
-                               ((42, 42, 0), 1600, 0)]:
+    for acc, speed, expect in [
+        ((70, 0, 0), 1600, 2),
+        ((70, 0, 0), 1500, 0),
+        ((50, 0, 0), 1700, 0),
+        ((45, 45, 0), 1600, 2),
+        ((0, 0, 500), 1700, 0),  # yaw does not count
+        ((42, 42, 0), 1600, 0),
+    ]:
         sw = C.new_switch()
         cause, _ = C.switch_update(sw, p, acc, speed)
         assert cause == expect, (acc, speed)
@@ -60,14 +66,14 @@ def test_direction_follows_disturbance(C, acc):
 def test_commanded_flip_is_edge_triggered(C):
     p = C.switch_params()
     sw = C.new_switch()
-    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=0)[0] == 0      # already normal
+    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=0)[0] == 0  # already normal
     cause, tors = C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1, flip_axis=(1.0, 0.0))
     assert cause == 1 and sw.mode == 1
-    assert np.allclose(tors, [0.0, -1.0])                                        # roll about +x
-    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1)[0] == 0      # held: no repeat
+    assert np.allclose(tors, [0.0, -1.0])  # roll about +x
+    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1)[0] == 0  # held: no repeat
     # a disturbance flip back to normal is not undone by the unchanged request
     for _ in range(600):
         C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1)
     assert C.switch_update(sw, p, (90, 0, 0), 1700, mode_request=1)[0] == 2 and sw.mode == 0
     assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1)[0] == 0 and sw.mode == 0
-    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=0)[0] == 0      # request == mode
+    assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=0)[0] == 0  # request == mode

@@ -1,4 +1,5 @@
 """ULog files written by sim.ulog_writer, read back with pyulog (an independent reader)."""
+
 import math
 import struct
 import subprocess
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 from pyulog import ULog
 
-from sim.flightlog import FlipEvent, FlightLog
+from sim.flightlog import FlightLog, FlipEvent
 from sim.ulog_writer import write_ulog
 
 W_MAX = 1750.0
@@ -33,8 +34,13 @@ def hand_log(n=501, dt=0.002):
     d[:, 18:22] = [1750.0, -875.0, 437.5, -2000.0]
     d[half:, 22] = 1
     d[:, 23:26] = [3.0, 4.0, 5.0]
-    return FlightLog(d, flips=(FlipEvent(float(t[half]), "command"),),
-                     disturbance_onset_s=0.1, w_max_rad_s=W_MAX, meta={"scenario": "hand"})
+    return FlightLog(
+        d,
+        flips=(FlipEvent(float(t[half]), "command"),),
+        disturbance_onset_s=0.1,
+        w_max_rad_s=W_MAX,
+        meta={"scenario": "hand"},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +58,7 @@ def test_topics_and_timestamps(ulog_file):
     u = ULog(str(ulog_file))
     assert not u.file_corruption
     names = {d.name for d in u.data_list}
-    assert {"vehicle_attitude", "vehicle_angular_velocity", "vehicle_local_position",
-            "actuator_motors"} <= names
+    assert {"vehicle_attitude", "vehicle_angular_velocity", "vehicle_local_position", "actuator_motors"} <= names
     expect_ts = 1_000_000 + np.arange(501) * 2000
     for name in names:
         d = topic(u, name)
@@ -131,8 +136,7 @@ def test_file_starts_with_spec_header(ulog_file):
 
 
 def test_decimation(tmp_path):
-    p = write_ulog(hand_log(), tmp_path / "d.ulg",
-                   rates_hz={"vehicle_local_position": 50.0, "actuator_motors": 100.0})
+    p = write_ulog(hand_log(), tmp_path / "d.ulg", rates_hz={"vehicle_local_position": 50.0, "actuator_motors": 100.0})
     u = ULog(str(p))
     assert len(topic(u, "vehicle_local_position")["timestamp"]) == 51  # 1 s at 50 Hz (+first)
     assert len(topic(u, "actuator_motors")["timestamp"]) == 101
@@ -163,11 +167,9 @@ def test_pyulog_rewrites_it_identically(ulog_file, tmp_path):
 
 def test_ulog_info_reads_it(ulog_file):
     exe = Path(sys.executable).parent / "ulog_info"
-    r = subprocess.run([str(exe), str(ulog_file)], capture_output=True, text=True, timeout=60,
-                       check=True)
+    r = subprocess.run([str(exe), str(ulog_file)], capture_output=True, text=True, timeout=60, check=True)
     out = r.stdout
     assert "corrupt" not in out.lower()
-    for name in ("vehicle_attitude", "vehicle_angular_velocity", "vehicle_local_position",
-                 "actuator_motors"):
+    for name in ("vehicle_attitude", "vehicle_angular_velocity", "vehicle_local_position", "actuator_motors"):
         assert name in out
     assert "sys_name: bdq-control sim" in out

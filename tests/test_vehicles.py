@@ -1,6 +1,7 @@
 """Every shipped vehicle flies the C generated from its own config (cffi cache keyed by the
 config hash) without hand tuning: a calm hover, the commanded flip, and the scaled 1 m sphere
 hit recovered on several sensor-noise seeds. Closed loop on the sim plant."""
+
 from __future__ import annotations
 
 import json
@@ -30,7 +31,7 @@ def test_commanded_flip(name):
     m = run("flip", "proposed", config_path=CONFIGS[name], seed=1).metrics
     assert not m["crashed"] and len(m["flip_rise_90_s"]) == 2
     assert all(r is not None and r <= 0.51 for r in m["flip_rise_90_s"])
-    if name != "fpv_3d":   # the FPV quad overshoots ~5.5 % (README: not met)
+    if name != "fpv_3d":  # the FPV quad overshoots ~5.5 % (README: not met)
         assert max(m["flip_overshoot_pct"]) < 2.0
     assert max(m["altitude_drop_per_flip_m"]) <= 0.4
 
@@ -49,9 +50,24 @@ def test_one_metre_hit_recovers(name, seeds):
 
 def test_bdq_sim_config_records_the_c_that_flew(tmp_path):
     from sim.cli import main
+
     out = tmp_path / "run"
-    assert main(["sim", "hover", "--config", str(CONFIGS["fpv_3d"]), "--duration", "0.5",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "sim",
+                "hover",
+                "--config",
+                str(CONFIGS["fpv_3d"]),
+                "--duration",
+                "0.5",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     m = json.loads((out / "metrics.json").read_text())
     assert m["controller_config_sha256"] == config.load(CONFIGS["fpv_3d"]).hash()
     # the baselines run the allocator generated from the same config
@@ -61,12 +77,13 @@ def test_bdq_sim_config_records_the_c_that_flew(tmp_path):
 
 def test_cache_is_reused_and_keyed_by_the_config(tmp_path, monkeypatch):
     from sim import build_ffi
+
     cfg = config.load(CONFIGS["heavy"])
     first = build_ffi.cached_module(cfg)
     so = Path(first.__file__)
     mtime = so.stat().st_mtime_ns
     again = build_ffi.cached_module(cfg)
-    assert Path(again.__file__) == so and so.stat().st_mtime_ns == mtime   # not rebuilt
+    assert Path(again.__file__) == so and so.stat().st_mtime_ns == mtime  # not rebuilt
     assert again.ffi.string(again.lib.bdq_config_sha256).decode() == cfg.hash()
     other = build_ffi.cached_module(config.load(CONFIGS["fpv_3d"]))
     assert Path(other.__file__).parent != so.parent

@@ -20,6 +20,7 @@ exact instruction counter (firmware_shim/m7/harness.py).
 skipped (with the reason) where the cross toolchain / qemu is missing, unless
 BDQ_REQUIRE_M7=1 (then the missing toolchain is an error).
 """
+
 from __future__ import annotations
 
 import json
@@ -39,8 +40,11 @@ from firmware_shim.m7 import harness, wcet  # noqa: E402
 _missing = harness.toolchain_missing_reason()
 if _missing is not None and os.environ.get("BDQ_REQUIRE_M7") == "1":
     raise RuntimeError(f"BDQ_REQUIRE_M7=1 but the M7 harness cannot run: {_missing}")
-pytestmark = [pytest.mark.toolchain, pytest.mark.slow,
-              pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}")]
+pytestmark = [
+    pytest.mark.toolchain,
+    pytest.mark.slow,
+    pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}"),
+]
 
 # The attitude tick: docs/design.md §8 allows 150,000 instructions (wcet.TICK_BUDGET); the
 # test holds it to 1.3 x the worst measured over every tick of the four recordings (float, -O2,
@@ -80,20 +84,27 @@ def test_fixture_small_and_documented():
 def test_attitude_tick_budget(counted, capsys):
     tick = counted.counts["tick"]
     i = int(np.argmax(tick))
-    _say(capsys, f"attitude tick (float): median {int(np.median(tick))}, worst {int(tick[i])} instructions at "
-                 f"{counted.segments[int(counted.seg[i])]} tick {int(counted.k[i])} (budget {TICK_BUDGET})")
+    _say(
+        capsys,
+        f"attitude tick (float): median {int(np.median(tick))}, worst {int(tick[i])} instructions at "
+        f"{counted.segments[int(counted.seg[i])]} tick {int(counted.k[i])} (budget {TICK_BUDGET})",
+    )
     assert tick.min() > 0
     assert tick.max() <= TICK_BUDGET, (
         f"attitude tick {tick.max()} > {TICK_BUDGET} instructions at {counted.segments[int(counted.seg[i])]} "
-        f"tick {int(counted.k[i])}")
+        f"tick {int(counted.k[i])}"
+    )
 
 
 def test_position_tick_budget(counted, capsys):
     pos = counted.counts["pos_mpc"]
     ran = pos[pos > 0]
     i = int(np.argmax(pos))
-    _say(capsys, f"position tick (float): median {int(np.median(ran))}, worst {int(pos[i])} at "
-                 f"{counted.segments[int(counted.seg[i])]} tick {int(counted.k[i])} (budget {POS_MPC_BUDGET})")
+    _say(
+        capsys,
+        f"position tick (float): median {int(np.median(ran))}, worst {int(pos[i])} at "
+        f"{counted.segments[int(counted.seg[i])]} tick {int(counted.k[i])} (budget {POS_MPC_BUDGET})",
+    )
     assert pos.max() <= POS_MPC_BUDGET
 
 

@@ -7,6 +7,7 @@ PX4 takes a parameter's default from module.yaml; the controller's defaults come
 config through codegen. After `make codegen` with a changed config, run this so that a fresh
 vehicle flies the config's values. Only the `default:` line of each mapped parameter changes.
 """
+
 from __future__ import annotations
 
 import re
@@ -50,8 +51,9 @@ def _fmt(v) -> str:
     return str(v) if isinstance(v, int) else repr(float(v))
 
 
-def sync_module_yaml(path: Path = MODULE_DIR / "module.yaml", generated: Path = GENERATED_DIR,
-                     check: bool = False) -> list[str]:
+def sync_module_yaml(
+    path: Path = MODULE_DIR / "module.yaml", generated: Path = GENERATED_DIR, check: bool = False
+) -> list[str]:
     """Make the defaults in module.yaml the generated ones; returns the changes (written unless check)."""
     defaults = generated_defaults(generated)
     lines = path.read_text().splitlines(keepends=True)

@@ -26,6 +26,7 @@ Differences from Controller.step that follow from PX4 (documented in firmware_sh
   * disarmed (set_armed(False)): motors NaN (PX4's "stopped"), status STEP_NOT_RUN (3);
   * motor_speed_rad_s is sent as esc_status esc_rpm (int32 RPM: 0.105 rad/s steps).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,9 +55,17 @@ def _yaw_enu_to_ned(yaw: float) -> float:
 class Px4ModuleInLoop:
     """bdq_control (BdqControl.cpp, unchanged) on the PX4 stand-ins, driven through uORB."""
 
-    def __init__(self, precision: str = "float", *, eso: bool = True, flip: bool = True,
-                 reversible: bool | None = None, armed: bool = True, params: dict | None = None,
-                 lib_path: Path | None = None):
+    def __init__(
+        self,
+        precision: str = "float",
+        *,
+        eso: bool = True,
+        flip: bool = True,
+        reversible: bool | None = None,
+        armed: bool = True,
+        params: dict | None = None,
+        lib_path: Path | None = None,
+    ):
         self.precision = precision
         lib = Path(lib_path) if lib_path is not None else build_host_module(precision)
         cdef = (lib.parent / "gen" / "cdef.h").read_text()
@@ -70,13 +79,22 @@ class Px4ModuleInLoop:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         self._closed = False
-        for name in ("vehicle_angular_velocity", "vehicle_attitude", "vehicle_local_position",
-                     "trajectory_setpoint", "esc_status", "actuator_armed", "actuator_motors", "bdq_status",
-                     "bdq_command"):
+        for name in (
+            "vehicle_angular_velocity",
+            "vehicle_attitude",
+            "vehicle_local_position",
+            "trajectory_setpoint",
+            "esc_status",
+            "actuator_armed",
+            "actuator_motors",
+            "bdq_status",
+            "bdq_command",
+        ):
             c_size = getattr(self.lib, f"bdq_sitl_sizeof_{name}")()
             if c_size != self.ffi.sizeof(f"{name}_s"):
-                raise RuntimeError(f"{name}_s layout differs between C++ ({c_size}) and cffi "
-                                   f"({self.ffi.sizeof(name + '_s')})")
+                raise RuntimeError(
+                    f"{name}_s layout differs between C++ ({c_size}) and cffi ({self.ffi.sizeof(name + '_s')})"
+                )
         if self.lib.bdq_sitl_real_is_float() != (1 if precision == "float" else 0):
             raise RuntimeError(f"{lib} is not a {precision} build")
         self.lib.bdq_sitl_create()
@@ -178,16 +196,27 @@ class Px4ModuleInLoop:
 
     def publish_land_detected(self, landed: bool) -> None:
         """vehicle_land_detected as PX4's land detector publishes it (landed implies the stages)."""
-        self.publish("vehicle_land_detected", landed=bool(landed), maybe_landed=bool(landed),
-                     ground_contact=bool(landed), at_rest=bool(landed))
+        self.publish(
+            "vehicle_land_detected",
+            landed=bool(landed),
+            maybe_landed=bool(landed),
+            ground_contact=bool(landed),
+            at_rest=bool(landed),
+        )
 
-    def publish_control_mode(self, *, armed: bool = True, rates: bool = True, allocation: bool = True,
-                             termination: bool = False, **flags) -> None:
+    def publish_control_mode(
+        self, *, armed: bool = True, rates: bool = True, allocation: bool = True, termination: bool = False, **flags
+    ) -> None:
         """vehicle_control_mode as commander publishes it (flags: the other flag_control_* fields)."""
         fields = {f"flag_control_{k}_enabled": bool(v) for k, v in flags.items()}
-        self.publish("vehicle_control_mode", flag_armed=bool(armed), flag_control_rates_enabled=bool(rates),
-                     flag_control_allocation_enabled=bool(allocation),
-                     flag_control_termination_enabled=bool(termination), **fields)
+        self.publish(
+            "vehicle_control_mode",
+            flag_armed=bool(armed),
+            flag_control_rates_enabled=bool(rates),
+            flag_control_allocation_enabled=bool(allocation),
+            flag_control_termination_enabled=bool(termination),
+            **fields,
+        )
 
     # ------------------------------------------------------------------ publishing the step inputs
     def _stamp(self, age_s: float) -> int:
@@ -196,11 +225,23 @@ class Px4ModuleInLoop:
 
     def publish_gyro(self, omega_rad_s, age_s: float = 0.0, timestamp_sample_us: int | None = None) -> None:
         ts = self._stamp(age_s) if timestamp_sample_us is None else timestamp_sample_us
-        self.publish("vehicle_angular_velocity", timestamp_sample=max(0, ts),
-                     xyz=frames.flu_to_frd(np.asarray(omega_rad_s, dtype=float)).tolist())
+        self.publish(
+            "vehicle_angular_velocity",
+            timestamp_sample=max(0, ts),
+            xyz=frames.flu_to_frd(np.asarray(omega_rad_s, dtype=float)).tolist(),
+        )
 
-    def publish_pose(self, q_wxyz, pos_m, vel_m_s, age_s: float = 0.0, *, attitude: bool = True,
-                     local_position: bool = True, valid: bool = True) -> None:
+    def publish_pose(
+        self,
+        q_wxyz,
+        pos_m,
+        vel_m_s,
+        age_s: float = 0.0,
+        *,
+        attitude: bool = True,
+        local_position: bool = True,
+        valid: bool = True,
+    ) -> None:
         ts = self._stamp(age_s)
         if attitude:
             q = frames.quat_flu_enu_to_frd_ned(np.asarray(q_wxyz, dtype=float))
@@ -208,20 +249,39 @@ class Px4ModuleInLoop:
         if local_position:
             p = frames.enu_to_ned(np.asarray(pos_m, dtype=float))
             v = frames.enu_to_ned(np.asarray(vel_m_s, dtype=float))
-            self.publish("vehicle_local_position", timestamp=ts, timestamp_sample=ts, xy_valid=valid,
-                         z_valid=valid, v_xy_valid=valid, v_z_valid=valid, x=p[0], y=p[1], z=p[2],
-                         vx=v[0], vy=v[1], vz=v[2], heading=float("nan"))
+            self.publish(
+                "vehicle_local_position",
+                timestamp=ts,
+                timestamp_sample=ts,
+                xy_valid=valid,
+                z_valid=valid,
+                v_xy_valid=valid,
+                v_z_valid=valid,
+                x=p[0],
+                y=p[1],
+                z=p[2],
+                vx=v[0],
+                vy=v[1],
+                vz=v[2],
+                heading=float("nan"),
+            )
 
     def publish_setpoint(self, pos_sp_m=(0.0, 0.0, 0.0), vel_sp_m_s=(0.0, 0.0, 0.0), yaw_sp_rad: float = 0.0) -> None:
         nan3 = [float("nan")] * 3
-        self.publish("trajectory_setpoint",
-                     position=frames.enu_to_ned(np.asarray(pos_sp_m, dtype=float)).tolist(),
-                     velocity=frames.enu_to_ned(np.asarray(vel_sp_m_s, dtype=float)).tolist(),
-                     acceleration=nan3, jerk=nan3, yaw=_yaw_enu_to_ned(float(yaw_sp_rad)), yawspeed=float("nan"))
+        self.publish(
+            "trajectory_setpoint",
+            position=frames.enu_to_ned(np.asarray(pos_sp_m, dtype=float)).tolist(),
+            velocity=frames.enu_to_ned(np.asarray(vel_sp_m_s, dtype=float)).tolist(),
+            acceleration=nan3,
+            jerk=nan3,
+            yaw=_yaw_enu_to_ned(float(yaw_sp_rad)),
+            yawspeed=float("nan"),
+        )
 
     def publish_mode_request(self, mode_request: int = -1, flip_axis=(1.0, 0.0)) -> None:
-        self.publish("bdq_command", mode_request=int(mode_request),
-                     flip_axis=[float(flip_axis[0]), -float(flip_axis[1])])  # body xy FLU -> FRD
+        self.publish(
+            "bdq_command", mode_request=int(mode_request), flip_axis=[float(flip_axis[0]), -float(flip_axis[1])]
+        )  # body xy FLU -> FRD
 
     def publish_motor_speeds(self, motor_speed_rad_s) -> None:
         """esc_status: esc_rpm = round(w [rad/s] * 60 / 2 pi), signed; None: the ESCs offline."""
@@ -257,26 +317,50 @@ class Px4ModuleInLoop:
         v3 = lambda a: np.array([float(a[0]), float(a[1]), float(a[2])])  # noqa: E731
         box = [float(s.torque_box[i]) for i in range(4)]
         values = dict(
-            status=int(s.step_status), motor_cmd_rad_s=self.motors(),
+            status=int(s.step_status),
+            motor_cmd_rad_s=self.motors(),
             u_request=np.append(frames.frd_to_flu(v3(s.torque_request)), float(s.thrust_request)),
             u_applied=np.append(frames.frd_to_flu(v3(s.torque_applied)), float(s.thrust_applied)),
-            eso_accel_rad_s2=frames.frd_to_flu(v3(s.eso_accel)), s=frames.frd_to_flu(v3(s.reduced_attitude)),
-            tilt_error_rad=float(s.tilt_error), u_tran_N=frames.ned_to_enu(v3(s.force_sp)),
+            eso_accel_rad_s2=frames.frd_to_flu(v3(s.eso_accel)),
+            s=frames.frd_to_flu(v3(s.reduced_attitude)),
+            tilt_error_rad=float(s.tilt_error),
+            u_tran_N=frames.ned_to_enu(v3(s.force_sp)),
             f_xi_N=frames.ned_to_enu(v3(s.force_disturbance)),
-            torque_box_N_m=np.array([box[0], box[1], -box[3], -box[2]]), mode=int(s.mode),
-            flip=int(s.flip_cause), att_qp_status=int(s.att_qp_status),
-            att_qp_iterations=int(s.att_qp_iterations), pos_qp_status=int(s.pos_qp_status),
-            pos_qp_iterations=int(s.pos_qp_iterations), pos_solved=bool(s.pos_solved), bad_input=int(s.bad_input),
-            ground=int(s.ground), fault=int(s.fault))
+            torque_box_N_m=np.array([box[0], box[1], -box[3], -box[2]]),
+            mode=int(s.mode),
+            flip=int(s.flip_cause),
+            att_qp_status=int(s.att_qp_status),
+            att_qp_iterations=int(s.att_qp_iterations),
+            pos_qp_status=int(s.pos_qp_status),
+            pos_qp_iterations=int(s.pos_qp_iterations),
+            pos_solved=bool(s.pos_solved),
+            bad_input=int(s.bad_input),
+            ground=int(s.ground),
+            fault=int(s.fault),
+        )
         # StepOutput may grow fields the module does not publish yet: None for those
         names = [f.name for f in dataclasses.fields(StepOutput)]
         return StepOutput(**{n: values.get(n) for n in names})
 
     # ------------------------------------------------------------------ the drop-in step
-    def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
-             vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
-             flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None, landed: int | None = None) -> StepOutput:
+    def step(
+        self,
+        *,
+        dt_s: float,
+        q_wxyz,
+        omega_rad_s,
+        pos_m,
+        vel_m_s,
+        pos_sp_m=(0, 0, 0),
+        vel_sp_m_s=(0, 0, 0),
+        yaw_sp_rad: float = 0.0,
+        mode_request: int = -1,
+        flip_axis=(1.0, 0.0),
+        gyro_age_s: float = 0.0,
+        pose_age_s: float = 0.0,
+        motor_speed_rad_s=None,
+        landed: int | None = None,
+    ) -> StepOutput:
         """sim.controller.Controller.step through PX4: publish, run the work item once, read back.
         landed (sim.controller.LANDED_*): published as vehicle_land_detected (UNKNOWN: nothing is
         published, the module's controller detects the ground itself)."""

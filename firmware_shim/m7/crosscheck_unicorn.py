@@ -10,6 +10,7 @@ from a count made by a different emulator. Equal output = the qemu counts are ex
 Usage: python -m firmware_shim.m7.crosscheck_unicorn path/to/prog.elf
 Needs `pip install unicorn` (not a project dependency); slow (~1 µs per instruction).
 """
+
 from __future__ import annotations
 
 import struct
@@ -36,20 +37,20 @@ class UnicornRun:
 def _load_segments(elf: bytes) -> list[tuple[int, bytes, int]]:
     if elf[:4] != b"\x7fELF" or elf[4] != 1 or elf[5] != 1:
         raise ValueError("not a 32-bit little-endian ELF")
-    e_phoff, = struct.unpack_from("<I", elf, 28)
+    (e_phoff,) = struct.unpack_from("<I", elf, 28)
     e_phentsize, e_phnum = struct.unpack_from("<HH", elf, 42)
     segs = []
     for i in range(e_phnum):
         p_type, p_offset, _vaddr, p_paddr, p_filesz, p_memsz, _f, _a = struct.unpack_from(
-            "<8I", elf, e_phoff + i * e_phentsize)
+            "<8I", elf, e_phoff + i * e_phentsize
+        )
         if p_type == 1 and p_filesz:  # PT_LOAD, loaded at the physical (load) address
-            segs.append((p_paddr, elf[p_offset:p_offset + p_filesz], p_memsz))
+            segs.append((p_paddr, elf[p_offset : p_offset + p_filesz], p_memsz))
     return segs
 
 
 def run(elf_path: Path, max_instructions: int = 50_000_000) -> UnicornRun:
-    from unicorn import (UC_ARCH_ARM, UC_HOOK_CODE, UC_HOOK_INTR, UC_MODE_THUMB,
-                         UC_PROT_ALL, Uc)
+    from unicorn import UC_ARCH_ARM, UC_HOOK_CODE, UC_HOOK_INTR, UC_MODE_THUMB, UC_PROT_ALL, Uc
     from unicorn import arm_const as A
 
     uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB)

@@ -21,6 +21,7 @@ are checked through gcc's dependency files). Everything fails loudly: a missing 
 a compile error, a non-zero exit status, a fault or a time-out raise ``M7HarnessError``
 carrying the tool's output.
 """
+
 from __future__ import annotations
 
 import concurrent.futures
@@ -33,9 +34,10 @@ import struct
 import subprocess
 import tempfile
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence, Union
+from typing import Union
 
 from codegen import toolchain
 
@@ -49,13 +51,16 @@ TIMER_NS_PER_TICK = 40  # mps2-an500 SYSCLK 25 MHz
 
 ARCH_FLAGS = toolchain.M7_ARCH
 WARN_FLAGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion")
-TARGET_CFLAGS = ARCH_FLAGS + ("-O2", "-ffp-contract=off", "-std=c99") + WARN_FLAGS + (
-    "-ffunction-sections", "-fdata-sections", "-g")
+TARGET_CFLAGS = (
+    ARCH_FLAGS
+    + ("-O2", "-ffp-contract=off", "-std=c99")
+    + WARN_FLAGS
+    + ("-ffunction-sections", "-fdata-sections", "-g")
+)
 HOST_CFLAGS = ("-O2", "-ffp-contract=off", "-std=c99") + WARN_FLAGS
 LINK_FLAGS = ARCH_FLAGS + ("-nostartfiles", "--specs=nosys.specs", "-Wl,--gc-sections")
 
-INSTALL_HINT = ("apt-get install -y --no-install-recommends gcc-arm-none-eabi "
-                "libnewlib-arm-none-eabi qemu-system-arm")
+INSTALL_HINT = "apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 
 Source = Union[str, Path]
 
@@ -86,8 +91,12 @@ def find_toolchain() -> Toolchain:
     global _toolchain_cache
     if _toolchain_cache is not None:
         return _toolchain_cache
-    names = {"gcc": "arm-none-eabi-gcc", "size": "arm-none-eabi-size",
-             "objdump": "arm-none-eabi-objdump", "qemu": "qemu-system-arm"}
+    names = {
+        "gcc": "arm-none-eabi-gcc",
+        "size": "arm-none-eabi-size",
+        "objdump": "arm-none-eabi-objdump",
+        "qemu": "qemu-system-arm",
+    }
     found = {k: shutil.which(v) for k, v in names.items()}
     missing = [names[k] for k, v in found.items() if v is None]
     if missing:
@@ -95,11 +104,13 @@ def find_toolchain() -> Toolchain:
     libm = _run([found["gcc"], *ARCH_FLAGS, "-print-file-name=libm.a"], "locate newlib").stdout.strip()
     if not os.path.isabs(libm) or not os.path.exists(libm):
         raise M7ToolchainMissing(f"newlib for arm-none-eabi not installed (as root: {INSTALL_HINT})")
-    ident = "\n".join([
-        _run([found["gcc"], "--version"], "arm-none-eabi-gcc --version").stdout.splitlines()[0],
-        _run([found["qemu"], "--version"], "qemu-system-arm --version").stdout.splitlines()[0],
-        libm,
-    ])
+    ident = "\n".join(
+        [
+            _run([found["gcc"], "--version"], "arm-none-eabi-gcc --version").stdout.splitlines()[0],
+            _run([found["qemu"], "--version"], "qemu-system-arm --version").stdout.splitlines()[0],
+            libm,
+        ]
+    )
     _toolchain_cache = Toolchain(found["gcc"], found["size"], found["objdump"], found["qemu"], ident)
     return _toolchain_cache
 
@@ -113,19 +124,21 @@ def toolchain_missing_reason() -> str | None:
     return None
 
 
-def _run(cmd: Sequence[str], what: str, *, timeout: float | None = 300,
-         cwd: Path | None = None) -> subprocess.CompletedProcess:
+def _run(
+    cmd: Sequence[str], what: str, *, timeout: float | None = 300, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
     try:
-        p = subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout,
-                           cwd=cwd, stdin=subprocess.DEVNULL)
+        p = subprocess.run(
+            list(cmd), capture_output=True, text=True, timeout=timeout, cwd=cwd, stdin=subprocess.DEVNULL
+        )
     except FileNotFoundError as e:
         raise M7ToolchainMissing(f"{what}: {e}") from e
     except subprocess.TimeoutExpired as e:
-        raise M7HarnessError(f"{what}: timed out after {timeout} s\n$ {' '.join(cmd)}\n"
-                             f"{_text(e.stdout)}{_text(e.stderr)}") from e
+        raise M7HarnessError(
+            f"{what}: timed out after {timeout} s\n$ {' '.join(cmd)}\n{_text(e.stdout)}{_text(e.stderr)}"
+        ) from e
     if p.returncode != 0:
-        raise M7HarnessError(f"{what} failed (exit {p.returncode})\n$ {' '.join(cmd)}\n"
-                             f"{p.stdout}{p.stderr}")
+        raise M7HarnessError(f"{what} failed (exit {p.returncode})\n$ {' '.join(cmd)}\n{p.stdout}{p.stderr}")
     return p
 
 
@@ -146,6 +159,7 @@ _OVERHEAD = re.compile(r"^@@bdq_overhead (\d+) (\d+)$")
 class ProgramOutput:
     """What a program printed, parsed. ``lines`` excludes the counter's own records, so
     the lines of an M7 run and of a host run of the same driver can be compared as is."""
+
     stdout: str
     lines: tuple[str, ...]
     values: Mapping[str, tuple[tuple[float, ...], ...]]  # label -> one tuple per print call
@@ -194,7 +208,8 @@ def parse_output(stdout: str, exit_status: int) -> tuple[ProgramOutput, dict, in
             raw.append(("<overhead>", 0, int(m[2])))
             continue
         if line.startswith(("@@bdq_count", "@@bdq_overhead")) or (
-                line.startswith(("@@bdq_f64", "@@bdq_f32")) and not (_F64.match(line) or _F32.match(line))):
+            line.startswith(("@@bdq_f64", "@@bdq_f32")) and not (_F64.match(line) or _F32.match(line))
+        ):
             raise M7HarnessError(f"malformed record (labels must have no whitespace): {line[:200]}")
         lines.append(line)
         for rx, fmt, width in ((_F64, "<d", 16), (_F32, "<f", 8)):
@@ -203,8 +218,7 @@ def parse_output(stdout: str, exit_status: int) -> tuple[ProgramOutput, dict, in
                 words = m[3].split()
                 if len(words) != int(m[2]):
                     raise M7HarnessError(f"truncated record: {line[:200]}")
-                vals = tuple(struct.unpack(fmt, int(w, 16).to_bytes(width // 2, "little"))[0]
-                             for w in words)
+                vals = tuple(struct.unpack(fmt, int(w, 16).to_bytes(width // 2, "little"))[0] for w in words)
                 values.setdefault(m[1], []).append(vals)
     out = ProgramOutput(stdout, tuple(lines), {k: tuple(v) for k, v in values.items()}, exit_status)
     return out, counts, overhead, raw
@@ -218,7 +232,8 @@ def _check_counts(raw: list[tuple[str, int, int]], overhead: int, shift: int, st
         if abs(ticks * TIMER_NS_PER_TICK - insns * (1 << shift)) > 2 * TIMER_NS_PER_TICK:
             raise M7HarnessError(
                 f"count {label}={n} disagrees with its {ticks} timer ticks (overhead {overhead}, "
-                f"shift {shift}): the emulator's clock is not the one assumed\n{stdout[-4000:]}")
+                f"shift {shift}): the emulator's clock is not the one assumed\n{stdout[-4000:]}"
+            )
 
 
 def assert_same_output(a: ProgramOutput, b: ProgramOutput) -> None:
@@ -285,14 +300,20 @@ def _cache_valid(build: Path) -> bool:
         return False
 
 
-def _build(kind: str, sources: list[tuple[str, bytes]], include_dirs: Sequence[Path],
-           cflags: list[str], link: "_Linker", key_extra: str, build_root: Path,
-           out_name: str) -> tuple[Path, bool]:
+def _build(
+    kind: str,
+    sources: list[tuple[str, bytes]],
+    include_dirs: Sequence[Path],
+    cflags: list[str],
+    link: _Linker,
+    key_extra: str,
+    build_root: Path,
+    out_name: str,
+) -> tuple[Path, bool]:
     """Compile each source to an object (with a depfile), link with ``link(objs, out)``;
     cache the result under build_root/<kind>-<key>/."""
     incs = [f"-I{Path(d).resolve()}" for d in include_dirs]
-    key = _sha(json.dumps([kind, key_extra, cflags, incs,
-                           [(n, _sha(c)) for n, c in sources]]).encode())[:20]
+    key = _sha(json.dumps([kind, key_extra, cflags, incs, [(n, _sha(c)) for n, c in sources]]).encode())[:20]
     final = build_root / f"{kind}-{key}"
     if _cache_valid(final):
         os.utime(final)  # most recently used: kept by _prune
@@ -315,8 +336,10 @@ def _build(kind: str, sources: list[tuple[str, bytes]], include_dirs: Sequence[P
         def compile_one(job: tuple[Path, Path]) -> None:
             path, obj = job
             extra = ["-x", "assembler-with-cpp"] if path.suffix == ".S" else []
-            link.compile([*extra, *cflags, *incs, "-MMD", "-MF", str(obj.with_suffix(".d")),
-                          "-c", str(path), "-o", str(obj)], path)
+            link.compile(
+                [*extra, *cflags, *incs, "-MMD", "-MF", str(obj.with_suffix(".d")), "-c", str(path), "-o", str(obj)],
+                path,
+            )
 
         with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as ex:
             for f in [ex.submit(compile_one, j) for j in jobs]:
@@ -353,8 +376,9 @@ def _build(kind: str, sources: list[tuple[str, bytes]], include_dirs: Sequence[P
 
 def _prune(build_root: Path, kind: str, keep: int = CACHE_KEEP) -> None:
     """Keep the `keep` most recently used builds of this kind."""
-    dirs = sorted((d for d in build_root.glob(f"{kind}-*") if d.is_dir()),
-                  key=lambda d: d.stat().st_mtime, reverse=True)
+    dirs = sorted(
+        (d for d in build_root.glob(f"{kind}-*") if d.is_dir()), key=lambda d: d.stat().st_mtime, reverse=True
+    )
     for d in dirs[keep:]:
         shutil.rmtree(d, ignore_errors=True)
 
@@ -370,29 +394,65 @@ class _Linker:
         _run(self.link_cmd(objs, out), f"{self.what}: linking {out.name}")
 
 
-def build_m7(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
-             driver_c: Source | None = None, cflags_extra: Sequence[str] = (),
-             precision: str = "double", *, defines: Mapping[str, object] | None = None,
-             icount_shift: int = ICOUNT_SHIFT, build_root: Path = DEFAULT_BUILD_ROOT,
-             ldflags_extra: Sequence[str] = ()) -> tuple[Path, bool]:
+def build_m7(
+    c_sources: Iterable[Source],
+    include_dirs: Sequence[Path] = (),
+    driver_c: Source | None = None,
+    cflags_extra: Sequence[str] = (),
+    precision: str = "double",
+    *,
+    defines: Mapping[str, object] | None = None,
+    icount_shift: int = ICOUNT_SHIFT,
+    build_root: Path = DEFAULT_BUILD_ROOT,
+    ldflags_extra: Sequence[str] = (),
+) -> tuple[Path, bool]:
     """Cross-compile and link a bare-metal ELF for mps2-an500. Returns (elf, from_cache).
     ``ldflags_extra`` goes on the link line (e.g. -Wl,--wrap=symbol)."""
     tc = find_toolchain()
-    shim = [(str(SHIM_DIR / "startup.S"), (SHIM_DIR / "startup.S").read_bytes()),
-            (str(SHIM_DIR / "bdq_m7_rt.c"), (SHIM_DIR / "bdq_m7_rt.c").read_bytes())]
+    shim = [
+        (str(SHIM_DIR / "startup.S"), (SHIM_DIR / "startup.S").read_bytes()),
+        (str(SHIM_DIR / "bdq_m7_rt.c"), (SHIM_DIR / "bdq_m7_rt.c").read_bytes()),
+    ]
     sources = shim + _as_sources(c_sources, driver_c)
-    cflags = [*TARGET_CFLAGS, *_defines(precision, defines), f"-DBDQ_M7_ICOUNT_SHIFT={icount_shift}",
-              "-DBDQ_M7_TARGET=1", *cflags_extra]
+    cflags = [
+        *TARGET_CFLAGS,
+        *_defines(precision, defines),
+        f"-DBDQ_M7_ICOUNT_SHIFT={icount_shift}",
+        "-DBDQ_M7_TARGET=1",
+        *cflags_extra,
+    ]
     ld = SHIM_DIR / "mps2_an500.ld"
 
     def link_cmd(objs: list[Path], out: Path) -> list[str]:
-        return [tc.gcc, *LINK_FLAGS, *ldflags_extra, "-T", str(ld), f"-Wl,-Map={out.with_suffix('.map')}",
-                *map(str, objs), "-lm", "-o", str(out)]
+        return [
+            tc.gcc,
+            *LINK_FLAGS,
+            *ldflags_extra,
+            "-T",
+            str(ld),
+            f"-Wl,-Map={out.with_suffix('.map')}",
+            *map(str, objs),
+            "-lm",
+            "-o",
+            str(out),
+        ]
 
-    key_extra = (tc.identity + _sha(ld.read_bytes()) + _sha((SHIM_DIR / "bdq_m7.h").read_bytes())
-                 + ("" if not ldflags_extra else json.dumps(list(ldflags_extra))))
-    return _build("m7", sources, [SHIM_DIR, *include_dirs], cflags,
-                  _Linker(tc.gcc, "arm-none-eabi-gcc", link_cmd), key_extra, build_root, "prog.elf")
+    key_extra = (
+        tc.identity
+        + _sha(ld.read_bytes())
+        + _sha((SHIM_DIR / "bdq_m7.h").read_bytes())
+        + ("" if not ldflags_extra else json.dumps(list(ldflags_extra)))
+    )
+    return _build(
+        "m7",
+        sources,
+        [SHIM_DIR, *include_dirs],
+        cflags,
+        _Linker(tc.gcc, "arm-none-eabi-gcc", link_cmd),
+        key_extra,
+        build_root,
+        "prog.elf",
+    )
 
 
 def elf_sizes(elf: Path) -> dict[str, int]:
@@ -404,8 +464,10 @@ def elf_sizes(elf: Path) -> dict[str, int]:
 
 def disassemble(elf: Path, symbol: str) -> list[tuple[int, str]]:
     """(address, instruction text) of each instruction of a function in the ELF."""
-    out = _run([find_toolchain().objdump, "-d", "--no-show-raw-insn", f"--disassemble={symbol}",
-                str(elf)], "arm-none-eabi-objdump").stdout
+    out = _run(
+        [find_toolchain().objdump, "-d", "--no-show-raw-insn", f"--disassemble={symbol}", str(elf)],
+        "arm-none-eabi-objdump",
+    ).stdout
     insns = []
     for line in out.splitlines():
         m = re.match(r"^\s+([0-9a-f]+):\s+(\S.*)$", line)
@@ -416,62 +478,127 @@ def disassemble(elf: Path, symbol: str) -> list[tuple[int, str]]:
 
 # --------------------------------------------------------------------------- running
 def qemu_command(elf: Path, icount_shift: int = ICOUNT_SHIFT) -> list[str]:
-    return [find_toolchain().qemu, "-M", "mps2-an500", "-cpu", "cortex-m7",
-            "-display", "none", "-monitor", "none", "-serial", "none", "-nodefaults", "-nic", "none",
-            "-icount", f"shift={icount_shift},align=off,sleep=off",
-            "-chardev", "stdio,id=bdqsh", "-semihosting-config", "enable=on,target=native,chardev=bdqsh",
-            "-kernel", str(elf)]
+    return [
+        find_toolchain().qemu,
+        "-M",
+        "mps2-an500",
+        "-cpu",
+        "cortex-m7",
+        "-display",
+        "none",
+        "-monitor",
+        "none",
+        "-serial",
+        "none",
+        "-nodefaults",
+        "-nic",
+        "none",
+        "-icount",
+        f"shift={icount_shift},align=off,sleep=off",
+        "-chardev",
+        "stdio,id=bdqsh",
+        "-semihosting-config",
+        "enable=on,target=native,chardev=bdqsh",
+        "-kernel",
+        str(elf),
+    ]
 
 
-def run_elf(elf: Path, *, expect_status: int = 0, timeout_s: float = 120.0,
-            icount_shift: int = ICOUNT_SHIFT) -> M7Result:
+def run_elf(
+    elf: Path, *, expect_status: int = 0, timeout_s: float = 120.0, icount_shift: int = ICOUNT_SHIFT
+) -> M7Result:
     """Run an ELF built by build_m7 on qemu's mps2-an500 and parse what it printed."""
     cmd = qemu_command(elf, icount_shift)
     t0 = time.monotonic()
     try:
         p = subprocess.run(cmd, capture_output=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired as e:
-        raise M7HarnessError(f"qemu: no exit after {timeout_s} s (a hang in the guest?)\n$ "
-                             f"{' '.join(cmd)}\n{_text(e.stdout)[-4000:]}{_text(e.stderr)}") from e
+        raise M7HarnessError(
+            f"qemu: no exit after {timeout_s} s (a hang in the guest?)\n$ "
+            f"{' '.join(cmd)}\n{_text(e.stdout)[-4000:]}{_text(e.stderr)}"
+        ) from e
     dt = time.monotonic() - t0
     stdout, stderr = _text(p.stdout), _text(p.stderr)
     stderr_real = "\n".join(ln for ln in stderr.splitlines() if "has no peer" not in ln)
     if p.returncode != expect_status or "@@bdq_fault" in stdout or "@@bdq_error" in stdout:
-        raise M7HarnessError(f"program on the emulated M7 exited with {p.returncode} "
-                             f"(expected {expect_status})\n$ {' '.join(cmd)}\n"
-                             f"--- stdout (tail) ---\n{stdout[-4000:]}\n--- stderr ---\n{stderr_real}")
+        raise M7HarnessError(
+            f"program on the emulated M7 exited with {p.returncode} "
+            f"(expected {expect_status})\n$ {' '.join(cmd)}\n"
+            f"--- stdout (tail) ---\n{stdout[-4000:]}\n--- stderr ---\n{stderr_real}"
+        )
     out, counts, overhead, raw = parse_output(stdout, p.returncode)
     if overhead is None:
         raise M7HarnessError(f"no @@bdq_overhead record: not built by build_m7?\n{stdout[-4000:]}")
     _check_counts(raw, overhead, icount_shift, stdout)
-    return M7Result(out.stdout, out.lines, out.values, out.exit_status,
-                    counts={k: tuple(v) for k, v in counts.items()}, overhead=overhead, elf=elf,
-                    sizes=elf_sizes(elf), run_seconds=dt)
+    return M7Result(
+        out.stdout,
+        out.lines,
+        out.values,
+        out.exit_status,
+        counts={k: tuple(v) for k, v in counts.items()},
+        overhead=overhead,
+        elf=elf,
+        sizes=elf_sizes(elf),
+        run_seconds=dt,
+    )
 
 
-def run_counted(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
-                driver_c: Source | None = None, cflags_extra: Sequence[str] = (),
-                precision: str = "double", *, defines: Mapping[str, object] | None = None,
-                expect_status: int = 0, timeout_s: float = 120.0,
-                build_root: Path = DEFAULT_BUILD_ROOT, ldflags_extra: Sequence[str] = ()) -> M7Result:
+def run_counted(
+    c_sources: Iterable[Source],
+    include_dirs: Sequence[Path] = (),
+    driver_c: Source | None = None,
+    cflags_extra: Sequence[str] = (),
+    precision: str = "double",
+    *,
+    defines: Mapping[str, object] | None = None,
+    expect_status: int = 0,
+    timeout_s: float = 120.0,
+    build_root: Path = DEFAULT_BUILD_ROOT,
+    ldflags_extra: Sequence[str] = (),
+) -> M7Result:
     """Cross-compile ``c_sources`` (+ ``driver_c``, which defines ``int main(void)``) for
     the Cortex-M7, run on the emulated board, return per-label instruction counts and the
     output. ``precision`` defines BDQ_M7_REAL (double/float) and BDQ_M7_PRECISION_FLOAT
     (0/1); ``defines`` adds -D options; ``cflags_extra`` goes last on every compile;
     ``ldflags_extra`` on the link."""
-    elf, cached = build_m7(c_sources, include_dirs, driver_c, cflags_extra, precision,
-                           defines=defines, build_root=build_root, ldflags_extra=ldflags_extra)
+    elf, cached = build_m7(
+        c_sources,
+        include_dirs,
+        driver_c,
+        cflags_extra,
+        precision,
+        defines=defines,
+        build_root=build_root,
+        ldflags_extra=ldflags_extra,
+    )
     r = run_elf(elf, expect_status=expect_status, timeout_s=timeout_s)
-    return M7Result(r.stdout, r.lines, r.values, r.exit_status, counts=r.counts,
-                    overhead=r.overhead, elf=r.elf, sizes=r.sizes, cached=cached,
-                    run_seconds=r.run_seconds)
+    return M7Result(
+        r.stdout,
+        r.lines,
+        r.values,
+        r.exit_status,
+        counts=r.counts,
+        overhead=r.overhead,
+        elf=r.elf,
+        sizes=r.sizes,
+        cached=cached,
+        run_seconds=r.run_seconds,
+    )
 
 
-def run_host(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
-             driver_c: Source | None = None, cflags_extra: Sequence[str] = (),
-             precision: str = "double", *, defines: Mapping[str, object] | None = None,
-             expect_status: int = 0, timeout_s: float = 120.0,
-             build_root: Path = DEFAULT_BUILD_ROOT, cc: str | None = None) -> HostResult:
+def run_host(
+    c_sources: Iterable[Source],
+    include_dirs: Sequence[Path] = (),
+    driver_c: Source | None = None,
+    cflags_extra: Sequence[str] = (),
+    precision: str = "double",
+    *,
+    defines: Mapping[str, object] | None = None,
+    expect_status: int = 0,
+    timeout_s: float = 120.0,
+    build_root: Path = DEFAULT_BUILD_ROOT,
+    cc: str | None = None,
+) -> HostResult:
     """The same driver built for the host (cc, same -O2 -ffp-contract=off and warnings,
     bdq_m7_host.c for the bdq_m7.h API) so its lines can be compared with an M7 run.
     Bit-identical only where both libms agree (sqrt, fabs: yes; sin, exp: not promised)."""
@@ -486,16 +613,24 @@ def run_host(c_sources: Iterable[Source], include_dirs: Sequence[Path] = (),
         return [cc, *map(str, objs), "-lm", "-o", str(out)]
 
     ident = _run([cc, "--version"], "cc --version").stdout.splitlines()[0]
-    exe, _ = _build("host", sources, [SHIM_DIR, *include_dirs], cflags,
-                    _Linker(cc, "cc", link_cmd), ident + _sha((SHIM_DIR / "bdq_m7.h").read_bytes()),
-                    build_root, "prog")
+    exe, _ = _build(
+        "host",
+        sources,
+        [SHIM_DIR, *include_dirs],
+        cflags,
+        _Linker(cc, "cc", link_cmd),
+        ident + _sha((SHIM_DIR / "bdq_m7.h").read_bytes()),
+        build_root,
+        "prog",
+    )
     try:
         p = subprocess.run([str(exe)], capture_output=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired as e:
         raise M7HarnessError(f"host program: no exit after {timeout_s} s\n{_text(e.stdout)[-4000:]}") from e
     stdout = _text(p.stdout)
     if p.returncode != expect_status:
-        raise M7HarnessError(f"host program exited with {p.returncode} (expected {expect_status})\n"
-                             f"{stdout[-4000:]}\n{_text(p.stderr)}")
+        raise M7HarnessError(
+            f"host program exited with {p.returncode} (expected {expect_status})\n{stdout[-4000:]}\n{_text(p.stderr)}"
+        )
     out, _, _, _ = parse_output(stdout, p.returncode)
     return HostResult(out.stdout, out.lines, out.values, out.exit_status, exe=exe)

@@ -12,6 +12,7 @@ Every tick of every recording is run ``repeats`` times; the statistics are over 
 executions, in microseconds. The numbers belong to this machine (a shared 2-core VM here),
 not to the flight controller.
 """
+
 from __future__ import annotations
 
 import concurrent.futures
@@ -30,8 +31,16 @@ from firmware_shim.m7 import wcet
 DEFAULT_OUT = wcet.REPO_ROOT / "out" / "latency.json"
 MAIN = wcet.REPLAY_DIR / "latency_main.c"
 PROBE_H = wcet.REPLAY_DIR / "bdq_latency_probe.h"
-CFLAGS = ("-O2", "-ffp-contract=off", "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-Wall", "-Wextra", "-Werror",
-          "-Wdouble-promotion")
+CFLAGS = (
+    "-O2",
+    "-ffp-contract=off",
+    "-std=c99",
+    "-D_POSIX_C_SOURCE=200809L",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-Wdouble-promotion",
+)
 PROBE_COLS = {"eso": 1, "lkt": 2, "att_mpc": 3, "alloc": 5}
 
 
@@ -48,10 +57,22 @@ def _cc() -> str:
 
 def _build(data_c: Path, precision: str, probes: bool, repeats: int, out_dir: Path, gen: Path) -> Path:
     exe = out_dir / f"latency-{precision}-{'probes' if probes else 'plain'}"
-    cmd = [_cc(), *CFLAGS, f"-DBDQ_REAL_IS_FLOAT={int(precision == 'float')}",
-           f"-DBDQ_LATENCY_PROBES={int(probes)}", f"-DBDQ_LATENCY_REPEATS={repeats}",
-           f"-I{gen}", f"-I{wcet.REPLAY_DIR}", *(["-include", str(PROBE_H)] if probes else []),
-           *map(str, sorted(gen.glob("bdq_*.c"))), str(data_c), str(MAIN), "-lm", "-o", str(exe)]
+    cmd = [
+        _cc(),
+        *CFLAGS,
+        f"-DBDQ_REAL_IS_FLOAT={int(precision == 'float')}",
+        f"-DBDQ_LATENCY_PROBES={int(probes)}",
+        f"-DBDQ_LATENCY_REPEATS={repeats}",
+        f"-I{gen}",
+        f"-I{wcet.REPLAY_DIR}",
+        *(["-include", str(PROBE_H)] if probes else []),
+        *map(str, sorted(gen.glob("bdq_*.c"))),
+        str(data_c),
+        str(MAIN),
+        "-lm",
+        "-o",
+        str(exe),
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         raise LatencyError(f"building the latency benchmark failed:\n$ {' '.join(cmd)}\n{p.stdout}{p.stderr}")
@@ -70,8 +91,12 @@ def _stats_us(ns: np.ndarray) -> dict:
     v = ns[ns >= 0] / 1000.0
     if len(v) == 0:
         return {"median": None, "p99": None, "max": None, "n": 0}
-    return {"median": round(float(np.median(v)), 3), "p99": round(float(np.percentile(v, 99)), 3),
-            "max": round(float(v.max()), 3), "n": int(len(v))}
+    return {
+        "median": round(float(np.median(v)), 3),
+        "p99": round(float(np.percentile(v, 99)), 3),
+        "max": round(float(v.max()), 3),
+        "n": int(len(v)),
+    }
 
 
 def _cpu() -> str:
@@ -91,8 +116,11 @@ def run_latency(out_path: Path = DEFAULT_OUT, *, repeats: int = 5, precisions=("
     report: dict = {}
     with tempfile.TemporaryDirectory(prefix="latency-", dir=wcet.BUILD_DIR) as tmp:
         with concurrent.futures.ThreadPoolExecutor(max_workers=4) as ex:
-            exes = {(p, pr): ex.submit(_build, data_c, p, pr, repeats, Path(tmp), gen)
-                    for p in precisions for pr in (False, True)}
+            exes = {
+                (p, pr): ex.submit(_build, data_c, p, pr, repeats, Path(tmp), gen)
+                for p in precisions
+                for pr in (False, True)
+            }
             exes = {k: f.result() for k, f in exes.items()}
         for p in precisions:  # one at a time: the two cores are not shared by the timed runs
             plain = _run(exes[(p, False)])
@@ -103,10 +131,10 @@ def run_latency(out_path: Path = DEFAULT_OUT, *, repeats: int = 5, precisions=("
             report[p] = res
     report["meta"] = {
         "what": "host wall clock per call, microseconds: tick = bdq_controller_step, pos_mpc = "
-                "bdq_controller_position_update (position_external = 1), eso/lkt/att_mpc/alloc = the "
-                "BDQ_PROBE regions (a separate build whose probes read the clock)",
+        "bdq_controller_position_update (position_external = 1), eso/lkt/att_mpc/alloc = the "
+        "BDQ_PROBE regions (a separate build whose probes read the clock)",
         "how": f"C loop over every recorded tick x {repeats} repeats, clock_gettime(CLOCK_MONOTONIC), "
-               f"{_cc()} {' '.join(CFLAGS)}",
+        f"{_cc()} {' '.join(CFLAGS)}",
         "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "platform": platform.platform()},
         "recordings": [{"scenario": s.name, "ticks": int(len(s.rows))} for s in segs],
         "note": "reported, never asserted: a shared VM, other processes running",

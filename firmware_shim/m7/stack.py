@@ -17,12 +17,13 @@ in place: an overestimate by at most that frame.
 Anything that can't be bounded is reported, not guessed: a dynamic frame (alloca, VLA), an
 indirect call, recursion, or a function that is neither in a .ci nor in the ELF.
 """
+
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
 
 _NODE = re.compile(r'^node:\s*\{\s*title:\s*"([^"]*)"\s*label:\s*"([^"]*)"(.*)\}\s*$')
 _EDGE = re.compile(r'^edge:\s*\{\s*sourcename:\s*"([^"]*)"\s*targetname:\s*"([^"]*)"')
@@ -31,11 +32,11 @@ _BYTES = re.compile(r"\\n(\d+) bytes \(([a-z,]+)\)")
 
 @dataclass
 class Function:
-    name: str                 # node title: "file:func" for a file-local function, else "func"
+    name: str  # node title: "file:func" for a file-local function, else "func"
     frame: int | None = None  # bytes; None: unknown (declared only)
-    kind: str = ""            # static / dynamic / dynamic,bounded / elf
+    kind: str = ""  # static / dynamic / dynamic,bounded / elf
     callees: list[str] = field(default_factory=list)
-    source: str = ""          # where the frame came from: a .ci file or "elf"
+    source: str = ""  # where the frame came from: a .ci file or "elf"
 
 
 class StackAnalysisError(RuntimeError):
@@ -160,16 +161,25 @@ class Worst:
     notes: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
-        return {"bytes": self.bytes, "path": [{"function": f, "frame_bytes": b} for f, b in self.path],
-                "notes": list(self.notes)}
+        return {
+            "bytes": self.bytes,
+            "path": [{"function": f, "frame_bytes": b} for f, b in self.path],
+            "notes": list(self.notes),
+        }
 
 
 def _display(name: str) -> str:
     return name.rsplit(":", 1)[-1]
 
 
-def worst_case(root: str, ci: Mapping[str, Function], elf: Mapping[str, Function],
-               *, inlined_ok: Iterable[str] = (), exclude_calls_to: Iterable[str] = ()) -> Worst:
+def worst_case(
+    root: str,
+    ci: Mapping[str, Function],
+    elf: Mapping[str, Function],
+    *,
+    inlined_ok: Iterable[str] = (),
+    exclude_calls_to: Iterable[str] = (),
+) -> Worst:
     """Deepest stack from ``root``: .ci functions first, then the ELF for the rest.
 
     A .ci callee that is not a .ci function and not in the ELF is a builtin that gcc

@@ -15,6 +15,7 @@ codes; no usable gyro/attitude: hold the last command for failsafe.hold_s, then 
 torque, failsafe.thrust_fraction_of_weight of m g; bad position: the last position-loop output;
 bad set point: the last good one; bad dt: clamped. No NaN ever reaches the motors.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,7 +28,7 @@ from codegen.config import GRAVITY_M_S2
 from sim.controller import BAD_INPUT_BITS, Components, StepOutput
 from sim.frames import quat_to_rotmat
 
-QUAT_NORM_TOL = 0.05            # as BDQ_QUAT_NORM_TOL in the generated step
+QUAT_NORM_TOL = 0.05  # as BDQ_QUAT_NORM_TOL in the generated step
 E3 = np.array([0.0, 0.0, 1.0])
 
 
@@ -35,10 +36,11 @@ E3 = np.array([0.0, 0.0, 1.0])
 @dataclass(frozen=True)
 class VehicleModel:
     """What a baseline knows of the vehicle (from the controller config, like codegen)."""
+
     mass_kg: float
     inertia: np.ndarray
-    max_rotor_thrust_N: float          # h_max = c_t+ w_max^2
-    arm_m: float                       # largest horizontal motor distance
+    max_rotor_thrust_N: float  # h_max = c_t+ w_max^2
+    arm_m: float  # largest horizontal motor distance
     yaw_moment_per_thrust_m: float
     reversible: bool
     dt_s: float
@@ -54,16 +56,21 @@ class VehicleModel:
     def from_config(cfg, reversible: bool | None = None) -> VehicleModel:
         d = np.array(cfg.vehicle.motor_positions_m)
         return VehicleModel(
-            mass_kg=cfg.vehicle.mass_kg, inertia=cfg.vehicle.inertia,
+            mass_kg=cfg.vehicle.mass_kg,
+            inertia=cfg.vehicle.inertia,
             max_rotor_thrust_N=cfg.max_thrust_pos_N(),
             arm_m=float(np.max(np.hypot(d[:, 0], d[:, 1]))),
             yaw_moment_per_thrust_m=cfg.rotor.yaw_moment_per_thrust_m,
             reversible=cfg.rotor.reversible if reversible is None else bool(reversible),
-            dt_s=cfg.control.dt_s, dt_min_s=cfg.control.dt_min_s, dt_max_s=cfg.control.dt_max_s,
-            gyro_timeout_s=cfg.control.gyro_timeout_s, pose_timeout_s=cfg.control.pose_timeout_s,
+            dt_s=cfg.control.dt_s,
+            dt_min_s=cfg.control.dt_min_s,
+            dt_max_s=cfg.control.dt_max_s,
+            gyro_timeout_s=cfg.control.gyro_timeout_s,
+            pose_timeout_s=cfg.control.pose_timeout_s,
             position_every_n_ticks=cfg.control.position_every_n_ticks,
             failsafe_hold_s=cfg.failsafe.hold_s,
-            failsafe_thrust_fraction=cfg.failsafe.thrust_fraction_of_weight)
+            failsafe_thrust_fraction=cfg.failsafe.thrust_fraction_of_weight,
+        )
 
     @property
     def weight_N(self) -> float:
@@ -91,7 +98,7 @@ class BaselineController:
     def __init__(self, vehicle: VehicleModel, precision: str = "double", config=None):
         self.vehicle = vehicle
         self.reversible = vehicle.reversible
-        self.alloc = Components(precision, config)   # the allocator generated from `config`
+        self.alloc = Components(precision, config)  # the allocator generated from `config`
         self._tick = 0
         self._unusable_s = 0.0
         self._sp = (np.zeros(3), np.zeros(3), 0.0)
@@ -115,14 +122,27 @@ class BaselineController:
         u_req = np.asarray(u_req, float)
         st, w, ua, al, be = self.alloc.alloc(u_req, self.reversible)
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(ua))):
-            w, ua = self.motor_cmd_rad_s.copy(), self.u_applied.copy()     # never send NaN
+            w, ua = self.motor_cmd_rad_s.copy(), self.u_applied.copy()  # never send NaN
         self.motor_cmd_rad_s, self.u_applied, self.u_request = w, ua, u_req.copy()
         self.alloc_alpha, self.alloc_beta = al, be
 
-    def step(self, *, dt_s: float, q_wxyz, omega_rad_s, pos_m, vel_m_s, pos_sp_m=(0, 0, 0),
-             vel_sp_m_s=(0, 0, 0), yaw_sp_rad: float = 0.0, mode_request: int = -1,
-             flip_axis=(1.0, 0.0), gyro_age_s: float = 0.0, pose_age_s: float = 0.0,
-             motor_speed_rad_s=None) -> StepOutput:
+    def step(
+        self,
+        *,
+        dt_s: float,
+        q_wxyz,
+        omega_rad_s,
+        pos_m,
+        vel_m_s,
+        pos_sp_m=(0, 0, 0),
+        vel_sp_m_s=(0, 0, 0),
+        yaw_sp_rad: float = 0.0,
+        mode_request: int = -1,
+        flip_axis=(1.0, 0.0),
+        gyro_age_s: float = 0.0,
+        pose_age_s: float = 0.0,
+        motor_speed_rad_s=None,
+    ) -> StepOutput:
         veh = self.vehicle
         bad = 0
         try:
@@ -165,8 +185,18 @@ class BaselineController:
         pos_sp, vel_sp, yaw_sp = self._sp if self._have_sp else (np.asarray(pos_m, float), np.zeros(3), 0.0)
         position_tick = self._tick % max(1, self.position_every_n_ticks) == 0
         u_req, b3_d, u_tran, solved = self._control(
-            dt, q, R, omega, np.asarray(pos_m, float) if pos_ok else None,
-            np.asarray(vel_m_s, float) if pos_ok else None, pos_ok, pos_sp, vel_sp, yaw_sp, position_tick)
+            dt,
+            q,
+            R,
+            omega,
+            np.asarray(pos_m, float) if pos_ok else None,
+            np.asarray(vel_m_s, float) if pos_ok else None,
+            pos_ok,
+            pos_sp,
+            vel_sp,
+            yaw_sp,
+            position_tick,
+        )
         u_req = np.where(np.isfinite(u_req), u_req, 0.0)
         self._command(u_req)
         self._after_alloc(self.u_request, self.u_applied)
@@ -177,11 +207,23 @@ class BaselineController:
 
     def _output(self, status, bad, s, tilt, u_tran, solved) -> StepOutput:
         return make_step_output(
-            status=int(status), motor_cmd_rad_s=self.motor_cmd_rad_s.copy(), u_request=self.u_request.copy(),
-            u_applied=self.u_applied.copy(), eso_accel_rad_s2=np.zeros(3), s=np.asarray(s, float),
-            tilt_error_rad=float(tilt), u_tran_N=np.asarray(u_tran, float), mode=0, flip=0,
-            att_qp_status=0, att_qp_iterations=0, pos_qp_status=0, pos_qp_iterations=0,
-            pos_solved=bool(solved), bad_input=int(bad))
+            status=int(status),
+            motor_cmd_rad_s=self.motor_cmd_rad_s.copy(),
+            u_request=self.u_request.copy(),
+            u_applied=self.u_applied.copy(),
+            eso_accel_rad_s2=np.zeros(3),
+            s=np.asarray(s, float),
+            tilt_error_rad=float(tilt),
+            u_tran_N=np.asarray(u_tran, float),
+            mode=0,
+            flip=0,
+            att_qp_status=0,
+            att_qp_iterations=0,
+            pos_qp_status=0,
+            pos_qp_iterations=0,
+            pos_solved=bool(solved),
+            bad_input=int(bad),
+        )
 
 
 # sizes of StepOutput's array fields a baseline has no value for (filled with zeros)

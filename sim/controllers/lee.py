@@ -18,6 +18,7 @@ CDC 2010, eqs. (15)-(16), written for z up:
   used as they are (k_x = 36.8 N/m, k_v = 12.88 N s/m for m = 2.3 kg). The paper has no
   saturation; here the allocator saturates (tilt first).
 """
+
 from __future__ import annotations
 
 import math
@@ -35,10 +36,11 @@ from sim.frames import vee
 @dataclass(frozen=True)
 class LeeGains:
     """Lee, Leok, McClamroch 2010, Sec. V: k_x = 16 m, k_v = 5.6 m, k_R = 8.81, k_Omega = 2.54."""
-    k_x_per_kg: float = 16.0          # k_x = 16 m  [N/m]
-    k_v_per_kg: float = 5.6           # k_v = 5.6 m [N s/m]
-    k_R: float = 8.81                 # [N m / rad]
-    k_Omega: float = 2.54             # [N m s / rad]
+
+    k_x_per_kg: float = 16.0  # k_x = 16 m  [N/m]
+    k_v_per_kg: float = 5.6  # k_v = 5.6 m [N s/m]
+    k_R: float = 8.81  # [N m / rad]
+    k_Omega: float = 2.54  # [N m s / rad]
 
 
 def lee_attitude_error(R, R_d) -> np.ndarray:
@@ -70,9 +72,16 @@ def lee_desired_rotation(b3_d, yaw_rad: float, b1_prev=None) -> np.ndarray:
 class LeeController(BaselineController):
     """Geometric SE(3) tracking control (Lee, Leok, McClamroch 2010) + the generated allocator."""
 
-    def __init__(self, vehicle: VehicleModel, gains: LeeGains = LeeGains(), *,
-                 position_every_n_ticks: int | None = None, feedforward: bool = True,
-                 precision: str = "double", config=None):
+    def __init__(
+        self,
+        vehicle: VehicleModel,
+        gains: LeeGains = LeeGains(),
+        *,
+        position_every_n_ticks: int | None = None,
+        feedforward: bool = True,
+        precision: str = "double",
+        config=None,
+    ):
         super().__init__(vehicle, precision, config)
         self.gains = gains
         m = vehicle.mass_kg
@@ -80,8 +89,9 @@ class LeeController(BaselineController):
         self.k_v = gains.k_v_per_kg * m
         self.J = np.array(vehicle.inertia, float)
         self.feedforward = feedforward
-        self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
-                                       else int(position_every_n_ticks))
+        self.position_every_n_ticks = (
+            vehicle.position_every_n_ticks if position_every_n_ticks is None else int(position_every_n_ticks)
+        )
         self.F_des = np.array([0.0, 0.0, vehicle.weight_N])
         self.F_des_dot = np.zeros(3)
         self.R_d = np.eye(3)
@@ -107,10 +117,14 @@ class LeeController(BaselineController):
             self.Omega_d = np.zeros(3)
         e_R = lee_attitude_error(R, self.R_d)
         RtRd = R.T @ self.R_d
-        Wd_b = RtRd @ self.Omega_d                       # Omega_d in the body frame
+        Wd_b = RtRd @ self.Omega_d  # Omega_d in the body frame
         e_W = omega - Wd_b
-        M = -self.gains.k_R * e_R - self.gains.k_Omega * e_W + np.cross(omega, self.J @ omega) \
-            - self.J @ np.cross(omega, Wd_b)            # Omega_d' = 0
+        M = (
+            -self.gains.k_R * e_R
+            - self.gains.k_Omega * e_W
+            + np.cross(omega, self.J @ omega)
+            - self.J @ np.cross(omega, Wd_b)
+        )  # Omega_d' = 0
         f = float(self.F_des @ R[:, 2])
         if not self.reversible:
             f = max(f, 0.0)
@@ -137,5 +151,6 @@ def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
 
 def make(cfg, *, precision: str = "double", one_way: bool = False) -> LeeController:
     """The registry's factory ("lee"): the paper's gains, allocator reversible as the config says."""
-    return LeeController(VehicleModel.from_config(cfg, reversible=False if one_way else None),
-                         precision=precision, config=cfg)
+    return LeeController(
+        VehicleModel.from_config(cfg, reversible=False if one_way else None), precision=precision, config=cfg
+    )

@@ -1,5 +1,6 @@
 """The generated controller (sim.controller.Controller over the C generated from the config:
 generated/ for configs/paper.toml, else a cached build) and its ablations, as registry factories."""
+
 from __future__ import annotations
 
 from sim.controller import Controller
@@ -29,4 +30,5 @@ def one_way(cfg, *, precision: str = "double", one_way: bool = True, base: str =
     if base not in ONE_WAY_BASES:
         raise ValueError(f"one-way base: {base!r} is not one of {', '.join(ONE_WAY_BASES)}")
     from sim.controllers import registry
+
     return registry.make(base, cfg, precision=precision, one_way=True)

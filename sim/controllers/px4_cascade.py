@@ -44,6 +44,7 @@
 
 The shared input checks, failsafe and allocation: sim/controllers/base.py.
 """
+
 from __future__ import annotations
 
 import math
@@ -79,7 +80,6 @@ def px4_quat_from_dcm(R) -> np.ndarray:
         q = [(R[1, 0] - R[0, 1]) * 0.5 / t, (R[0, 2] + R[2, 0]) * 0.5 / t, (R[1, 2] + R[2, 1]) * 0.5 / t, 0.5 * t]
     q = np.array(q)
     return q / np.linalg.norm(q)
-
 
 
 def qcanonical(q) -> np.ndarray:
@@ -192,8 +192,12 @@ class Px4RateControl:
         rate = np.asarray(rate, float)
         rate_sp = np.asarray(rate_sp, float)
         rate_error = rate_sp - rate
-        torque = self.gain_p * rate_error + self.rate_int - self.gain_d * np.asarray(angular_accel, float) \
+        torque = (
+            self.gain_p * rate_error
+            + self.rate_int
+            - self.gain_d * np.asarray(angular_accel, float)
             + self.gain_ff * rate_sp
+        )
         if not landed:
             self._update_integral(rate_error.copy(), dt)
         return torque
@@ -215,8 +219,12 @@ class Px4AttitudeControl:
     """mc_att_control/AttitudeControl/AttitudeControl.cpp, update() without the reference model
     (MC_REF_FF = 0): reduced attitude first (tilt priority), the yaw part scaled by yaw_weight."""
 
-    def __init__(self, proportional_gain=(6.5, 6.5, 2.8), yaw_weight: float = 0.4,
-                 rate_limit=(math.radians(220.0), math.radians(220.0), math.radians(200.0))):
+    def __init__(
+        self,
+        proportional_gain=(6.5, 6.5, 2.8),
+        yaw_weight: float = 0.4,
+        rate_limit=(math.radians(220.0), math.radians(220.0), math.radians(200.0)),
+    ):
         self.set_proportional_gain(proportional_gain, yaw_weight)
         self.rate_limit = np.array(rate_limit, float)
 
@@ -224,7 +232,7 @@ class Px4AttitudeControl:
         self.gain = np.array(proportional_gain, float)
         self.yaw_w = min(max(yaw_weight, 0.0), 1.0)
         if self.yaw_w > 1e-4:
-            self.gain[2] /= self.yaw_w        # compensate the yaw-weight rescaling of the output
+            self.gain[2] /= self.yaw_w  # compensate the yaw-weight rescaling of the output
 
     def update(self, q, qd, yawspeed_sp: float = 0.0) -> np.ndarray:
         q = np.asarray(q, float)
@@ -233,18 +241,19 @@ class Px4AttitudeControl:
         e_z_d = quat_to_rotmat(qd, normalize=False)[:, 2]
         qd_red = quat_from_two_vectors(e_z, e_z_d)
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
-            qd_red = qd                       # opposite thrust directions: full attitude
+            qd_red = qd  # opposite thrust directions: full attitude
         else:
-            qd_red = quat_mul(qd_red, q)          # world-frame tilt error applied to q
+            qd_red = quat_mul(qd_red, q)  # world-frame tilt error applied to q
         qd_dyaw = qcanonical(quat_mul(quat_conj(qd_red), qd))
         c = min(max(qd_dyaw[0], -1.0), 1.0)
         s = min(max(qd_dyaw[3], -1.0), 1.0)
-        qd = quat_mul(qd_red, np.array([math.cos(self.yaw_w * math.acos(c)), 0.0, 0.0,
-                                    math.sin(self.yaw_w * math.asin(s))]))
+        qd = quat_mul(
+            qd_red, np.array([math.cos(self.yaw_w * math.acos(c)), 0.0, 0.0, math.sin(self.yaw_w * math.asin(s))])
+        )
         qe = quat_mul(quat_conj(q), qd)
         eq = 2.0 * qcanonical(qe)[1:]
         rate_sp = eq * self.gain
-        rate_sp = rate_sp + quat_to_rotmat(q, normalize=False)[2, :] * yawspeed_sp     # q^-1 dcm_z * yawspeed
+        rate_sp = rate_sp + quat_to_rotmat(q, normalize=False)[2, :] * yawspeed_sp  # q^-1 dcm_z * yawspeed
         return np.clip(rate_sp, -self.rate_limit, self.rate_limit)
 
 
@@ -283,18 +292,19 @@ def limit_tilt(body_unit, world_unit, max_angle: float) -> np.ndarray:
 @dataclass(frozen=True)
 class Px4PositionGains:
     """PX4 defaults (multicopter_position_control_{gain,limits}_params.c)."""
-    pos_p: tuple = (0.95, 0.95, 1.0)             # MPC_XY_P, MPC_Z_P
-    vel_p: tuple = (1.8, 1.8, 4.0)               # MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC
-    vel_i: tuple = (0.4, 0.4, 2.0)               # MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC
-    vel_d: tuple = (0.2, 0.2, 0.0)               # MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC
-    vel_max_xy_m_s: float = 12.0                 # MPC_XY_VEL_MAX
-    vel_max_up_m_s: float = 3.0                  # MPC_Z_VEL_MAX_UP
-    vel_max_down_m_s: float = 1.5                # MPC_Z_VEL_MAX_DN
-    tilt_max_deg: float = 45.0                   # MPC_TILTMAX_AIR
-    thrust_min: float = 0.12                     # MPC_THR_MIN
-    thrust_max: float = 1.0                      # MPC_THR_MAX
-    thrust_xy_margin: float = 0.3                # MPC_THR_XY_MARG
-    vel_deriv_lp_hz: float = 5.0                 # MPC_VELD_LP
+
+    pos_p: tuple = (0.95, 0.95, 1.0)  # MPC_XY_P, MPC_Z_P
+    vel_p: tuple = (1.8, 1.8, 4.0)  # MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC
+    vel_i: tuple = (0.4, 0.4, 2.0)  # MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC
+    vel_d: tuple = (0.2, 0.2, 0.0)  # MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC
+    vel_max_xy_m_s: float = 12.0  # MPC_XY_VEL_MAX
+    vel_max_up_m_s: float = 3.0  # MPC_Z_VEL_MAX_UP
+    vel_max_down_m_s: float = 1.5  # MPC_Z_VEL_MAX_DN
+    tilt_max_deg: float = 45.0  # MPC_TILTMAX_AIR
+    thrust_min: float = 0.12  # MPC_THR_MIN
+    thrust_max: float = 1.0  # MPC_THR_MAX
+    thrust_xy_margin: float = 0.3  # MPC_THR_XY_MARG
+    vel_deriv_lp_hz: float = 5.0  # MPC_VELD_LP
 
 
 class Px4PositionControl:
@@ -329,14 +339,15 @@ class Px4PositionControl:
         self.acc_sp = np.asarray(acc_sp_ff, float) + acc_sp_velocity
         self._acceleration_control()
         thr = self.thr_sp
-        if (thr[2] >= -self.lim_thr_min and vel_error[2] >= 0.0) or \
-                (thr[2] <= -self.lim_thr_max and vel_error[2] <= 0.0):
+        if (thr[2] >= -self.lim_thr_min and vel_error[2] >= 0.0) or (
+            thr[2] <= -self.lim_thr_max and vel_error[2] <= 0.0
+        ):
             vel_error[2] = 0.0
         thr_xy = thr[:2].copy()
         thr_xy_norm = float(np.linalg.norm(thr_xy))
-        thrust_max_sq = self.lim_thr_max ** 2
+        thrust_max_sq = self.lim_thr_max**2
         allocated_horizontal = min(thr_xy_norm, self.g.thrust_xy_margin)
-        thrust_z_max_sq = thrust_max_sq - allocated_horizontal ** 2
+        thrust_z_max_sq = thrust_max_sq - allocated_horizontal**2
         thr[2] = max(thr[2], -math.sqrt(thrust_z_max_sq))
         thrust_max_xy_sq = thrust_max_sq - thr[2] ** 2
         thrust_max_xy = math.sqrt(thrust_max_xy_sq) if thrust_max_xy_sq > 0 else 0.0
@@ -346,8 +357,11 @@ class Px4PositionControl:
         acc_sp_xy_produced = thr[:2] * (g / self.hover_thrust)
         arw_gain = 2.0 / self.kp_vel[0]
         acc_sp_xy = self.acc_sp[:2]
-        acc_limited_xy = acc_sp_xy_produced if float(acc_sp_xy @ acc_sp_xy) > float(
-            acc_sp_xy_produced @ acc_sp_xy_produced) else acc_sp_xy
+        acc_limited_xy = (
+            acc_sp_xy_produced
+            if float(acc_sp_xy @ acc_sp_xy) > float(acc_sp_xy_produced @ acc_sp_xy_produced)
+            else acc_sp_xy
+        )
         vel_error[:2] = vel_error[:2] - arw_gain * (acc_sp_xy - acc_limited_xy)
         vel_error = np.where(np.isfinite(vel_error), vel_error, 0.0)
         self.vel_int = self.vel_int + vel_error * self.ki_vel * dt
@@ -402,25 +416,26 @@ SIH_QUADX = dict(inertia_xx=0.025, inertia_zz=0.030, t_max_N=5.0, l_roll_m=0.2, 
 class Px4Gains:
     """PX4 default rate/attitude parameters (mc_rate_control_params.c, mc_att_control_params.c).
     Rate gains here are PX4's normalised values; `scaled_to` converts them for a vehicle."""
-    rate_p: tuple = (0.15, 0.15, 0.2)             # MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P
-    rate_i: tuple = (0.2, 0.2, 0.1)               # MC_*RATE_I
-    rate_d: tuple = (0.003, 0.003, 0.0)           # MC_*RATE_D
-    rate_ff: tuple = (0.0, 0.0, 0.0)              # MC_*RATE_FF
-    rate_k: tuple = (1.0, 1.0, 1.0)               # MC_*RATE_K
-    rate_int_lim: tuple = (0.3, 0.3, 0.3)         # MC_RR/PR/YR_INT_LIM
-    att_p: tuple = (6.5, 6.5, 2.8)                # MC_ROLL_P, MC_PITCH_P, MC_YAW_P
-    yaw_weight: float = 0.4                       # MC_YAW_WEIGHT
+
+    rate_p: tuple = (0.15, 0.15, 0.2)  # MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P
+    rate_i: tuple = (0.2, 0.2, 0.1)  # MC_*RATE_I
+    rate_d: tuple = (0.003, 0.003, 0.0)  # MC_*RATE_D
+    rate_ff: tuple = (0.0, 0.0, 0.0)  # MC_*RATE_FF
+    rate_k: tuple = (1.0, 1.0, 1.0)  # MC_*RATE_K
+    rate_int_lim: tuple = (0.3, 0.3, 0.3)  # MC_RR/PR/YR_INT_LIM
+    att_p: tuple = (6.5, 6.5, 2.8)  # MC_ROLL_P, MC_PITCH_P, MC_YAW_P
+    yaw_weight: float = 0.4  # MC_YAW_WEIGHT
     rate_max_deg_s: tuple = (220.0, 220.0, 200.0)  # MC_ROLLRATE_MAX, MC_PITCHRATE_MAX, MC_YAWRATE_MAX
-    gyro_cutoff_hz: float = 40.0                  # IMU_GYRO_CUTOFF
-    dgyro_cutoff_hz: float = 20.0                 # IMU_DGYRO_CUTOFF
-    yaw_torque_cutoff_hz: float = 2.0             # MC_YAW_TQ_CUTOFF
-    scale: tuple = (1.0, 1.0, 1.0)                # applied to rate P/I/D/FF and the integrator limit
+    gyro_cutoff_hz: float = 40.0  # IMU_GYRO_CUTOFF
+    dgyro_cutoff_hz: float = 20.0  # IMU_DGYRO_CUTOFF
+    yaw_torque_cutoff_hz: float = 2.0  # MC_YAW_TQ_CUTOFF
+    scale: tuple = (1.0, 1.0, 1.0)  # applied to rate P/I/D/FF and the integrator limit
 
     @staticmethod
     def torque_per_unit(vehicle: VehicleModel) -> np.ndarray:
         """N m per unit of PX4's normalised torque on this vehicle (quad X, normalize_rpy)."""
         h = vehicle.max_rotor_thrust_N
-        rp = 2.0 * vehicle.arm_m * h           # 4 motors x (+-1/sqrt 2) x h x (L / sqrt 2)
+        rp = 2.0 * vehicle.arm_m * h  # 4 motors x (+-1/sqrt 2) x h x (L / sqrt 2)
         return np.array([rp, rp, 4.0 * vehicle.yaw_moment_per_thrust_m * h])
 
     @classmethod
@@ -438,29 +453,42 @@ class Px4Gains:
     def rate_gains(self) -> dict:
         s = np.array(self.scale)
         k = np.array(self.rate_k)
-        return dict(P=k * np.array(self.rate_p) * s, I=k * np.array(self.rate_i) * s,
-                    D=k * np.array(self.rate_d) * s, FF=np.array(self.rate_ff) * s,
-                    lim_int=np.array(self.rate_int_lim) * s)
+        return dict(
+            P=k * np.array(self.rate_p) * s,
+            I=k * np.array(self.rate_i) * s,
+            D=k * np.array(self.rate_d) * s,
+            FF=np.array(self.rate_ff) * s,
+            lim_int=np.array(self.rate_int_lim) * s,
+        )
 
 
 class Px4CascadeController(BaselineController):
     """PX4's P position / PID velocity / P attitude (tilt priority) / PID rate cascade,
     normalised outputs mapped to SI u_flat, then the generated allocator."""
 
-    def __init__(self, vehicle: VehicleModel, gains: Px4Gains | None = None,
-                 position_gains: Px4PositionGains = Px4PositionGains(), *,
-                 position_every_n_ticks: int | None = None, precision: str = "double", config=None):
+    def __init__(
+        self,
+        vehicle: VehicleModel,
+        gains: Px4Gains | None = None,
+        position_gains: Px4PositionGains = Px4PositionGains(),
+        *,
+        position_every_n_ticks: int | None = None,
+        precision: str = "double",
+        config=None,
+    ):
         super().__init__(vehicle, precision, config)
         self.gains = Px4Gains.scaled_to(vehicle) if gains is None else gains
         self.position_gains = position_gains
-        self.position_every_n_ticks = (vehicle.position_every_n_ticks if position_every_n_ticks is None
-                                       else int(position_every_n_ticks))
+        self.position_every_n_ticks = (
+            vehicle.position_every_n_ticks if position_every_n_ticks is None else int(position_every_n_ticks)
+        )
         self.torque_per_unit = Px4Gains.torque_per_unit(vehicle)
         self.thrust_per_unit = 4.0 * vehicle.max_rotor_thrust_N
         self.hover_thrust = vehicle.weight_N / self.thrust_per_unit
         self.rate_control = Px4RateControl(**self.gains.rate_gains())
-        self.att_control = Px4AttitudeControl(self.gains.att_p, self.gains.yaw_weight,
-                                              np.radians(self.gains.rate_max_deg_s))
+        self.att_control = Px4AttitudeControl(
+            self.gains.att_p, self.gains.yaw_weight, np.radians(self.gains.rate_max_deg_s)
+        )
         self.pos_control = Px4PositionControl(position_gains, self.hover_thrust)
         fs = 1.0 / vehicle.dt_s
         self.gyro_lpf = LowPassFilter2p(fs, self.gains.gyro_cutoff_hz)
@@ -481,8 +509,9 @@ class Px4CascadeController(BaselineController):
             dt_pos = dt * self.position_every_n_ticks
             vel_ned = enu_to_ned(vel)
             vel_dot = self.vel_deriv.update(vel_ned, dt_pos)
-            self.thr_sp_ned = self.pos_control.update(dt_pos, enu_to_ned(pos), vel_ned, vel_dot,
-                                                      enu_to_ned(pos_sp), enu_to_ned(vel_sp))
+            self.thr_sp_ned = self.pos_control.update(
+                dt_pos, enu_to_ned(pos), vel_ned, vel_dot, enu_to_ned(pos_sp), enu_to_ned(vel_sp)
+            )
             thr_enu = ned_to_enu(self.thr_sp_ned)
             self.thrust_norm = float(np.linalg.norm(thr_enu))
             self.R_d = desired_rotation_px4(thr_enu, yaw_sp)
@@ -501,14 +530,18 @@ class Px4CascadeController(BaselineController):
         torque = self.rate_control.update(rate, self.rate_sp, ang_accel, dt, landed=False)
         fc = self.gains.yaw_torque_cutoff_hz
         if fc > 0.0:
-            alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc))        # AlphaFilter::setCutoffFreq
+            alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc))  # AlphaFilter::setCutoffFreq
             self._yaw_tq += alpha * (torque[2] - self._yaw_tq)
             torque[2] = self._yaw_tq
         self.torque_norm = torque
         tau = torque * self.torque_per_unit
         T = self.thrust_norm * self.thrust_per_unit
-        return np.array([tau[0], tau[1], tau[2], T]), self.R_d[:, 2].copy(), \
-            ned_to_enu(self.thr_sp_ned) * self.thrust_per_unit, solved
+        return (
+            np.array([tau[0], tau[1], tau[2], T]),
+            self.R_d[:, 2].copy(),
+            ned_to_enu(self.thr_sp_ned) * self.thrust_per_unit,
+            solved,
+        )
 
     def _after_alloc(self, u_req, u_app) -> None:
         """control_allocator_status.unallocated_torque -> the rate integrator's saturation flags."""
@@ -518,5 +551,6 @@ class Px4CascadeController(BaselineController):
 
 def make(cfg, *, precision: str = "double", one_way: bool = False) -> Px4CascadeController:
     """The registry's factory ("px4"): PX4's default gains scaled to this vehicle."""
-    return Px4CascadeController(VehicleModel.from_config(cfg, reversible=False if one_way else None),
-                                precision=precision, config=cfg)
+    return Px4CascadeController(
+        VehicleModel.from_config(cfg, reversible=False if one_way else None), precision=precision, config=cfg
+    )

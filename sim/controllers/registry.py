@@ -15,6 +15,7 @@ point names a function `register(registry)` that calls `registry.register(...)`
 Factories are called as factory(cfg, **options); every factory here accepts `precision` and
 `one_way` (one-way thrust: the allocator never reverses a motor).
 """
+
 from __future__ import annotations
 
 import importlib
@@ -24,14 +25,14 @@ from importlib import metadata
 from typing import Any
 
 ENTRY_POINT_GROUP = "bdq.controllers"
-DEMO_ROLES = ("default", "optional", "none")   # flown by `bdq demo`: always / if it runs / never
+DEMO_ROLES = ("default", "optional", "none")  # flown by `bdq demo`: always / if it runs / never
 
 
 @dataclass(frozen=True)
 class ControllerEntry:
     name: str
-    factory: str | Callable[..., Any]          # "module:function" (imported lazily) or a callable
-    title: str                                 # as the demo report names it
+    factory: str | Callable[..., Any]  # "module:function" (imported lazily) or a callable
+    title: str  # as the demo report names it
     demo: str = "default"
     description: str = ""
 
@@ -46,8 +47,14 @@ _ENTRIES: dict[str, ControllerEntry] = {}
 _plugins_loaded = False
 
 
-def register(name: str, factory: str | Callable[..., Any], *, title: str | None = None,
-             demo: str = "default", description: str = "") -> ControllerEntry:
+def register(
+    name: str,
+    factory: str | Callable[..., Any],
+    *,
+    title: str | None = None,
+    demo: str = "default",
+    description: str = "",
+) -> ControllerEntry:
     """Add a controller under `name` (a second registration of the same name is an error)."""
     if not isinstance(name, str) or not name or name != name.strip():
         raise ValueError(f"controller name: {name!r} must be a non-empty string")
@@ -62,18 +69,38 @@ def register(name: str, factory: str | Callable[..., Any], *, title: str | None 
 
 def _register_builtins() -> None:
     p = "sim.controllers.proposed"
-    register("proposed", f"{p}:proposed", title="proposed",
-             description="the generated C (ESO + position LMPC + attitude MPC + allocation + flips)")
-    register("paper-rule", f"{p}:paper_rule", title="proposed, paper rule",
-             description="the generated C with the paper's switching rule (ESO > threshold AND motor > 90 %)")
-    register("lee", "sim.controllers.lee:make", title="Lee SE(3)",
-             description="geometric SE(3) tracking control (Lee, Leok, McClamroch 2010)")
-    register("px4", "sim.controllers.px4_cascade:make", title="PX4 cascade",
-             description="PX4's multicopter position/attitude/rate cascade")
+    register(
+        "proposed",
+        f"{p}:proposed",
+        title="proposed",
+        description="the generated C (ESO + position LMPC + attitude MPC + allocation + flips)",
+    )
+    register(
+        "paper-rule",
+        f"{p}:paper_rule",
+        title="proposed, paper rule",
+        description="the generated C with the paper's switching rule (ESO > threshold AND motor > 90 %)",
+    )
+    register(
+        "lee",
+        "sim.controllers.lee:make",
+        title="Lee SE(3)",
+        description="geometric SE(3) tracking control (Lee, Leok, McClamroch 2010)",
+    )
+    register(
+        "px4",
+        "sim.controllers.px4_cascade:make",
+        title="PX4 cascade",
+        description="PX4's multicopter position/attitude/rate cascade",
+    )
     register("no-eso", f"{p}:no_eso", title="no ESO", description="the generated C without the ESO")
     register("no-flip", f"{p}:no_flip", title="no flip", description="the generated C without flips")
-    register("one-way", f"{p}:one_way", title="one-way thrust",
-             description="the generated C (or base=lee/px4) with one-way thrust")
+    register(
+        "one-way",
+        f"{p}:one_way",
+        title="one-way thrust",
+        description="the generated C (or base=lee/px4) with one-way thrust",
+    )
 
 
 def _load_plugins() -> None:

@@ -14,6 +14,7 @@ Files in DIR:
     errors/<run_id>.txt      the traceback of a run that raised (its row: outcome "error")
     sweep.json               engine, scheduler, workers, runs_total/new/failed, elapsed_s, ...
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -24,8 +25,8 @@ import math
 import os
 import time
 import traceback
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 from . import outcome as outcome_mod
 from .spec import Run, SweepSpec, code_version, config_sha256, set_text
@@ -36,13 +37,28 @@ ERRORS = "errors"
 SUMMARY = "sweep.json"
 
 #: columns of every row, in order (then one column per swept key)
-BASE_COLUMNS = (("run_id", "string"), ("scenario", "string"), ("controller", "string"), ("seed", "int64"),
-                ("draw", "int64"), ("plant", "string"), ("outcome", "string"),
-                ("recovery_time_s", "float64"), ("altitude_loss_m", "float64"), ("eso_peak_rad_s2", "float64"),
-                ("flips", "int64"), ("flips_disturbance", "int64"), ("max_tilt_deg", "float64"),
-                ("touchdown_speed_m_s", "float64"), ("final_position_error_m", "float64"),
-                ("final_mode", "string"), ("crash_reason", "string"), ("error", "string"),
-                ("wall_time_s", "float64"), ("cpu_time_s", "float64"))
+BASE_COLUMNS = (
+    ("run_id", "string"),
+    ("scenario", "string"),
+    ("controller", "string"),
+    ("seed", "int64"),
+    ("draw", "int64"),
+    ("plant", "string"),
+    ("outcome", "string"),
+    ("recovery_time_s", "float64"),
+    ("altitude_loss_m", "float64"),
+    ("eso_peak_rad_s2", "float64"),
+    ("flips", "int64"),
+    ("flips_disturbance", "int64"),
+    ("max_tilt_deg", "float64"),
+    ("touchdown_speed_m_s", "float64"),
+    ("final_position_error_m", "float64"),
+    ("final_mode", "string"),
+    ("crash_reason", "string"),
+    ("error", "string"),
+    ("wall_time_s", "float64"),
+    ("cpu_time_s", "float64"),
+)
 
 
 # ----------------------------------------------------------------------------- one run (on a worker)
@@ -53,13 +69,23 @@ def fly(run: Run) -> dict:
     try:
         mine = _worker_code_version()
         if run.code_version and mine != run.code_version:
-            raise RuntimeError(f"this worker runs code version {mine}, the sweep was planned with "
-                               f"{run.code_version}: start the workers again from the same checkout "
-                               f"(then rerun with --retry-errors)")
+            raise RuntimeError(
+                f"this worker runs code version {mine}, the sweep was planned with "
+                f"{run.code_version}: start the workers again from the same checkout "
+                f"(then rerun with --retry-errors)"
+            )
         from sim import run as run_mod
+
         kw = {} if run.plant == "builtin" else {"plant": run.plant}
-        res = run_mod.run(run.scenario, run.controller, config_path=run.config, overrides=dict(run.overrides),
-                          seed=run.seed, duration_s=run.duration_s, **kw)
+        res = run_mod.run(
+            run.scenario,
+            run.controller,
+            config_path=run.config,
+            overrides=dict(run.overrides),
+            seed=run.seed,
+            duration_s=run.duration_s,
+            **kw,
+        )
         m = {**outcome_mod.settle_metrics(res.log, run.hold_point_m, run.ground_z_m), **res.metrics}
         r = outcome_mod.row(m)
         r["error"] = None
@@ -70,7 +96,7 @@ def fly(run: Run) -> dict:
         r["traceback"] = traceback.format_exc()
     r["plant"] = r.get("plant") or run.plant
     r["wall_time_s"] = time.perf_counter() - t0
-    r["cpu_time_s"] = time.process_time() - c0      # the worker's CPU: shared-machine independent
+    r["cpu_time_s"] = time.process_time() - c0  # the worker's CPU: shared-machine independent
     return _identify(r, run)
 
 
@@ -89,24 +115,27 @@ def _identify(r: dict, run: Run) -> dict:
 def _lost(run: Run, exc: BaseException, tb: str) -> dict:
     """The row of a run whose task itself failed (e.g. its worker died)."""
     r = outcome_mod.row({"error": True})
-    r.update(plant=run.plant, wall_time_s=None, cpu_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500],
-             traceback=tb)
+    r.update(
+        plant=run.plant, wall_time_s=None, cpu_time_s=None, error=f"{type(exc).__name__}: {exc}"[:500], traceback=tb
+    )
     return _identify(r, run)
 
 
 # ----------------------------------------------------------------------------- tables
 def _key_type(values: Iterable):
     import pyarrow as pa
+
     vals = list(values)
     if all(isinstance(v, bool) for v in vals):
         return pa.bool_()
     if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
         return pa.float64()
-    return pa.string()      # arrays (e.g. an inertia matrix), "none", mixed: their --set text
+    return pa.string()  # arrays (e.g. an inertia matrix), "none", mixed: their --set text
 
 
 def schema(spec: SweepSpec):
     import pyarrow as pa
+
     fields = [pa.field(n, getattr(pa, t)()) for n, t in BASE_COLUMNS]
     fields += [pa.field(k, _key_type(vals)) for k, vals in spec.grid.items()]
     fields += [pa.field(k, pa.float64()) for k in spec.random]
@@ -115,6 +144,7 @@ def schema(spec: SweepSpec):
 
 def _column_value(v, typ):
     import pyarrow as pa
+
     if v is None:
         return None
     if pa.types.is_string(typ):
@@ -128,6 +158,7 @@ def _column_value(v, typ):
 def to_table(rows: list[dict], spec: SweepSpec):
     """Rows (dicts from `fly`, swept values under "values") as a table of the sweep's schema."""
     import pyarrow as pa
+
     sch = schema(spec)
     base = dict(BASE_COLUMNS)
     cols = {}
@@ -142,6 +173,7 @@ def to_table(rows: list[dict], spec: SweepSpec):
 
 def _write_atomic(table, path: Path) -> None:
     import pyarrow.parquet as pq
+
     tmp = path.with_name(path.name + ".tmp")
     pq.write_table(table, tmp)
     os.replace(tmp, path)
@@ -152,6 +184,7 @@ def read_results(out_dir: Path):
     None if there is none."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
     tables = []
     main = out_dir / RESULTS
     if main.is_file():
@@ -190,11 +223,13 @@ def compact(out_dir: Path):
 # ----------------------------------------------------------------------------- the sweep
 def _client(workers: int | None, scheduler: str | None):
     from distributed import Client, LocalCluster
+
     if scheduler:
         return Client(scheduler, timeout="30s"), None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR
+    )
     return Client(cluster), cluster
 
 
@@ -202,6 +237,7 @@ def _fly_all(client, task, pending: list[Run]):
     """(run, row) as the runs finish, in any order; a task that failed as a task (its worker died,
     it could not be unpickled, ...) gives an error row too."""
     from distributed import as_completed
+
     futures = client.map(task, pending, pure=False)
     by_key = {f.key: r for f, r in zip(futures, pending)}
     for fut in as_completed(futures):
@@ -216,13 +252,21 @@ def _fly_all(client, task, pending: list[Run]):
         yield run, row
 
 
-def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True, retry_errors: bool = False,
-              task: Callable[[Run], dict] = fly) -> dict:
+def run_sweep(
+    spec: SweepSpec,
+    runs: list[Run],
+    out_dir: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    retry_errors: bool = False,
+    task: Callable[[Run], dict] = fly,
+) -> dict:
     """Fly every run of `runs` not already in out_dir on Dask; return (and write) sweep.json."""
     out_dir = Path(out_dir)
     t_start = time.perf_counter()
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     existing = read_results(out_dir)
     done = set()
     if existing is not None:
@@ -233,8 +277,8 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
     failed = 0
     new_rows: list[dict] = []
     address, n_workers, local = None, 0, scheduler is None
-    if pending:      # nothing to fly: no cluster either
-        client, cluster = _client(workers, scheduler)   # before DIR: a cluster that fails writes nothing
+    if pending:  # nothing to fly: no cluster either
+        client, cluster = _client(workers, scheduler)  # before DIR: a cluster that fails writes nothing
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / PARTS).mkdir(exist_ok=True)
         try:
@@ -243,18 +287,26 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
             bar = None
             if progress:
                 from tqdm import tqdm
-                bar = tqdm(total=len(runs), initial=len(runs) - len(pending), unit="run", desc="bdq sweep",
-                           dynamic_ncols=True, smoothing=0.05)
+
+                bar = tqdm(
+                    total=len(runs),
+                    initial=len(runs) - len(pending),
+                    unit="run",
+                    desc="bdq sweep",
+                    dynamic_ncols=True,
+                    smoothing=0.05,
+                )
             for run, row in _fly_all(client, task, pending):
                 err_file = out_dir / ERRORS / f"{run.run_id}.txt"
                 if row["outcome"] != "error" and err_file.is_file():
-                    err_file.unlink()        # retried (--retry-errors) and flown this time
+                    err_file.unlink()  # retried (--retry-errors) and flown this time
                 if row["outcome"] == "error":
                     failed += 1
                     (out_dir / ERRORS).mkdir(exist_ok=True)
                     err_file.write_text(
                         f"run_id {run.run_id}\n{run.scenario} / {run.controller} / seed {run.seed}\n"
-                        f"parameters {json.dumps(run.overrides, sort_keys=True)}\n\n{row.get('traceback')}")
+                        f"parameters {json.dumps(run.overrides, sort_keys=True)}\n\n{row.get('traceback')}"
+                    )
                 _write_atomic(to_table([row], spec), out_dir / PARTS / f"{run.run_id}.parquet")
                 new_rows.append(row)
                 if bar is not None:
@@ -292,8 +344,21 @@ def run_sweep(spec: SweepSpec, runs: list[Run], out_dir: Path, *, workers: int |
             history = prev.get("history", [])
         except (json.JSONDecodeError, AttributeError):
             history = []
-    history.append({k: summary[k] for k in ("started_utc", "scheduler", "workers", "runs_total", "runs_new",
-                                            "runs_failed", "elapsed_s", "code_version")})
-    summary["history"] = history           # every invocation into this DIR, oldest first
+    history.append(
+        {
+            k: summary[k]
+            for k in (
+                "started_utc",
+                "scheduler",
+                "workers",
+                "runs_total",
+                "runs_new",
+                "runs_failed",
+                "elapsed_s",
+                "code_version",
+            )
+        }
+    )
+    summary["history"] = history  # every invocation into this DIR, oldest first
     (out_dir / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
     return summary

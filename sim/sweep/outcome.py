@@ -20,6 +20,7 @@ Outcomes (exactly one per run, checked in this order):
 touchdown_speed_m_s: downward speed when the vehicle first comes within 2 cm of the ground
 (metrics.json's own `touchdown_speed_m_s` when the plant reports one), None if it never does.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,7 +40,7 @@ TILT_TOL_DEG = 5.0
 RATE_TOL_RAD_S = 1.0
 POSITION_TOL_M = 0.3
 HOLD_S = 0.5
-GROUND_MARGIN_M = 0.02          # as sim.run's crash check (ground_z_m + 0.02)
+GROUND_MARGIN_M = 0.02  # as sim.run's crash check (ground_z_m + 0.02)
 
 
 def settle_metrics(log, hold_point_m, ground_z_m: float) -> dict:
@@ -52,8 +53,14 @@ def settle_metrics(log, hold_point_m, ground_z_m: float) -> dict:
     tilt = tilt_error_rad(log)
     rate = np.linalg.norm(log.omega, axis=1)
     pos_err = np.linalg.norm(log.pos - np.asarray(hold_point_m, dtype=float), axis=1)
-    ok = ((tilt < math.radians(TILT_TOL_DEG)) & (rate < RATE_TOL_RAD_S) & (pos_err < POSITION_TOL_M)
-          & np.isfinite(tilt) & np.isfinite(rate) & np.isfinite(pos_err))
+    ok = (
+        (tilt < math.radians(TILT_TOL_DEG))
+        & (rate < RATE_TOL_RAD_S)
+        & (pos_err < POSITION_TOL_M)
+        & np.isfinite(tilt)
+        & np.isfinite(rate)
+        & np.isfinite(pos_err)
+    )
     bad = np.flatnonzero(~ok[i_on:])
     i_r = i_on if len(bad) == 0 else i_on + int(bad[-1]) + 1
     settled = None
@@ -64,10 +71,13 @@ def settle_metrics(log, hold_point_m, ground_z_m: float) -> dict:
     touchdown = None
     if len(low):
         i = int(low[0])
-        touchdown = max(0.0, float(-np.min(vz[max(0, i - 1):i + 1])))
+        touchdown = max(0.0, float(-np.min(vz[max(0, i - 1) : i + 1])))
     last = pos_err[-1]
-    return {"settled_time_s": settled, "touchdown_speed_m_s": touchdown,
-            "final_position_error_m": float(last) if math.isfinite(last) else None}
+    return {
+        "settled_time_s": settled,
+        "touchdown_speed_m_s": touchdown,
+        "final_position_error_m": float(last) if math.isfinite(last) else None,
+    }
 
 
 def classify(m: dict) -> str:

@@ -11,6 +11,7 @@
 
 matplotlib through the object API (Agg canvas, no pyplot), as sim/plots.py.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,12 +23,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from . import engine
-from .outcome import (HOLD_S, OUTCOMES, POSITION_TOL_M, RATE_TOL_RAD_S, RECOVERING, SURVIVING,
-                      TILT_TOL_DEG)
+from .outcome import HOLD_S, OUTCOMES, POSITION_TOL_M, RATE_TOL_RAD_S, RECOVERING, SURVIVING, TILT_TOL_DEG
 from .spec import Run, SweepSpec, set_text
 
-OUTCOME_COLORS = {"recovered": "#2a9d4b", "recovered_reversed": "#7fc97f", "survived": "#f0b429",
-                  "crashed": "#d7301f", "error": "#777777"}
+OUTCOME_COLORS = {
+    "recovered": "#2a9d4b",
+    "recovered_reversed": "#7fc97f",
+    "survived": "#f0b429",
+    "crashed": "#d7301f",
+    "error": "#777777",
+}
 RANDOM_BINS = 5
 WORST_CASES = 5
 
@@ -60,9 +65,13 @@ def _fmt(x, spec=".3g") -> str:
 def _label(v) -> str:
     if isinstance(v, float):
         return f"{v:g}"
-    if (isinstance(v, (list, tuple)) and v and all(isinstance(r, (list, tuple)) and len(r) == len(v) for r in v)
-            and all(v[i][j] == 0 for i in range(len(v)) for j in range(len(v)) if i != j)):
-        return "diag(" + ", ".join(f"{v[i][i]:g}" for i in range(len(v))) + ")"    # e.g. an inertia
+    if (
+        isinstance(v, (list, tuple))
+        and v
+        and all(isinstance(r, (list, tuple)) and len(r) == len(v) for r in v)
+        and all(v[i][j] == 0 for i in range(len(v)) for j in range(len(v)) if i != j)
+    ):
+        return "diag(" + ", ".join(f"{v[i][i]:g}" for i in range(len(v))) + ")"  # e.g. an inertia
     s = v if isinstance(v, str) else set_text(v)
     return s if len(s) <= 24 else s[:22] + "…"
 
@@ -70,8 +79,11 @@ def _label(v) -> str:
 # ----------------------------------------------------------------------------- tables
 def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
     """The headline table: runs and outcome shares per controller, recovery time, altitude loss."""
-    head = ("| controller | runs | " + " | ".join(OUTCOMES) +
-            " | survival | recovery time median / p90 [s] | altitude loss median / p90 [m] | wall / CPU per run [s] |")
+    head = (
+        "| controller | runs | "
+        + " | ".join(OUTCOMES)
+        + " | survival | recovery time median / p90 [s] | altitude loss median / p90 [m] | wall / CPU per run [s] |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for c in spec.controllers:
         rs = [r for r in rows if r["controller"] == c]
@@ -88,10 +100,13 @@ def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
 
         def q(xs, p):
             return float(np.percentile(xs, p)) if xs else None
+
         cells = [f"{cnt[o]} ({100 * cnt[o] / n:.0f} %)" for o in OUTCOMES]
-        lines.append(f"| {c} | {n} | " + " | ".join(cells) + f" | {100 * surv:.0f} % | "
-                     f"{_fmt(q(rec, 50))} / {_fmt(q(rec, 90))} | {_fmt(q(loss, 50))} / {_fmt(q(loss, 90))} | "
-                     f"{_fmt(float(np.mean(wall)) if wall else None)} / {_fmt(float(np.mean(cpu)) if cpu else None)} |")
+        lines.append(
+            f"| {c} | {n} | " + " | ".join(cells) + f" | {100 * surv:.0f} % | "
+            f"{_fmt(q(rec, 50))} / {_fmt(q(rec, 90))} | {_fmt(q(loss, 50))} / {_fmt(q(loss, 90))} | "
+            f"{_fmt(float(np.mean(wall)) if wall else None)} / {_fmt(float(np.mean(cpu)) if cpu else None)} |"
+        )
     return "\n".join(lines)
 
 
@@ -109,8 +124,13 @@ def fig_outcomes(rows, spec, path: Path) -> Path:
     x = np.arange(len(spec.controllers))
     bottom = np.zeros(len(x))
     for o in OUTCOMES:
-        share = np.array([sum(r["outcome"] == o for r in rows if r["controller"] == c) /
-                          max(1, sum(r["controller"] == c for r in rows)) for c in spec.controllers])
+        share = np.array(
+            [
+                sum(r["outcome"] == o for r in rows if r["controller"] == c)
+                / max(1, sum(r["controller"] == c for r in rows))
+                for c in spec.controllers
+            ]
+        )
         if share.any():
             ax.bar(x, 100 * share, bottom=100 * bottom, color=OUTCOME_COLORS[o], label=o, width=0.6)
         bottom += share
@@ -127,8 +147,7 @@ def fig_heatmap(rows, spec, k1: str, k2: str, path: Path) -> Path:
     v1, v2 = list(spec.grid[k1]), list(spec.grid[k2])
     t1, t2 = [set_text(v) for v in v1], [set_text(v) for v in v2]
     ncol = len(spec.controllers)
-    fig = Figure(figsize=(1.6 + (0.9 + 0.55 * len(v1)) * ncol, 1.6 + (1.0 + 0.4 * len(v2)) * 2),
-                 layout="constrained")
+    fig = Figure(figsize=(1.6 + (0.9 + 0.55 * len(v1)) * ncol, 1.6 + (1.0 + 0.4 * len(v2)) * 2), layout="constrained")
     axes = fig.subplots(2, ncol, squeeze=False)
     key_of = {k1: {}, k2: {}}
     for r in rows:
@@ -149,10 +168,21 @@ def fig_heatmap(rows, spec, k1: str, k2: str, path: Path) -> Path:
                 for b in range(len(v2)):
                     if np.isfinite(z[b, a]):
                         pct = 100 * z[b, a]
-                        ax.text(a, b, f"{pct:.0f}", ha="center", va="center", fontsize=7,
-                                color="white" if pct < 20 or pct > 85 else "black")
-            ax.set_xticks(range(len(v1)), [_label(v) for v in v1], fontsize=7,
-                          rotation=45 if max(len(_label(v)) for v in v1) > 4 else 0)
+                        ax.text(
+                            a,
+                            b,
+                            f"{pct:.0f}",
+                            ha="center",
+                            va="center",
+                            fontsize=7,
+                            color="white" if pct < 20 or pct > 85 else "black",
+                        )
+            ax.set_xticks(
+                range(len(v1)),
+                [_label(v) for v in v1],
+                fontsize=7,
+                rotation=45 if max(len(_label(v)) for v in v1) > 4 else 0,
+            )
             ax.set_yticks(range(len(v2)), [_label(v) for v in v2], fontsize=7)
             ax.set_title(f"{c}: {title} [%]", fontsize=9)
             if i == 1:
@@ -201,7 +231,7 @@ def fig_by_key(rows, spec, path: Path) -> Path:
             s = [_rates(g)[0] for g in groups]
             rcv = [_rates(g)[1] for g in groups]
             x = np.arange(len(labels))
-            xj = x + 0.03 * (ci - (len(spec.controllers) - 1) / 2)   # overlapping lines stay visible
+            xj = x + 0.03 * (ci - (len(spec.controllers) - 1) / 2)  # overlapping lines stay visible
             col = colors[ci % len(colors)]
             ax.plot(xj, 100 * np.array(s), "-o", color=col, ms=3, label=f"{c} survival")
             ax.plot(xj, 100 * np.array(rcv), "--s", color=col, ms=3, alpha=0.8, label=f"{c} recovered")
@@ -210,7 +240,7 @@ def fig_by_key(rows, spec, path: Path) -> Path:
         ax.set_title(k + (" (quantile bins)" if binned else ""), fontsize=9)
         ax.set_ylabel("% of runs", fontsize=8)
         ax.grid(alpha=0.3)
-    for ax in axes[len(keys):]:
+    for ax in axes[len(keys) :]:
         ax.set_visible(False)
     axes[0].legend(fontsize=6, ncol=1)
     fig.tight_layout()
@@ -227,20 +257,32 @@ def fig_distributions(rows, spec, path: Path) -> Path:
         n = len(rc)
         if n == 0:
             continue
-        rec = np.sort([r["recovery_time_s"] for r in rc if r["outcome"] in RECOVERING
-                       and r["recovery_time_s"] is not None])
-        loss = np.sort([r["altitude_loss_m"] for r in rc if r["outcome"] != "error"
-                        and r["altitude_loss_m"] is not None])
+        rec = np.sort(
+            [r["recovery_time_s"] for r in rc if r["outcome"] in RECOVERING and r["recovery_time_s"] is not None]
+        )
+        loss = np.sort(
+            [r["altitude_loss_m"] for r in rc if r["outcome"] != "error" and r["altitude_loss_m"] is not None]
+        )
         if len(rec):
             x = np.concatenate([[0.0], rec])
             y = np.arange(len(x)) / n
-            ax1.step(x, 100 * y, where="post", lw=1.6,
-                     label=f"{c}: {100 * len(rec) / n:.0f} % recovered, median {np.median(rec):.2f} s")
+            ax1.step(
+                x,
+                100 * y,
+                where="post",
+                lw=1.6,
+                label=f"{c}: {100 * len(rec) / n:.0f} % recovered, median {np.median(rec):.2f} s",
+            )
         else:
             ax1.plot([], [], label=f"{c}: none recovered")
         if len(loss):
-            ax2.step(np.concatenate([[0.0], loss]), 100 * np.arange(len(loss) + 1) / len(loss), where="post",
-                     lw=1.6, label=f"{c}: median {np.median(loss):.2f} m, p90 {np.percentile(loss, 90):.2f} m")
+            ax2.step(
+                np.concatenate([[0.0], loss]),
+                100 * np.arange(len(loss) + 1) / len(loss),
+                where="post",
+                lw=1.6,
+                label=f"{c}: median {np.median(loss):.2f} m, p90 {np.percentile(loss, 90):.2f} m",
+            )
     ax1.set_xlabel("recovery time after the first contact [s]")
     ax1.set_ylabel("runs recovered by then [% of all]")
     ax1.set_title("recovery time (cumulative)", fontsize=10)
@@ -261,7 +303,9 @@ def _repro(r: dict, spec: SweepSpec, runs_by_id: dict) -> str:
     sets = " ".join(f"--set {k}={v}" for k, v in run.overrides.items())
     cfg = f" --config {spec.config}" if spec.config else ""
     dur = f" --duration {spec.duration_s:g}" if spec.duration_s else ""
-    return f"`bdq sim {run.scenario} --controller {run.controller} --seed {run.seed}{cfg}{dur} {sets}`".replace("  ", " ")
+    return f"`bdq sim {run.scenario} --controller {run.controller} --seed {run.seed}{cfg}{dur} {sets}`".replace(
+        "  ", " "
+    )
 
 
 def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict) -> list[Path]:
@@ -269,7 +313,7 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     rows = rows_of(out_dir, runs)
     figs = [fig_outcomes(rows, spec, out_dir / "fig_outcomes.png")]
     gk = list(spec.grid_keys)
-    pairs = [(a, b) for i, a in enumerate(gk) for b in gk[i + 1:] if len(spec.grid[a]) > 1 and len(spec.grid[b]) > 1]
+    pairs = [(a, b) for i, a in enumerate(gk) for b in gk[i + 1 :] if len(spec.grid[a]) > 1 and len(spec.grid[b]) > 1]
     heat = [fig_heatmap(rows, spec, a, b, out_dir / f"fig_heatmap_{_slug(a)}__{_slug(b)}.png") for a, b in pairs]
     by_key = [fig_by_key(rows, spec, out_dir / "fig_by_key.png")] if _varied_keys(spec) and rows else []
     dist = [fig_distributions(rows, spec, out_dir / "fig_distributions.png")]
@@ -278,35 +322,56 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     L = [f"# Sweep `{spec.source.name}`", ""]
     if spec.description:
         L += [spec.description, ""]
-    L += ["| | |", "|---|---|",
-          f"| scenario | {spec.scenario} |",
-          f"| controllers | {', '.join(spec.controllers)} |",
-          f"| seeds | {', '.join(map(str, spec.seeds))} |",
-          f"| plant | {spec.plant} |",
-          f"| config | {spec.config or 'default (configs/paper.toml)'} (sha256 {summary.get('config_sha256', '')[:12]}) |",
-          f"| duration | {str(spec.duration_s) + ' s' if spec.duration_s else 'the scenario default'} |",
-          f"| grid | " + ("; ".join(f"`{k}` = {', '.join(_label(v) for v in vs)}" for k, vs in spec.grid.items())
-                           or "-") + " |",
-          f"| random | " + (f"{spec.random_n} draws (seed {spec.random_seed}): " +
-                            ", ".join(f"`{k}` {d.to_dict()}" for k, d in spec.random.items()) if spec.random else "-") + " |",
-          f"| runs | {summary['runs_total']} in the spec, {len(rows)} with a row, {summary['runs_new']} flown by "
-          f"the last invocation ({summary['runs_failed']} raised) |",
-          f"| engine | dask, {summary['workers']} workers, scheduler {summary['scheduler']} |",
-          f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
-          f"and {_fmt(summary.get('cpu_time_per_new_run_s'))} s CPU per run |",
-          *(f"| invocation {i + 1} | {h['started_utc']}: {h['runs_new']} new runs ({h['runs_failed']} raised) on "
-            f"{h['workers']} workers in {h['elapsed_s']:.1f} s |" for i, h in enumerate(summary.get("history", []))),
-          f"| code version | {summary.get('code_version')} |", ""]
-    L += ["## Outcomes per controller", "", outcome_table_md(rows, spec), "",
-          "![outcomes](fig_outcomes.png)", "",
-          "Outcome definitions (sim/sweep/outcome.py): **crashed** as `metrics.json` (non-finite state, "
-          "below the ground, touchdown too fast or too tilted, |Ω| > 40 rad/s, altitude loss > 5 m); "
-          f"**recovered**: not crashed and, from some instant after the first contact to the end of the run "
-          f"without a break, tilt error < {TILT_TOL_DEG:g}°, |Ω| < {RATE_TOL_RAD_S:g} rad/s and "
-          f"|p − p_hold| < {POSITION_TOL_M:g} m, held at least {HOLD_S:g} s (recovery time = that instant "
-          "− first contact); **recovered_reversed**: recovered, final mode reversed after a disturbance "
-          "flip; **survived**: neither crashed nor settled by the end; **error**: the run raised "
-          "(traceback in errors/). Survival = recovered + recovered_reversed + survived.", ""]
+    L += [
+        "| | |",
+        "|---|---|",
+        f"| scenario | {spec.scenario} |",
+        f"| controllers | {', '.join(spec.controllers)} |",
+        f"| seeds | {', '.join(map(str, spec.seeds))} |",
+        f"| plant | {spec.plant} |",
+        f"| config | {spec.config or 'default (configs/paper.toml)'} (sha256 {summary.get('config_sha256', '')[:12]}) |",
+        f"| duration | {str(spec.duration_s) + ' s' if spec.duration_s else 'the scenario default'} |",
+        "| grid | "
+        + ("; ".join(f"`{k}` = {', '.join(_label(v) for v in vs)}" for k, vs in spec.grid.items()) or "-")
+        + " |",
+        "| random | "
+        + (
+            f"{spec.random_n} draws (seed {spec.random_seed}): "
+            + ", ".join(f"`{k}` {d.to_dict()}" for k, d in spec.random.items())
+            if spec.random
+            else "-"
+        )
+        + " |",
+        f"| runs | {summary['runs_total']} in the spec, {len(rows)} with a row, {summary['runs_new']} flown by "
+        f"the last invocation ({summary['runs_failed']} raised) |",
+        f"| engine | dask, {summary['workers']} workers, scheduler {summary['scheduler']} |",
+        f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
+        f"and {_fmt(summary.get('cpu_time_per_new_run_s'))} s CPU per run |",
+        *(
+            f"| invocation {i + 1} | {h['started_utc']}: {h['runs_new']} new runs ({h['runs_failed']} raised) on "
+            f"{h['workers']} workers in {h['elapsed_s']:.1f} s |"
+            for i, h in enumerate(summary.get("history", []))
+        ),
+        f"| code version | {summary.get('code_version')} |",
+        "",
+    ]
+    L += [
+        "## Outcomes per controller",
+        "",
+        outcome_table_md(rows, spec),
+        "",
+        "![outcomes](fig_outcomes.png)",
+        "",
+        "Outcome definitions (sim/sweep/outcome.py): **crashed** as `metrics.json` (non-finite state, "
+        "below the ground, touchdown too fast or too tilted, |Ω| > 40 rad/s, altitude loss > 5 m); "
+        f"**recovered**: not crashed and, from some instant after the first contact to the end of the run "
+        f"without a break, tilt error < {TILT_TOL_DEG:g}°, |Ω| < {RATE_TOL_RAD_S:g} rad/s and "
+        f"|p − p_hold| < {POSITION_TOL_M:g} m, held at least {HOLD_S:g} s (recovery time = that instant "
+        "− first contact); **recovered_reversed**: recovered, final mode reversed after a disturbance "
+        "flip; **survived**: neither crashed nor settled by the end; **error**: the run raised "
+        "(traceback in errors/). Survival = recovered + recovered_reversed + survived.",
+        "",
+    ]
     if heat:
         L += ["## Survival and recovery over pairs of swept keys", ""]
         for (a, b), p in zip(pairs, heat):
@@ -316,11 +381,18 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     L += ["## Distributions", "", "![distributions](fig_distributions.png)", ""]
     bad = [r for r in rows if r["outcome"] in ("crashed", "error")]
     if bad:
-        L += ["## Worst cases", "", "Per controller, the crashed (or failed) runs with the largest altitude loss; "
-              "each line reproduces the run.", ""]
+        L += [
+            "## Worst cases",
+            "",
+            "Per controller, the crashed (or failed) runs with the largest altitude loss; "
+            "each line reproduces the run.",
+            "",
+        ]
         for c in spec.controllers:
-            rc = sorted((r for r in bad if r["controller"] == c),
-                        key=lambda r: -(r["altitude_loss_m"] if r["altitude_loss_m"] is not None else math.inf))
+            rc = sorted(
+                (r for r in bad if r["controller"] == c),
+                key=lambda r: -(r["altitude_loss_m"] if r["altitude_loss_m"] is not None else math.inf),
+            )
             for r in rc[:WORST_CASES]:
                 why = r["crash_reason"] or r["error"] or f"altitude loss {_fmt(r['altitude_loss_m'])} m"
                 L.append(f"- {c}, {r['outcome']} ({why}): {_repro(r, spec, runs_by_id)}")

@@ -28,6 +28,7 @@ only in sim/sim_config.py. Any failure is a `SpecError` whose message starts wit
 Run identity: `run_id` = sha256 of (scenario, controller, seed, the parameter set, duration,
 plant, the config file's sha256, `code_version()`), 16 hex digits.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -43,8 +44,7 @@ from typing import Any
 import numpy as np
 
 PLANTS = ("builtin", "mujoco")
-TOP_KEYS = ("scenario", "controllers", "seeds", "config", "duration_s", "plant", "description",
-            "grid", "random")
+TOP_KEYS = ("scenario", "controllers", "seeds", "config", "duration_s", "plant", "description", "grid", "random")
 RANDOM_META = ("n", "seed")
 MAX_TRUNCATION_TRIES = 1000
 
@@ -56,7 +56,8 @@ class SpecError(ValueError):
 @dataclass(frozen=True)
 class Distribution:
     """One [random] key: uniform [lo, hi] or normal [mean, std], optionally truncated to [min, max]."""
-    kind: str                       # "uniform" | "normal"
+
+    kind: str  # "uniform" | "normal"
     a: float
     b: float
     lo: float = -math.inf
@@ -85,6 +86,7 @@ class Distribution:
 @dataclass(frozen=True)
 class ParameterSet:
     """One point of the sweep: `values` by --set key (TOML types), `draw` the random draw or None."""
+
     values: dict
     draw: int | None = None
 
@@ -96,6 +98,7 @@ class ParameterSet:
 @dataclass(frozen=True)
 class Run:
     """One run as a worker needs it (picklable, self-contained)."""
+
     run_id: str
     scenario: str
     controller: str
@@ -108,7 +111,7 @@ class Run:
     plant: str
     hold_point_m: tuple[float, float, float]
     ground_z_m: float
-    code_version: str = ""          # the client's; a worker with other code refuses the run
+    code_version: str = ""  # the client's; a worker with other code refuses the run
 
 
 @dataclass(frozen=True)
@@ -121,8 +124,8 @@ class SweepSpec:
     duration_s: float | None = None
     plant: str = "builtin"
     description: str = ""
-    grid: dict = field(default_factory=dict)            # key -> tuple of values
-    random: dict = field(default_factory=dict)          # key -> Distribution
+    grid: dict = field(default_factory=dict)  # key -> tuple of values
+    random: dict = field(default_factory=dict)  # key -> Distribution
     random_n: int = 0
     random_seed: int = 0
 
@@ -144,16 +147,26 @@ class SweepSpec:
             return [ParameterSet(p) for p in points]
         rng = np.random.default_rng(self.random_seed)
         draws = {k: d.draw(rng, self.random_n, k) for k, d in self.random.items()}
-        return [ParameterSet({**p, **{k: float(draws[k][i]) for k in self.random}}, draw=i)
-                for p in points for i in range(self.random_n)]
+        return [
+            ParameterSet({**p, **{k: float(draws[k][i]) for k in self.random}}, draw=i)
+            for p in points
+            for i in range(self.random_n)
+        ]
 
     def to_dict(self) -> dict:
-        return {"source": str(self.source), "scenario": self.scenario, "controllers": list(self.controllers),
-                "seeds": list(self.seeds), "config": None if self.config is None else str(self.config),
-                "duration_s": self.duration_s, "plant": self.plant,
-                "grid": {k: list(v) for k, v in self.grid.items()},
-                "random": {"n": self.random_n, "seed": self.random_seed,
-                           **{k: d.to_dict() for k, d in self.random.items()}} if self.random else {}}
+        return {
+            "source": str(self.source),
+            "scenario": self.scenario,
+            "controllers": list(self.controllers),
+            "seeds": list(self.seeds),
+            "config": None if self.config is None else str(self.config),
+            "duration_s": self.duration_s,
+            "plant": self.plant,
+            "grid": {k: list(v) for k, v in self.grid.items()},
+            "random": {"n": self.random_n, "seed": self.random_seed, **{k: d.to_dict() for k, d in self.random.items()}}
+            if self.random
+            else {},
+        }
 
 
 # ----------------------------------------------------------------------------- values
@@ -168,7 +181,7 @@ def set_text(v: Any) -> str:
     if isinstance(v, str):
         return v
     if isinstance(v, (list, tuple)):
-        return json.dumps(_plain(v))    # numbers / booleans / nested arrays: JSON == TOML here
+        return json.dumps(_plain(v))  # numbers / booleans / nested arrays: JSON == TOML here
     raise TypeError(f"no --set text for {v!r}")
 
 
@@ -197,8 +210,10 @@ def _number(where: str, v: Any) -> float:
 def _distribution(key: str, d: Any) -> Distribution:
     where = f"[random] {key}"
     if not isinstance(d, dict):
-        raise SpecError(f"{where}: expected a table such as {{ uniform = [lo, hi] }} or "
-                        f"{{ normal = [mean, std], min = lo, max = hi }}, got {d!r}")
+        raise SpecError(
+            f"{where}: expected a table such as {{ uniform = [lo, hi] }} or "
+            f"{{ normal = [mean, std], min = lo, max = hi }}, got {d!r}"
+        )
     kinds = [k for k in d if k in ("uniform", "normal")]
     for k in d:
         if k not in ("uniform", "normal", "min", "max"):
@@ -240,6 +255,7 @@ def _resolve_config(value: Any, spec_path: Path) -> Path:
 def load(path: str | Path) -> SweepSpec:
     """Parse and check the structure of a sweep file (the simulation's checks: `plan`)."""
     from sim import run as run_mod
+
     path = Path(path)
     try:
         doc = tomllib.loads(path.read_text())
@@ -279,14 +295,15 @@ def load(path: str | Path) -> SweepSpec:
         if duration <= 0:
             raise SpecError(f"duration_s: {duration} must be positive")
     plant = doc.get("plant", "builtin")
-    plants = getattr(run_mod, "PLANTS", PLANTS)        # sim.run's list once it has one
+    plants = getattr(run_mod, "PLANTS", PLANTS)  # sim.run's list once it has one
     if plant not in plants:
         raise SpecError(f"plant: {plant!r} is not one of {', '.join(plants)}")
     if plant != "builtin":
         accepts = "plant" in inspect.signature(run_mod.run).parameters
         if not accepts:
-            raise SpecError(f"plant: {plant!r} is not available in this build "
-                            f"(sim.run.run has no plant= option yet); use \"builtin\"")
+            raise SpecError(
+                f'plant: {plant!r} is not available in this build (sim.run.run has no plant= option yet); use "builtin"'
+            )
     desc = doc.get("description", "")
     if not isinstance(desc, str):
         raise SpecError(f"description: expected a string, got {desc!r}")
@@ -326,10 +343,21 @@ def load(path: str | Path) -> SweepSpec:
                 raise SpecError(f"[random] {k}: already swept in [grid]")
             rnd[k] = _distribution(k, d)
         if not rnd:
-            raise SpecError("[random]: no key to draw (add e.g. \"plant.mass_kg\" = { uniform = [2.0, 2.6] })")
-    return SweepSpec(source=path, scenario=scen, controllers=tuple(ctls), seeds=tuple(seeds), config=config,
-                     duration_s=duration, plant=plant, description=desc, grid=grid, random=rnd,
-                     random_n=n, random_seed=rseed)
+            raise SpecError('[random]: no key to draw (add e.g. "plant.mass_kg" = { uniform = [2.0, 2.6] })')
+    return SweepSpec(
+        source=path,
+        scenario=scen,
+        controllers=tuple(ctls),
+        seeds=tuple(seeds),
+        config=config,
+        duration_s=duration,
+        plant=plant,
+        description=desc,
+        grid=grid,
+        random=rnd,
+        random_n=n,
+        random_seed=rseed,
+    )
 
 
 def _check_swept_key(table: str, k: str) -> None:
@@ -342,6 +370,7 @@ def _check_swept_key(table: str, k: str) -> None:
 # ----------------------------------------------------------------------------- planning
 def config_sha256(config: Path | None) -> str:
     from codegen.config import DEFAULT_CONFIG
+
     return hashlib.sha256(Path(config or DEFAULT_CONFIG).read_bytes()).hexdigest()
 
 
@@ -352,6 +381,7 @@ def code_version() -> str:
     alter; the rest of sim/sweep/ (spec, engine, report, CLI) decides which runs and how they are
     stored and shown, not a run's result."""
     import sim
+
     sim_dir = Path(sim.__file__).resolve().parent
     h = hashlib.sha256()
     manifest = sim_dir.parent / "generated" / "manifest.json"
@@ -362,12 +392,23 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
-def run_id(scenario: str, controller: str, seed: int, overrides: dict, duration_s, plant: str,
-           config_hash: str, code: str) -> str:
-    blob = json.dumps({"scenario": scenario, "controller": controller, "seed": seed,
-                       "parameters": dict(sorted(overrides.items())), "duration_s": duration_s,
-                       "plant": plant, "config_sha256": config_hash, "code_version": code},
-                      sort_keys=True, separators=(",", ":"))
+def run_id(
+    scenario: str, controller: str, seed: int, overrides: dict, duration_s, plant: str, config_hash: str, code: str
+) -> str:
+    blob = json.dumps(
+        {
+            "scenario": scenario,
+            "controller": controller,
+            "seed": seed,
+            "parameters": dict(sorted(overrides.items())),
+            "duration_s": duration_s,
+            "plant": plant,
+            "config_sha256": config_hash,
+            "code_version": code,
+        },
+        sort_keys=True,
+        separators=(",", ":"),
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -375,13 +416,13 @@ def _dry_run(spec: SweepSpec, controller: str, ps: ParameterSet):
     """sim.run's own set-up (everything before the first tick); its errors as SpecError."""
     from codegen.config import ConfigError
     from sim import run as run_mod
+
     ov = ps.overrides()
     try:
         setup = run_mod._setup(spec.scenario, controller, spec.config, ov, spec.seeds[0], spec.duration_s)
-    except (ValueError, ConfigError) as e:   # SetupError, ConfigError are ValueErrors
+    except (ValueError, ConfigError) as e:  # SetupError, ConfigError are ValueErrors
         msg = str(e)
-        where = next((f"[grid] {k}" if k in spec.grid else f"[random] {k}" for k in ov if msg.startswith(k)),
-                     None)
+        where = next((f"[grid] {k}" if k in spec.grid else f"[random] {k}" for k in ov if msg.startswith(k)), None)
         if ov:
             msg += " (parameter set: " + ", ".join(f"{k}={v}" for k, v in ov.items()) + ")"
         if controller and "--controller" in msg:
@@ -405,7 +446,21 @@ def plan(spec: SweepSpec) -> list[Run]:
         for c in spec.controllers:
             for s in spec.seeds:
                 rid = run_id(spec.scenario, c, s, ov, spec.duration_s, spec.plant, cfg_hash, code)
-                runs.append(Run(rid, spec.scenario, c, s, ov, dict(ps.values), ps.draw,
-                                None if spec.config is None else str(spec.config), spec.duration_s,
-                                spec.plant, hold, ground, code))
+                runs.append(
+                    Run(
+                        rid,
+                        spec.scenario,
+                        c,
+                        s,
+                        ov,
+                        dict(ps.values),
+                        ps.draw,
+                        None if spec.config is None else str(spec.config),
+                        spec.duration_s,
+                        spec.plant,
+                        hold,
+                        ground,
+                        code,
+                    )
+                )
     return runs

@@ -8,6 +8,7 @@
 The generated C is compiled once per precision (objects cached by a hash of the sources and
 flags), at -O1: clang -O2 takes a minute on bdq_condense.c alone.
 """
+
 from __future__ import annotations
 
 import concurrent.futures
@@ -22,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 GENERATED = ROOT / "generated"
 FUZZ_DIR = Path(__file__).resolve().parent
-CORPUS = FUZZ_DIR / "corpus"          # the committed regression corpus (make_corpus.py + findings)
+CORPUS = FUZZ_DIR / "corpus"  # the committed regression corpus (make_corpus.py + findings)
 BUILD = ROOT / "build" / "fuzz"
 HARNESSES = ("step", "components")
 PRECISIONS = ("double", "float")
@@ -47,10 +48,13 @@ def missing_reason() -> str | None:
     probe = BUILD / "probe"
     probe.mkdir(parents=True, exist_ok=True)
     src = probe / "p.c"
-    src.write_text("#include <stdint.h>\n#include <stddef.h>\n"
-                   "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n) { (void)d; (void)n; return 0; }\n")
-    r = subprocess.run([cc, "-fsanitize=fuzzer,address,undefined", str(src), "-o", str(probe / "p")],
-                       capture_output=True, text=True)
+    src.write_text(
+        "#include <stdint.h>\n#include <stddef.h>\n"
+        "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n) { (void)d; (void)n; return 0; }\n"
+    )
+    r = subprocess.run(
+        [cc, "-fsanitize=fuzzer,address,undefined", str(src), "-o", str(probe / "p")], capture_output=True, text=True
+    )
     if r.returncode != 0:
         return f"clang cannot link libFuzzer (libclang-rt-14-dev missing?): {r.stderr.strip()[:200]}"
     return None
@@ -81,16 +85,41 @@ def build(coverage: bool = False) -> dict:
     for p in PRECISIONS:
         (out / p).mkdir(exist_ok=True)
         for s in sources:
-            jobs.append([cc, *CFLAGS, *SAN, *extra, "-fsanitize=fuzzer-no-link", f"-I{GENERATED}",
-                         f"-DBDQ_REAL_IS_FLOAT={int(p == 'float')}", "-c", str(s), "-o",
-                         str(out / p / (s.stem + ".o"))])
+            jobs.append(
+                [
+                    cc,
+                    *CFLAGS,
+                    *SAN,
+                    *extra,
+                    "-fsanitize=fuzzer-no-link",
+                    f"-I{GENERATED}",
+                    f"-DBDQ_REAL_IS_FLOAT={int(p == 'float')}",
+                    "-c",
+                    str(s),
+                    "-o",
+                    str(out / p / (s.stem + ".o")),
+                ]
+            )
     _run_all(jobs)
     links = []
     for (h, p), b in bins.items():
         objs = sorted(str(o) for o in (out / p).glob("*.o"))
-        links.append([cc, *CFLAGS, *SAN, *extra, "-fsanitize=fuzzer", f"-I{GENERATED}",
-                      f"-DBDQ_REAL_IS_FLOAT={int(p == 'float')}", str(FUZZ_DIR / f"fuzz_{h}.c"), *objs,
-                      "-lm", "-o", str(b)])
+        links.append(
+            [
+                cc,
+                *CFLAGS,
+                *SAN,
+                *extra,
+                "-fsanitize=fuzzer",
+                f"-I{GENERATED}",
+                f"-DBDQ_REAL_IS_FLOAT={int(p == 'float')}",
+                str(FUZZ_DIR / f"fuzz_{h}.c"),
+                *objs,
+                "-lm",
+                "-o",
+                str(b),
+            ]
+        )
     _run_all(links)
     return bins
 
@@ -128,9 +157,18 @@ def campaign(seconds: float, bins: dict | None = None, work: Path | None = None,
         wd.mkdir(parents=True, exist_ok=True)
         art = BUILD / "artifacts" / f"{h}_{p}"
         art.mkdir(parents=True, exist_ok=True)
-        cmd = [str(b), f"-max_total_time={int(seconds)}", f"-seed={seed}", "-max_len=512", "-timeout=10",
-               "-rss_limit_mb=2048", "-print_final_stats=1", f"-artifact_prefix={art}/", str(wd),
-               str(CORPUS / h)]
+        cmd = [
+            str(b),
+            f"-max_total_time={int(seconds)}",
+            f"-seed={seed}",
+            "-max_len=512",
+            "-timeout=10",
+            "-rss_limit_mb=2048",
+            "-print_final_stats=1",
+            f"-artifact_prefix={art}/",
+            str(wd),
+            str(CORPUS / h),
+        ]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 3 + 120)
         st = {"harness": h, "precision": p, "returncode": r.returncode, "seconds": seconds}
         for line in r.stderr.splitlines():
@@ -163,17 +201,37 @@ def coverage(work: Path | None = None) -> dict:
     merged = bins[("step", "double")].parent / "all.profdata"
     subprocess.run([tool("llvm-profdata"), "merge", "-sparse", *map(str, profs), "-o", str(merged)], check=True)
     objs = [str(b) for b in bins.values()]
-    r = subprocess.run([tool("llvm-cov"), "export", "-summary-only", objs[0], *sum((["-object", o] for o in objs[1:]), []),
-                        f"-instr-profile={merged}", *map(str, sorted(GENERATED.glob("bdq_*.c")))],
-                       capture_output=True, text=True, check=True)
+    r = subprocess.run(
+        [
+            tool("llvm-cov"),
+            "export",
+            "-summary-only",
+            objs[0],
+            *sum((["-object", o] for o in objs[1:]), []),
+            f"-instr-profile={merged}",
+            *map(str, sorted(GENERATED.glob("bdq_*.c"))),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     data = json.loads(r.stdout)["data"][0]
-    per = {Path(f["filename"]).name: {"lines": f["summary"]["lines"]["percent"],
-                                      "branches": f["summary"]["branches"]["percent"]}
-           for f in data["files"] if Path(f["filename"]).parent == GENERATED}
+    per = {
+        Path(f["filename"]).name: {
+            "lines": f["summary"]["lines"]["percent"],
+            "branches": f["summary"]["branches"]["percent"],
+        }
+        for f in data["files"]
+        if Path(f["filename"]).parent == GENERATED
+    }
     tot = data["totals"]
-    return {"lines_percent": tot["lines"]["percent"], "branches_percent": tot["branches"]["percent"],
-            "lines": [tot["lines"]["covered"], tot["lines"]["count"]],
-            "branches": [tot["branches"]["covered"], tot["branches"]["count"]], "files": per}
+    return {
+        "lines_percent": tot["lines"]["percent"],
+        "branches_percent": tot["branches"]["percent"],
+        "lines": [tot["lines"]["covered"], tot["lines"]["count"]],
+        "branches": [tot["branches"]["covered"], tot["branches"]["count"]],
+        "files": per,
+    }
 
 
 def main(argv: list[str]) -> int:
@@ -205,10 +263,14 @@ def main(argv: list[str]) -> int:
         cov = coverage()
         (out / "campaign.json").write_text(json.dumps({"runs": stats, "coverage": cov}, indent=2) + "\n")
         for st in stats:
-            print(f"{st['harness']}/{st['precision']}: {st.get('number_of_executed_units', '?')} executions, "
-                  f"cov {st.get('cov', '?')}, exit {st['returncode']}")
-        print(f"coverage of generated/: {cov['lines_percent']:.1f} % lines, {cov['branches_percent']:.1f} % "
-              f"branches -> {out / 'campaign.json'}")
+            print(
+                f"{st['harness']}/{st['precision']}: {st.get('number_of_executed_units', '?')} executions, "
+                f"cov {st.get('cov', '?')}, exit {st['returncode']}"
+            )
+        print(
+            f"coverage of generated/: {cov['lines_percent']:.1f} % lines, {cov['branches_percent']:.1f} % "
+            f"branches -> {out / 'campaign.json'}"
+        )
         return 1 if any(st["returncode"] for st in stats) else 0
     if cmd == "coverage":
         print(json.dumps(coverage(), indent=2))

@@ -3,6 +3,7 @@ byte formats (fuzz_step.c, fuzz_components.c). `python -m tests.fuzz.make_corpus
 tests/fuzz/corpus/{step,components}/issue10-*; findings of later campaigns are added next to
 them as finding-* files (kept as found). tests/test_fuzz.py checks the issue files are current.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,7 +15,20 @@ DBL_MAX = 1.7976931348623157e308
 NAN = math.nan
 
 # field indices of fuzz_step.c's fz_field
-DT, Q, OMEGA, POS, VEL, GYRO_AGE, POSE_AGE, SPEED, SP_POS, SP_VEL, SP_YAW, AXIS = 0, 1, 5, 8, 11, 14, 15, 16, 20, 23, 26, 27
+DT, Q, OMEGA, POS, VEL, GYRO_AGE, POSE_AGE, SPEED, SP_POS, SP_VEL, SP_YAW, AXIS = (
+    0,
+    1,
+    5,
+    8,
+    11,
+    14,
+    15,
+    16,
+    20,
+    23,
+    26,
+    27,
+)
 # parameter indices of fz_set_param
 P_ESO_BW, P_FESO_BW, P_THRESHOLD, P_FRACTION, P_LOCKOUT, P_KP, P_KD = range(7)
 # poison indices of fz_poison (k % 14; k // 14 picks the element)
@@ -94,9 +108,18 @@ def step_cases() -> dict[str, bytes]:
     c["eso-bw-600"] = bytes([0]) + param(P_ESO_BW, 600.0) + WARM + once(OMEGA, 1.0) + ticks(100)
     c["eso-bw-2000"] = bytes([0]) + param(P_ESO_BW, 2000.0) + WARM + ticks(100)
     c["force-eso-bw-50"] = bytes([0]) + param(P_FESO_BW, 50.0) + WARM + once(VEL + 2, 1.0) + ticks(200)
-    c["params-5000-nan-minus30"] = (bytes([0]) + param(P_ESO_BW, 5000.0) + param(P_FESO_BW, NAN) +
-                                    param(P_THRESHOLD, -30.0) + param(P_FRACTION, NAN) + param(P_LOCKOUT, 5000.0) +
-                                    param(P_KP, -30.0) + param(P_KD, NAN) + WARM + ticks(60))
+    c["params-5000-nan-minus30"] = (
+        bytes([0])
+        + param(P_ESO_BW, 5000.0)
+        + param(P_FESO_BW, NAN)
+        + param(P_THRESHOLD, -30.0)
+        + param(P_FRACTION, NAN)
+        + param(P_LOCKOUT, 5000.0)
+        + param(P_KP, -30.0)
+        + param(P_KD, NAN)
+        + WARM
+        + ticks(60)
+    )
     c["flip-axis-nan"] = bytes([0]) + WARM + mode(1, NAN, 0.0) + ticks(100)
     c["flip-axis-nan-then-request"] = bytes([0]) + WARM + mode(1, NAN, 0.0) + ticks(5) + mode(1, 1.0, 0.0) + ticks(200)
     c["commanded-flip"] = bytes([0]) + WARM + mode(1, 0.0, 1.0) + ticks(300) + mode(0, 1.0, 0.0) + ticks(200)
