@@ -90,6 +90,7 @@ class Mission:
         self.disarmed_s: float | None = None
         self.landed_since_s: float | None = None
         self.events: dict[str, float] = {}
+        self.refusal: str | None = None  # the last refused arming's reason
 
     def _profile(self, t: float) -> tuple[float, float]:
         p, g = self.plan, self.ground_z_m
@@ -128,6 +129,15 @@ class Mission:
             else:
                 self.landed_since_s = None
         return self.armed
+
+    def arming_refused(self, t: float, reason: str | None = None) -> bool:
+        """The arming of this tick was refused (PX4: an arming check failed, `reason`): still
+        disarmed, tried again on the next tick. Returns the armed state (False)."""
+        self.armed = False
+        self.events.pop("armed_s", None)
+        self.events.setdefault("arming_refused_s", t)
+        self.refusal = reason
+        return False
 
     def done(self, t: float) -> bool:
         return self.disarmed_s is not None and t >= self.disarmed_s + self.plan.tail_s

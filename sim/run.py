@@ -372,9 +372,11 @@ def _fly(
         if mission is not None:
             was_armed, armed = armed, mission.update(t, ground_state)
             z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
-            if hasattr(ctl, "set_armed") and (k == 0 or armed != was_armed):
-                ctl.set_armed(armed)  # PX4: commander's actuator_armed and vehicle_control_mode
-                ctl.publish_control_mode(armed=armed, rates=False, allocation=False)
+            if hasattr(ctl, "arm") and (k == 0 or armed != was_armed):
+                # PX4's commander: arming checks (the module's external check among them), then
+                # actuator_armed and vehicle_control_mode; a refused arming is retried next tick
+                if not ctl.arm(armed):
+                    armed = mission.arming_refused(t, ctl.arming_refusal)
         kw = dict(
             dt_s=dt,
             **est,
@@ -390,7 +392,7 @@ def _fly(
             kw["landed"] = 1 if plant.resting else 2
         if inputs is not None:
             inputs.add(kw)
-        if armed or hasattr(ctl, "set_armed"):
+        if armed or hasattr(ctl, "arm"):
             t0 = time.perf_counter_ns()
             out = ctl.step(**kw)
             step_us[k] = (time.perf_counter_ns() - t0) * 1e-3

@@ -83,9 +83,25 @@ def test_paper_takeoff_own_land_detection():
     check_flight(res, cfg, hit=False, land_detector=False)
 
 
+def check_arming_check(ctl, res):
+    """The module's external arming check was in place: registered with the fake commander
+    before the arming, every request answered within commander's 50 ms, the arming accepted."""
+    from firmware_shim.host.commander import REQUEST_TIMEOUT_US
+
+    c = ctl.commander
+    assert [r.name for r in c.registrations.values()] == ["bdq_control"] and not c.removed
+    assert c.misses == 0 and len(c.latencies_us) >= res.metrics["duration_s"] / 0.3 - 2
+    assert max(c.latencies_us) <= REQUEST_TIMEOUT_US
+    assert "arming_refused_s" not in res.metrics["flight"]
+
+
 def test_paper_takeoff_hit_land_module_in_the_loop():
-    res, cfg = fly("takeoff-hit", "px4-module")
+    from firmware_shim.host.sitl import Px4ModuleInLoop
+
+    ctl = Px4ModuleInLoop()
+    res, cfg = fly("takeoff-hit", "px4-module", instance=ctl)
     check_flight(res, cfg, hit=True, land_detector=True)
+    check_arming_check(ctl, res)
     # spool-up with the land detector: from rest to the idle speed over spoolup_s, above the deadband
     f = res.flight
     i_arm = int(np.flatnonzero(f["armed"])[0])
@@ -151,5 +167,6 @@ def test_sih_takeoff_hit_land_module_in_the_loop(sih):
     ctl = Px4ModuleInLoop(lib_path=host, params={"BDQ_REVERSIBLE": 0, "BDQ_FLIP_EN": 0})
     res, cfg = fly("takeoff-hit", "px4-module", SIH, ctl)
     check_flight(res, cfg, hit=True, land_detector=True)
+    check_arming_check(ctl, res)
     m, _ = ctl.read("actuator_motors")
     assert m.reversible_flags == 0

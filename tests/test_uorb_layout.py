@@ -136,7 +136,7 @@ def test_sort_is_stable_and_pads_like_px4(tmp_path):
         "# TOPICS outer outer_two\nuint64 timestamp\nuint8 b\nInner[2] inner\n"
         "float32 c\nint16 K = -3\nuint8 d\nfloat32 e\n"
     )
-    msgs = uorb_gen.load(("Outer",), msg_dir=tmp_path)
+    msgs = uorb_gen.load(("Outer",), msg_dirs=[tmp_path])
     lookup = uorb_gen.lookup_in(msgs)
     outer = msgs[-1]
     members, size = uorb_gen.sorted_layout(outer, lookup)

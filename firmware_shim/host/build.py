@@ -97,15 +97,24 @@ PX4_TOPICS = (
     "VehicleStatus",
     "VehicleThrustSetpoint",
     "VehicleTorqueSetpoint",
+    # the external arming check (commander's ExternalChecks); not in the reference set: found on
+    # $BDQ_PX4_MSG_PATH, else the hand-written declarations in host/msg_fallback/
+    "RegisterExtComponentRequest",
+    "RegisterExtComponentReply",
+    "UnregisterExtComponent",
+    "ArmingCheckRequest",
+    "ArmingCheckReply",
 )
 
 snake = uorb_gen.snake
 parse_msg = uorb_gen.parse_msg
 
 
-def messages() -> tuple:
+def messages(msg_path=None) -> tuple:
+    """PX4_TOPICS and the module's own messages; msg_path: extra folders searched for PX4's .msg
+    files after $BDQ_PX4_MSG_DIR (default: $BDQ_PX4_MSG_PATH), see uorb_gen.msg_path."""
     try:
-        return uorb_gen.load(PX4_TOPICS, MSG_DIR)
+        return uorb_gen.load(PX4_TOPICS, MSG_DIR, uorb_gen.msg_path(msg_path))
     except uorb_gen.MsgError as e:
         raise HostBuildError(str(e)) from None
 
@@ -330,11 +339,11 @@ def _params_sources(params) -> tuple[str, str]:
 
 
 # ------------------------------------------------------------------------------ build
-def _inputs(generated: Path) -> list[Path]:
+def _inputs(generated: Path, msgs) -> list[Path]:
     files = [Path(__file__).resolve(), Path(uorb_gen.__file__).resolve()]
     for root in (MODULE_DIR, MSG_DIR, HOST_DIR / "include", HOST_DIR / "src"):
         files += sorted(p for p in root.rglob("*") if p.is_file())
-    files += [Path(m.source) for m in messages()]  # PX4's .msg files, read where they are
+    files += [Path(m.source) for m in msgs]  # PX4's .msg files (or the fallbacks), read where they are
     files += sorted(generated.glob("bdq_*.[ch]"))
     return files
 
@@ -346,10 +355,10 @@ def _tool_version(tool: str) -> str:
         raise HostBuildError(f"compiler {tool!r} not usable: {e}") from None
 
 
-def _key(precision: str, generated: Path) -> str:
+def _key(precision: str, generated: Path, msgs) -> str:
     h = hashlib.sha256()
     h.update(repr((precision, CXXFLAGS, CFLAGS, LDFLAGS, _tool_version(CXX), _tool_version(CC))).encode())
-    for p in _inputs(generated):
+    for p in _inputs(generated, msgs):
         h.update(str(p).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
@@ -361,8 +370,7 @@ def _run(cmd: list[str]) -> None:
         raise HostBuildError(f"command failed ({r.returncode}): {' '.join(cmd)}\n{r.stdout}{r.stderr}")
 
 
-def _write_generated(gen: Path) -> None:
-    msgs = messages()
+def _write_generated(gen: Path, msgs) -> None:
     (gen / "include" / "uORB" / "topics").mkdir(parents=True, exist_ok=True)
     (gen / "src").mkdir(parents=True, exist_ok=True)
     lookup = uorb_gen.lookup_in(msgs)
@@ -388,19 +396,26 @@ def _prune(root: Path, precision: str, keep: Path) -> None:
 
 
 def build_host_module(
-    precision: str = "float", *, generated_dir: Path | None = None, build_root: Path | None = None
+    precision: str = "float",
+    *,
+    generated_dir: Path | None = None,
+    build_root: Path | None = None,
+    msg_path=None,
 ) -> Path:
     """Build (or reuse) the host shared library of bdq_control; returns its path.
 
     precision: "float" (bdq_real = float, as PX4 flies) or "double" (for comparisons with the
-    double cffi build of the same generated C). Raises HostBuildError with the compiler output."""
+    double cffi build of the same generated C). msg_path: folders searched for PX4 .msg files
+    after $BDQ_PX4_MSG_DIR (default $BDQ_PX4_MSG_PATH; see uorb_gen). Raises HostBuildError with
+    the compiler output."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, not {precision!r}")
     generated = (generated_dir or GENERATED_DIR).resolve()
     if not (generated / "bdq_controller.h").is_file():
         raise HostBuildError(f"no bdq_controller.h in {generated}: run `make codegen`")
     root = (build_root or BUILD_ROOT).resolve()
-    out_dir = root / f"{precision}-{_key(precision, generated)}"
+    msgs = messages(msg_path)
+    out_dir = root / f"{precision}-{_key(precision, generated, msgs)}"
     lib = out_dir / LIB_NAME
     if lib.is_file() and (out_dir / "gen" / "cdef.h").is_file():
         return lib
@@ -409,7 +424,7 @@ def build_host_module(
     tmp = Path(tempfile.mkdtemp(prefix=f".{precision}-", dir=root))
     try:
         gen = tmp / "gen"
-        _write_generated(gen)
+        _write_generated(gen, msgs)
         is_float = PRECISIONS[precision]
         defs = [f"-DBDQ_REAL_IS_FLOAT={is_float}"]
         cxx_inc = [

@@ -25,6 +25,11 @@ Differences from Controller.step that follow from PX4 (documented in firmware_sh
     that tick is then clamped and flagged BAD_DT too);
   * disarmed (set_armed(False)): motors NaN (PX4's "stopped"), status STEP_NOT_RUN (3);
   * motor_speed_rad_s is sent as esc_status esc_rpm (int32 RPM: 0.105 rad/s steps).
+
+Arming: set_armed() publishes what commander publishes once it has armed (actuator_armed), for
+fault injection; arm() goes through the fake commander (firmware_shim/host/commander.py, PX4
+v1.16's external arming checks), which refuses while the module's arming check says no. The
+commander runs at the start of every step() (commander=False: not at all).
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ import cffi
 import numpy as np
 
 from firmware_shim.host.build import build_host_module
+from firmware_shim.host.commander import FakeCommander
 from sim import frames
 from sim.controller import StepOutput
 
@@ -65,6 +71,7 @@ class Px4ModuleInLoop:
         armed: bool = True,
         params: dict | None = None,
         lib_path: Path | None = None,
+        commander: bool = True,
     ):
         self.precision = precision
         lib = Path(lib_path) if lib_path is not None else build_host_module(precision)
@@ -112,6 +119,7 @@ class Px4ModuleInLoop:
         if self.lib.bdq_sitl_start() != 0:
             raise RuntimeError("bdq_control start failed")
         self._esc_published = False
+        self.commander = FakeCommander(self) if commander else None
         self.set_armed(armed)
 
     # ------------------------------------------------------------------ lifecycle
@@ -192,7 +200,24 @@ class Px4ModuleInLoop:
         return int(self.lib.bdq_sitl_command(len(argv), self.ffi.new("char *[]", argv)))
 
     def set_armed(self, armed: bool, lockdown: bool = False) -> None:
+        """actuator_armed as commander publishes it after arming or disarming (no checks)."""
+        if self.commander is not None:
+            self.commander.armed = bool(armed)
         self.publish("actuator_armed", armed=bool(armed), ready_to_arm=True, lockdown=bool(lockdown))
+
+    def arm(self, armed: bool = True, **control_mode) -> bool:
+        """Arm (or disarm) through the fake commander: arming is refused (False, the reason in
+        self.arming_refusal) while a registered arming check says can_arm_and_run = false, or when
+        there is no commander. Then actuator_armed and vehicle_control_mode (flags as
+        publish_control_mode, default rates=False, allocation=False: the module drives)."""
+        self.arming_refusal = None
+        if armed:
+            self.arming_refusal = "no commander" if self.commander is None else self.commander.arming_refusal()
+            if self.arming_refusal is not None:
+                return False
+        self.set_armed(armed)
+        self.publish_control_mode(armed=armed, **{"rates": False, "allocation": False, **control_mode})
+        return True
 
     def publish_land_detected(self, landed: bool) -> None:
         """vehicle_land_detected as PX4's land detector publishes it (landed implies the stages)."""
@@ -367,6 +392,8 @@ class Px4ModuleInLoop:
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be finite and >= 0 (hrt time cannot go back): {dt_s!r}")
         self.set_time_us(self.t_us + round(dt_s * 1e6))
+        if self.commander is not None:
+            self.commander.update()
         self.publish_pose(q_wxyz, pos_m, vel_m_s, pose_age_s)
         self.publish_setpoint(pos_sp_m, vel_sp_m_s, yaw_sp_rad)
         self.publish_mode_request(mode_request, flip_axis)

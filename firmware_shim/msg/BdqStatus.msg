@@ -54,6 +54,19 @@ uint8 GROUND_TAKEOFF = 2        # collective ramping up from idle
 uint8 ground                    # the controller's ground state (bdq_output.ground)
 bool ready                      # the controller may fly now: fresh gyro and attitude, no failsafe
 
+# arm_denied: why the module's external arming check (arming_check_reply.can_arm_and_run) says
+# no while disarmed; 0 = it may arm. Judged on the live inputs and on the controller's self-test
+# step, which runs on every tick while disarmed (landed, output discarded, reset at arming).
+uint16 ARM_DENIED_GYRO = 1         # no vehicle_angular_velocity, or older than BDQ_GYRO_TIMEOUT_S
+uint16 ARM_DENIED_ATTITUDE = 2     # no vehicle_attitude, older than BDQ_POSE_TIMEOUT_S, or non-finite
+uint16 ARM_DENIED_POSITION = 4     # vehicle_local_position missing, stale or flagged invalid
+uint16 ARM_DENIED_STEP_LATE = 8    # no controller step on a fresh gyro sample for BDQ_GYRO_TIMEOUT_S
+uint16 ARM_DENIED_CONTROLLER = 16  # the last self-test step was not STEP_OK (degraded, failsafe, a state fault)
+uint16 ARM_DENIED_QP = 32          # the last self-test step had a QP fault (BAD_INPUT/NOT_CONVEX/MAX_ITER)
+uint16 ARM_DENIED_PARAMS = 64      # a BDQ_* parameter was rejected (out of range, non-finite): clamped
+uint16 arm_denied
+int8 arming_check_id            # commander's registration id of the check (-1: not registered)
+
 # fault: the controller's BDQ_FAULT_* bits (bdq_controller.h): a state it found broken and
 # re-initialised, a QP without a usable answer (fallback flown), a parameter it clamped
 uint32 fault

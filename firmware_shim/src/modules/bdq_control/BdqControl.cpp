@@ -59,8 +59,12 @@ void cast_out(const bdq_real src[N], float (&dst)[N])
  * the config's default. Then the controller clamps once more to what is stable at its rate
  * (bdq_params_sanitize).
  */
-bdq_real param_in_range(float v, float lo, float hi, bdq_real fallback)
+bdq_real param_in_range(float v, float lo, float hi, bdq_real fallback, bool *rejected = nullptr)
 {
+	if (!PX4_ISFINITE(v) || v < lo || v > hi) {
+		if (rejected) { *rejected = true; } // the external arming check refuses while one is (ARM_DENIED_PARAMS)
+	}
+
 	if (!PX4_ISFINITE(v)) {
 		return fallback;
 	}
@@ -115,22 +119,30 @@ bool BdqControl::init()
 
 void BdqControl::parameters_updated()
 {
-	// module.yaml min/max (PARAM_RANGE: name, min, max)
+	// module.yaml min/max (PARAM_RANGE: name, min, max); a value outside them is clamped and
+	// refuses arming (ARM_DENIED_PARAMS) until it is set right
+	bool rejected = false;
+	bool *const r = &rejected;
 	_params.eso_enabled = _param_bdq_eso_en.get() ? 1 : 0;
 	_params.eso_bandwidth_rad_s = param_in_range(_param_bdq_eso_bw.get(), 1.0f, 100.0f, // PARAM_RANGE BDQ_ESO_BW
-				      BDQ_ESO_BANDWIDTH_RAD_S);
+				      BDQ_ESO_BANDWIDTH_RAD_S, r);
 	_params.force_eso_bandwidth_rad_s = param_in_range(_param_bdq_feso_bw.get(), 0.0f, 12.0f, // PARAM_RANGE BDQ_FESO_BW
-					    BDQ_ESO_FORCE_BANDWIDTH_RAD_S);
+					    BDQ_ESO_FORCE_BANDWIDTH_RAD_S, r);
 	_params.switching.enabled = _param_bdq_flip_en.get() ? 1 : 0;
 	_params.switching.eso_threshold_rad_s2 = param_in_range(_param_bdq_flip_acc.get(), 1.0f, 1000.0f, // PARAM_RANGE BDQ_FLIP_ACC
-			BDQ_SWITCH_ESO_THRESHOLD_RAD_S2);
+			BDQ_SWITCH_ESO_THRESHOLD_RAD_S2, r);
 	_params.switching.motor_speed_fraction = param_in_range(_param_bdq_flip_wfrac.get(), 0.1f, 1.0f, // PARAM_RANGE BDQ_FLIP_WFRAC
-			BDQ_SWITCH_MOTOR_FRACTION);
+			BDQ_SWITCH_MOTOR_FRACTION, r);
 	_params.switching.lockout_s = param_in_range(_param_bdq_flip_lock.get(), 0.0f, 10.0f, // PARAM_RANGE BDQ_FLIP_LOCK
-				      BDQ_SWITCH_LOCKOUT_S);
+				      BDQ_SWITCH_LOCKOUT_S, r);
 	_params.reversible = _param_bdq_reversible.get() ? 1 : 0;
-	_params.yaw_kp_1_s2 = param_in_range(_param_bdq_yaw_kp.get(), 0.0f, 100.0f, BDQ_YAW_KP_1_S2); // PARAM_RANGE BDQ_YAW_KP
-	_params.yaw_kd_1_s = param_in_range(_param_bdq_yaw_kd.get(), 0.0f, 50.0f, BDQ_YAW_KD_1_S); // PARAM_RANGE BDQ_YAW_KD
+	_params.yaw_kp_1_s2 = param_in_range(_param_bdq_yaw_kp.get(), 0.0f, 100.0f, BDQ_YAW_KP_1_S2, r); // PARAM_RANGE BDQ_YAW_KP
+	_params.yaw_kd_1_s = param_in_range(_param_bdq_yaw_kd.get(), 0.0f, 50.0f, BDQ_YAW_KD_1_S, r); // PARAM_RANGE BDQ_YAW_KD
+	const int32_t esc_fb = _param_bdq_esc_fb.get(), takeover = _param_bdq_takeover.get();
+	const float esc_tmo = _param_bdq_esc_tmo.get();
+	rejected = rejected || esc_fb < 0 || esc_fb > 2 || takeover < 0 || takeover > 1 // module.yaml enums
+		   || !PX4_ISFINITE(esc_tmo) || esc_tmo < 0.001f || esc_tmo > 1.0f; // module.yaml min/max of BDQ_ESC_TMO
+	_params_rejected = rejected;
 	_ctrl.params = _params; // tunables take effect at once; the state is kept
 }
 
@@ -306,6 +318,188 @@ bool BdqControl::ready(hrt_abstime now) const
 	       && att_age <= BDQ_POSE_TIMEOUT_S && _last_step_status != bdq_status_s::STEP_FAILSAFE;
 }
 
+uint16_t BdqControl::arm_denied(hrt_abstime now) const
+{
+	uint16_t d = 0;
+	const bdq_real gyro_age = seconds_between(_gyro.timestamp_sample, now);
+
+	if (!_have_gyro || !(gyro_age >= BDQ_R(0.0) && gyro_age <= BDQ_GYRO_TIMEOUT_S)) {
+		d |= bdq_status_s::ARM_DENIED_GYRO;
+	}
+
+	bool att_ok = _have_attitude;
+	const bdq_real att_age = seconds_between(_attitude.timestamp, now);
+
+	for (int i = 0; i < 4; ++i) {
+		att_ok = att_ok && PX4_ISFINITE(_attitude.q[i]);
+	}
+
+	if (!att_ok || !(att_age >= BDQ_R(0.0) && att_age <= BDQ_POSE_TIMEOUT_S)) {
+		d |= bdq_status_s::ARM_DENIED_ATTITUDE;
+	}
+
+	const bdq_real lpos_age = seconds_between(_local_position.timestamp, now);
+
+	const float lpos[6] = {_local_position.x, _local_position.y, _local_position.z, _local_position.vx,
+			       _local_position.vy, _local_position.vz
+			      };
+	bool lpos_finite = true;
+
+	for (int i = 0; i < 6; ++i) {
+		lpos_finite = lpos_finite && PX4_ISFINITE(lpos[i]);
+	}
+
+	if (!_have_local_position || !lpos_finite || !(_local_position.xy_valid && _local_position.z_valid
+			&& _local_position.v_xy_valid && _local_position.v_z_valid)
+	    || !(lpos_age >= BDQ_R(0.0) && lpos_age <= BDQ_POSE_TIMEOUT_S)) {
+		d |= bdq_status_s::ARM_DENIED_POSITION;
+	}
+
+	if (_last_step_time == 0 || now - _last_step_time > WATCHDOG_TIMEOUT_US) {
+		d |= bdq_status_s::ARM_DENIED_STEP_LATE;
+	}
+
+	if (_selftest_status != bdq_status_s::STEP_OK) {
+		d |= bdq_status_s::ARM_DENIED_CONTROLLER;
+	}
+
+	if (_selftest_fault & (BDQ_FAULT_ATT_QP | BDQ_FAULT_POS_QP | BDQ_FAULT_QP_MAX_ITER)) {
+		d |= bdq_status_s::ARM_DENIED_QP;
+	}
+
+	if (_params_rejected || (_selftest_fault & BDQ_FAULT_PARAMS)) {
+		d |= bdq_status_s::ARM_DENIED_PARAMS;
+	}
+
+	return d;
+}
+
+void BdqControl::selftest_step(hrt_abstime now, bool new_gyro, bdq_input &in)
+{
+	// Disarmed, the controller runs on the live inputs as it would on the ground: landed (unless
+	// the land detector says otherwise), holding where it stands. Its output is discarded and its
+	// state reset at arming; its status is what the external arming check reports.
+	if (in.landed == BDQ_LANDED_UNKNOWN) {
+		in.landed = BDQ_LANDED_YES;
+	}
+
+	bdq_setpoint sp{};
+
+	for (int i = 0; i < 3; ++i) {
+		sp.pos_m[i] = in.pos_m[i];
+		sp.vel_m_s[i] = BDQ_R(0.0);
+	}
+
+	sp.yaw_rad = all_finite(in.q_wxyz, 4) ? yaw_of_quat_flu_enu(in.q_wxyz) : BDQ_R(0.0);
+	sp.mode_request = -1;
+	sp.flip_axis[0] = BDQ_R(1.0);
+	sp.flip_axis[1] = BDQ_R(0.0);
+	_selftest_status = static_cast<int8_t>(bdq_controller_step(&_ctrl, &in, &sp, &_out));
+	_selftest_fault = _out.fault;
+	_selftest_bad_input = _out.bad_input;
+
+	if (new_gyro) {
+		_last_step_time = now;
+	}
+}
+
+void BdqControl::arming_check_update(hrt_abstime now, bool armed_raw)
+{
+	// commander's answer to our registration
+	register_ext_component_reply_s reg;
+
+	if (_register_ext_component_reply_sub.update(&reg) && _registration_pending
+	    && reg.request_id == _registration_request_id) {
+		_registration_pending = false;
+
+		if (reg.success && reg.arming_check_id >= 0) {
+			_arming_check_id = reg.arming_check_id;
+			_last_request_time = now;
+			_have_request_id = false;
+			PX4_INFO("external arming check registered (id %d)", static_cast<int>(_arming_check_id));
+
+		} else {
+			PX4_ERR("commander refused the external arming check registration: retrying");
+		}
+	}
+
+	// register at start, after a refusal, or when commander has dropped the check; only while
+	// disarmed (commander accepts registrations only then, unless COM_MODE_ARM_CHK)
+	if (_arming_check_id < 0 && !armed_raw && (_registration_sent == 0 || now - _registration_sent >= REGISTER_RETRY_US)) {
+		register_ext_component_request_s req{};
+		_registration_request_id = (static_cast<uint64_t>(now) << 8) | 0xbdu; // new for every attempt
+		req.request_id = _registration_request_id;
+		strncpy(req.name, ARMING_CHECK_NAME, sizeof(req.name) - 1);
+		req.px4_ros2_api_version = register_ext_component_request_s::LATEST_PX4_ROS2_API_VERSION;
+		req.register_arming_check = true;
+		req.register_mode = false;
+		req.register_mode_executor = false;
+		req.timestamp = hrt_absolute_time();
+		_register_ext_component_request_pub.publish(req);
+		_registration_sent = now;
+		_registration_pending = true;
+	}
+
+	// every request is answered on the tick that sees it (commander waits 50 ms)
+	arming_check_request_s request;
+
+	if (_arming_check_request_sub.update(&request) && !(_have_request_id && request.request_id == _last_request_id)) {
+		// requests not answered in time: the ones skipped, and this one if it is already late
+		// (the module did not run for a while); commander drops the check after the 4th
+		const unsigned skipped = _have_request_id ? static_cast<uint8_t>(request.request_id - _last_request_id - 1u) : 0u;
+		const unsigned missed = skipped + (now - request.timestamp > REQUEST_TIMEOUT_US ? 1u : 0u);
+		_last_request_id = request.request_id;
+		_have_request_id = true;
+		_last_request_time = request.timestamp;
+
+		if (_arming_check_id >= 0 && missed >= REQUESTS_MISSED_LOST) {
+			PX4_WARN("missed %u arming check requests: commander dropped the check, registering again", missed);
+			_arming_check_id = -1;
+			_registration_sent = 0;
+
+		} else if (_arming_check_id >= 0) {
+			arming_check_reply_s reply{};
+			reply.request_id = request.request_id;
+			reply.registration_id = static_cast<uint8_t>(_arming_check_id);
+			reply.health_component_index = arming_check_reply_s::HEALTH_COMPONENT_INDEX_NONE;
+			reply.num_events = 0;
+			// the check gates arming only: once armed it never says no (commander would refuse mode
+			// changes, e.g. to Land); in the air the controller's own failsafe handles bad inputs
+			reply.can_arm_and_run = armed_raw || _arm_denied_now == 0;
+			// what the controller flies on (used by commander only for a check that owns a mode)
+			reply.mode_req_angular_velocity = true;
+			reply.mode_req_attitude = true;
+			reply.mode_req_local_alt = true;
+			reply.mode_req_local_position = true;
+			reply.timestamp = hrt_absolute_time();
+			_arming_check_reply_pub.publish(reply);
+		}
+
+	} else if (_arming_check_id >= 0 && now - _last_request_time > REQUEST_LOST_US) {
+		// commander stops asking once no check is registered: it has dropped ours
+		PX4_WARN("no arming check request for %.1f s: registering again",
+			 static_cast<double>(seconds_between(_last_request_time, now)));
+		_arming_check_id = -1;
+		_registration_sent = 0;
+	}
+}
+
+void BdqControl::arming_check_unregister()
+{
+	if (_arming_check_id < 0) {
+		return;
+	}
+
+	unregister_ext_component_s u{};
+	strncpy(u.name, ARMING_CHECK_NAME, sizeof(u.name) - 1);
+	u.arming_check_id = _arming_check_id;
+	u.mode_id = -1;
+	u.mode_executor_id = -1;
+	u.timestamp = hrt_absolute_time();
+	_unregister_ext_component_pub.publish(u);
+	_arming_check_id = -1;
+}
+
 void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoint &sp, uint16_t &flags)
 {
 
@@ -389,6 +583,7 @@ void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoin
 void BdqControl::Run()
 {
 	if (should_exit()) {
+		arming_check_unregister();
 		_vehicle_angular_velocity_sub.unregisterCallback();
 		ScheduleClear();
 		exit_and_cleanup();
@@ -505,9 +700,37 @@ void BdqControl::Run()
 		cost_us = static_cast<uint32_t>(hrt_absolute_time() - t0);
 		perf_end(_step_perf);
 
+		if (new_gyro) { _last_step_time = now; }
+
 	} else {
+		if (!armed_raw) {
+			selftest_step(now, new_gyro, in);
+		}
+
 		memset(&_out, 0, sizeof(_out));
 		_out.mode = _ctrl.sw.mode;
+	}
+
+	// the external arming check: registration, and the answer to commander's request (this tick)
+	_arm_denied_now = arm_denied(now);
+	arming_check_update(now, armed_raw);
+
+	if (!armed_raw && _arm_denied_now != _arm_denied_logged) {
+		if (_arm_denied_now != 0) {
+			const uint16_t d = _arm_denied_now;
+			PX4_WARN("arming denied:%s%s%s%s%s%s%s", (d & bdq_status_s::ARM_DENIED_GYRO) ? " gyro stale" : "",
+				 (d & bdq_status_s::ARM_DENIED_ATTITUDE) ? " attitude stale/invalid" : "",
+				 (d & bdq_status_s::ARM_DENIED_POSITION) ? " local position stale/invalid" : "",
+				 (d & bdq_status_s::ARM_DENIED_STEP_LATE) ? " controller step late" : "",
+				 (d & bdq_status_s::ARM_DENIED_CONTROLLER) ? " controller not OK" : "",
+				 (d & bdq_status_s::ARM_DENIED_QP) ? " QP fault" : "",
+				 (d & bdq_status_s::ARM_DENIED_PARAMS) ? " BDQ_* parameter rejected" : "");
+
+		} else {
+			PX4_INFO("arming check passes");
+		}
+
+		_arm_denied_logged = _arm_denied_now;
 	}
 
 	uint32_t bad_input = armed ? _out.bad_input : 0u;
@@ -630,6 +853,8 @@ void BdqControl::publish(hrt_abstime now, bool armed, int8_t step_status, const 
 	s.tick_cost_us = cost_us;
 	s.ground = static_cast<uint8_t>(armed ? out.ground : BDQ_GROUND_LANDED);
 	s.ready = ready(now) && !_refused;
+	s.arm_denied = _arm_denied_now;
+	s.arming_check_id = _arming_check_id;
 	s.timestamp = hrt_absolute_time();
 	_bdq_status_pub.publish(s);
 
@@ -650,6 +875,9 @@ int BdqControl::print_status()
 		 _params.switching.enabled ? "on" : "off", static_cast<double>(_params.switching.eso_threshold_rad_s2),
 		 static_cast<double>(_params.switching.motor_speed_fraction), static_cast<double>(_params.switching.lockout_s),
 		 _params.reversible ? "reversible" : "one-way", BDQ_REAL_IS_FLOAT ? "float" : "double");
+	PX4_INFO("external arming check id %d, arm_denied 0x%02x (self-test: status %d, bad_input 0x%02x, fault 0x%02x)",
+		 static_cast<int>(_arming_check_id), static_cast<unsigned>(_arm_denied_now), static_cast<int>(_selftest_status),
+		 static_cast<unsigned>(_selftest_bad_input), static_cast<unsigned>(_selftest_fault));
 	PX4_INFO("controller state %u bytes", static_cast<unsigned>(sizeof(_ctrl)));
 	perf_print_counter(_cycle_perf);
 	perf_print_counter(_interval_perf);

@@ -27,11 +27,16 @@
 #include <uORB/SubscriptionInterval.hpp>
 #include <uORB/topics/actuator_armed.h>
 #include <uORB/topics/actuator_motors.h>
+#include <uORB/topics/arming_check_reply.h>
+#include <uORB/topics/arming_check_request.h>
 #include <uORB/topics/bdq_command.h>
 #include <uORB/topics/bdq_status.h>
 #include <uORB/topics/esc_status.h>
 #include <uORB/topics/parameter_update.h>
+#include <uORB/topics/register_ext_component_reply.h>
+#include <uORB/topics/register_ext_component_request.h>
 #include <uORB/topics/trajectory_setpoint.h>
+#include <uORB/topics/unregister_ext_component.h>
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
 #include <uORB/topics/vehicle_local_position.h>
@@ -76,6 +81,17 @@ public:
 	static constexpr uint32_t COMMAND_TIMEOUT_US = 1000000;
 	static constexpr uint32_t WATCHDOG_PERIOD_US = static_cast<uint32_t>(BDQ_TICK_DT_S * BDQ_R(1e6) + BDQ_R(0.5));
 
+	/// name of the external arming check (register_ext_component_request.name, 25 chars)
+	static constexpr const char *ARMING_CHECK_NAME = "bdq_control";
+	/// registration retry while commander has not answered (or refused)
+	static constexpr uint32_t REGISTER_RETRY_US = 1000000;
+	/// commander (v1.16 ExternalChecks) asks every 300 ms and drops a check without a mode after
+	/// 3 unanswered requests: without a request for this long, or with 4 or more missed, register again
+	static constexpr uint32_t REQUEST_LOST_US = 1500000;
+	static constexpr unsigned REQUESTS_MISSED_LOST = 4;
+	/// commander's reply timeout (ExternalChecks REQUEST_TIMEOUT)
+	static constexpr uint32_t REQUEST_TIMEOUT_US = 50000;
+
 private:
 	void Run() override;
 
@@ -87,6 +103,10 @@ private:
 	bool stopped_by_commander() const;
 	bool px4_in_charge() const;
 	bool ready(hrt_abstime now) const;
+	uint16_t arm_denied(hrt_abstime now) const;
+	void selftest_step(hrt_abstime now, bool new_gyro, bdq_input &in);
+	void arming_check_update(hrt_abstime now, bool armed_raw);
+	void arming_check_unregister();
 	void publish(hrt_abstime now, bool armed, int8_t step_status, const bdq_output &out, uint32_t bad_input,
 		     uint16_t flags, float dt, const bdq_input &in, uint32_t cost_us, bool motors_out);
 
@@ -101,10 +121,16 @@ private:
 	uORB::Subscription _vehicle_land_detected_sub{ORB_ID(vehicle_land_detected)};
 	uORB::Subscription _vehicle_control_mode_sub{ORB_ID(vehicle_control_mode)};
 	uORB::SubscriptionInterval _parameter_update_sub{ORB_ID(parameter_update), 1_s};
+	uORB::Subscription _arming_check_request_sub{ORB_ID(arming_check_request)};
+	uORB::Subscription _register_ext_component_reply_sub{ORB_ID(register_ext_component_reply)};
 
 	// outputs
 	uORB::Publication<actuator_motors_s> _actuator_motors_pub{ORB_ID(actuator_motors)};
 	uORB::Publication<bdq_status_s> _bdq_status_pub{ORB_ID(bdq_status)};
+	// the external arming check (commander: HealthAndArmingChecks/checks/externalChecks.cpp)
+	uORB::Publication<register_ext_component_request_s> _register_ext_component_request_pub{ORB_ID(register_ext_component_request)};
+	uORB::Publication<unregister_ext_component_s> _unregister_ext_component_pub{ORB_ID(unregister_ext_component)};
+	uORB::Publication<arming_check_reply_s> _arming_check_reply_pub{ORB_ID(arming_check_reply)};
 	// what mc_rate_control would publish (normalised), for the land detector, the hover thrust
 	// estimator and the log: only while bdq_control drives the motors
 	uORB::Publication<vehicle_thrust_setpoint_s> _vehicle_thrust_setpoint_pub{ORB_ID(vehicle_thrust_setpoint)};
@@ -144,6 +170,23 @@ private:
 	int8_t _last_step_status{bdq_status_s::STEP_NOT_RUN};
 	uint32_t _last_bad_input{0};
 	uint16_t _last_flags{0};
+
+	// external arming check
+	int8_t _arming_check_id{-1};       ///< commander's registration id, -1: not registered
+	uint64_t _registration_request_id{0};
+	hrt_abstime _registration_sent{0};
+	bool _registration_pending{false};
+	hrt_abstime _last_request_time{0}; ///< when the last arming_check_request arrived
+	uint8_t _last_request_id{0};
+	bool _have_request_id{false};
+	uint16_t _arm_denied_logged{0};
+	bool _params_rejected{false};      ///< a BDQ_* parameter was out of range or non-finite
+	// the self-test step while disarmed: the controller on the live inputs, output discarded
+	hrt_abstime _last_step_time{0};    ///< last bdq_controller_step on a fresh gyro sample
+	int8_t _selftest_status{bdq_status_s::STEP_NOT_RUN};
+	uint32_t _selftest_fault{0};
+	uint32_t _selftest_bad_input{0};
+	uint16_t _arm_denied_now{0};       ///< arm_denied() of this tick (bdq_status.arm_denied)
 
 	perf_counter_t _cycle_perf;
 	perf_counter_t _interval_perf;
