@@ -372,11 +372,10 @@ def _fly(
         if mission is not None:
             was_armed, armed = armed, mission.update(t, ground_state)
             z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
-            if hasattr(ctl, "arm") and (k == 0 or armed != was_armed):
-                # PX4's commander: arming checks (the module's external check among them), then
-                # actuator_armed and vehicle_control_mode; a refused arming is retried next tick
-                if not ctl.arm(armed):
-                    armed = mission.arming_refused(t, ctl.arming_refusal)
+            # PX4's commander: arming checks (the module's external check among them), then
+            # actuator_armed and vehicle_control_mode; a refused arming is retried next tick
+            if hasattr(ctl, "arm") and (k == 0 or armed != was_armed) and not ctl.arm(armed):
+                armed = mission.arming_refused(t, ctl.arming_refusal)
         kw = dict(
             dt_s=dt,
             **est,
@@ -573,7 +572,8 @@ def summary(m: dict) -> str:
         f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
         f"  flips {[(round(e['t_s'], 3), e['cause']) for e in m.get('flips', [])]}"
         f"   motor reversals {m.get('motor_reversals')}"
-        f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, {f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s",
+        f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, "
+        f"{f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s",
     ]
     if m.get("flip_rise_90_s"):
         lines.append(

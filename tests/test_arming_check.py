@@ -162,7 +162,9 @@ def scripted(m, n, t0):
     outs = []
     for k in range(n):
         z = min(2.0, 0.004 * k)
-        outs.append(m.step(**ground_kw(pos_m=(0.0, 0.0, 0.002 * k), pos_sp_m=(0.0, 0.0, z), landed=1 if k < 150 else 2)))
+        outs.append(
+            m.step(**ground_kw(pos_m=(0.0, 0.0, 0.002 * k), pos_sp_m=(0.0, 0.0, z), landed=1 if k < 150 else 2))
+        )
     return np.array([o.motor_cmd_rad_s for o in outs])
 
 

@@ -70,21 +70,21 @@ class FakeCommander:
         self._registrations(now)
         self._replies(now)
         if self.registrations:
-            if self._last_update_us and len(self._received) < len(self.registrations):
-                if now > self._request_time_us + REQUEST_TIMEOUT_US and not self._had_timeout:
-                    self._had_timeout = True
-                    for rid in [r for r in self.registrations if r not in self._received]:
-                        reg = self.registrations[rid]
-                        self.misses += 1
-                        reg.num_no_response += 1
-                        limit = (
-                            NUM_NO_REPLY_UNTIL_UNRESPONSIVE_INIT
-                            if reg.waiting_for_first_response
-                            else NUM_NO_REPLY_UNTIL_UNRESPONSIVE
-                        )
-                        if reg.num_no_response > limit:  # a check without a mode: removed at once
-                            del self.registrations[rid]
-                            self.removed.append((now, rid, reg.name))
+            missing = self._last_update_us and len(self._received) < len(self.registrations)
+            if missing and now > self._request_time_us + REQUEST_TIMEOUT_US and not self._had_timeout:
+                self._had_timeout = True
+                for rid in [r for r in self.registrations if r not in self._received]:
+                    reg = self.registrations[rid]
+                    self.misses += 1
+                    reg.num_no_response += 1
+                    limit = (
+                        NUM_NO_REPLY_UNTIL_UNRESPONSIVE_INIT
+                        if reg.waiting_for_first_response
+                        else NUM_NO_REPLY_UNTIL_UNRESPONSIVE
+                    )
+                    if reg.num_no_response > limit:  # a check without a mode: removed at once
+                        del self.registrations[rid]
+                        self.removed.append((now, rid, reg.name))
             if self.registrations and now > self._last_update_us + UPDATE_INTERVAL_US:
                 self._received = set()
                 self._last_update_us = self._request_time_us = now

@@ -34,6 +34,7 @@ commander runs at the start of every step() (commander=False: not at all).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import shutil
@@ -136,10 +137,8 @@ class Px4ModuleInLoop:
         self.close()
 
     def __del__(self):
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------------------ parameters
     def set_param(self, name: str, value) -> None:
