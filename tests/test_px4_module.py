@@ -177,7 +177,7 @@ def quat_axis_angle(axis, angle):
 
 def hover_sequence(n=250, seed=0):
     rng = np.random.default_rng(seed)
-    for k in range(n):
+    for _k in range(n):
         q = frames.quat_normalize(np.array([1.0, *(rng.normal(size=3) * 0.01)]))
         yield dict(
             dt_s=DT,
@@ -583,7 +583,8 @@ def _nan_cases():
         + [("vehicle_angular_velocity", "xyz_derivative", i, None) for i in range(3)]
         + [("vehicle_attitude", "q", i, ("q_wxyz", i)) for i in range(4)]
         + [("vehicle_attitude", "delta_q_reset", i, None) for i in range(4)]
-        + [("trajectory_setpoint", "position", i, ("pos_sp_m", [1, 0, 2][i])) for i in range(3)]
+        # position NaN: that axis follows the velocity setpoint (0 here) from where the vehicle was
+        + [("trajectory_setpoint", "position", i, ("pos_sp_m", ("follow", [1, 0, 2][i]))) for i in range(3)]
         + [("trajectory_setpoint", "velocity", i, ("vel_sp_m_s", "zero")) for i in range(3)]
         + [
             ("trajectory_setpoint", "yaw", None, ("yaw_sp_rad", "hold")),
@@ -686,6 +687,12 @@ def test_nan_in_any_field_of_each_input_message(libs, precision):
                     ref[key] = [0.0, 0.0, 0.0]  # velocity not controlled: no feed-forward
                 elif j == "hold":
                     ref[key] = last_yaw  # yaw not controlled: the last yaw setpoint
+                elif isinstance(j, tuple):  # follow the velocity: from the position at the first NaN tick
+                    if k == 10:
+                        held = ref["pos_m"][j[1]]
+                    vals = list(ref[key])
+                    vals[j[1]] = held
+                    ref[key] = vals
                 elif j == "ignored":
                     ref[key] = [1.0, 0.0]  # a bdq_command with a bad field is ignored as a whole
                     ref["mode_request"] = -1

@@ -46,6 +46,7 @@ uint16 FLAG_NOT_READY = 512       # armed with stale gyro/attitude or a failing 
 uint16 FLAG_LAND_DETECTOR = 1024  # vehicle_land_detected received: its verdict is the controller's landed input
 uint16 FLAG_COMMAND_STALE = 2048   # the last bdq_command is older than 1 s (or from the future): ignored
 uint16 FLAG_COMMAND_REJECTED = 4096 # the last bdq_command had a bad field (request, NaN axis): ignored
+uint16 FLAG_VELOCITY_SETPOINT = 8192 # trajectory_setpoint.position has a NaN axis: it follows the velocity setpoint
 uint16 flags
 
 uint8 GROUND_FLYING = 0

@@ -152,6 +152,7 @@ void BdqControl::reset_controller()
 	_ctrl.params = _params;
 	_hold_valid = false;
 	_last_yaw_sp_valid = false;
+	_vel_sp_active[0] = _vel_sp_active[1] = _vel_sp_active[2] = false;
 }
 
 bool BdqControl::fill_motor_speeds(hrt_abstime now, bdq_input &in)
@@ -510,15 +511,46 @@ void BdqControl::fill_setpoint(hrt_abstime now, const bdq_input &in, bdq_setpoin
 				      };
 		bdq_real v[3];
 		cast_in(t.velocity, v);
-		// position NaN ("not controlled" in PX4) is passed on: the controller flags BAD_SETPOINT
-		// and holds the last valid setpoint (velocity-only control is not supported)
-		ned_to_enu(p, sp.pos_m);
+		ned_to_enu(p, sp.pos_m); // a permutation with signs: a NaN axis stays that axis
+		bdq_real v_enu[3];
+		ned_to_enu(v, v_enu);
 
 		if (all_finite(v, 3)) {
-			ned_to_enu(v, sp.vel_m_s);
+			for (int i = 0; i < 3; ++i) { sp.vel_m_s[i] = v_enu[i]; }
 
 		} else { // velocity not controlled: no feed-forward
 			sp.vel_m_s[0] = sp.vel_m_s[1] = sp.vel_m_s[2] = BDQ_R(0.0);
+		}
+
+		// position NaN ("not controlled" in PX4, as Land, Descend and the velocity modes send it):
+		// that axis follows the velocity setpoint (0 if NaN too) as a position that moves with it,
+		// started at the vehicle's position and kept within VEL_SP_LEAD_M of it, as mc_pos_control
+		// flies a velocity-only axis. Without a valid position the NaN goes on: the controller
+		// holds the last valid setpoint (BAD_SETPOINT), degraded anyway.
+		for (int i = 0; i < 3; ++i) {
+			if (PX4_ISFINITE(sp.pos_m[i])) {
+				_vel_sp_active[i] = false;
+				continue;
+			}
+
+			flags |= bdq_status_s::FLAG_VELOCITY_SETPOINT;
+
+			if (!PX4_ISFINITE(in.pos_m[i])) {
+				if (_vel_sp_active[i]) { sp.pos_m[i] = _vel_sp_pos[i]; }
+
+				continue;
+			}
+
+			if (!_vel_sp_active[i]) {
+				_vel_sp_pos[i] = in.pos_m[i];
+				_vel_sp_active[i] = true;
+			}
+
+			const bdq_real vi = PX4_ISFINITE(v_enu[i]) ? v_enu[i] : BDQ_R(0.0);
+			_vel_sp_pos[i] = math::constrain(_vel_sp_pos[i] + vi * in.dt_s, in.pos_m[i] - VEL_SP_LEAD_M,
+							 in.pos_m[i] + VEL_SP_LEAD_M);
+			sp.pos_m[i] = _vel_sp_pos[i];
+			sp.vel_m_s[i] = vi;
 		}
 
 		if (PX4_ISFINITE(t.yaw)) {

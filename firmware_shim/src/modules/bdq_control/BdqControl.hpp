@@ -79,6 +79,8 @@ public:
 	/** Period of watchdog ticks once the gyro is lost. */
 	/// a bdq_command older than this is ignored (FLAG_COMMAND_STALE)
 	static constexpr uint32_t COMMAND_TIMEOUT_US = 1000000;
+	/// a velocity-only setpoint axis: how far its moving position setpoint may lead the vehicle
+	static constexpr bdq_real VEL_SP_LEAD_M = BDQ_R(1.0);
 	static constexpr uint32_t WATCHDOG_PERIOD_US = static_cast<uint32_t>(BDQ_TICK_DT_S * BDQ_R(1e6) + BDQ_R(0.5));
 
 	/// name of the external arming check (register_ext_component_request.name, 25 chars)
@@ -166,6 +168,8 @@ private:
 	bdq_real _hold_pos[3] {};
 	bdq_real _hold_yaw{0};
 	bdq_real _last_yaw_sp{0};
+	bool _vel_sp_active[3] {};         ///< trajectory_setpoint.position[i] NaN: that axis follows the velocity
+	bdq_real _vel_sp_pos[3] {};        ///< the moving position setpoint of such an axis (FLU/ENU)
 	bool _last_yaw_sp_valid{false};
 	int8_t _last_step_status{bdq_status_s::STEP_NOT_RUN};
 	uint32_t _last_bad_input{0};
