@@ -1,14 +1,19 @@
 # pre-commit install   (after `make dev`); runs on every commit:
-#   ruff on the lint-clean paths, generated/ byte-identical to a fresh codegen, the fast tests.
+#   ruff check and ruff format --check on every Python file, mypy on codegen/, generated/
+#   byte-identical to a fresh codegen, the fast tests.
 repos:
   - repo: local
     hooks:
       - id: ruff
-        name: ruff check (lint-clean paths)
+        name: ruff check
         entry: .venv/bin/ruff check
         language: system
         types: [python]
-        files: ^(codegen/|sim/controllers/|sim/jsonio\.py$|firmware_shim/host/registration\.py$)
+      - id: ruff-format
+        name: ruff format --check
+        entry: .venv/bin/ruff format --check
+        language: system
+        types: [python]
       - id: mypy
         name: mypy codegen/
         entry: .venv/bin/mypy

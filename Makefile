@@ -29,11 +29,11 @@ $(DEV_STAMP): $(STAMP)
 
 dev: $(DEV_STAMP)
 
-# Lint and types where they are clean (codegen/, the controllers); the rest of the tree is a
-# follow-up (`ruff check .` lists it). No `ruff format` on the tree.
-LINT_PATHS := codegen sim/controllers sim/jsonio.py firmware_shim/host/registration.py
+# Lint and format the whole tree (ruff: pyproject.toml [tool.ruff]), types on codegen/ (mypy).
+LINT_PATHS := .
 lint: $(DEV_STAMP)
 	$(VENV)/bin/ruff check $(LINT_PATHS)
+	$(VENV)/bin/ruff format --check $(LINT_PATHS)
 	$(VENV)/bin/mypy
 
 # Regenerate generated/ from the config (CasADi + Jinja). Byte-reproducible.

@@ -12,7 +12,8 @@ over the QPs: best-of-N), ``host_us_single`` (statistics of each round's own tim
 over the rounds: single-shot figures, a max that no retry picked), ``host_us_round_median``
 (per-QP median over the rounds), the same split by ``constrained`` / ``unconstrained`` QPs (an
 active bound at the verified reference solution or not),
-``iterations`` {median, max}, ``max_abs_err`` (|z - z_ref|_inf over the QPs the solver reported solved), ``wrong_solutions`` (reported solved, but error > the solver's ``tol``),
+``iterations`` {median, max}, ``max_abs_err`` (|z - z_ref|_inf over the QPs the solver reported
+solved), ``wrong_solutions`` (reported solved, but error > the solver's ``tol``),
 ``failures`` (reported not solved), ``solutions`` (K x n), ``version``, and more; or
 ``{"skipped": reason, "version": ...}`` where a peer cannot be built or run here.
 
@@ -782,7 +783,7 @@ def _summarize(solver: str, build: dict, run: dict, ref: dict, qps: QPSet, start
         "tol": float(np.median(tol_k)),
         "tol_class": TOL_CLASS.get(solver.split(" ")[0], "exact"),
         "unverified_reference": int(np.sum(~okref)),
-        "status_counts": {int(s): int(c) for s, c in zip(status, counts)},
+        "status_counts": {int(s): int(c) for s, c in zip(status, counts, strict=True)},
         "solutions": run["z"],
         "iters_per_qp": run["iter"],
         "t_us_per_qp": t_qp,

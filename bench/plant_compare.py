@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(args.heights), figsize=(6 * len(args.heights), 4), squeeze=False)
-    for ax, h in zip(axes[0], args.heights):
+    for ax, h in zip(axes[0], args.heights, strict=True):
         for pl, col in (("builtin", "tab:blue"), ("mujoco", "tab:orange")):
             for i, s in enumerate(args.seeds):
                 t, tilt = curves[(h, pl, s)]

@@ -140,7 +140,7 @@ def record_closed_loop(v: Variant, problem: str, scenarios=SCENARIOS, duration_s
         scen = "impact" if name.startswith("impact") else name
         rec = {}
 
-        def make(_name, _cfg):
+        def make(_name, _cfg, rec=rec):
             rec["r"] = _Recorder(_controller(ffi, lib))
             return rec["r"]
 
@@ -157,7 +157,7 @@ def record_closed_loop(v: Variant, problem: str, scenarios=SCENARIOS, duration_s
                 "flips": [(round(e["t_s"], 3), e["cause"]) for e in res.metrics.get("flips", [])],
             }
         )
-    cols = list(zip(*[r for rows, _ in parts for r in rows]))
+    cols = list(zip(*[r for rows, _ in parts for r in rows], strict=True))
     H = np.stack(cols[0])
     n = int(round(np.sqrt(H.shape[1])))
     H = H.reshape(-1, n, n)
@@ -279,7 +279,7 @@ def random_params_set(v: Variant, problem: str, K: int, seed: int, max_inactive:
                 continue
             n_inactive += 1
         rows.append((H, g, lb, ub, x0, th, P, na))
-    cols = list(zip(*rows))
+    cols = list(zip(*rows, strict=True))
     qps = QPSet(
         np.stack(cols[0]), np.stack(cols[1]), np.stack(cols[2]), np.stack(cols[3]), {}, np.arange(K, dtype=np.int32)
     )

@@ -225,10 +225,7 @@ def _condense(As, Bs):
         P = As[k] @ P
         Phi[k * nx : (k + 1) * nx] = P
         for j in range(k + 1):
-            if j == k:
-                blk = Bs[k]
-            else:
-                blk = As[k] @ Gam[(k - 1) * nx : k * nx, j * m : (j + 1) * m]
+            blk = Bs[k] if j == k else As[k] @ Gam[(k - 1) * nx : k * nx, j * m : (j + 1) * m]
             Gam[k * nx : (k + 1) * nx, j * m : (j + 1) * m] = blk
     return Phi, Gam
 

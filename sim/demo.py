@@ -418,7 +418,7 @@ def evaluate(exp: str, r: dict) -> dict:
                 f"overshoot {_fmt_list(os_, '.2f')} %"
             )
         else:
-            d = [v for v, ri in zip(drop, rise) if v is not None and ri is not None]
+            d = [v for v, ri in zip(drop, rise, strict=True) if v is not None and ri is not None]
             if d and max(d) > 0.6:
                 miss.append("drop ≤ 0.6 m")
             text = (f"drop mean {np.mean(d):.2f}, max {max(d):.2f} m; " if d else "") + f"{k}/{len(rise)} flips done"
@@ -841,7 +841,7 @@ def demo(
     raw = run_in_children([(run_job, (j, str(out), config_path, plots)) for j in plan_], jobs, timeout_s, on_done)
     results = [
         r if "child_error" not in r else {"job": j.__dict__, "dir": j.name, "error": r["child_error"], "wall_s": 0.0}
-        for j, r in zip(plan_, raw)
+        for j, r in zip(plan_, raw, strict=True)
     ]
     prof = None
     if profile and "proposed" in controllers:

@@ -97,7 +97,7 @@ def summarize(rows: list[dict], keys=("controller",)) -> list[dict]:
         rec = [r for r in g if outcome(r) == "recovered"]
         out.append(
             {
-                **dict(zip(keys, k)),
+                **dict(zip(keys, k, strict=True)),
                 "runs": len(g),
                 "recovered": len(rec),
                 "survived": sum(outcome(r) == "survived" for r in g),

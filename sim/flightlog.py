@@ -299,10 +299,7 @@ def read_csv(path: str | Path) -> FlightLog:
         if tuple(cols) != COLUMNS:
             raise ValueError(f"{path}: columns {cols} differ from {list(COLUMNS)}")
         body = f.read()
-    if body.strip():
-        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
-    else:
-        data = np.empty((0, NCOL))
+    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2) if body.strip() else np.empty((0, NCOL))
     return FlightLog(
         data=data,
         flips=tuple(FlipEvent(float(e["t_s"]), e["cause"]) for e in head["flips"]),
@@ -339,7 +336,7 @@ def synthetic_flip_log(
     mode = np.zeros(n)
     z = np.full(n, float(altitude_m))
     up = True
-    for k, tf in enumerate(sorted(flip_times_s)):
+    for tf in sorted(flip_times_s):
         s = np.clip((t - tf) / flip_duration_s, 0.0, 1.0)
         step = s * s * s * (s * (6 * s - 15) + 10)  # smootherstep 0..1
         # overshoot: a bump that peaks after the nominal end and decays

@@ -204,7 +204,8 @@ class MavlinkStreamer:
         self._sleep = sleep
         self._wall0: float | None = None
         self._sim0: float | None = None
-        self._tlog = open(tlog_path, "wb") if tlog_path is not None else None
+        # open for the link's lifetime (written each tick, closed by close()): no `with` block fits
+        self._tlog = open(tlog_path, "wb") if tlog_path is not None else None  # noqa: SIM115
         self.frames_sent = 0
 
     def tick(

@@ -14,7 +14,8 @@ Definitions (all angles from the logged attitude, world ENU z-up):
   beyond +-pi/2 (asin alone would fold it back).
 - flips (commanded only): window = [command, min(next command, command + flip_window_s)].
   Target = -pi/2 if the mode at the end of the window is reversed, else +pi/2 (if the mode
-  did not change, the vertical opposite to the attitude at the command); start = -target. rise = first time after the command at which the elevation has covered 90 % of the
+  did not change, the vertical opposite to the attitude at the command); start = -target.
+  rise = first time after the command at which the elevation has covered 90 % of the
   180 deg (None if never); overshoot = max excursion beyond the target as % of 180 deg (>= 0);
   altitude drop = pz at the command - min pz in the window.
 - hover quality, over the last hover_window_s of the log (None if a commanded flip or the
@@ -95,7 +96,7 @@ def _first_held(ok: np.ndarray, t: np.ndarray, i_start: int, hold_s: float) -> i
     d = np.diff(okp)
     starts = np.flatnonzero(d == 1) + i_start
     ends = np.flatnonzero(d == -1) - 1 + i_start  # inclusive
-    for s, e in zip(starts, ends):
+    for s, e in zip(starts, ends, strict=True):
         if t[e] - t[s] >= hold_s - 1e-9:
             return int(s)
     return None

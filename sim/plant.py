@@ -99,10 +99,8 @@ class PlantState:
         if not params.reversible and np.any(h < 0.0):
             raise ValueError("plant: this geometry needs negative thrust to hover, but reversible is false")
         c = np.where(h >= 0.0, params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2)
-        if params.thrust_model == "linear":
-            w = h / (c * params.max_speed_rad_s)
-        else:
-            w = np.sign(h) * np.sqrt(np.abs(h) / c)
+        linear = params.thrust_model == "linear"
+        w = h / (c * params.max_speed_rad_s) if linear else np.sign(h) * np.sqrt(np.abs(h) / c)
         if np.any(np.abs(w) > params.max_speed_rad_s):
             raise ValueError("plant: hover needs more than max_speed_rad_s")
         q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
@@ -128,7 +126,7 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
     """Body force and body torque about O of rotor speeds w (eqs. 2-3), computed rotor by rotor."""
     force = np.zeros(3)
     torque = np.zeros(3)
-    for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s):
+    for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s, strict=True):
         h = thrust_N(
             float(w),
             params.thrust_coeff_pos_N_s2,
@@ -213,9 +211,9 @@ class Plant:
         masses = [m0] + [m for m, _ in self._payload]
         points = [np.zeros(3)] + [r for _, r in self._payload]
         M = sum(masses)
-        c = sum(m * r for m, r in zip(masses, points)) / M
+        c = sum(m * r for m, r in zip(masses, points, strict=True)) / M
         J = self.params.inertia.copy()
-        for m, r in zip(masses, points):
+        for m, r in zip(masses, points, strict=True):
             a = r - c
             J += m * (a @ a * np.eye(3) - np.outer(a, a))
         self._mass = M

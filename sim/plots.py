@@ -149,7 +149,7 @@ def timeseries_figure(
     ax.plot(t, log["pz"], color="tab:green", lw=1.2, label="altitude z (ENU)")
     _event_lines(ax, log, label=False)
     if metrics and metrics.get("altitude_drop_per_flip_m"):
-        for e, d in zip(log.commanded_flips(), metrics["altitude_drop_per_flip_m"]):
+        for e, d in zip(log.commanded_flips(), metrics["altitude_drop_per_flip_m"], strict=True):
             if d is None:
                 continue
             z_c = float(np.interp(e.t_s, t, log["pz"]))
@@ -415,7 +415,8 @@ def flight_figure(log: FlightLog, flight: dict, metrics: dict | None = None, *, 
     if f:
         head += (
             f"\nlift-off {_fmt(f.get('liftoff_s'), '.2f')} s, hover error {_fmt(f.get('hover_error_m'), '.3f')} m,"
-            f" touchdown {_fmt(f.get('touchdown_s'), '.2f')} s, landed detected {_fmt(f.get('landed_detected_s'), '.2f')} s,"
+            f" touchdown {_fmt(f.get('touchdown_s'), '.2f')} s,"
+            f" landed detected {_fmt(f.get('landed_detected_s'), '.2f')} s,"
             f" disarmed {_fmt(f.get('disarmed_s'), '.2f')} s, max tilt {_fmt(f.get('max_tilt_deg'), '.1f')} deg"
         )
     fig.suptitle(head, fontsize=10)

@@ -187,10 +187,7 @@ def write_ulog(
 
     q_ned = quat_flu_enu_to_frd_ned(log.quat)
     w_frd = flu_to_frd(log.omega)
-    if n >= 2:
-        dw_frd = np.gradient(w_frd, t, axis=0)
-    else:
-        dw_frd = np.zeros_like(w_frd)
+    dw_frd = np.gradient(w_frd, t, axis=0) if n >= 2 else np.zeros_like(w_frd)
     p_ned = enu_to_ned(log.pos)
     v_ned = enu_to_ned(log.vel)
     heading = euler_zyx_from_quat(q_ned)[:, 2]

@@ -1,5 +1,5 @@
-"""Baselines (sim/controllers/lee.py, px4_cascade.py, base.py): Lee SE(3) and the PX4 cascade, flown on the plant through the
-generated allocator; their building blocks against hand-computed values."""
+"""Baselines (sim/controllers/lee.py, px4_cascade.py, base.py): Lee SE(3) and the PX4 cascade, flown on
+the plant through the generated allocator; their building blocks against hand-computed values."""
 
 from __future__ import annotations
 

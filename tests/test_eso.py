@@ -10,7 +10,7 @@ def _reference(I, omega_seq, torque_seq, dt, l, omega0):
     Iinv = np.linalg.inv(I)
     w_hat, tau_hat = np.array(omega0, float), np.zeros(3)
     out = []
-    for w, u in zip(omega_seq, torque_seq):
+    for w, u in zip(omega_seq, torque_seq, strict=True):
         e = w - w_hat
         w_hat = w_hat + dt * (Iinv @ (u - np.cross(w, I @ w) + tau_hat) + 2 * l * e)
         tau_hat = tau_hat + dt * (l * l) * (I @ e)
@@ -24,7 +24,10 @@ def _rigid_body(I, tau_dist, torque_fn, dt, n, omega0):
     w = np.array(omega0, float)
     ws, us = [], []
     h = dt / 10
-    f = lambda w, u: Iinv @ (u + tau_dist - np.cross(w, I @ w))
+
+    def f(w, u):
+        return Iinv @ (u + tau_dist - np.cross(w, I @ w))
+
     for k in range(n):
         u = torque_fn(k * dt)
         for _ in range(10):
@@ -42,7 +45,10 @@ def test_eso_converges_to_constant_disturbance(C, cfg):
     I = cfg.vehicle.inertia
     dt, l = cfg.control.dt_s, cfg.eso.bandwidth_rad_s
     tau_dist = np.array([1.5, -0.8, 0.3])
-    torque_fn = lambda t: np.array([0.2 * np.sin(3 * t), 0.1 * np.cos(2 * t), 0.05])
+
+    def torque_fn(t):
+        return np.array([0.2 * np.sin(3 * t), 0.1 * np.cos(2 * t), 0.05])
+
     ws, us = _rigid_body(I, tau_dist, torque_fn, dt, 1000, [0.5, -0.2, 1.0])
     tau_hat, acc = C.eso_run(ws, us, dt, l, omega0=[0.5, -0.2, 1.0])
     # settled after 8 time constants (1/l = 40 ms): within 1 % of the truth

@@ -13,7 +13,34 @@ from sim.flightlog import (
     write_csv,
 )
 
-EXPECTED_COLUMNS = ["t_s", "px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz", "m1", "m2", "m3", "m4", "m1_cmd", "m2_cmd", "m3_cmd", "m4_cmd", "mode", "eso_x", "eso_y", "eso_z"]
+EXPECTED_COLUMNS = [
+    "t_s",
+    "px",
+    "py",
+    "pz",
+    "vx",
+    "vy",
+    "vz",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "wx",
+    "wy",
+    "wz",
+    "m1",
+    "m2",
+    "m3",
+    "m4",
+    "m1_cmd",
+    "m2_cmd",
+    "m3_cmd",
+    "m4_cmd",
+    "mode",
+    "eso_x",
+    "eso_y",
+    "eso_z",
+]
 
 
 def _tick(rec, k):

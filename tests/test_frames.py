@@ -178,7 +178,7 @@ def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
     rng = np.random.default_rng(100 + seed)
     qs = F.quat_normalize(rng.normal(size=(20, 4)))
     stack = F.quat_to_rotmat(qs)
-    for q, R in zip(qs, stack):
+    for q, R in zip(qs, stack, strict=True):
         assert np.array_equal(F.quat_to_rotmat(q), R)
         v = rng.normal(size=3)
         assert np.allclose(plant._rotate(*q, *v), R @ v, atol=1e-14)

@@ -122,7 +122,7 @@ def test_quaternion_conversions_match_rotation_matrices_and_sim_frames(frames_pr
     qs = np.vstack([qs, [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [-1, 0, 0, 0]]])
     out = frames_prog([f"q {' '.join(repr(float(x)) for x in q)}" for q in qs])
     tol = frames_prog.tol
-    for q, q_enu, q_ned in zip(qs, out["q_enu_flu"], out["q_ned_frd"]):
+    for q, q_enu, q_ned in zip(qs, out["q_enu_flu"], out["q_ned_frd"], strict=True):
         # q read as FRD->NED: its FLU->ENU rotation is T^T R F (numpy construction)
         R_ned = frames.quat_to_rotmat(q)
         np.testing.assert_allclose(frames.quat_to_rotmat(q_enu), T.T @ R_ned @ F, atol=10 * tol)
@@ -138,7 +138,7 @@ def test_quaternion_round_trip_is_identity(frames_prog):
     qs = _rand_quats(16, seed=7)
     out = frames_prog([f"q {' '.join(repr(float(x)) for x in q)}" for q in qs])
     back = frames_prog([f"q {' '.join(repr(float(x)) for x in q)}" for q in out["q_enu_flu"]])
-    for q, qb in zip(qs, back["q_ned_frd"]):
+    for q, qb in zip(qs, back["q_ned_frd"], strict=True):
         np.testing.assert_allclose(qb, q, atol=10 * frames_prog.tol)
 
 
@@ -178,7 +178,7 @@ def test_yaw_conversion_matches_heading_of_converted_attitude(frames_prog):
 def test_yaw_of_quaternion(frames_prog):
     qs = _rand_quats(32, seed=11)
     out = frames_prog([f"q {' '.join(repr(float(x)) for x in q)}" for q in qs])
-    for q, y in zip(qs, out["yaw_of_q"]):
+    for q, y in zip(qs, out["yaw_of_q"], strict=True):
         assert abs(math.remainder(y[0] - frames.euler_zyx_from_quat(q)[2], 2 * math.pi)) < 20 * frames_prog.tol
 
 

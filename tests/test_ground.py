@@ -58,7 +58,7 @@ def test_takeoff_ramps_the_collective_from_idle():
         c.step(**still(), pos_sp_m=(0, 0, 0), landed=LANDED_YES)
     idle_T = Components().wrench([IDLE] * 4)[3]
     ts, T = [], []
-    for k in range(round(G.takeoff_ramp_s / DT) + 20):
+    for _ in range(round(G.takeoff_ramp_s / DT) + 20):
         o = c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES)  # the land detector lags
         ts.append(o.ground)
         T.append(o.u_request[3])

@@ -157,7 +157,7 @@ def test_c_loop_count_is_iterations_times_body(loop_run, capsys):
     assert len(counts) == len(LOOP_NS)
     body = _loop_body_length(loop_run.elf, "bdq_c_loop")
     base = counts[0] - body * LOOP_NS[0]
-    for n, c in zip(LOOP_NS, counts):
+    for n, c in zip(LOOP_NS, counts, strict=True):
         assert c == base + body * n, (n, c, base, body)
     assert counts[-1] - counts[-2] == 1000 * body  # 2N vs N iterations, N = 1000
     _say(capsys, f"C loop: count(N) = {base} + {body}*N exactly (body from objdump: {body} insns)")
@@ -331,7 +331,10 @@ def test_cholesky_float_builds_with_double_promotion_and_matches_host(chol_float
 
 
 def test_double_promotion_is_an_error_in_float_builds():
-    src = "float bdq_f(float x);\nfloat bdq_f(float x) { return x * 2.0; }\nint main(void) { return bdq_f(2.0f) > 1.0f ? 0 : 1; }\n"
+    src = (
+        "float bdq_f(float x);\nfloat bdq_f(float x) { return x * 2.0; }\n"
+        "int main(void) { return bdq_f(2.0f) > 1.0f ? 0 : 1; }\n"
+    )
     with pytest.raises(h.M7HarnessError, match="double-promotion"):
         h.build_m7([], driver_c=src, precision="float")
 

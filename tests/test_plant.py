@@ -312,7 +312,7 @@ def test_composite_body_in_free_fall_conserves_momentum_about_its_centre_of_mass
     plant = Plant(p, state(v=(0.5, 0, 1), omega=(1.0, 2.0, 3.0)))
     before = (plant.p, plant.v, plant.omega)
     plant.attach_point_mass(m_b, r)  # the mass moves with the body point: nothing jumps
-    for a, b in zip(before, (plant.p, plant.v, plant.omega)):
+    for a, b in zip(before, (plant.p, plant.v, plant.omega), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-15)
     M = p.mass_kg + m_b
     c = m_b * r / M

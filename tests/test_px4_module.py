@@ -177,7 +177,7 @@ def quat_axis_angle(axis, angle):
 
 def hover_sequence(n=250, seed=0):
     rng = np.random.default_rng(seed)
-    for k in range(n):
+    for _ in range(n):
         q = frames.quat_normalize(np.array([1.0, *(rng.normal(size=3) * 0.01)]))
         yield dict(
             dt_s=DT,

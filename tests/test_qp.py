@@ -26,7 +26,7 @@ def test_random_hard_qps_vs_daqp(C, problem):
     n = C.dims[problem][3]
     rng = np.random.default_rng(11)
     iters, worst = [], 0.0
-    for k in range(300):
+    for _ in range(300):
         H, g, lb, ub = _random_qp(rng, n, cond=10 ** rng.uniform(1, 6), active_frac=rng.uniform(0.1, 0.9))
         st, z, W, it = C.qp_solve(problem, H, g, lb, ub, max_iter=10 * n)
         assert st == 0

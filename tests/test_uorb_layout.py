@@ -95,7 +95,9 @@ def test_layouts_match_px4_rules(gen_dir, tmp_path):
         check=True,
     )
     got = [int(x) for x in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()]
-    assert got == [e for _, _, e in EXPECTED], [(s, m, e, g) for (s, m, e), g in zip(EXPECTED, got) if e != g]
+    assert got == [e for _, _, e in EXPECTED], [
+        (s, m, e, g) for (s, m, e), g in zip(EXPECTED, got, strict=False) if e != g
+    ]
 
 
 def test_generated_from_the_real_definitions(gen_dir):

@@ -29,6 +29,7 @@ Differences from Controller.step that follow from PX4 (documented in firmware_sh
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import shutil
@@ -128,10 +129,8 @@ class Px4ModuleInLoop:
         self.close()
 
     def __del__(self):
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------------------ parameters
     def set_param(self, name: str, value) -> None:

@@ -37,7 +37,6 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Union
 
 from codegen import toolchain
 
@@ -62,7 +61,7 @@ LINK_FLAGS = ARCH_FLAGS + ("-nostartfiles", "--specs=nosys.specs", "-Wl,--gc-sec
 
 INSTALL_HINT = "apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 
-Source = Union[str, Path]
+Source = str | Path
 
 
 class M7HarnessError(RuntimeError):
@@ -238,7 +237,7 @@ def _check_counts(raw: list[tuple[str, int, int]], overhead: int, shift: int, st
 
 def assert_same_output(a: ProgramOutput, b: ProgramOutput) -> None:
     """Raise AssertionError at the first printed line that differs (bits of every value)."""
-    for i, (la, lb) in enumerate(zip(a.lines, b.lines)):
+    for i, (la, lb) in enumerate(zip(a.lines, b.lines, strict=False)):
         if la != lb:
             raise AssertionError(f"output line {i} differs:\n  {la[:300]}\n  {lb[:300]}")
     if len(a.lines) != len(b.lines):

@@ -239,7 +239,7 @@ def _fly_all(client, task, pending: list[Run]):
     from distributed import as_completed
 
     futures = client.map(task, pending, pure=False)
-    by_key = {f.key: r for f, r in zip(futures, pending)}
+    by_key = {f.key: r for f, r in zip(futures, pending, strict=True)}
     for fut in as_completed(futures):
         run = by_key[fut.key]
         if fut.status == "finished":
@@ -272,7 +272,7 @@ def run_sweep(
     if existing is not None:
         ids = existing.column("run_id").to_pylist()
         outs = existing.column("outcome").to_pylist()
-        done = {i for i, o in zip(ids, outs) if not (retry_errors and o == "error")}
+        done = {i for i, o in zip(ids, outs, strict=True) if not (retry_errors and o == "error")}
     pending = [r for r in runs if r.run_id not in done]
     failed = 0
     new_rows: list[dict] = []

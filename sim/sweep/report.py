@@ -209,7 +209,7 @@ def _key_groups(rows, spec, k) -> tuple[list[str], list[list[dict]], bool]:
     x = np.array([r[k] for r in rows], dtype=float)
     edges = np.unique(np.quantile(x, np.linspace(0, 1, RANDOM_BINS + 1))) if len(x) else np.array([0.0, 1.0])
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
-    groups = [[r for r, i in zip(rows, idx) if i == b] for b in range(len(edges) - 1)]
+    groups = [[r for r, i in zip(rows, idx, strict=True) if i == b] for b in range(len(edges) - 1)]
     labels = [f"{0.5 * (edges[b] + edges[b + 1]):.3g}" for b in range(len(edges) - 1)]
     return labels, groups, True
 
@@ -225,7 +225,7 @@ def fig_by_key(rows, spec, path: Path) -> Path:
     fig = Figure(figsize=(4.0 * ncol, 2.9 * nrow))
     axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
     colors = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
-    for ax, k in zip(axes, keys):
+    for ax, k in zip(axes, keys, strict=False):
         for ci, c in enumerate(spec.controllers):
             labels, groups, binned = _key_groups([r for r in rows if r["controller"] == c], spec, k)
             s = [_rates(g)[0] for g in groups]
@@ -329,7 +329,8 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
         f"| controllers | {', '.join(spec.controllers)} |",
         f"| seeds | {', '.join(map(str, spec.seeds))} |",
         f"| plant | {spec.plant} |",
-        f"| config | {spec.config or 'default (configs/paper.toml)'} (sha256 {summary.get('config_sha256', '')[:12]}) |",
+        f"| config | {spec.config or 'default (configs/paper.toml)'} "
+        f"(sha256 {summary.get('config_sha256', '')[:12]}) |",
         f"| duration | {str(spec.duration_s) + ' s' if spec.duration_s else 'the scenario default'} |",
         "| grid | "
         + ("; ".join(f"`{k}` = {', '.join(_label(v) for v in vs)}" for k, vs in spec.grid.items()) or "-")
@@ -345,7 +346,8 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
         f"| runs | {summary['runs_total']} in the spec, {len(rows)} with a row, {summary['runs_new']} flown by "
         f"the last invocation ({summary['runs_failed']} raised) |",
         f"| engine | dask, {summary['workers']} workers, scheduler {summary['scheduler']} |",
-        f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, {_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
+        f"| last invocation | {summary['elapsed_s']:.1f} s elapsed, "
+        f"{_fmt(summary.get('wall_time_per_new_run_s'))} s wall "
         f"and {_fmt(summary.get('cpu_time_per_new_run_s'))} s CPU per run |",
         *(
             f"| invocation {i + 1} | {h['started_utc']}: {h['runs_new']} new runs ({h['runs_failed']} raised) on "
@@ -374,7 +376,7 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     ]
     if heat:
         L += ["## Survival and recovery over pairs of swept keys", ""]
-        for (a, b), p in zip(pairs, heat):
+        for (a, b), p in zip(pairs, heat, strict=True):
             L += [f"### `{b}` × `{a}`", "", f"![{a} x {b}]({p.name})", ""]
     if by_key:
         L += ["## Against each swept key", "", "![by key](fig_by_key.png)", ""]

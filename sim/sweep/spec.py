@@ -142,7 +142,7 @@ class SweepSpec:
         return self.grid_keys + self.random_keys
 
     def parameter_sets(self) -> list[ParameterSet]:
-        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
+        points = [dict(zip(self.grid, combo, strict=True)) for combo in itertools.product(*self.grid.values())]
         if not self.random:
             return [ParameterSet(p) for p in points]
         rng = np.random.default_rng(self.random_seed)
@@ -441,7 +441,7 @@ def plan(spec: SweepSpec) -> list[Run]:
     where = [_dry_run(spec, spec.controllers[0], ps) for ps in sets]
     cfg_hash, code = config_sha256(spec.config), code_version()
     runs = []
-    for ps, (hold, ground) in zip(sets, where):
+    for ps, (hold, ground) in zip(sets, where, strict=True):
         ov = ps.overrides()
         for c in spec.controllers:
             for s in spec.seeds:

@@ -126,7 +126,7 @@ def build(coverage: bool = False) -> dict:
 
 def _run_all(cmds: list[list[str]]) -> None:
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as ex:
-        for cmd, r in zip(cmds, ex.map(lambda c: subprocess.run(c, capture_output=True, text=True), cmds)):
+        for cmd, r in zip(cmds, ex.map(lambda c: subprocess.run(c, capture_output=True, text=True), cmds), strict=True):
             if r.returncode != 0:
                 raise RuntimeError(f"{' '.join(cmd[-3:])}: {r.stderr[-2000:]}")
 
