@@ -32,8 +32,6 @@ from sim.plant import Plant, PlantState
 from sim.sensors import Sensors
 
 SCENARIOS = ("hover", "flip", "flips", "impact", "basketball", "takeoff", "takeoff-hit")
-# controllers that handle the ground (bdq_output.ground): the generated C, directly or in PX4
-FLIGHT_CONTROLLERS = ("proposed", "paper-rule", "no-eso", "no-flip", "one-way", "px4-module")
 CONTROLLERS = registry.names()  # sim/controllers/registry.py
 #: builtin: sim/plant.py's model with its hot loop in C (sim/plant_c.py); python: the same model
 #: all in Python (the readable reference, equal to 1e-9); mujoco: sim/plant_mujoco.py
@@ -236,10 +234,10 @@ def _setup(
     if sc.flight:
         from sim.flight import FlightPlan
 
-        if controller not in FLIGHT_CONTROLLERS:
+        if not registry.entry(controller).ground:
             raise ValueError(
                 f"--controller: {controller!r} has no ground handling; a flight from the ground "
-                f"needs one of {', '.join(FLIGHT_CONTROLLERS)}"
+                f"needs one of {', '.join(registry.names(ground=True))}"
             )
         # with a hit the hover lasts until the recovery is over (paper: ~3.5 s)
         plan = FlightPlan(altitude_m=params.altitude_m, hover_s=7.0 if sc.impact else 4.0)

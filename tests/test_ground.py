@@ -145,3 +145,27 @@ def test_ground_config_validation():
     bad = {**doc, "rotor": {**doc["rotor"], "thrust_model": "cubic"}}
     with pytest.raises(config_mod.ConfigError, match="rotor.thrust_model"):
         config_mod.from_dict(bad)
+
+
+def test_the_registry_ground_flag_is_what_the_controllers_do():
+    """registry entries with ground=True fly whole flights: told they are landed, they report the
+    landed ground state; the others have no landed input at all, and a flight from the ground
+    with one of them is refused naming the ones that can."""
+    import inspect
+
+    from sim import run as sim_run
+    from sim.controllers import registry
+
+    with_ground = registry.names(ground=True)
+    assert {"proposed", "paper-rule", "no-eso", "no-flip", "one-way", "px4-module"} <= set(with_ground)
+    assert {"lee", "px4"} <= set(registry.names(ground=False))
+    for name in registry.names(demo="default"):
+        c = registry.make(name, CFG)
+        if registry.entry(name).ground:
+            outs = [c.step(**still(), landed=LANDED_YES) for _ in range(5)]
+            assert all(o.ground == GROUND_LANDED for o in outs), name
+        else:
+            assert "landed" not in inspect.signature(c.step).parameters, name
+    with pytest.raises(ValueError, match="no ground handling") as e:
+        sim_run.run("takeoff", "lee")
+    assert all(n in str(e.value) for n in with_ground)

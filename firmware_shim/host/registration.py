@@ -32,5 +32,6 @@ def register(registry) -> None:
         make,
         title="PX4 module (SITL)",
         demo="optional",
+        ground=True,
         description="the PX4 module bdq_control in the loop through uORB (firmware_shim/host)",
     )

@@ -13,7 +13,9 @@ point names a function `register(registry)` that calls `registry.register(...)`
 (firmware_shim/host/registration.py). Entry points are read on the first look-up.
 
 Factories are called as factory(cfg, **options); every factory here accepts `precision` and
-`one_way` (one-way thrust: the allocator never reverses a motor).
+`one_way` (one-way thrust: the allocator never reverses a motor). `ground=True` marks the
+controllers that fly whole flights from the ground (landed and disarmed, takeoff, landing: the
+generated C's ground state `bdq_output.ground`); `registry.names(ground=True)` lists them.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ class ControllerEntry:
     title: str  # as the demo report names it
     demo: str = "default"
     description: str = ""
+    ground: bool = False  # handles the ground (landed, takeoff, landing): flies whole flights
 
     def load_factory(self) -> Callable[..., Any]:
         if callable(self.factory):
@@ -54,6 +57,7 @@ def register(
     title: str | None = None,
     demo: str = "default",
     description: str = "",
+    ground: bool = False,
 ) -> ControllerEntry:
     """Add a controller under `name` (a second registration of the same name is an error)."""
     if not isinstance(name, str) or not name or name != name.strip():
@@ -62,7 +66,9 @@ def register(
         raise ValueError(f"controller {name}: demo={demo!r} is not one of {', '.join(DEMO_ROLES)}")
     if name in _ENTRIES:
         raise ValueError(f"controller {name!r} is registered twice")
-    e = ControllerEntry(name, factory, title or name, demo, description)
+    if not isinstance(ground, bool):
+        raise ValueError(f"controller {name}: ground={ground!r} must be a bool")
+    e = ControllerEntry(name, factory, title or name, demo, description, ground)
     _ENTRIES[name] = e
     return e
 
@@ -72,12 +78,14 @@ def _register_builtins() -> None:
     register(
         "proposed",
         f"{p}:proposed",
+        ground=True,
         title="proposed",
         description="the generated C (ESO + position LMPC + attitude MPC + allocation + flips)",
     )
     register(
         "paper-rule",
         f"{p}:paper_rule",
+        ground=True,
         title="proposed, paper rule",
         description="the generated C with the paper's switching rule (ESO > threshold AND motor > 90 %)",
     )
@@ -93,11 +101,12 @@ def _register_builtins() -> None:
         title="PX4 cascade",
         description="PX4's multicopter position/attitude/rate cascade",
     )
-    register("no-eso", f"{p}:no_eso", title="no ESO", description="the generated C without the ESO")
-    register("no-flip", f"{p}:no_flip", title="no flip", description="the generated C without flips")
+    register("no-eso", f"{p}:no_eso", title="no ESO", description="the generated C without the ESO", ground=True)
+    register("no-flip", f"{p}:no_flip", title="no flip", description="the generated C without flips", ground=True)
     register(
         "one-way",
         f"{p}:one_way",
+        ground=True,
         title="one-way thrust",
         description="the generated C (or base=lee/px4) with one-way thrust",
     )
@@ -117,9 +126,12 @@ def entries() -> tuple[ControllerEntry, ...]:
     return tuple(_ENTRIES.values())
 
 
-def names(demo: str | None = None) -> tuple[str, ...]:
-    """All names in registration order (builtins first), or those with that demo role."""
-    return tuple(e.name for e in entries() if demo is None or e.demo == demo)
+def names(demo: str | None = None, *, ground: bool | None = None) -> tuple[str, ...]:
+    """All names in registration order (builtins first), or those with that demo role and/or
+    that ground handling."""
+    return tuple(
+        e.name for e in entries() if (demo is None or e.demo == demo) and (ground is None or e.ground == ground)
+    )
 
 
 def titles() -> dict[str, str]:
