@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from codegen.config import load
+from sim import tick_profile
 from sim.flightlog import FlightLogRecorder
-from sim.plant import Plant, PlantState
+from sim.plant import PlantState
 from sim.sim_config import plant_params_from_config
 
 
@@ -35,23 +36,6 @@ def _best_of(fn, repeats: int, inner: int) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / inner)
     return best
-
-
-def _plant_classes() -> dict:
-    out = {"python": Plant}
-    from sim import plant_c
-
-    if plant_c.available():
-        out["builtin"] = plant_c.CPlant
-    try:
-        import mujoco  # noqa: F401
-
-        from sim.plant_mujoco import MujocoPlant
-
-        out["mujoco"] = MujocoPlant
-    except ImportError:
-        pass
-    return out
 
 
 def plant_step_us(cls) -> float:
@@ -99,131 +83,17 @@ def realtime_factor(scenario: str, controller: str, plant: str, repeats: int) ->
     }
 
 
-class _Timer:
-    """ns accumulators around methods / property getters of classes (restored by close()).
-    clock: time.perf_counter_ns (wall) or time.thread_time_ns (this thread's CPU time; a system
-    call, so its own cost per reading is measured and taken off: `overhead_ns`, `calls`)."""
-
-    def __init__(self, clock=time.perf_counter_ns):
-        self.acc: dict[str, int] = {}
-        self.calls: dict[str, int] = {}
-        self.clock = clock
-        n = 20000
-        t0 = clock()
-        for _ in range(n):
-            clock()
-        self.overhead_ns = (clock() - t0) / n  # one reading; a timed call pays ~one of them
-        self._undo = []
-
-    def method(self, cls, name: str, label: str) -> None:
-        orig = cls.__dict__[name]
-        acc, calls, clock = self.acc, self.calls, self.clock
-
-        if isinstance(orig, property):
-            fget = orig.fget
-
-            def timed_get(obj):
-                t0 = clock()
-                try:
-                    return fget(obj)
-                finally:
-                    acc[label] = acc.get(label, 0) + clock() - t0
-                    calls[label] = calls.get(label, 0) + 1
-
-            setattr(cls, name, property(timed_get, orig.fset))
-        else:
-
-            def timed(*a, **k):
-                t0 = clock()
-                try:
-                    return orig(*a, **k)
-                finally:
-                    acc[label] = acc.get(label, 0) + clock() - t0
-                    calls[label] = calls.get(label, 0) + 1
-
-            setattr(cls, name, timed)
-        self._undo.append((cls, name, orig))
-
-    def close(self) -> None:
-        for cls, name, orig in reversed(self._undo):
-            setattr(cls, name, orig)
-        self._undo.clear()
-
-
 def split(scenario: str, plant: str, duration_s: float, cpu: bool = False) -> dict:
-    """Per part of a tick, as sim/demo.py's profile: accumulators around each part's method.
-    cpu=False: wall clock (ns, ~0.3 us per call of overhead); cpu=True: this thread's CPU time,
-    each reading's own cost taken off (comparable when the machine is shared)."""
-    import sim.run as R
-    from sim.estimator import Estimator
-    from sim.sensors import Sensors
-
-    cls = _plant_classes()[plant]
-    t = _Timer(time.thread_time_ns if cpu else time.perf_counter_ns)
-    t.method(cls, "step", "plant step (RK4, rotors, ESC, ground, contact)")
-    t.method(cls, "state", "plant state snapshot")
-    t.method(Sensors, "read", "sensors (gyro, motion capture, noise)")
-    t.method(Estimator, "update", "estimator (gyro propagation, delay compensation)")
-    t.method(FlightLogRecorder, "append", "log recorder")
-    from sim.controller import Controller
-
-    t.method(Controller, "step", "controller: Python/cffi wrapper")
-    orig_make = R.make_controller
-
-    def make(name, cfg):
-        ctl = orig_make(name, cfg)
-        if hasattr(ctl, "lib"):
-            ctl.lib = _TimedLib(ctl.lib, t)
-        return ctl
-
-    R.make_controller = make
-    c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
-    try:
-        res = R.run(scenario, "proposed", duration_s=duration_s, plant=plant)
-    finally:
-        R.make_controller = orig_make
-        t.close()
-    loop_ns = (time.thread_time_ns() - c0) if cpu else (time.perf_counter_ns() - w0)
-    ticks = len(res.log)
-    sim_s = ticks * res.log.dt_s
-    parts = {k: max(0.0, v - t.calls.get(k, 0) * t.overhead_ns) for k, v in t.acc.items()}
-    c_ns = parts.pop("controller: bare C call (bdq_controller_step)", 0.0)
-    parts["controller: Python/cffi wrapper"] = max(
-        0.0,
-        parts.get("controller: Python/cffi wrapper", 0.0)
-        - c_ns
-        - t.calls.get("controller: bare C call (bdq_controller_step)", 0) * t.overhead_ns,
-    )
-    parts["controller: bare C call (bdq_controller_step)"] = c_ns
-    readings = 2 * sum(t.calls.values()) * t.overhead_ns  # what the timing itself cost
-    parts["rest of the loop (sim/run.py, setup, metrics)"] = max(0.0, loop_ns - readings - sum(parts.values()))
-    total = sum(parts.values())
+    """Per part of a tick (sim/tick_profile.py, the profile `bdq demo` reports too)."""
+    p = tick_profile.profile(scenario, duration_s, plant=plant, cpu=cpu)
     return {
         "scenario": scenario,
         "plant": plant,
-        "clock": "thread CPU time" if cpu else "wall",
-        "ticks": ticks,
-        "realtime_factor_untimed_parts_removed": sim_s / (total * 1e-9) if total > 0 else None,
-        "us_per_tick": {k: v * 1e-3 / ticks for k, v in sorted(parts.items(), key=lambda kv: -kv[1])},
+        "clock": p["clock"],
+        "ticks": p["ticks"],
+        "realtime_factor_untimed_parts_removed": p["realtime_factor_untimed"],
+        "us_per_tick": p["us_per_tick"],
     }
-
-
-class _TimedLib:
-    """Forwards to the controller's cffi lib; times bdq_controller_step (the bare C call)."""
-
-    def __init__(self, lib, timer: _Timer):
-        self._lib, self._t = lib, timer
-
-    def __getattr__(self, name):
-        return getattr(self._lib, name)
-
-    def bdq_controller_step(self, *a):
-        t, label = self._t, "controller: bare C call (bdq_controller_step)"
-        t0 = t.clock()
-        r = self._lib.bdq_controller_step(*a)
-        t.acc[label] = t.acc.get(label, 0) + t.clock() - t0
-        t.calls[label] = t.calls.get(label, 0) + 1
-        return r
 
 
 def main(argv=None) -> int:
@@ -233,7 +103,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plants", nargs="*", default=None, help="default: every engine available")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    classes = _plant_classes()
+    classes = tick_profile.plant_classes()
     plants = args.plants or list(classes)
     doc = {
         "machine": platform.processor() or platform.machine(),

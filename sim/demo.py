@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim import tick_profile
 from sim.controllers import registry as controller_registry
 
 # ----------------------------------------------------------------------------- what is flown
@@ -266,97 +267,6 @@ def run_in_children(tasks: list, jobs: int, timeout_s: float, on_done=None) -> l
                 if on_done is not None:
                     on_done(i, results[i])
     return results
-
-
-# ----------------------------------------------------------------------------- where the time goes
-class _TimedLib:
-    """Forwards to the cffi lib; times bdq_controller_step (the bare C call)."""
-
-    def __init__(self, lib, acc: dict):
-        self._lib, self._acc = lib, acc
-
-    def __getattr__(self, name):
-        return getattr(self._lib, name)
-
-    def bdq_controller_step(self, *a):
-        t0 = time.perf_counter_ns()
-        r = self._lib.bdq_controller_step(*a)
-        self._acc["C bdq_controller_step"] = self._acc.get("C bdq_controller_step", 0) + time.perf_counter_ns() - t0
-        return r
-
-
-def profile_run(scenario: str = "flips", duration_s: float = 6.0, config_path: str | None = None) -> dict:
-    """One proposed run, alone, with each loop component timed (ns accumulators on the
-    classes' methods; ~0.3 us of overhead per call). Returns seconds per component and the
-    realtime factor of that run."""
-    import sim.run as R
-    from sim.estimator import Estimator
-    from sim.flightlog import FlightLogRecorder
-    from sim.plant import Plant
-    from sim.sensors import Sensors
-
-    acc: dict[str, int] = {}
-    patched = []
-
-    def wrap(cls, meth, label):
-        orig = getattr(cls, meth)
-
-        def timed(self, *a, **k):
-            t0 = time.perf_counter_ns()
-            try:
-                return orig(self, *a, **k)
-            finally:
-                acc[label] = acc.get(label, 0) + time.perf_counter_ns() - t0
-
-        setattr(cls, meth, timed)
-        patched.append((cls, meth, orig))
-
-    orig_make = R.make_controller
-
-    def make(name, cfg):
-        ctl = orig_make(name, cfg)
-        if hasattr(ctl, "lib"):
-            ctl.lib = _TimedLib(ctl.lib, acc)
-        return ctl
-
-    wrap(Plant, "step", "plant (RK4 substeps, rotors, ESC, impact/contact)")
-    from sim import plant_c  # the C-core plant (the default) has its own step
-
-    if plant_c.available():
-        wrap(plant_c.CPlant, "step", "plant (RK4 substeps, rotors, ESC, impact/contact)")
-    wrap(Sensors, "read", "sensors (gyro, motion capture, noise)")
-    wrap(Estimator, "update", "estimator (gyro propagation, delay compensation)")
-    wrap(FlightLogRecorder, "append", "log recorder")
-    R.make_controller = make
-    try:
-        cpu0 = time.process_time()
-        res = R.run(scenario, "proposed", config_path=config_path, duration_s=duration_s)
-        cpu_s = time.process_time() - cpu0
-    finally:
-        R.make_controller = orig_make
-        for cls, meth, orig in patched:
-            setattr(cls, meth, orig)
-    m = res.metrics
-    sim_t = m["duration_s"] + (res.log.dt_s if len(res.log) > 1 else 0.0)
-    loop_s = sim_t / m["realtime_factor"]
-    step_total = float(np.sum(res.step_us)) * 1e-6
-    parts = {k: v * 1e-9 for k, v in acc.items()}
-    c_s = parts.pop("C bdq_controller_step", 0.0)
-    parts["controller: bare C call (bdq_controller_step)"] = c_s
-    parts["controller: Python/cffi wrapper (in/out structs, numpy)"] = max(0.0, step_total - c_s)
-    parts["rest of the loop (set points, metrics bookkeeping, timers)"] = max(0.0, loop_s - sum(parts.values()))
-    return {
-        "scenario": scenario,
-        "duration_s": sim_t,
-        "loop_wall_s": loop_s,
-        "realtime_factor": m["realtime_factor"],
-        "ticks": len(res.log),
-        "parts_s": parts,
-        "cpu_s": cpu_s,
-        "realtime_factor_cpu": sim_t / cpu_s if cpu_s > 0 else None,
-        "controller_step_us": m["controller_step_us"],
-        "c_step_us_mean": c_s / max(1, len(res.log)) * 1e6,
-    }
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -679,10 +589,10 @@ def write_report(
                 + (f" The bare C call alone: {prof['c_step_us_mean']:.1f} µs mean." if prof else "")
             )
         if prof:
-            tot = prof["loop_wall_s"]
+            tot = prof["loop_s"]
             L += [
                 "",
-                f"Where one tick's wall time goes (profiling run: {prof['ticks']} ticks, "
+                f"Where one tick's wall time goes (profiling run, `sim/tick_profile.py`: {prof['ticks']} ticks, "
                 f"{tot * 1e6 / max(1, prof['ticks']):.0f} µs per 2 ms tick, realtime {prof['realtime_factor']:.1f}×):",
                 "",
                 "| Part | s | % | µs/tick |",
@@ -699,7 +609,7 @@ def write_report(
                     "when the report was written, other work included): the time goes to the Python plant (RK4 "
                     "substeps of 0.5 ms, 4 per tick, the rotor/ESC model in each stage), the Python side of "
                     "the controller call, the sensors and the estimator; the generated C itself is "
-                    f"{prof['parts_s']['controller: bare C call (bdq_controller_step)'] / tot * 100:.0f} % "
+                    f"{prof['parts_s'][tick_profile.C_CALL] / tot * 100:.0f} % "
                     "of a tick. Not optimised here."
                 )
                 L.append("")
@@ -845,7 +755,9 @@ def demo(
     ]
     prof = None
     if profile and "proposed" in controllers:
-        runs = sorted((profile_run(config_path=config_path) for _ in range(3)), key=lambda p: p["realtime_factor"])
+        runs = sorted(
+            (tick_profile.profile(config_path=config_path) for _ in range(3)), key=lambda p: p["realtime_factor"]
+        )
         prof = runs[-1]  # the best of three, alone: other tenants of the machine only slow it down
         prof["realtime_factors"] = [p["realtime_factor"] for p in runs]
         prof["realtime_factors_cpu"] = [p["realtime_factor_cpu"] for p in runs]

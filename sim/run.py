@@ -108,8 +108,8 @@ def basketball_params(impact: sim_config.ImpactParams) -> sim_config.ImpactParam
 
 
 def make_controller(name: str, cfg):
-    """The controller under test, from the registry (a module-level name: `bdq demo`'s profile
-    run wraps it)."""
+    """The controller under test, from the registry (a module-level name: bench/problems.py's QP
+    recorder wraps it)."""
     return registry.make(name, cfg)
 
 
