@@ -1,6 +1,7 @@
 """Render generated/ from a config: CasADi model code + Jinja templates, byte-reproducibly.
 
-Each template (templates/*.j2) makes one file; the C sources that depend on no config value
+Each template (templates/*.j2) makes one file (the C, and module.yaml: the PX4 module's
+parameters with the config's defaults); the C sources that depend on no config value
 (csrc/*.c|h: plain C, edited and linted as C) are copied as they are. Both are hashed in
 manifest.json. Output depends only on the config, the precision and the
 versions recorded in manifest.json: no timestamps, sorted iteration, floats printed exactly.
@@ -21,6 +22,7 @@ import numpy as np
 from codegen import lkt as lkt_mod
 from codegen import ocp as ocp_mod
 from codegen.config import GRAVITY_M_S2, LKT_STEP_MAX_S, LKT_STEP_MIN_S, OBSERVER_GAIN_STEP_MAX, ControllerConfig
+from codegen.px4_params import px4_params
 from codegen.sxc import c_literal, emit_function, prototype
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
@@ -176,6 +178,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "thrust_comp_cos2": math.cos(math.radians(cfg.control.thrust_tilt_compensation_max_deg)) ** 2,
         "bound_frame_max_tilt_rad": math.radians(cfg.position_mpc.bound_frame_max_tilt_deg),
         "plaus": _plausibility(cfg),
+        "px4": px4_params(cfg),
     }
 
 
@@ -233,6 +236,7 @@ OUTPUTS = (
     ("csrc/bdq_switch.c", "bdq_switch.c"),
     ("bdq_controller.h.j2", "bdq_controller.h"),
     ("csrc/bdq_controller.c", "bdq_controller.c"),
+    ("module.yaml.j2", "module.yaml"),  # the PX4 module's parameters (codegen/px4_params.py)
 )
 
 
@@ -289,15 +293,18 @@ def render(cfg: ControllerConfig, precision: str = "double") -> dict[str, str]:
 
 
 def write(files: dict[str, str], out_dir: Path) -> list[Path]:
-    """Write atomically per file; remove stale bdq_* files the config no longer makes."""
+    """Write atomically per file (a file whose bytes are already these is left alone, so its
+    builds stay valid); remove stale bdq_* files the config no longer makes."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for name in sorted(files):
         p = out_dir / name
+        written.append(p)
+        if p.is_file() and p.read_text() == files[name]:
+            continue
         tmp = p.with_suffix(p.suffix + ".tmp")
         tmp.write_text(files[name])
         tmp.replace(p)
-        written.append(p)
     for stale in sorted(out_dir.glob("bdq_*")):
         if stale.name not in files:
             stale.unlink()

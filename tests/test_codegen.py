@@ -135,3 +135,58 @@ def test_a_jinja_tag_in_a_plain_c_source_is_an_error(tmp_path, monkeypatch):
     monkeypatch.setattr(render, "CSRC_DIR", tmp_path / "csrc")
     with pytest.raises(ValueError, match="Jinja tag"):
         render._plain_source("csrc/bdq_x.c")
+
+
+@pytest.mark.parametrize("name", ["paper", "px4_sih_quadx", "fpv_3d"])
+def test_module_yaml_defaults_are_the_configs_and_the_c_macros(name):
+    """generated/module.yaml (PX4's BDQ_* parameters) is rendered from the config: each default
+    equals the macro bdq_common.h gives the controller (a second template), for every vehicle."""
+    import re
+
+    yaml = pytest.importorskip("yaml")
+    from codegen import config, render
+
+    cfg = config.load(ROOT / "configs" / f"{name}.toml")
+    files = render.render(cfg, "float")
+    doc = yaml.safe_load(files["module.yaml"])
+    defs = {n: d for g in doc["parameters"] for n, d in g["definitions"].items()}
+    common = files["bdq_common.h"]
+
+    def macro(m):
+        v = re.search(rf"^#define {m}\s+(?:BDQ_R\(([^)]+)\)|(-?\d+))\s*$", common, re.M)
+        return float(v.group(1) or v.group(2))
+
+    for param, m in {
+        "BDQ_ESO_BW": "BDQ_ESO_BANDWIDTH_RAD_S",
+        "BDQ_FESO_BW": "BDQ_ESO_FORCE_BANDWIDTH_RAD_S",
+        "BDQ_FLIP_EN": "BDQ_SWITCH_ENABLED_DEFAULT",
+        "BDQ_FLIP_ACC": "BDQ_SWITCH_ESO_THRESHOLD_RAD_S2",
+        "BDQ_FLIP_WFRAC": "BDQ_SWITCH_MOTOR_FRACTION",
+        "BDQ_FLIP_LOCK": "BDQ_SWITCH_LOCKOUT_S",
+        "BDQ_REVERSIBLE": "BDQ_REVERSIBLE_DEFAULT",
+        "BDQ_YAW_KP": "BDQ_YAW_KP_1_S2",
+        "BDQ_YAW_KD": "BDQ_YAW_KD_1_S",
+    }.items():
+        assert float(defs[param]["default"]) == macro(m), (name, param)
+        d = defs[param]
+        if "min" in d:
+            assert d["min"] <= d["default"] <= d["max"], (name, param)
+    assert defs["BDQ_REVERSIBLE"]["default"] == int(cfg.rotor.reversible)
+    assert defs["BDQ_FLIP_ACC"]["default"] == pytest.approx(cfg.eso_threshold_rad_s2(), rel=1e-15)
+    assert (
+        json.loads(files["manifest.json"])["files"]["module.yaml"]
+        == hashlib.sha256(files["module.yaml"].encode()).hexdigest()
+    )
+
+
+def test_a_config_default_outside_a_px4_parameter_range_is_refused():
+    """The PX4 range of BDQ_YAW_KP is [0, 100]: a config with yaw.kp_1_s2 = 150 (valid for the
+    config schema) cannot make a module.yaml whose default PX4 would reject; the error names the
+    config field."""
+    from codegen import config, render
+
+    doc = config.load_document()
+    doc["yaw"]["kp_1_s2"] = 150.0
+    cfg = config.from_dict(doc)
+    with pytest.raises(config.ConfigError, match=r"yaw\.kp_1_s2: 150 is outside \[0, 100\].*BDQ_YAW_KP"):
+        render.render(cfg)

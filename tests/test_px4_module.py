@@ -30,7 +30,6 @@ if str(REPO) not in sys.path:
 
 from codegen import toolchain  # noqa: E402
 from firmware_shim.host import build as hb  # noqa: E402
-from firmware_shim.host.params_sync import generated_defaults, sync_module_yaml  # noqa: E402
 from firmware_shim.host.sitl import Px4ModuleInLoop  # noqa: E402
 from sim import frames  # noqa: E402
 from sim.controller import Controller  # noqa: E402
@@ -828,10 +827,9 @@ def test_module_yaml_follows_px4_schema_and_generated_defaults():
         "BDQ_REVERSIBLE",
         "BDQ_ESO_EN",
     } <= seen
-    # the defaults are the generated config's: `python -m firmware_shim.host.params_sync` after codegen
-    assert sync_module_yaml(check=True) == [], "run python -m firmware_shim.host.params_sync"
-    p = Controller("double").params  # and the macros are what bdq_params_default uses
-    g = generated_defaults()
+    # the defaults are what bdq_params_default gives the generated controller (codegen renders both)
+    p = Controller("double").params
+    g = {name: d["default"] for group in doc["parameters"] for name, d in group["definitions"].items()}
     assert (g["BDQ_ESO_EN"], g["BDQ_REVERSIBLE"], g["BDQ_FLIP_EN"]) == (
         p.eso_enabled,
         p.reversible,
@@ -855,7 +853,7 @@ def test_module_yaml_follows_px4_schema_and_generated_defaults():
 
 def test_module_yaml_mini_parser_agrees_with_pyyaml():
     yaml = pytest.importorskip("yaml")
-    path = hb.MODULE_DIR / "module.yaml"
+    path = hb.GENERATED_DIR / "module.yaml"
     ref = yaml.safe_load(path.read_text())
     mine = hb.load_module_yaml(path)
 
@@ -881,8 +879,10 @@ def test_messages_and_module_layout():
     assert "config_module_list_external" in src_cmake and "modules/bdq_control" in src_cmake
     assert "BDQ_GENERATED_DIR" in src_cmake
     mod_cmake = (hb.MODULE_DIR / "CMakeLists.txt").read_text()
-    for word in ("px4_add_module", "MAIN bdq_control", "EXTERNAL", "module.yaml", "bdq_generated"):
+    for word in ("px4_add_module", "MAIN bdq_control", "EXTERNAL", "bdq_generated"):
         assert word in mod_cmake
+    # the parameters come from the generated folder the C comes from
+    assert 'PX4_MODULE_CONFIG_FILES "${BDQ_GENERATED_DIR_ABS}/module.yaml"' in src_cmake
     cpp = (hb.MODULE_DIR / "BdqControl.cpp").read_text() + (hb.MODULE_DIR / "BdqControl.hpp").read_text()
     assert "px4::wq_configurations::rate_ctrl" in cpp and "SubscriptionCallbackWorkItem" in cpp
     assert "math::constrain(dt_raw, BDQ_R(0.000125), BDQ_R(0.02))" in cpp

@@ -7,7 +7,7 @@
 What it builds (under /work/main/build/host/<precision>-<key>/, reused while nothing changed):
   * gen/: the host uORB topic headers (uORB/topics/*.h, PX4 field names and types), the topic
     metadata, the typed SITL functions bdq_sitl_publish_<topic>/bdq_sitl_read_<topic>, the
-    parameter table generated from module.yaml (px4_parameters_host.hpp), and cdef.h, the
+    parameter table from the generated folder's module.yaml (px4_parameters_host.hpp), and cdef.h, the
     same structs for cffi;
   * src/modules/bdq_control/BdqControl.cpp with g++ -std=c++17 -Wall -Wextra -Werror
     -Wdouble-promotion -Wshadow -Wfloat-equal -fno-exceptions -fno-rtti;
@@ -278,7 +278,8 @@ class _MiniYaml:
         return "\n".join(out) + "\n"
 
 
-def load_module_yaml(path: Path = MODULE_DIR / "module.yaml") -> dict:
+def load_module_yaml(path: Path = GENERATED_DIR / "module.yaml") -> dict:
+    """The module's parameters: generated/module.yaml (codegen renders it from the config)."""
     return _MiniYaml(path.read_text()).load()
 
 
@@ -296,7 +297,7 @@ class ParamDef:
         return self.type == "float"
 
 
-def module_params(path: Path = MODULE_DIR / "module.yaml") -> tuple:
+def module_params(path: Path = GENERATED_DIR / "module.yaml") -> tuple:
     doc = load_module_yaml(path)
     out = []
     for group in doc.get("parameters", []):
@@ -335,7 +336,7 @@ def _inputs(generated: Path) -> list[Path]:
     for root in (MODULE_DIR, MSG_DIR, HOST_DIR / "include", HOST_DIR / "src"):
         files += sorted(p for p in root.rglob("*") if p.is_file())
     files += [Path(m.source) for m in messages()]  # PX4's .msg files, read where they are
-    files += sorted(generated.glob("bdq_*.[ch]"))
+    files += sorted(generated.glob("bdq_*.[ch]")) + [generated / "module.yaml"]
     return files
 
 
@@ -361,7 +362,7 @@ def _run(cmd: list[str]) -> None:
         raise HostBuildError(f"command failed ({r.returncode}): {' '.join(cmd)}\n{r.stdout}{r.stderr}")
 
 
-def _write_generated(gen: Path) -> None:
+def _write_generated(gen: Path, generated: Path = GENERATED_DIR) -> None:
     msgs = messages()
     (gen / "include" / "uORB" / "topics").mkdir(parents=True, exist_ok=True)
     (gen / "src").mkdir(parents=True, exist_ok=True)
@@ -371,7 +372,7 @@ def _write_generated(gen: Path) -> None:
     topics, sitl = _topics_sources(msgs)
     (gen / "src" / "uorb_topics.cpp").write_text(topics)
     (gen / "src" / "sitl_topics.cpp").write_text(sitl)
-    hdr, src = _params_sources(module_params())
+    hdr, src = _params_sources(module_params(generated / "module.yaml"))
     (gen / "include" / "px4_parameters_host.hpp").write_text(hdr)
     (gen / "src" / "params_host.cpp").write_text(src)
     (gen / "cdef.h").write_text(_cdef(msgs) + SITL_CDEF)
@@ -397,8 +398,9 @@ def build_host_module(
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, not {precision!r}")
     generated = (generated_dir or GENERATED_DIR).resolve()
-    if not (generated / "bdq_controller.h").is_file():
-        raise HostBuildError(f"no bdq_controller.h in {generated}: run `make codegen`")
+    for need in ("bdq_controller.h", "module.yaml"):
+        if not (generated / need).is_file():
+            raise HostBuildError(f"no {need} in {generated}: run `make codegen`")
     root = (build_root or BUILD_ROOT).resolve()
     out_dir = root / f"{precision}-{_key(precision, generated)}"
     lib = out_dir / LIB_NAME
@@ -409,7 +411,7 @@ def build_host_module(
     tmp = Path(tempfile.mkdtemp(prefix=f".{precision}-", dir=root))
     try:
         gen = tmp / "gen"
-        _write_generated(gen)
+        _write_generated(gen, generated)
         is_float = PRECISIONS[precision]
         defs = [f"-DBDQ_REAL_IS_FLOAT={is_float}"]
         cxx_inc = [

@@ -35,6 +35,12 @@ else()
 endif()
 
 target_include_directories(bdq_generated PUBLIC "${BDQ_GENERATED_DIR_ABS}")
+# The module's parameters BDQ_* (what px4_add_module's MODULE_CONFIG would add): codegen renders
+# module.yaml into the generated folder, its defaults the config's, so they match the C built here.
+if(NOT EXISTS "${BDQ_GENERATED_DIR_ABS}/module.yaml")
+	message(FATAL_ERROR "bdq_control: no module.yaml in BDQ_GENERATED_DIR=${BDQ_GENERATED_DIR_ABS} (run `make codegen`)")
+endif()
+set_property(GLOBAL APPEND PROPERTY PX4_MODULE_CONFIG_FILES "${BDQ_GENERATED_DIR_ABS}/module.yaml")
 target_compile_definitions(bdq_generated PUBLIC BDQ_REAL_IS_FLOAT=${BDQ_REAL_IS_FLOAT})
 # The generated C must compute in IEEE arithmetic what the host, the simulation and the
 # Cortex-M7 counts compute (bit for bit with -ffp-contract=off), and keep its isfinite() checks.

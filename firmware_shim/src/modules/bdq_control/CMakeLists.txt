@@ -1,6 +1,8 @@
 ############################################################################
 # bdq_control: PX4 module around the generated bdq controller (generated/).
-# The library target `bdq_generated` (the generated C) is defined in ../../CMakeLists.txt.
+# The library target `bdq_generated` (the generated C) and the parameters (module.yaml, which
+# codegen renders into the generated folder with the config's defaults) come from
+# ../../CMakeLists.txt.
 ############################################################################
 
 px4_add_module(
@@ -12,8 +14,6 @@ px4_add_module(
 		BdqControl.cpp
 		BdqControl.hpp
 		frames.hpp
-	MODULE_CONFIG
-		module.yaml
 	DEPENDS
 		bdq_generated
 	EXTERNAL

@@ -1,3 +1,5 @@
+# PX4 parameters of bdq_control, rendered by codegen from paper.toml: defaults from the config,
+# ranges from codegen/px4_params.py (do not edit: codegen/templates/module.yaml.j2).
 module_name: bdq_control
 parameters:
     - group: BDQ Control
