@@ -1,8 +1,9 @@
 """Vehicle and controller configuration: TOML -> frozen, validated dataclasses.
 
-Every field is declared once below with its type, shape and allowed range; a missing,
-mistyped or out-of-range field raises ConfigError naming `section.field` and the range.
-Units are in the field names (SI throughout).
+Every field is declared once below with its kind, unit and allowed range (codegen/schema.py:
+the one schema, which the simulation's [sim] tables use too); a missing, mistyped, unknown or
+out-of-range field raises ConfigError naming `section.field` and the range. Units are in the
+field names as well (SI throughout). Relations between fields: `_cross_checks`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,99 +18,38 @@ from typing import Any
 
 import numpy as np
 
+from codegen.schema import ConfigError, choice, choices, flag, integer, mat, num, read_section, vec
 from codegen.toolchain import CONFIG_DIR
 
 DEFAULT_CONFIG = CONFIG_DIR / "paper.toml"
 
 
-class ConfigError(ValueError):
-    """A configuration field is missing, of the wrong type or out of range."""
-
-
-# ----------------------------------------------------------------------------- field readers
-def _get(tbl: dict, section: str, key: str) -> Any:
-    if key not in tbl:
-        raise ConfigError(f"{section}.{key}: missing")
-    return tbl[key]
-
-
-def _num(tbl: dict, section: str, key: str, lo: float, hi: float, *, lo_open=False) -> float:
-    v = _get(tbl, section, key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{section}.{key}: expected a number, got {v!r}")
-    v = float(v)
-    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-    if not ok:
-        lb = "(" if lo_open else "["
-        raise ConfigError(f"{section}.{key}: {v!r} outside allowed range {lb}{lo}, {hi}]")
-    return v
-
-
-def _int(tbl: dict, section: str, key: str, lo: int, hi: int, why: str = "") -> int:
-    v = _get(tbl, section, key)
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ConfigError(f"{section}.{key}: expected an integer, got {v!r}")
-    if not lo <= v <= hi:
-        raise ConfigError(f"{section}.{key}: {v} outside allowed range [{lo}, {hi}]" + (f" ({why})" if why else ""))
-    return v
-
-
-def _bool(tbl: dict, section: str, key: str) -> bool:
-    v = _get(tbl, section, key)
-    if not isinstance(v, bool):
-        raise ConfigError(f"{section}.{key}: expected true or false, got {v!r}")
-    return v
-
-
-def _vec(tbl: dict, section: str, key: str, n: int, lo: float, hi: float, *, lo_open=False) -> tuple:
-    v = _get(tbl, section, key)
-    if not isinstance(v, list) or len(v) != n:
-        raise ConfigError(f"{section}.{key}: expected a list of {n} numbers, got {v!r}")
-    out = [_elem(x, section, f"{key}[{i}]", lo, hi, lo_open) for i, x in enumerate(v)]
-    return tuple(out)
-
-
-def _elem(x: Any, section: str, name: str, lo: float, hi: float, lo_open: bool) -> float:
-    return _num({name: x}, section, name, lo, hi, lo_open=lo_open)
-
-
-def _mat(tbl: dict, section: str, key: str, rows: int, cols: int, lo: float, hi: float) -> tuple:
-    v = _get(tbl, section, key)
-    if not isinstance(v, list) or len(v) != rows or any(not isinstance(r, list) or len(r) != cols for r in v):
-        raise ConfigError(f"{section}.{key}: expected a {rows}x{cols} list of lists, got {v!r}")
-    return tuple(
-        tuple(_elem(x, section, f"{key}[{i}][{j}]", lo, hi, False) for j, x in enumerate(r)) for i, r in enumerate(v)
-    )
-
-
-def _optional(tbl: dict, section: str, specs) -> dict:
-    """Optional numeric fields: validated when present, the dataclass default otherwise."""
-    return {k: _num(tbl, section, k, lo, hi) for k, lo, hi in specs if k in tbl}
-
-
-def _optional_vec(tbl: dict, section: str, key: str, n: int, lo: float, hi: float) -> dict:
-    return {key: _vec(tbl, section, key, n, lo, hi)} if key in tbl else {}
-
-
-def _section(doc: dict, name: str) -> dict:
-    if name not in doc or not isinstance(doc[name], dict):
-        raise ConfigError(f"{name}: missing section [{name}]")
-    return doc[name]
-
-
-def _no_extra(tbl: dict, section: str, known: set[str]) -> None:
-    extra = sorted(set(tbl) - known)
-    if extra:
-        raise ConfigError(f"{section}.{extra[0]}: unknown field (known: {', '.join(sorted(known))})")
+# The ranges below that are not plain numbers (docs/design.md): both MPCs are dense, the Hessian
+# and its factor grow as nz^2 (nz = horizon x inputs) and a tick's solve as nz^3. Horizon 50 is
+# 200 KB of attitude-QP state and ~125x the cost of the paper's N = 10 (the M7 budget is one
+# 2 ms tick); 200 would be 2.8 MB.
+HORIZON_MAX = 50
+HORIZON_WHY = (
+    "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
+    "N = 200 would need 2.8 MB"
+)
+# The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
+# range bounds bdq_lkt_generate at run time.
+LKT_STEP_MIN_S = 1e-5
+LKT_STEP_MAX_S = 0.02
+THRUST_MODELS = ("quadratic", "linear")
+SWITCHING_RULES = ("paper", "authority")
+MOTOR_SPINS = ("ccw", "cw")
 
 
 # ----------------------------------------------------------------------------- the specs
+# Every field: kind, unit, range (codegen/schema.py); a field with a default is optional in the TOML.
 @dataclass(frozen=True)
 class VehicleSpec:
-    mass_kg: float
-    inertia_kg_m2: tuple  # 3x3, symmetric positive definite
-    motor_positions_m: tuple  # 4 x (x, y, z) in FLU
-    motor_spin: tuple  # 4 x "ccw" | "cw" (seen from above, positive speed)
+    mass_kg: float = num("kg", 0.0, 1000.0, lo_open=True)
+    inertia_kg_m2: tuple = mat(3, 3, "kg m²", -1000.0, 1000.0, doc="symmetric positive definite")
+    motor_positions_m: tuple = mat(4, 3, "m", -10.0, 10.0, doc="FLU, PX4 quad-X order")
+    motor_spin: tuple = choices(4, MOTOR_SPINS, doc="seen from above, positive speed")
 
     @property
     def inertia(self) -> np.ndarray:
@@ -124,34 +63,45 @@ class VehicleSpec:
 
 @dataclass(frozen=True)
 class RotorSpec:
-    thrust_coeff_pos_N_s2: float
-    thrust_coeff_neg_N_s2: float
-    yaw_moment_per_thrust_m: float
-    max_speed_rad_s: float
-    reversible: bool
-    time_constant_s: float  # first-order motor (torque) lag the attitude MPC models
-    # rotor thrust h(w): "quadratic" c_t w|w| (eq. 3), or "linear" c_t w_max w (thrust
-    # proportional to the normalised command w / w_max, as PX4 SIH's T_MAX u); both reach
-    # c_t w_max^2 at full speed. Optional, default "quadratic".
-    thrust_model: str = "quadratic"
+    thrust_coeff_pos_N_s2: float = num("N/(rad/s)²", 0.0, 1.0, lo_open=True, doc="c_t+")
+    thrust_coeff_neg_N_s2: float = num("N/(rad/s)²", 0.0, 1.0, lo_open=True, doc="c_t−")
+    yaw_moment_per_thrust_m: float = num("m", 0.0, 1.0, lo_open=True)
+    max_speed_rad_s: float = num("rad/s", 1.0, 1e5)
+    reversible: bool = flag(doc="the rotors may spin backwards (3D-mode ESCs)")
+    time_constant_s: float = num("s", 0.0, 1.0, doc="first-order motor lag (the attitude MPC models it)")
+    thrust_model: str = choice(
+        THRUST_MODELS,
+        default="quadratic",
+        doc="h(w) = c_t w|w| (eq. 3), or c_t w_max w (thrust proportional to the command, as PX4 SIH's)",
+    )
 
 
 @dataclass(frozen=True)
 class ControlSpec:
-    attitude_rate_hz: float
-    position_every_n_ticks: int
-    dt_min_s: float
-    dt_max_s: float
-    gyro_timeout_s: float
-    pose_timeout_s: float
-    thrust_tilt_compensation_max_deg: float  # 0: T = u.b3 exactly (eq. 12)
-    # --- plausibility limits of the inputs (optional in the TOML; defaults in PLAUSIBILITY_DEFAULTS)
-    gyro_range_rad_s: float = 34.9  # full scale of the gyro (2000 deg/s): beyond = not a measurement
-    impact_momentum_max_N_s: float = 10.0  # hardest hit the rate-step limit admits (1 kg at 10 m/s)
-    motor_speed_margin: float = 0.2  # measured |w| above (1 + margin) w_max is not a speed
-    velocity_max_m_s: float = 50.0  # measured or commanded speeds beyond this are not real
-    pose_jump_max_m: float = 2.0  # position step beyond velocity_max_m_s * dt (one tick)
-    flight_box_m: tuple = (1000.0, 1000.0, 1000.0)  # |setpoint_i| <= box_i (world ENU, about the origin)
+    attitude_rate_hz: float = num("Hz", 50.0, 4000.0)
+    position_every_n_ticks: int = integer(1, 1000)
+    dt_min_s: float = num("s", 0.0, 1.0, lo_open=True)
+    dt_max_s: float = num("s", 0.0, 1.0, lo_open=True)
+    gyro_timeout_s: float = num("s", 0.0, 10.0, lo_open=True)
+    pose_timeout_s: float = num("s", 0.0, 10.0, lo_open=True)
+    thrust_tilt_compensation_max_deg: float = num("deg", 0.0, 89.0, doc="0: T = u.b3 exactly (eq. 12)")
+    # --- plausibility limits of the inputs (optional)
+    gyro_range_rad_s: float = num(
+        "rad/s", 1.0, 1000.0, default=34.9, doc="gyro full scale (2000 deg/s): beyond is not a measurement"
+    )
+    impact_momentum_max_N_s: float = num(
+        "N s", 0.0, 1000.0, default=10.0, doc="hardest hit the rate-step limit admits (1 kg at 10 m/s)"
+    )
+    motor_speed_margin: float = num(
+        "", 0.0, 1.0, default=0.2, doc="a measured |w| above (1 + margin) w_max is not a speed"
+    )
+    velocity_max_m_s: float = num(
+        "m/s", 1.0, 1000.0, default=50.0, doc="measured or commanded speeds beyond are not real"
+    )
+    pose_jump_max_m: float = num("m", 0.01, 1000.0, default=2.0, doc="position step beyond velocity_max_m_s dt")
+    flight_box_m: tuple = vec(
+        3, "m", 1.0, 1e6, default=(1000.0, 1000.0, 1000.0), doc="|setpoint_i| <= box_i (world ENU, about the origin)"
+    )
 
     @property
     def dt_s(self) -> float:
@@ -160,76 +110,91 @@ class ControlSpec:
 
 @dataclass(frozen=True)
 class EsoSpec:
-    bandwidth_rad_s: float
-    force_bandwidth_rad_s: float  # translational ESO for f_xi of eq. (9); 0: f_xi = 0 (paper)
-    force_max_tilt_deg: float  # the force ESO holds its estimate above this tilt error
+    bandwidth_rad_s: float = num("rad/s", 0.0, 2000.0, lo_open=True, doc="l_Ω of eq. (8); × tick ≤ 0.25")
+    force_bandwidth_rad_s: float = num(
+        "rad/s", 0.0, 200.0, doc="translational ESO for f_ξ of eq. (9); 0: f_ξ = 0 (paper); × position tick ≤ 0.25"
+    )
+    force_max_tilt_deg: float = num("deg", 0.0, 180.0, doc="the force ESO holds its estimate above this tilt error")
 
 
 @dataclass(frozen=True)
 class LktSpec:
-    r_rad_s2: float
-    h0_s: float
-    step_s: float
-    capacity: int
+    r_rad_s2: float = num("rad/s²", 0.1, 10000.0, doc="fhan's r")
+    h0_s: float = num("s", 1e-5, 1.0, doc="fhan's h0 (≥ step_s)")
+    step_s: float = num("s", LKT_STEP_MIN_S, LKT_STEP_MAX_S, doc="h of Algorithm 2")
+    capacity: int = integer(16, 65536, doc="table entries (must reach the end of a π flip)")
 
 
 @dataclass(frozen=True)
 class AttitudeMpcSpec:
-    horizon: int
-    dt_s: float
-    q_b3: tuple
-    q_omega: tuple
-    r_accel: tuple  # weight on the angular acceleration the torque gives: R = r_accel / I_ii^2
-    p_b3: tuple
-    p_omega: tuple
-    torque_max_fraction: float  # eq. (14): this fraction of the rotors' bidirectional torque envelope
-    torque_floor_fraction: float  # eq. (14) per tick: the rotor envelope at T_d, at least this x max
-    envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (0: never)
-    collective_keep_fraction: float  # else: the box the rotors give keeping min(T_d, this x m g) (0: fixed box)
-    max_iterations: int
+    horizon: int = integer(1, HORIZON_MAX, why=HORIZON_WHY)
+    dt_s: float = num("s", 1e-5, 1.0, doc="a whole multiple of lkt.step_s")
+    q_b3: tuple = vec(3, "", 0.0, 1e9)
+    q_omega: tuple = vec(2, "", 0.0, 1e9)
+    r_accel: tuple = vec(
+        2, "", 0.0, 1e9, lo_open=True, doc="weight on the angular acceleration the torque gives: R = r_accel / I_ii²"
+    )
+    p_b3: tuple = vec(3, "", 0.0, 1e9)
+    p_omega: tuple = vec(2, "", 0.0, 1e9)
+    torque_max_fraction: float = num(
+        "", 0.0, 1.0, lo_open=True, doc="eq. (14): this fraction of the rotors' bidirectional torque envelope"
+    )
+    torque_floor_fraction: float = num("", 0.0, 1.0, doc="near-level cut: the envelope at T_d, at least this × the box")
+    envelope_below_tilt_deg: float = num("deg", 0.0, 180.0, doc="... below this tilt error (0: never)")
+    collective_keep_fraction: float = num(
+        "", 0.0, 1.0, doc="thrust priority: the box keeping min(T_d, this × m g) (0: off)"
+    )
+    max_iterations: int = integer(1, 10000)
 
 
 @dataclass(frozen=True)
 class PositionMpcSpec:
-    horizon: int
-    dt_s: float
-    q_pos: tuple
-    q_vel: tuple
-    r_accel: tuple  # weight on the acceleration the force gives: R = r_accel / m^2
-    p_pos: tuple
-    p_vel: tuple
-    accel_max_body_xy_m_s2: tuple  # eq. (10) in body x, y: +-this
-    collective_fraction: float  # eq. (10) in body z: this fraction of what the four rotors give
-    bound_frame_max_tilt_deg: float  # above this tilt error, (10) uses R_d instead of R
-    max_iterations: int
+    horizon: int = integer(1, HORIZON_MAX, why=HORIZON_WHY)
+    dt_s: float = num("s", 1e-4, 10.0, doc="= control.position_every_n_ticks / control.attitude_rate_hz")
+    q_pos: tuple = vec(3, "", 0.0, 1e9)
+    q_vel: tuple = vec(3, "", 0.0, 1e9)
+    r_accel: tuple = vec(
+        3, "", 0.0, 1e9, lo_open=True, doc="weight on the acceleration the force gives: R = r_accel / m²"
+    )
+    p_pos: tuple = vec(3, "", 0.0, 1e9)
+    p_vel: tuple = vec(3, "", 0.0, 1e9)
+    accel_max_body_xy_m_s2: tuple = vec(2, "m/s²", 0.0, 1000.0, lo_open=True, doc="eq. (10) in body x, y: ±this")
+    collective_fraction: float = num(
+        "", 0.0, 1.0, lo_open=True, doc="eq. (10) in body z: this fraction of the rotors' range, both signs"
+    )
+    bound_frame_max_tilt_deg: float = num("deg", 0.0, 180.0, doc="above this tilt error, (10) uses R_d instead of R")
+    max_iterations: int = integer(1, 10000)
 
 
 @dataclass(frozen=True)
 class YawSpec:
-    kp_1_s2: float
-    kd_1_s: float
-    torque_max_N_m: float
-
-
-SWITCHING_RULES = ("paper", "authority")
+    kp_1_s2: float = num("1/s²", 0.0, 1e6, doc="yaw angle gain (Lee et al. 2010, about b3)")
+    kd_1_s: float = num("1/s", 0.0, 1e6, doc="yaw rate gain")
+    torque_max_N_m: float = num("N m", 0.0, 1e4)
 
 
 @dataclass(frozen=True)
 class SwitchingSpec:
-    rule: str  # "paper" | "authority"
-    eso_threshold_fraction: float  # paper: ESO tilt acceleration above this x the vehicle's authority
-    motor_speed_fraction: float  # ... AND a motor above this x max speed
-    authority_fraction: float  # authority: the usable fraction of the torque at the commanded collective
-    authority_tilt_limit_deg: float  # ... flip when the tilt is predicted to pass this (or cannot be stopped)
-    authority_window_s: float  # ... held this long
-    lockout_s: float
-    enabled: bool
+    rule: str = choice(SWITCHING_RULES, doc="when a disturbance flips the vehicle (docs/design.md §10)")
+    eso_threshold_fraction: float = num(
+        "", 0.0, 100.0, lo_open=True, doc="paper rule: ESO tilt acceleration above this × the tilt authority"
+    )
+    motor_speed_fraction: float = num("", 0.0, 1.0, lo_open=True, doc="... AND a motor above this × max speed")
+    authority_fraction: float = num(
+        "", 0.0, 1.0, lo_open=True, doc="authority rule: the usable fraction of the torque at the collective"
+    )
+    authority_tilt_limit_deg: float = num(
+        "deg", 0.0, 180.0, lo_open=True, doc="... flip when the tilt is predicted to pass this (or cannot be stopped)"
+    )
+    authority_window_s: float = num("s", 0.0, 1.0, doc="... held this long")
+    lockout_s: float = num("s", 0.0, 100.0, doc="no second disturbance flip within this time")
+    enabled: bool = flag(doc="disturbance flips at all")
 
 
 @dataclass(frozen=True)
 class FailsafeSpec:
-    hold_s: float
-    thrust_fraction_of_weight: float
+    hold_s: float = num("s", 0.0, 10.0, doc="the last command is held this long")
+    thrust_fraction_of_weight: float = num("", 0.0, 1.0, doc="then zero torque at this collective")
 
 
 @dataclass(frozen=True)
@@ -237,14 +202,33 @@ class GroundSpec:
     """Ground handling (optional section [ground]; the defaults below apply without it).
     PX4 counterparts in brackets."""
 
-    idle_speed_fraction: float = 0.15  # landed and armed: |w| = this x max speed (above the ESC deadband)
-    spoolup_s: float = 0.5  # speed ramp 0 -> idle after arming on the ground [MPC_SPOOLUP_TIME]
-    takeoff_climb_m: float = 0.2  # landed: a setpoint this far above starts the takeoff
-    takeoff_ramp_s: float = 1.0  # collective ramp idle -> controller demand [MPC_TKO_RAMP_T]
-    land_detect_s: float = 0.3  # ground contact held this long: landed [LNDMC_TRIG_TIME]
-    land_speed_max_m_s: float = 0.3  # ground contact: |v| below this [LNDMC_Z_VEL_MAX] ...
-    land_rate_max_rad_s: float = 0.35  # ... and |omega_xy| below this [LNDMC_ROT_MAX] ...
-    land_thrust_fraction: float = 0.8  # ... and the rotors' vertical force below this x weight
+    idle_speed_fraction: float = num(
+        "",
+        0.0,
+        0.5,
+        lo_open=True,
+        default=0.15,
+        doc="landed and armed: |w| = this × max speed (above the ESC deadband)",
+    )
+    spoolup_s: float = num("s", 0.0, 10.0, default=0.5, doc="speed ramp 0 → idle after arming [MPC_SPOOLUP_TIME]")
+    takeoff_climb_m: float = num(
+        "m", 0.0, 10.0, lo_open=True, default=0.2, doc="landed: a setpoint this far above starts the takeoff"
+    )
+    takeoff_ramp_s: float = num(
+        "s", 0.0, 10.0, lo_open=True, default=1.0, doc="collective ramp idle → demand [MPC_TKO_RAMP_T]"
+    )
+    land_detect_s: float = num(
+        "s", 0.0, 10.0, lo_open=True, default=0.3, doc="ground contact held this long: landed [LNDMC_TRIG_TIME]"
+    )
+    land_speed_max_m_s: float = num(
+        "m/s", 0.0, 10.0, lo_open=True, default=0.3, doc="ground contact: |v| below this [LNDMC_Z_VEL_MAX] ..."
+    )
+    land_rate_max_rad_s: float = num(
+        "rad/s", 0.0, 10.0, lo_open=True, default=0.35, doc="... and |ω_xy| below this [LNDMC_ROT_MAX] ..."
+    )
+    land_thrust_fraction: float = num(
+        "", 0.0, 1.0, lo_open=True, default=0.8, doc="... and the rotors' vertical force below this × weight"
+    )
     # (in the air, (1 - fraction) g land_detect_s = 0.59 m/s > land_speed_max_m_s: not still)
 
 
@@ -364,18 +348,6 @@ class ControllerConfig:
 
 
 GRAVITY_M_S2 = 9.81
-# Both MPCs are dense: the Hessian and its factor grow as nz^2 (nz = horizon x inputs) and a
-# tick's solve as nz^3. Horizon 50 is 200 KB of attitude-QP state and ~125x the cost of the
-# paper's N = 10 (the M7 budget is one 2 ms tick); 200 would be 2.8 MB.
-HORIZON_MAX = 50
-HORIZON_WHY = (
-    "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
-    "N = 200 would need 2.8 MB"
-)
-# The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
-# range bounds bdq_lkt_generate at run time.
-LKT_STEP_MIN_S = 1e-5
-LKT_STEP_MAX_S = 0.02
 # Observer gain x step: forward Euler of an observer with a double pole at -l is stable for
 # l dt < 2 but rings above ~0.5 and, with the MPC and the 30 ms motor lag in the loop, crashes
 # the vehicle well before 2 (l = 600 rad/s at 2 ms crashed). The config must keep l dt at or
@@ -396,180 +368,46 @@ SECTIONS = (
     "failsafe",
     "ground",
 )
-THRUST_MODELS = ("quadratic", "linear")
 
 
-def _read_vehicle(t: dict) -> VehicleSpec:
-    s = "vehicle"
-    _no_extra(t, s, {"mass_kg", "inertia_kg_m2", "motor_positions_m", "motor_spin"})
-    mass = _num(t, s, "mass_kg", 0.0, 1000.0, lo_open=True)
-    inertia = _mat(t, s, "inertia_kg_m2", 3, 3, -1000.0, 1000.0)
-    J = np.array(inertia)
-    if not np.allclose(J, J.T, rtol=0, atol=1e-12):
-        raise ConfigError(f"{s}.inertia_kg_m2: must be symmetric")
-    if np.min(np.linalg.eigvalsh(J)) <= 0:
-        raise ConfigError(f"{s}.inertia_kg_m2: must be positive definite")
-    pos = _mat(t, s, "motor_positions_m", 4, 3, -10.0, 10.0)
-    spin = _get(t, s, "motor_spin")
-    if not isinstance(spin, list) or len(spin) != 4 or any(x not in ("ccw", "cw") for x in spin):
-        raise ConfigError(f'{s}.motor_spin: expected 4 entries of "ccw" or "cw", got {spin!r}')
-    return VehicleSpec(mass, inertia, pos, tuple(spin))
+SPEC_CLASSES = {
+    "vehicle": VehicleSpec,
+    "rotor": RotorSpec,
+    "control": ControlSpec,
+    "eso": EsoSpec,
+    "lkt": LktSpec,
+    "attitude_mpc": AttitudeMpcSpec,
+    "position_mpc": PositionMpcSpec,
+    "yaw": YawSpec,
+    "switching": SwitchingSpec,
+    "failsafe": FailsafeSpec,
+    "ground": GroundSpec,
+}
+assert tuple(SPEC_CLASSES) == SECTIONS
+
+
+def _section(doc: dict, name: str) -> dict:
+    if name not in doc or not isinstance(doc[name], dict):
+        raise ConfigError(f"{name}: missing section [{name}]")
+    return doc[name]
 
 
 def _read(doc: dict) -> dict:
-    out: dict[str, Any] = {"vehicle": _read_vehicle(_section(doc, "vehicle"))}
-
-    s = "rotor"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(RotorSpec)})
-    out[s] = RotorSpec(
-        _num(t, s, "thrust_coeff_pos_N_s2", 0.0, 1.0, lo_open=True),
-        _num(t, s, "thrust_coeff_neg_N_s2", 0.0, 1.0, lo_open=True),
-        _num(t, s, "yaw_moment_per_thrust_m", 0.0, 1.0, lo_open=True),
-        _num(t, s, "max_speed_rad_s", 1.0, 1e5),
-        _bool(t, s, "reversible"),
-        _num(t, s, "time_constant_s", 0.0, 1.0),
-        _choice(t, s, "thrust_model", THRUST_MODELS, "quadratic"),
-    )
-
-    s = "control"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(ControlSpec)})
-    out[s] = ControlSpec(
-        _num(t, s, "attitude_rate_hz", 50.0, 4000.0),
-        _int(t, s, "position_every_n_ticks", 1, 1000),
-        _num(t, s, "dt_min_s", 0.0, 1.0, lo_open=True),
-        _num(t, s, "dt_max_s", 0.0, 1.0, lo_open=True),
-        _num(t, s, "gyro_timeout_s", 0.0, 10.0, lo_open=True),
-        _num(t, s, "pose_timeout_s", 0.0, 10.0, lo_open=True),
-        _num(t, s, "thrust_tilt_compensation_max_deg", 0.0, 89.0),
-        **_optional(
-            t,
-            s,
-            (
-                ("gyro_range_rad_s", 1.0, 1000.0),
-                ("impact_momentum_max_N_s", 0.0, 1000.0),
-                ("motor_speed_margin", 0.0, 1.0),
-                ("velocity_max_m_s", 1.0, 1000.0),
-                ("pose_jump_max_m", 0.01, 1000.0),
-            ),
-        ),
-        **_optional_vec(t, s, "flight_box_m", 3, 1.0, 1e6),
-    )
-
-    s = "eso"
-    t = _section(doc, s)
-    _no_extra(t, s, {"bandwidth_rad_s", "force_bandwidth_rad_s", "force_max_tilt_deg"})
-    out[s] = EsoSpec(
-        _num(t, s, "bandwidth_rad_s", 0.0, 2000.0, lo_open=True),
-        _num(t, s, "force_bandwidth_rad_s", 0.0, 200.0),
-        _num(t, s, "force_max_tilt_deg", 0.0, 180.0),
-    )
-
-    s = "lkt"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(LktSpec)})
-    out[s] = LktSpec(
-        _num(t, s, "r_rad_s2", 0.1, 10000.0),
-        _num(t, s, "h0_s", 1e-5, 1.0),
-        _num(t, s, "step_s", LKT_STEP_MIN_S, LKT_STEP_MAX_S),
-        _int(t, s, "capacity", 16, 65536),
-    )
-
-    s = "attitude_mpc"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(AttitudeMpcSpec)})
-    out[s] = AttitudeMpcSpec(
-        _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
-        _num(t, s, "dt_s", 1e-5, 1.0),
-        _vec(t, s, "q_b3", 3, 0.0, 1e9),
-        _vec(t, s, "q_omega", 2, 0.0, 1e9),
-        _vec(t, s, "r_accel", 2, 0.0, 1e9, lo_open=True),
-        _vec(t, s, "p_b3", 3, 0.0, 1e9),
-        _vec(t, s, "p_omega", 2, 0.0, 1e9),
-        _num(t, s, "torque_max_fraction", 0.0, 1.0, lo_open=True),
-        _num(t, s, "torque_floor_fraction", 0.0, 1.0),
-        _num(t, s, "envelope_below_tilt_deg", 0.0, 180.0),
-        _num(t, s, "collective_keep_fraction", 0.0, 1.0),
-        _int(t, s, "max_iterations", 1, 10000),
-    )
-
-    s = "position_mpc"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(PositionMpcSpec)})
-    out[s] = PositionMpcSpec(
-        _int(t, s, "horizon", 1, HORIZON_MAX, HORIZON_WHY),
-        _num(t, s, "dt_s", 1e-4, 10.0),
-        _vec(t, s, "q_pos", 3, 0.0, 1e9),
-        _vec(t, s, "q_vel", 3, 0.0, 1e9),
-        _vec(t, s, "r_accel", 3, 0.0, 1e9, lo_open=True),
-        _vec(t, s, "p_pos", 3, 0.0, 1e9),
-        _vec(t, s, "p_vel", 3, 0.0, 1e9),
-        _vec(t, s, "accel_max_body_xy_m_s2", 2, 0.0, 1000.0, lo_open=True),
-        _num(t, s, "collective_fraction", 0.0, 1.0, lo_open=True),
-        _num(t, s, "bound_frame_max_tilt_deg", 0.0, 180.0),
-        _int(t, s, "max_iterations", 1, 10000),
-    )
-
-    s = "yaw"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(YawSpec)})
-    out[s] = YawSpec(
-        _num(t, s, "kp_1_s2", 0.0, 1e6), _num(t, s, "kd_1_s", 0.0, 1e6), _num(t, s, "torque_max_N_m", 0.0, 1e4)
-    )
-
-    s = "switching"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(SwitchingSpec)})
-    rule = _get(t, s, "rule")
-    if rule not in SWITCHING_RULES:
-        raise ConfigError(f"{s}.rule: {rule!r} is not one of {', '.join(SWITCHING_RULES)}")
-    out[s] = SwitchingSpec(
-        rule,
-        _num(t, s, "eso_threshold_fraction", 0.0, 100.0, lo_open=True),
-        _num(t, s, "motor_speed_fraction", 0.0, 1.0, lo_open=True),
-        _num(t, s, "authority_fraction", 0.0, 1.0, lo_open=True),
-        _num(t, s, "authority_tilt_limit_deg", 0.0, 180.0, lo_open=True),
-        _num(t, s, "authority_window_s", 0.0, 1.0),
-        _num(t, s, "lockout_s", 0.0, 100.0),
-        _bool(t, s, "enabled"),
-    )
-
-    s = "failsafe"
-    t = _section(doc, s)
-    _no_extra(t, s, {f.name for f in dataclasses.fields(FailsafeSpec)})
-    out[s] = FailsafeSpec(_num(t, s, "hold_s", 0.0, 10.0), _num(t, s, "thrust_fraction_of_weight", 0.0, 1.0))
-
-    s = "ground"
-    t = doc.get(s, {})
-    if not isinstance(t, dict):
-        raise ConfigError(f"{s}: expected a section [{s}]")
-    _no_extra(t, s, {f.name for f in dataclasses.fields(GroundSpec)})
-    g = GroundSpec()
-    ranges = {
-        "idle_speed_fraction": (0.0, 0.5, True),
-        "spoolup_s": (0.0, 10.0, False),
-        "takeoff_climb_m": (0.0, 10.0, True),
-        "takeoff_ramp_s": (0.0, 10.0, True),
-        "land_detect_s": (0.0, 10.0, True),
-        "land_speed_max_m_s": (0.0, 10.0, True),
-        "land_rate_max_rad_s": (0.0, 10.0, True),
-        "land_thrust_fraction": (0.0, 1.0, True),
-    }
-    out[s] = GroundSpec(
-        **{
-            k: (_num(t, s, k, lo, hi, lo_open=lo_open) if k in t else getattr(g, k))
-            for k, (lo, hi, lo_open) in ranges.items()
-        }
-    )
+    out: dict[str, Any] = {}
+    for s, cls in SPEC_CLASSES.items():
+        if s == "ground":  # optional section: GroundSpec's defaults without it
+            t = doc.get(s, {})
+            if not isinstance(t, dict):
+                raise ConfigError(f"{s}: expected a section [{s}]")
+        else:
+            t = _section(doc, s)
+        out[s] = read_section(cls, s, t)
+    J = np.array(out["vehicle"].inertia_kg_m2)
+    if not np.allclose(J, J.T, rtol=0, atol=1e-12):
+        raise ConfigError("vehicle.inertia_kg_m2: must be symmetric")
+    if np.min(np.linalg.eigvalsh(J)) <= 0:
+        raise ConfigError("vehicle.inertia_kg_m2: must be positive definite")
     return out
-
-
-def _choice(tbl: dict, section: str, key: str, allowed: tuple, default: str) -> str:
-    v = tbl.get(key, default)
-    if v not in allowed:
-        raise ConfigError(f"{section}.{key}: {v!r} is not one of {', '.join(allowed)}")
-    return v
 
 
 def _cross_checks(c: ControllerConfig) -> None:

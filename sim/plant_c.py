@@ -102,7 +102,7 @@ class CPlant(Plant):
         self._snap_np = np.frombuffer(ffi.buffer(self._snap), dtype=np.float64)
         pp = self._pp
         pp.c_pos, pp.c_neg = params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2
-        pp.tau_s, pp.hold_s = params.motor_time_constant_s, params.esc_zero_hold_s
+        pp.tau_s, pp.hold_s = params.time_constant_s, params.esc_zero_hold_s
         pp.w_max = params.max_speed_rad_s
         pp.linear_w_max = params.max_speed_rad_s if params.thrust_model == "linear" else 0.0
         pp.w_min = -params.max_speed_rad_s if params.reversible else 0.0

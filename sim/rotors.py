@@ -11,7 +11,7 @@ ESC input (`RotorBank.command`): the commanded speed is clamped to [-w_max, w_ma
 for one-way rotors, reversible = false) and set to 0 when |w_cmd| < esc_deadband_rad_s.
 
 Motor + ESC dynamics (`RotorBank.advance`), for a conditioned command c held over the interval:
-    tau dw/dt = c - w                     (first-order lag, tau = motor_time_constant_s)
+    tau dw/dt = c - w                     (first-order lag, tau = time_constant_s)
 solved exactly, except that the rotor cannot pass through zero speed: when c and w have
 opposite signs the rotor brakes along the same lag towards c, stops when w reaches 0 (after
 tau ln(1 + |w0|/|c|)), rests at exactly 0 for esc_zero_hold_s whatever the command does
@@ -49,7 +49,7 @@ class RotorBank:
         self._w_max = params.max_speed_rad_s
         self._w_min = -self._w_max if params.reversible else 0.0
         self._deadband = params.esc_deadband_rad_s
-        self._tau = params.motor_time_constant_s
+        self._tau = params.time_constant_s
         self._hold_s = params.esc_zero_hold_s
         self._c_pos = params.thrust_coeff_pos_N_s2
         self._c_neg = params.thrust_coeff_neg_N_s2

@@ -99,40 +99,103 @@ def test_cli_bad_config_exit_code(tmp_path):
     assert not out.exists()  # nothing written, nothing lost
 
 
-def _readme_config_table() -> dict[str, set[str]]:
-    """{section: field names} of the README's "Config fields" table (`a_min/max_b` = two fields)."""
-    import re
-    from pathlib import Path
+# ----------------------------------------------------------------------------- the one schema
+def test_readme_field_table_is_the_schema():
+    """README.md's field table is the schema's (every field of the controller's sections and of
+    [sim], with unit, range and default), row for row."""
+    from sim import sim_config
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    table = text[text.index("## Config fields") :]
-    table = table[: table.index("\n## ")]
-    out = {}
-    for m in re.finditer(r"^\| `([\w.*]+)` \| (.*) \|$", table, re.M):
-        names = set()
-        for f in re.findall(r"(?:^|, |: )`([\w/]+)`", m.group(2)):
-            if "min/max" in f:
-                names |= {f.replace("min/max", "min"), f.replace("min/max", "max")}
-            else:
-                names.add(f)
-        out[m.group(1)] = names
-    return out
+    readme = (ROOT / "README.md").read_text()
+    m = re.search(r"<!-- field table: python -m sim.sim_config -->\n(.*?)<!-- end of field table -->", readme, re.S)
+    assert m, "README.md has no field table markers"
+    assert m.group(1) == sim_config.field_table(), "README's field table differs: paste `python -m sim.sim_config`"
 
 
-def test_readme_config_table_lists_exactly_the_config_fields():
-    """Every field of every codegen section is in the README's table, and nothing else; the
-    [sim] row names SimParams' sections and fields."""
+def test_every_field_is_declared_once_with_a_unit_column_and_a_range():
+    """Each field of the config dataclasses and of the simulation's parameter classes carries a
+    schema declaration; the TOML sections accept exactly the declared fields; numeric ranges are
+    the ones the readers enforce (a value just outside fails naming the field and the range)."""
     import dataclasses
+    import math
 
-    from sim.sim_config import SimParams
+    from codegen import schema
+    from sim import sim_config
 
-    table = _readme_config_table()
-    cfg_sections = {f.name: f.type for f in dataclasses.fields(config.ControllerConfig) if f.name != "source"}
-    spec = {
-        name: {f.name for f in dataclasses.fields(getattr(config, t) if isinstance(t, str) else t)}
-        for name, t in cfg_sections.items()
-    }
-    assert set(table) - {"sim.*"} == set(spec)
-    for section, fields in spec.items():
-        assert table[section] == fields, section
-    assert table["sim.*"] == {f.name for f in dataclasses.fields(SimParams)}
+    classes = [*config.SPEC_CLASSES.items(), *sim_config.SCHEMA_SECTIONS]
+    for section, cls in classes:
+        names = {f.name for f in dataclasses.fields(cls)}
+        declared = {f.name for f, _ in schema.declared(cls)}
+        nested = {"plant", "sensors", "impact", "wind"} if cls is sim_config.SimParams else set()
+        assert names - nested == declared, (section, names - nested - declared)
+    for section, cls in config.SPEC_CLASSES.items():
+        for f, s in schema.declared(cls):
+            if s.kind != "num" or math.isinf(s.hi):
+                continue
+            bad = s.hi * 1.5 + 1.0
+            doc = copy.deepcopy(DOC)
+            doc.setdefault(section, {})[f.name] = bad
+            with pytest.raises(config.ConfigError, match=rf"^{section}\.{f.name}: .*outside allowed range"):
+                config.from_dict(doc)
+
+
+def test_same_concept_same_name_in_the_plant_and_the_vehicle():
+    """The plant's copies of vehicle quantities carry the config's field names (the motor time
+    constant included) and, unless the plant needs a wider range, the config's declaration."""
+    from codegen import schema
+    from sim import sim_config
+
+    cfg = config.load()
+    plant = {f.name: s for f, s in schema.declared(sim_config.PlantParams)}
+    for cls in (config.VehicleSpec, config.RotorSpec):
+        for f, s in schema.declared(cls):
+            assert f.name in plant, f.name
+            assert plant[f.name].unit == s.unit and plant[f.name].kind == s.kind, f.name
+    p = sim_config.plant_params_from_config(cfg)
+    assert p.time_constant_s == cfg.rotor.time_constant_s and p.mass_kg == cfg.vehicle.mass_kg
+
+
+@pytest.mark.parametrize(
+    "key,text,expect",
+    [
+        ("plant.time_constant_s", "0.05", 0.05),
+        ("sim.altitude_m", "3", 3.0),
+        ("seed", "7", 7),
+        ("impact.capture", "false", False),
+        ("impact.offset_m", "none", None),
+        ("plant.thrust_model", "linear", "linear"),
+        ("impact.velocity_m_s", "[1.0, 0, -2]", (1.0, 0, -2)),
+    ],
+)
+def test_set_is_parsed_through_the_schema(key, text, expect):
+    from sim import sim_config
+
+    assert sim_config.parse_override(key, text) == expect
+    cfg = config.load()
+    params = sim_config.load_sim_params(cfg, config.load_document())
+    if key == "impact.velocity_m_s":  # a thrown ball: released THROW_LEAD_S before t_s
+        return
+    new = sim_config.apply_overrides(params, {key: text})
+    sec, _, field = key.partition(".") if key != "seed" else ("sim", "", "seed")
+    obj = new if sec == "sim" else getattr(new, sec)
+    assert getattr(obj, field) == expect
+
+
+@pytest.mark.parametrize(
+    "key,text,match",
+    [
+        ("plant.motor_time_constant_s", "0.05", r"plant\.motor_time_constant_s: unknown field of plant"),
+        ("sim.altitude_m", "0.1", r"sim\.altitude_m: 0\.1 outside allowed range \[0\.5, 1000\.0\]"),
+        ("seed", "-1", r"sim\.seed: -1 outside allowed range"),
+        ("plant.time_constant_s", "0", r"plant\.time_constant_s: 0\.0 outside allowed range \(0\.0, 1\.0\]"),
+        ("plant.thrust_model", "cubic", r"plant\.thrust_model: 'cubic' is not one of quadratic, linear"),
+        ("impact.capture", "maybe", r"impact\.capture: cannot read 'maybe' as true or false"),
+        ("wind.speed", "1", r"wind\.speed: unknown field of wind"),
+        ("rotor.time_constant_s", "1", r"rotor\.time_constant_s: unknown key"),
+    ],
+)
+def test_bad_set_names_the_field(key, text, match):
+    from sim import sim_config
+
+    params = sim_config.load_sim_params(config.load(), config.load_document())
+    with pytest.raises(ValueError, match=match):
+        sim_config.apply_overrides(params, {key: text})

@@ -19,7 +19,7 @@ W_MAX = 1750.0
 
 
 def params(**kw):
-    base = dict(motor_time_constant_s=TAU, esc_zero_hold_s=HOLD, esc_deadband_rad_s=DEADBAND)
+    base = dict(time_constant_s=TAU, esc_zero_hold_s=HOLD, esc_deadband_rad_s=DEADBAND)
     base.update(kw)
     return plant_params_from_config(load(), **base)
 

@@ -109,7 +109,7 @@ def test_parameter_sets_grid_times_draws(tmp_path):
         n = 400
         seed = 3
         "plant.mass_kg" = { uniform = [2.0, 2.6] }
-        "plant.motor_time_constant_s" = { normal = [0.03, 0.01], min = 0.025 }
+        "plant.time_constant_s" = { normal = [0.03, 0.01], min = 0.025 }
         """,
     )
     sp = spec_mod.load(p)
@@ -120,7 +120,7 @@ def test_parameter_sets_grid_times_draws(tmp_path):
     assert by_h[0.5] == by_h[2.0]
     assert [s.values for s in spec_mod.load(p).parameter_sets()] == [s.values for s in sets]
     mass = np.array(by_h[0.5])
-    tau = np.array([s.values["plant.motor_time_constant_s"] for s in sets[:400]])
+    tau = np.array([s.values["plant.time_constant_s"] for s in sets[:400]])
     assert mass.min() >= 2.0 and mass.max() <= 2.6 and abs(mass.mean() - 2.3) < 0.03
     assert tau.min() >= 0.025  # truncated, not clipped: no pile-up at the bound
     assert np.mean(tau < 0.0255) < 0.05
@@ -128,7 +128,7 @@ def test_parameter_sets_grid_times_draws(tmp_path):
     from sim import sim_config
 
     text = sets[0].overrides()["plant.inertia_kg_m2"]
-    assert sim_config._parse("plant.inertia_kg_m2", tuple, text) == (
+    assert sim_config.parse_override("plant.inertia_kg_m2", text) == (
         (0.083, 0.0, 0.0),
         (0.0, 0.083, 0.0),
         (0.0, 0.0, 0.1),

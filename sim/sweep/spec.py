@@ -14,7 +14,7 @@
     n = 200                                  # draws
     seed = 0                                 # optional: the draws' generator (default 0)
     "plant.mass_kg" = { uniform = [2.0, 2.6] }
-    "plant.motor_time_constant_s" = { normal = [0.03, 0.005], min = 0.01 }
+    "plant.time_constant_s" = { normal = [0.03, 0.005], min = 0.01 }
 
 Parameter sets = every grid point x every draw (draw k is the same for every grid point, so
 grid cells are compared on the same draws); runs = parameter sets x seeds x controllers.
