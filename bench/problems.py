@@ -31,9 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.buildcache import content_key
+
 from .peers import CACHE, _lock
 from .qpdata import QPSet, load_qpset, make_meta, save_qpset
-from .variants import Variant, _hash
+from .variants import Variant
 
 QPSETS = CACHE / "qpsets"
 SCENARIOS = (("flip", None), ("impact", {"impact.height_m": "1"}), ("impact2m", {"impact.height_m": "2"}))
@@ -304,7 +306,7 @@ def qpset_path(kind: str, problem: str, N: int, key: str) -> Path:
 
 def ensure_closed_loop(v: Variant, problem: str, quick: bool = False) -> Path:
     dur = 2.0 if quick else None
-    key = _hash(CODE_VERSION, v.manifest_sha, v.config.read_text(), json.dumps(SCENARIOS), dur)
+    key = content_key(CODE_VERSION, v.manifest_sha, v.config.read_text(), json.dumps(SCENARIOS), dur)
     N = v.N(problem)
     path = qpset_path("closed_loop", problem, N, key)
     with _lock(f"cl-{key}-{problem}"):
@@ -330,7 +332,7 @@ def ensure_closed_loop(v: Variant, problem: str, quick: bool = False) -> Path:
 
 
 def ensure_random(v: Variant, problem: str, K: int, seed: int = 0) -> Path:
-    key = _hash(CODE_VERSION, v.manifest_sha, v.config.read_text(), K, seed)
+    key = content_key(CODE_VERSION, v.manifest_sha, v.config.read_text(), K, seed)
     N = v.N(problem)
     path = qpset_path("random", problem, N, key)
     with _lock(f"rnd-{key}-{problem}"):

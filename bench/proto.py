@@ -13,8 +13,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from codegen.buildcache import content_key
+
 from .peers import CACHE, _lock
-from .variants import Variant, _hash
+from .variants import Variant
 
 _UPDATE = "if (changes == 0 || 6L * upd < nnew * nnew * nnew) {"
 _REFACTOR = "if (changes == 0) {  /* bench prototype: no factor updates, refactorise */"
@@ -34,7 +36,7 @@ def proto_source(v: Variant) -> tuple[str, Path]:
         "Benchmark prototype, not for flight. */\n" + src.replace(_UPDATE, _REFACTOR)
     )
     name = "bdq_refactor"
-    out = CACHE / "proto" / f"{name}-{_hash(src)}" / "bdq_qp.c"
+    out = CACHE / "proto" / f"{name}-{content_key(src)}" / "bdq_qp.c"
     with _lock(f"proto-{out.parent.name}"):
         if not out.exists() or out.read_text() != new:
             out.parent.mkdir(parents=True, exist_ok=True)

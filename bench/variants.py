@@ -4,9 +4,9 @@ The default controller is ``generated/`` (configs/paper.toml: attitude N = 10, p
 For another horizon of one MPC, the config is copied with only that ``horizon`` changed (the
 stage length ``dt_s`` is kept: attitude 4 ms, a multiple of lkt.step_s = 2 ms, so N = 20 and 40
 look 80 and 160 ms ahead instead of 40 ms; position 20 ms, tied to the position rate), the C is
-generated from it by the project's own codegen into ``.cache/bench/gen/<key>/`` and compiled, as
-the simulation's extension is (sim/build_ffi.py: same declarations, -O2 -ffp-contract=off), into
-a module of its own name, so several horizons live in one process.
+generated from it and compiled by the simulation's own config-keyed build
+(sim/build_ffi.cached_module: same declarations and flags, codegen.buildcache), into a module
+of its own name, so several horizons live in one process.
 
     v = variant("attitude", 20)        # -> Variant(gen_dir, att_N, pos_N, ...)
     ffi, lib = v.module()
@@ -14,16 +14,14 @@ a module of its own name, so several horizons live in one process.
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import json
-import os
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .peers import CACHE, _lock
+from codegen import buildcache
+
+from .peers import CACHE
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERATED = ROOT / "generated"
@@ -31,22 +29,6 @@ CONFIG = ROOT / "configs" / "paper.toml"
 SECTION = {"attitude": "attitude_mpc", "position": "position_mpc"}
 PREFIX = {"attitude": "att", "position": "pos"}
 _modules: dict = {}
-
-
-def _hash(*parts) -> str:
-    h = hashlib.sha256()
-    for p in parts:
-        h.update(p if isinstance(p, bytes) else str(p).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:12]
-
-
-def _codegen_fingerprint() -> str:
-    """Sources that determine generated code (codegen/*.py, the templates, the plain C)."""
-    from codegen.render import input_files
-
-    files = input_files()
-    return _hash(*[f.read_bytes() for f in files])
 
 
 def set_horizon(toml_text: str, section: str, N: int) -> str:
@@ -95,7 +77,7 @@ def _read_dims(gen_dir: Path) -> tuple[int, int]:
 
 
 def _gen_sha(gen_dir: Path) -> str:
-    return _hash(*[f.read_bytes() for f in sorted(gen_dir.glob("bdq_*.[ch]"))])
+    return buildcache.content_key(sorted(gen_dir.glob("bdq_*.[ch]")), length=12)
 
 
 def variant(problem: str, N: int) -> Variant:
@@ -110,61 +92,34 @@ def variant(problem: str, N: int) -> Variant:
             )
         return Variant("default", GENERATED, CONFIG, a, p, _gen_sha(GENERATED))
     text = set_horizon(CONFIG.read_text(), SECTION[problem], N)
-    key = _hash(text, _codegen_fingerprint())
-    out = CACHE / "gen" / f"{problem}_N{N}-{key}"
-    cfg_path = out / "config.toml"
-    with _lock(f"gen-{key}"):
-        if not (out / "manifest.json").exists():
-            from codegen import config as cmod
-            from codegen import render
+    # the variant's config file (the simulation reads it too) is a product of the one build
+    # cache; its C and cffi module are sim/build_ffi.py's config-keyed ones
+    folder, _ = buildcache.cached_build(
+        CACHE / "variants",
+        f"{problem}_N{N}",
+        buildcache.content_key(text),
+        lambda tmp: (tmp / "config.toml").write_text(text),
+    )
+    cfg_path = folder / "config.toml"
+    gen = _module(cfg_path).generated_dir
+    a, p = _read_dims(gen)
+    return Variant(f"{problem}_N{N}", gen, cfg_path, a, p, _gen_sha(gen))
 
-            out.mkdir(parents=True, exist_ok=True)
-            cfg_path.write_text(text)
-            cfg = cmod.load(cfg_path)
-            tmp = out / "tmp"
-            render.write(render.render(cfg, "double"), tmp)
-            for f in tmp.iterdir():
-                os.replace(f, out / f.name)
-            tmp.rmdir()
-    a, p = _read_dims(out)
-    return Variant(f"{problem}_N{N}", out, cfg_path, a, p, _gen_sha(out))
+
+def _module(config: Path):
+    from codegen import config as cmod
+    from sim import build_ffi
+
+    key = str(config)
+    if key not in _modules:
+        _modules[key] = build_ffi.cached_module(cmod.load(config), "double")
+    return _modules[key]
 
 
 def build_module(v: Variant):
-    key = v.manifest_sha
-    if key in _modules:
-        return _modules[key]
-    import cffi
-
-    from sim import build_ffi
-
-    name = f"_bdqbench_{key}"
-    bdir = CACHE / "ffi" / key
-    so = sorted(bdir.glob(f"{name}*.so"))
-    if not so:
-        with _lock(f"ffi-{key}"):
-            so = sorted(bdir.glob(f"{name}*.so"))
-            if not so:
-                bdir.mkdir(parents=True, exist_ok=True)
-                ffi = cffi.FFI()
-                ffi.cdef(build_ffi.cdef("double", v.gen_dir))  # declarations of this variant's headers
-                ffi.set_source(
-                    name,
-                    build_ffi.SOURCE_PRELUDE,
-                    sources=sorted(str(p) for p in v.gen_dir.glob("bdq_*.c")),
-                    include_dirs=[str(v.gen_dir)],
-                    define_macros=[("BDQ_REAL_IS_FLOAT", "0")],
-                    extra_compile_args=["-O2", "-ffp-contract=off"],
-                    libraries=["m"],
-                )
-                ffi.compile(tmpdir=str(bdir), verbose=False)
-                so = sorted(bdir.glob(f"{name}*.so"))
-    spec = importlib.util.spec_from_file_location(name, so[-1])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    _modules[key] = (mod.ffi, mod.lib)
-    return _modules[key]
+    """(ffi, lib) of the double cffi extension over the variant's C (sim/build_ffi.cached_module)."""
+    mod = _module(v.config)
+    return mod.ffi, mod.lib
 
 
 def describe(v: Variant) -> dict:

@@ -6,10 +6,20 @@ leave a half-written product behind.
 
     key = content_key(sources, flags, compiler_version("cc"))
     out = cached_build(BUILD_DIR / "cffi", "double", key, lambda tmp: build_into(tmp))
+
+Options for the builds that need them: `valid(folder)` re-checks a stamped product (the M7
+harness: the headers its depfiles found must be unchanged), `keep=N` prunes all but the N most
+recently used products of that name, `keep_failed=True` leaves a failed build's folder as
+`failed-<name>-<key>` for inspection, `lock=True` makes concurrent builders of the same product
+wait for the first instead of building it twice (sweep workers). Users: the cffi extensions and
+the config-keyed modules (sim/build_ffi.py), the host PX4 module (firmware_shim/host/build.py),
+the Cortex-M7 harness (firmware_shim/m7/harness.py), the benchmark's variants (bench/variants.py).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
@@ -59,25 +69,81 @@ def compiler_version(cc: str) -> str:
     return r.stdout.splitlines()[0] if r.stdout else cc
 
 
-def cached_build(root: Path, name: str, key: str, build: Callable[[Path], None]) -> tuple[Path, bool]:
-    """The folder of the product `name` with this key, built by build(tmp_dir) if absent.
-    Returns (folder, reused)."""
-    final = Path(root) / f"{name}-{key}"
-    if (final / STAMP).is_file():
+def cached_build(
+    root: Path,
+    name: str,
+    key: str,
+    build: Callable[[Path], None],
+    *,
+    valid: Callable[[Path], bool] | None = None,
+    keep: int | None = None,
+    keep_failed: bool = False,
+    lock: bool = False,
+) -> tuple[Path, bool]:
+    """The folder of the product `name` with this key, built by build(tmp_dir) if absent (or
+    not `valid`). Returns (folder, reused)."""
+    root = Path(root)
+    final = root / f"{name}-{key}"
+
+    def usable() -> bool:
+        return (final / STAMP).is_file() and (valid is None or valid(final))
+
+    if usable():
+        if keep is not None:
+            os.utime(final)  # most recently used: kept by the prune
         return final, True
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=final.parent))
-    try:
-        build(tmp)
-        (tmp / STAMP).write_text(key + "\n")
-        if final.exists():
-            shutil.rmtree(final, ignore_errors=True)
+    root.mkdir(parents=True, exist_ok=True)
+    with _locked(root / f".{name}-{key}.lock") if lock else contextlib.nullcontext():
+        if usable():
+            return final, True
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
+        failed = root / f"failed-{name}-{key}"
         try:
-            os.replace(tmp, final)
-        except OSError:  # a concurrent build published first
-            if not (final / STAMP).is_file():
-                raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+            build(tmp)
+            (tmp / STAMP).write_text(key + "\n")
+            if final.exists():
+                shutil.rmtree(final, ignore_errors=True)
+            try:
+                os.replace(tmp, final)
+            except OSError:  # a concurrent build published first
+                if not usable():
+                    raise
+        except BaseException:
+            if keep_failed and tmp.exists():
+                shutil.rmtree(failed, ignore_errors=True)
+                os.replace(tmp, failed)
+            raise
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        if failed.exists():
+            shutil.rmtree(failed, ignore_errors=True)
+    if keep is not None:
+        prune(root, name, keep)
     return final, False
+
+
+def failed_dir(root: Path, name: str, key: str) -> Path:
+    """Where `keep_failed` leaves a failed build of (name, key)."""
+    return Path(root) / f"failed-{name}-{key}"
+
+
+def prune(root: Path, name: str, keep: int) -> None:
+    """Keep the `keep` most recently used products `name-*` under root."""
+    dirs = sorted(
+        (d for d in Path(root).glob(f"{name}-*") if d.is_dir() and (d / STAMP).is_file()),
+        key=lambda d: d.stat().st_mtime,
+        reverse=True,
+    )
+    for d in dirs[keep:]:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)

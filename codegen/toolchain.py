@@ -34,5 +34,10 @@ C99_STRICT = (
 C_CONVERSION = ("-Wconversion", "-Wno-sign-conversion")
 #: same arithmetic on every target: no fused multiply-add contraction (host == M7 bit for bit)
 NO_FP_CONTRACT = ("-ffp-contract=off",)
+#: how every build of the generated C optimises (the cffi extensions, the host module, the M7
+#: harness, the benchmark's variants): -O2 and no contraction, so that host and M7 agree bit for bit
+OPT = ("-O2", *NO_FP_CONTRACT)
 #: Pixhawk 6X (FMUv6X, STM32H753): PX4's cortex-m7 toolchain file
 M7_ARCH = ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard")
+#: the emulated Cortex-M7's C (firmware_shim/m7/harness.py; its host twin is OPT + C99)
+M7_CFLAGS = (*M7_ARCH, *OPT, "-std=c99")

@@ -132,7 +132,7 @@ def builder(precision: str, generated: Path = GENERATED, module_name: str | None
         sources=sources,
         include_dirs=[str(generated)],
         define_macros=[("BDQ_REAL_IS_FLOAT", str(is_float))],
-        extra_compile_args=["-O2", "-ffp-contract=off"],
+        extra_compile_args=list(toolchain.OPT),
         libraries=["m"],
     )
     return ffi
@@ -152,7 +152,7 @@ def plant_builder() -> cffi.FFI:
         '#include "plant_core.h"\n',
         sources=[str(PLANT_SOURCE)],
         include_dirs=[str(PLANT_SOURCE.parent)],
-        extra_compile_args=["-O2", "-ffp-contract=off"],
+        extra_compile_args=list(toolchain.OPT),
         libraries=["m"],
     )
     return ffi
@@ -194,53 +194,36 @@ def cache_dir() -> Path:
     return Path(os.environ.get("BDQ_CACHE_DIR") or Path.home() / ".cache" / "bdq") / "ffi"
 
 
-def _codegen_digest() -> str:
-    """codegen's sources (Python, templates, plain C) are part of the cache key: a change rebuilds."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for p in sorted((ROOT / "codegen").rglob("*")):
-        if p.is_file() and p.suffix in (".py", ".j2", ".c", ".h"):
-            h.update(str(p.relative_to(ROOT)).encode())
-            h.update(p.read_bytes())
-    h.update(Path(__file__).read_bytes())
-    return h.hexdigest()
-
-
 def cached_module(cfg, precision: str = "double"):
-    """The extension module over the C generated from `cfg` (built once per config + codegen);
-    its `generated_dir` is that C."""
-    import fcntl
-    import hashlib
+    """The extension module over the C generated from `cfg` (built once per config + codegen:
+    codegen.buildcache under cache_dir(), the generated C and each precision's module are two
+    products); its `generated_dir` is that C."""
     import importlib.util
 
     from codegen import render
 
-    key = hashlib.sha256((cfg.hash() + _codegen_digest()).encode()).hexdigest()[:16]
+    key = buildcache.content_key(cfg.hash(), render.input_files(), Path(__file__))
+    gen, _ = buildcache.cached_build(
+        cache_dir(), "generated", key, lambda tmp: render.write(render.render(cfg), tmp), lock=True
+    )
     name = f"_bdq_ffi_{key}" + ("_f" if precision == "float" else "")
-    root = cache_dir() / key
-    root.mkdir(parents=True, exist_ok=True)
-    with open(root / ".lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # parallel sweep workers build it once
-        built = sorted(root.glob(f"{name}.*.so")) + sorted(root.glob(f"{name}.so"))
-        if not built:
-            gen = root / "generated"
-            if not (gen / "manifest.json").exists():
-                render.write(render.render(cfg), gen)
-            ffi = builder(precision, gen, module_name=name)
-            ffi.compile(tmpdir=str(root / precision), verbose=False, target=None)
-            built = sorted((root / precision).glob(f"{name}*.so"))
-            if not built:
-                raise RuntimeError(f"cffi build produced no module for {cfg.source or 'the config'}")
-            dest = root / built[-1].name
-            tmp = dest.with_name(dest.name + ".tmp")
-            tmp.write_bytes(built[-1].read_bytes())
-            os.replace(tmp, dest)
-            built = [dest]
+    mkey = buildcache.content_key(
+        key, precision, cffi.__version__, sys.version, buildcache.compiler_version(os.environ.get("CC", "cc"))
+    )
+    folder, _ = buildcache.cached_build(
+        cache_dir(),
+        f"module-{precision}",
+        mkey,
+        lambda tmp: builder(precision, gen, module_name=name).compile(tmpdir=str(tmp), verbose=False, target=None),
+        lock=True,  # parallel sweep workers build it once
+    )
+    built = sorted(folder.glob(f"{name}*.so"))
+    if not built:
+        raise RuntimeError(f"cffi build produced no module for {cfg.source or 'the config'}")
     spec = importlib.util.spec_from_file_location(name, built[-1])
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    mod.generated_dir = root / "generated"  # the C it was built from (e.g. for the PX4 host module)
+    mod.generated_dir = gen  # the C it was built from (e.g. for the PX4 host module)
     return mod
 
 

@@ -24,20 +24,18 @@ module's own messages come from firmware_shim/msg/*.msg.
 from __future__ import annotations
 
 import concurrent.futures
-import hashlib
 import os
-import shutil
 import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from codegen import buildcache, toolchain
 from firmware_shim.host import uorb_gen
 
 HOST_DIR = Path(__file__).resolve().parent
 SHIM_DIR = HOST_DIR.parent
-REPO_ROOT = SHIM_DIR.parent
-GENERATED_DIR = REPO_ROOT / "generated"
+REPO_ROOT = toolchain.ROOT
+GENERATED_DIR = toolchain.GENERATED_DIR
 MODULE_DIR = SHIM_DIR / "src" / "modules" / "bdq_control"
 MSG_DIR = SHIM_DIR / "msg"
 BUILD_ROOT = REPO_ROOT / "build" / "host"
@@ -57,20 +55,8 @@ CXX_STRICT = [
     "-fno-exceptions",
     "-fno-rtti",
 ]
-CXXFLAGS = CXX_STRICT + ["-O2", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden"]
-CFLAGS = [
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Werror",
-    "-Wdouble-promotion",
-    "-Wshadow",
-    "-Wfloat-equal",
-    "-O2",
-    "-ffp-contract=off",
-    "-fPIC",
-]
+CXXFLAGS = CXX_STRICT + [*toolchain.OPT, "-fPIC", "-fvisibility=hidden"]
+CFLAGS = [*toolchain.C99_STRICT, *toolchain.OPT, "-fPIC"]  # the generated C as everywhere else
 LDFLAGS = ["-shared", "-Wl,--no-undefined"]
 PRECISIONS = {"float": 1, "double": 0}
 
@@ -348,12 +334,10 @@ def _tool_version(tool: str) -> str:
 
 
 def _key(precision: str, generated: Path) -> str:
-    h = hashlib.sha256()
-    h.update(repr((precision, CXXFLAGS, CFLAGS, LDFLAGS, _tool_version(CXX), _tool_version(CC))).encode())
-    for p in _inputs(generated):
-        h.update(str(p).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    inputs = _inputs(generated)
+    return buildcache.content_key(
+        precision, CXXFLAGS, CFLAGS, LDFLAGS, _tool_version(CXX), _tool_version(CC), [str(p) for p in inputs], inputs
+    )
 
 
 def _run(cmd: list[str]) -> None:
@@ -378,16 +362,6 @@ def _write_generated(gen: Path, generated: Path = GENERATED_DIR) -> None:
     (gen / "cdef.h").write_text(_cdef(msgs) + SITL_CDEF)
 
 
-def _prune(root: Path, precision: str, keep: Path) -> None:
-    olds = sorted(
-        (p for p in root.glob(f"{precision}-*") if p.is_dir() and p != keep),
-        key=lambda p: p.stat().st_mtime,
-        reverse=True,
-    )
-    for p in olds[CACHE_KEEP - 1 :]:
-        shutil.rmtree(p, ignore_errors=True)
-
-
 def build_host_module(
     precision: str = "float", *, generated_dir: Path | None = None, build_root: Path | None = None
 ) -> Path:
@@ -402,14 +376,8 @@ def build_host_module(
         if not (generated / need).is_file():
             raise HostBuildError(f"no {need} in {generated}: run `make codegen`")
     root = (build_root or BUILD_ROOT).resolve()
-    out_dir = root / f"{precision}-{_key(precision, generated)}"
-    lib = out_dir / LIB_NAME
-    if lib.is_file() and (out_dir / "gen" / "cdef.h").is_file():
-        return lib
 
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{precision}-", dir=root))
-    try:
+    def build(tmp: Path) -> None:
         gen = tmp / "gen"
         _write_generated(gen, generated)
         is_float = PRECISIONS[precision]
@@ -446,14 +414,16 @@ def build_host_module(
             for f in [ex.submit(_run, cmd) for _, cmd in jobs]:
                 f.result()
         _run([CXX, *LDFLAGS, "-o", str(tmp / LIB_NAME), *(str(o) for o, _ in jobs), "-lm", "-lpthread"])
-        if out_dir.exists():
-            shutil.rmtree(out_dir, ignore_errors=True)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    _prune(root, precision, out_dir)
-    return lib
+
+    folder, _ = buildcache.cached_build(
+        root,
+        precision,
+        _key(precision, generated),
+        build,
+        valid=lambda f: (f / LIB_NAME).is_file() and (f / "gen" / "cdef.h").is_file(),
+        keep=CACHE_KEEP,
+    )
+    return folder / LIB_NAME
 
 
 if __name__ == "__main__":  # python -m firmware_shim.host.build [float|double]

@@ -32,13 +32,12 @@ import re
 import shutil
 import struct
 import subprocess
-import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from codegen import toolchain
+from codegen import buildcache, toolchain
 
 SHIM_DIR = Path(__file__).resolve().parent
 REPO_ROOT = toolchain.ROOT
@@ -50,13 +49,8 @@ TIMER_NS_PER_TICK = 40  # mps2-an500 SYSCLK 25 MHz
 
 ARCH_FLAGS = toolchain.M7_ARCH
 WARN_FLAGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wdouble-promotion")
-TARGET_CFLAGS = (
-    ARCH_FLAGS
-    + ("-O2", "-ffp-contract=off", "-std=c99")
-    + WARN_FLAGS
-    + ("-ffunction-sections", "-fdata-sections", "-g")
-)
-HOST_CFLAGS = ("-O2", "-ffp-contract=off", "-std=c99") + WARN_FLAGS
+TARGET_CFLAGS = toolchain.M7_CFLAGS + WARN_FLAGS + ("-ffunction-sections", "-fdata-sections", "-g")
+HOST_CFLAGS = (*toolchain.OPT, "-std=c99") + WARN_FLAGS
 LINK_FLAGS = ARCH_FLAGS + ("-nostartfiles", "--specs=nosys.specs", "-Wl,--gc-sections")
 
 INSTALL_HINT = "apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
@@ -288,10 +282,9 @@ def _parse_depfile(text: str) -> list[str]:
     return deps
 
 
-def _cache_valid(build: Path) -> bool:
+def _deps_unchanged(build: Path) -> bool:
+    """The headers the depfiles of this build found are still what they were."""
     man = build / "manifest.json"
-    if not (man.is_file() and (build / "prog.elf").is_file()):
-        return False
     try:
         deps = json.loads(man.read_text())["deps"]
         return all(Path(p).is_file() and _sha(Path(p).read_bytes()) == h for p, h in deps.items())
@@ -310,16 +303,15 @@ def _build(
     out_name: str,
 ) -> tuple[Path, bool]:
     """Compile each source to an object (with a depfile), link with ``link(objs, out)``;
-    cache the result under build_root/<kind>-<key>/."""
+    cache the result under build_root/<kind>-<key>/ (codegen.buildcache: reused while its
+    discovered headers are unchanged, the CACHE_KEEP most recent kept, a failed build kept as
+    failed-<kind>-<key>/)."""
     incs = [f"-I{Path(d).resolve()}" for d in include_dirs]
-    key = _sha(json.dumps([kind, key_extra, cflags, incs, [(n, _sha(c)) for n, c in sources]]).encode())[:20]
-    final = build_root / f"{kind}-{key}"
-    if _cache_valid(final):
-        os.utime(final)  # most recently used: kept by _prune
-        return final / out_name, True
-    build_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{kind}-", dir=build_root))
-    try:
+    key = buildcache.content_key(kind, key_extra, cflags, incs, [(n, _sha(c)) for n, c in sources], length=20)
+    tmps: list[Path] = []
+
+    def build(tmp: Path) -> None:
+        tmps.append(tmp)
         src_dir = tmp / "src"
         src_dir.mkdir()
         jobs = []
@@ -351,35 +343,21 @@ def _build(
                 if p.is_file() and src_dir not in p.parents:
                     deps[str(p.resolve())] = _sha(p.read_bytes())
         (tmp / "manifest.json").write_text(json.dumps({"deps": deps, "cflags": cflags}, indent=1))
-        if final.exists():
-            shutil.rmtree(final, ignore_errors=True)
-        try:
-            os.replace(tmp, final)
-        except OSError:  # a concurrent build got there first
-            if not _cache_valid(final):
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)
+
+    try:
+        folder, reused = buildcache.cached_build(
+            build_root,
+            kind,
+            key,
+            build,
+            valid=lambda f: (f / out_name).is_file() and _deps_unchanged(f),
+            keep=CACHE_KEEP,
+            keep_failed=True,
+        )
     except M7HarnessError as e:
-        kept = build_root / f"failed-{kind}-{key}"  # kept for inspection, replaced next time
-        shutil.rmtree(kept, ignore_errors=True)
-        os.replace(tmp, kept)
-        raise M7HarnessError(f"{e}\n(build files kept in {kept}; paths above were under {tmp})") from e
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if (build_root / f"failed-{kind}-{key}").exists():
-        shutil.rmtree(build_root / f"failed-{kind}-{key}", ignore_errors=True)
-    _prune(build_root, kind)
-    return final / out_name, False
-
-
-def _prune(build_root: Path, kind: str, keep: int = CACHE_KEEP) -> None:
-    """Keep the `keep` most recently used builds of this kind."""
-    dirs = sorted(
-        (d for d in build_root.glob(f"{kind}-*") if d.is_dir()), key=lambda d: d.stat().st_mtime, reverse=True
-    )
-    for d in dirs[keep:]:
-        shutil.rmtree(d, ignore_errors=True)
+        kept = buildcache.failed_dir(build_root, kind, key)
+        raise M7HarnessError(f"{e}\n(build files kept in {kept}; paths above were under {tmps[-1]})") from e
+    return folder / out_name, reused
 
 
 class _Linker:
