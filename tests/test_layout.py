@@ -46,3 +46,37 @@ def test_the_fixture_imports_checker_sees_imports(tmp_path):
     p = tmp_path / "m.py"
     p.write_text("import a.b\nfrom c.d import e\nfrom . import f\n")
     assert _imports(p) == {"a", "c"}
+
+
+def test_the_readme_says_where_each_concept_lives_and_those_files_exist():
+    """Every file or folder the README's "Where each concept lives" table names exists (a bare
+    file name is in the folder of the path before it in its row, `lee.py` after
+    `sim/controllers/proposed.py`), and every Python module of codegen/ and sim/ is named there."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    table = text[text.index("Where each concept lives:") :]
+    table = table[: table.index("\n\n", table.index("|---|"))]
+    named: set[Path] = set()
+    for row in table.splitlines()[3:]:
+        home = row.rsplit("|", 2)[1]
+        folder = None
+        for tok in re.findall(r"`([^`]+)`", home):
+            if not re.search(r"/|\.(py|c|h|j2|yaml)$|\.c,h$", tok):
+                continue
+            if "/" in tok:
+                pattern = tok
+                folder = (ROOT / tok).parent if not tok.endswith("/") else ROOT / tok
+            else:
+                assert folder is not None, (row, tok)
+                pattern = str((folder / tok).relative_to(ROOT))
+            for pat in [pattern[:-2], pattern[:-4] + ".h"] if pattern.endswith(".c,h") else [pattern]:
+                hits = list(ROOT.glob(pat)) if "*" in pat else [ROOT / pat]
+                assert hits and all(h.exists() for h in hits), (row, pat)
+                named |= {h.resolve() for h in hits}
+    modules = [p for pkg in ("codegen", "sim") for p in (ROOT / pkg).rglob("*.py") if p.name != "__init__.py"]
+    unnamed = []
+    for m in modules:
+        if not any(m.resolve() == n or n in m.resolve().parents for n in named):
+            unnamed.append(str(m.relative_to(ROOT)))
+    assert not unnamed, f"not in the README's concept table: {unnamed}"
