@@ -15,18 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.buildcache import content_key
+
 from .peers import (
     CACHE,
     CC,
     CFLAGS,
     CSRC,
-    _cached,
+    _built,
     _common_deps,
-    _finish,
     _flags_tag,
-    _hash,
     _link_so,
-    _lock,
     _run,
 )
 from .problems import PFX, load_extra
@@ -50,29 +49,23 @@ def build_bdq(
     hdrs = sorted(v.gen_dir.glob("*.h"))
     macro = "-DBQ_ATT=1" if problem == "attitude" else "-DBQ_POS=1"
     real = f"-DBDQ_REAL_IS_FLOAT={int(precision == 'float')}"
-    key = _hash(CSRC_BDQ, qp_c, *hdrs, *_common_deps(flags), macro, real, "v2")
-    bdir = CACHE / "build" / f"{tag}{_flags_tag(flags)}-{problem}-N{v.N(problem)}-{key}"
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-{tag}-{key}"):
-        if c := _cached(bdir):
-            return c
+    key = content_key(CSRC_BDQ, qp_c, *hdrs, *_common_deps(flags), macro, real, "v2")
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        bdir.mkdir(parents=True, exist_ok=True)
         _link_so(CC, flags, [CSRC_BDQ, qp_c], bdir / "solver.so", [macro, real, "-I", v.gen_dir, "-I", CSRC])
-        return _finish(
-            bdir,
-            {
-                "solver": tag,
-                "version": f"bdq_qp_{PFX[problem]}_solve ({v.name}, "
-                f"{'prototype ' + qp_c.name if qp_source else 'generated'}, {precision})",
-                "build_s": time.perf_counter() - t0,
-                "n": None,
-                "cached": False,
-                "flags": flags,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": tag,
+            "version": f"bdq_qp_{PFX[problem]}_solve ({v.name}, "
+            f"{'prototype ' + qp_c.name if qp_source else 'generated'}, {precision})",
+            "build_s": time.perf_counter() - t0,
+            "n": None,
+            "cached": False,
+            "flags": flags,
+            "dir": str(bdir),
+        }
+
+    return _built(f"{tag}{_flags_tag(flags)}-{problem}-N{v.N(problem)}", key, build)
 
 
 # ------------------------------------------------------------------------------- condensing
@@ -81,14 +74,9 @@ def build_condense(v: Variant, problem: str) -> dict:
     cs = _gen_sources(v, ["bdq_condense.c", "bdq_models.c"])
     hdrs = sorted(v.gen_dir.glob("*.h"))
     macro = "-DBQ_ATT=1" if problem == "attitude" else "-DBQ_POS=1"
-    key = _hash(src, *cs, *hdrs, *_common_deps(), CSRC / "bench_ref.c", macro, "v2")
-    bdir = CACHE / "build" / f"bdq_condense-{problem}-N{v.N(problem)}-{key}"
-    if c := _cached(bdir, "harness"):
-        return c
-    with _lock(f"build-cond-{key}"):
-        if c := _cached(bdir, "harness"):
-            return c
-        bdir.mkdir(parents=True, exist_ok=True)
+    key = content_key(src, *cs, *hdrs, *_common_deps(), CSRC / "bench_ref.c", macro, "v2")
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
         _run(
             [
@@ -108,17 +96,16 @@ def build_condense(v: Variant, problem: str) -> dict:
                 bdir / "harness",
             ]
         )
-        return _finish(
-            bdir,
-            {
-                "solver": "bdq_condense",
-                "version": f"bdq_{PFX[problem]}_condense ({v.name})",
-                "build_s": time.perf_counter() - t0,
-                "cached": False,
-                "flags": CFLAGS,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": "bdq_condense",
+            "version": f"bdq_{PFX[problem]}_condense ({v.name})",
+            "build_s": time.perf_counter() - t0,
+            "cached": False,
+            "flags": CFLAGS,
+            "dir": str(bdir),
+        }
+
+    return _built(f"bdq_condense-{problem}-N{v.N(problem)}", key, build)
 
 
 def run_condense(v: Variant, problem: str, qpset_path: Path, qps: QPSet, passes: int = 3, runs: int = 3) -> dict:

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
 import json
 import os
 import shutil
@@ -47,6 +46,9 @@ from importlib import metadata
 from pathlib import Path
 
 import numpy as np
+
+from codegen import buildcache
+from codegen.buildcache import content_key
 
 from .qpdata import QPSet, as_qpset, export_bin
 from .reference import load_or_compute_reference, solution_errors
@@ -152,17 +154,6 @@ def _pip(args, timeout=600):
     if os.environ.get("BDQ_NO_DOWNLOAD") == "1":  # set by tests/conftest.py: tests never download
         raise PeerUnavailable(f"not fetched (BDQ_NO_DOWNLOAD=1; `make bench-deps` fetches it): pip {' '.join(args)}")
     return _run([sys.executable, "-m", "pip", "--disable-pip-version-check", "-q", *args], timeout=timeout)
-
-
-def _hash(*parts) -> str:
-    h = hashlib.sha256()
-    for p in parts:
-        if isinstance(p, Path):
-            h.update(p.read_bytes())
-        else:
-            h.update(str(p).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:12]
 
 
 def _dist_version(name: str) -> str | None:
@@ -285,22 +276,22 @@ def acados_env() -> dict:
 
 
 # ------------------------------------------------------------------------------------ builds
-def _build_dir(name: str, key: str) -> Path:
-    return CACHE / "build" / f"{name}-{key}"
+def _built(name: str, key: str, build) -> dict:
+    """A peer's harness: build(folder) compiles into the folder and returns its description;
+    the product is .cache/peers/build/<name>-<key>/ (codegen.buildcache: atomic, concurrent
+    builders wait for the first)."""
+    root = CACHE / "build"
+    final = root / f"{name}-{key}"
 
+    def fn(tmp: Path) -> None:
+        info = build(tmp)
+        info["dir"] = str(final)  # where it lives once published (it was built in tmp)
+        (tmp / "build.json").write_text(json.dumps(info, indent=1))
 
-def _finish(bdir: Path, info: dict) -> dict:
-    (bdir / "build.json").write_text(json.dumps(info, indent=1))
+    folder, reused = buildcache.cached_build(root, name, key, fn, lock=True)
+    info = json.loads((folder / "build.json").read_text())
+    info["cached"] = reused
     return info
-
-
-def _cached(bdir: Path, product: str = "solver.so"):
-    bj = bdir / "build.json"
-    if bj.exists() and (bdir / product).exists():
-        info = json.loads(bj.read_text())
-        info["cached"] = True
-        return info
-    return None
 
 
 def _common_deps(flags=None):
@@ -310,21 +301,33 @@ def _common_deps(flags=None):
 def _flags_tag(flags) -> str:
     """'' for the default flags, else a short tag for names ("-O3", "daqp-flags", ...)."""
     flags = list(flags or CFLAGS)
-    return "" if flags == CFLAGS else "-" + _hash(" ".join(flags))[:6]
+    return "" if flags == CFLAGS else "-" + content_key(" ".join(flags))[:6]
 
 
 def driver() -> Path:
     """The multi-solver driver (csrc/bench_multi.c + the reference loop bench_ref.c, -O2)."""
-    key = _hash(CSRC / "bench_multi.c", CSRC / "bench_common.h", CSRC / "bench_ref.c", " ".join(CFLAGS), CC)
-    exe = CACHE / "build" / f"multi-{key}" / "bench_multi"
-    if not exe.exists():
-        with _lock(f"multi-{key}"):
-            if not exe.exists():
-                exe.parent.mkdir(parents=True, exist_ok=True)
-                tmp = exe.with_name("bench_multi.tmp")
-                _run([CC, *CFLAGS, "-I", CSRC, CSRC / "bench_multi.c", CSRC / "bench_ref.c", "-ldl", "-lm", "-o", tmp])
-                os.replace(tmp, exe)
-    return exe
+    key = content_key(CSRC / "bench_multi.c", CSRC / "bench_common.h", CSRC / "bench_ref.c", " ".join(CFLAGS), CC)
+    folder, _ = buildcache.cached_build(
+        CACHE / "build",
+        "multi",
+        key,
+        lambda tmp: _run(
+            [
+                CC,
+                *CFLAGS,
+                "-I",
+                CSRC,
+                CSRC / "bench_multi.c",
+                CSRC / "bench_ref.c",
+                "-ldl",
+                "-lm",
+                "-o",
+                tmp / "bench_multi",
+            ]
+        ),
+        lock=True,
+    )
+    return folder / "bench_multi"
 
 
 def _link_so(cc, flags, srcs, out: Path, libs=()):
@@ -337,15 +340,10 @@ def build_daqp(n: int, flags=None) -> dict:
     flags = list(flags or CFLAGS)
     src = daqp_sources()
     cfiles = sorted((src / "csrc" / "src").glob("*.c"))
-    key = _hash(CSRC / "h_daqp.c", *_common_deps(flags), *cfiles)
-    bdir = _build_dir("daqp" + _flags_tag(flags), key)
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-daqp-{key}"):
-        if c := _cached(bdir):
-            return c
+    key = content_key(CSRC / "h_daqp.c", *_common_deps(flags), *cfiles)
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        bdir.mkdir(parents=True, exist_ok=True)
         inc = src / "csrc" / "include"
         objs = []
         for f in cfiles:
@@ -353,37 +351,29 @@ def build_daqp(n: int, flags=None) -> dict:
             _run([CC, *flags, *SO_FLAGS, "-c", f, "-I", inc, "-o", o])
             objs.append(o)
         _link_so(CC, flags, [CSRC / "h_daqp.c", *objs], bdir / "solver.so", ["-I", inc, "-I", CSRC])
-        return _finish(
-            bdir,
-            {
-                "solver": "daqp",
-                "version": f"daqp {_daqp_version()} (C, sdist), update mask "
-                "Rinv|v|d|sense|unconstrained (daqp_quadprog's unconstrained fast path)",
-                "build_s": time.perf_counter() - t0,
-                "n": None,
-                "cached": False,
-                "flags": flags,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": "daqp",
+            "version": f"daqp {_daqp_version()} (C, sdist), update mask "
+            "Rinv|v|d|sense|unconstrained (daqp_quadprog's unconstrained fast path)",
+            "build_s": time.perf_counter() - t0,
+            "n": None,
+            "cached": False,
+            "flags": flags,
+            "dir": str(bdir),
+        }
+
+    return _built("daqp" + _flags_tag(flags), key, build)
 
 
 def build_osqp(n: int, eps: float, name: str) -> dict:
     import osqp
     import scipy.sparse as sp
 
-    key = _hash(CSRC / "h_osqp.c", *_common_deps(), osqp.__version__, n, eps, "v1")
+    key = content_key(CSRC / "h_osqp.c", *_common_deps(), osqp.__version__, n, eps, "v1")
     flags = CFLAGS
-    bdir = _build_dir(f"{name}-n{n}", key)
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-{name}-{key}"):
-        if c := _cached(bdir):
-            return c
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        if bdir.exists():
-            shutil.rmtree(bdir)
-        bdir.mkdir(parents=True)
         # dense upper-triangular pattern, every entry structurally present and nonzero
         H0 = np.ones((n, n)) + n * np.eye(n)
         cols = [np.arange(j + 1) for j in range(n)]
@@ -412,38 +402,32 @@ def build_osqp(n: int, eps: float, name: str) -> dict:
             _run([CC, *flags, *SO_FLAGS, "-c", f, *inc, "-o", o])
             objs.append(o)
         _link_so(CC, flags, [CSRC / "h_osqp.c", *objs], bdir / "solver.so", [*inc, "-I", CSRC])
-        return _finish(
-            bdir,
-            {
-                "solver": name,
-                "version": f"osqp {osqp.__version__} (C codegen, embedded mode 2)",
-                "build_s": time.perf_counter() - t0,
-                "codegen_s": t_gen,
-                "n": n,
-                "cached": False,
-                "flags": CFLAGS,
-                "dir": str(bdir),
-                "settings": {
-                    "eps_abs": eps,
-                    "eps_rel": eps,
-                    "other": "osqp defaults (polishing unavailable in embedded code)",
-                },
+        return {
+            "solver": name,
+            "version": f"osqp {osqp.__version__} (C codegen, embedded mode 2)",
+            "build_s": time.perf_counter() - t0,
+            "codegen_s": t_gen,
+            "n": n,
+            "cached": False,
+            "flags": CFLAGS,
+            "dir": str(bdir),
+            "settings": {
+                "eps_abs": eps,
+                "eps_rel": eps,
+                "other": "osqp defaults (polishing unavailable in embedded code)",
             },
-        )
+        }
+
+    return _built(f"{name}-n{n}", key, build)
 
 
 def build_qrqp(n: int) -> dict:
     import casadi as ca
 
-    key = _hash(CSRC / "h_qrqp.c", *_common_deps(), ca.__version__, n, "v1")
-    bdir = _build_dir(f"casadi_qrqp-n{n}", key)
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-qrqp-{key}"):
-        if c := _cached(bdir):
-            return c
+    key = content_key(CSRC / "h_qrqp.c", *_common_deps(), ca.__version__, n, "v1")
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        bdir.mkdir(parents=True, exist_ok=True)
         S = ca.conic(
             "bq_qrqp",
             "qrqp",
@@ -465,32 +449,26 @@ def build_qrqp(n: int) -> dict:
         (bdir / "bq_qrqp.c").write_text(c_src)
         t_gen = time.perf_counter() - t0
         _link_so(CC, CFLAGS, [CSRC / "h_qrqp.c", bdir / "bq_qrqp.c"], bdir / "solver.so", ["-I", bdir, "-I", CSRC])
-        return _finish(
-            bdir,
-            {
-                "solver": "casadi_qrqp",
-                "version": f"casadi {ca.__version__} qrqp (C codegen)",
-                "build_s": time.perf_counter() - t0,
-                "codegen_s": t_gen,
-                "n": n,
-                "cached": False,
-                "flags": CFLAGS,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": "casadi_qrqp",
+            "version": f"casadi {ca.__version__} qrqp (C codegen)",
+            "build_s": time.perf_counter() - t0,
+            "codegen_s": t_gen,
+            "n": n,
+            "cached": False,
+            "flags": CFLAGS,
+            "dir": str(bdir),
+        }
+
+    return _built(f"casadi_qrqp-n{n}", key, build)
 
 
 def build_qpoases(n: int) -> dict:
     pre = qpoases_prefix()
-    key = _hash(CSRC / "h_qpoases.cpp", *_common_deps(), QPOASES_PKG)
-    bdir = _build_dir("qpoases", key)
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-qpoases-{key}"):
-        if c := _cached(bdir):
-            return c
+    key = content_key(CSRC / "h_qpoases.cpp", *_common_deps(), QPOASES_PKG)
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        bdir.mkdir(parents=True, exist_ok=True)
         lib = pre / "lib"
         _link_so(
             CXX,
@@ -499,20 +477,19 @@ def build_qpoases(n: int) -> dict:
             bdir / "solver.so",
             ["-I", pre / "include", "-I", CSRC, "-L", lib, "-lqpOASES", f"-Wl,-rpath,{lib}"],
         )
-        return _finish(
-            bdir,
-            {
-                "solver": "qpoases",
-                "version": f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]} "
-                "prebuilt libqpOASES.so), QProblemB, Options::setToMPC(), init() with the "
-                "shifted x, y and working set",
-                "build_s": time.perf_counter() - t0,
-                "n": None,
-                "cached": False,
-                "flags": CFLAGS,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": "qpoases",
+            "version": f"qpOASES {QPOASES_PKG[1]} ({QPOASES_PKG[0]} "
+            "prebuilt libqpOASES.so), QProblemB, Options::setToMPC(), init() with the "
+            "shifted x, y and working set",
+            "build_s": time.perf_counter() - t0,
+            "n": None,
+            "cached": False,
+            "flags": CFLAGS,
+            "dir": str(bdir),
+        }
+
+    return _built("qpoases", key, build)
 
 
 def build_hpipm(n: int) -> dict:
@@ -523,15 +500,10 @@ def build_hpipm(n: int) -> dict:
         f"-DHPIPM_ITER_MAX={HPIPM['iter_max']}",
         f"-DHPIPM_WARM={HPIPM['warm_start']}",
     ]
-    key = _hash(CSRC / "h_hpipm.c", *_common_deps(), ACADOS_PKG, *defs)
-    bdir = _build_dir("acados_hpipm", key)
-    if c := _cached(bdir):
-        return c
-    with _lock(f"build-hpipm-{key}"):
-        if c := _cached(bdir):
-            return c
+    key = content_key(CSRC / "h_hpipm.c", *_common_deps(), ACADOS_PKG, *defs)
+
+    def build(bdir: Path) -> dict:
         t0 = time.perf_counter()
-        bdir.mkdir(parents=True, exist_ok=True)
         lib = inst / "lib"
         _link_so(
             CC,
@@ -552,19 +524,18 @@ def build_hpipm(n: int) -> dict:
                 f"-Wl,-rpath,{lib}",
             ],
         )
-        return _finish(
-            bdir,
-            {
-                "solver": "acados_hpipm",
-                "version": f"HPIPM dense_qp IPM from {ACADOS_PKG[0]} {ACADOS_PKG[1]} "
-                f"(prebuilt libhpipm/libblasfeo), {HPIPM}",
-                "build_s": time.perf_counter() - t0,
-                "n": None,
-                "cached": False,
-                "flags": CFLAGS + defs,
-                "dir": str(bdir),
-            },
-        )
+        return {
+            "solver": "acados_hpipm",
+            "version": f"HPIPM dense_qp IPM from {ACADOS_PKG[0]} {ACADOS_PKG[1]} "
+            f"(prebuilt libhpipm/libblasfeo), {HPIPM}",
+            "build_s": time.perf_counter() - t0,
+            "n": None,
+            "cached": False,
+            "flags": CFLAGS + defs,
+            "dir": str(bdir),
+        }
+
+    return _built("acados_hpipm", key, build)
 
 
 def build_peer(solver: str, n: int, flags=None) -> dict:

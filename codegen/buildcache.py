@@ -13,7 +13,8 @@ recently used products of that name, `keep_failed=True` leaves a failed build's 
 `failed-<name>-<key>` for inspection, `lock=True` makes concurrent builders of the same product
 wait for the first instead of building it twice (sweep workers). Users: the cffi extensions and
 the config-keyed modules (sim/build_ffi.py), the host PX4 module (firmware_shim/host/build.py),
-the Cortex-M7 harness (firmware_shim/m7/harness.py), the benchmark's variants (bench/variants.py).
+the Cortex-M7 harness (firmware_shim/m7/harness.py), the benchmark's variants (bench/variants.py),
+its peer solvers' and our QP harnesses (bench/peers.py, bench/ours.py).
 """
 
 from __future__ import annotations
