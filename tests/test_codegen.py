@@ -58,7 +58,7 @@ def test_manifest_hashes(cfg):
     assert man["config_sha256"] == cfg.hash()
     for name, digest in man["files"].items():
         assert hashlib.sha256((GEN / name).read_bytes()).hexdigest() == digest
-    assert set(man["files"]) == {p.name for p in GEN.glob("bdq_*")}
+    assert set(man["files"]) == {p.name for p in GEN.iterdir() if p.name != "manifest.json"}
 
 
 def _compile(cc, flags, src_dir, tmp_path):
