@@ -7,7 +7,7 @@
 What it builds (under /work/main/build/host/<precision>-<key>/, reused while nothing changed):
   * gen/: the host uORB topic headers (uORB/topics/*.h, PX4 field names and types), the topic
     metadata, the typed SITL functions bdq_sitl_publish_<topic>/bdq_sitl_read_<topic>, the
-    parameter table generated from module.yaml (px4_parameters_host.hpp), and cdef.h, the
+    parameter table from the generated folder's module.yaml (px4_parameters_host.hpp), and cdef.h, the
     same structs for cffi;
   * src/modules/bdq_control/BdqControl.cpp with g++ -std=c++17 -Wall -Wextra -Werror
     -Wdouble-promotion -Wshadow -Wfloat-equal -fno-exceptions -fno-rtti;
@@ -24,20 +24,18 @@ module's own messages come from firmware_shim/msg/*.msg.
 from __future__ import annotations
 
 import concurrent.futures
-import hashlib
 import os
-import shutil
 import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from codegen import buildcache, toolchain
 from firmware_shim.host import uorb_gen
 
 HOST_DIR = Path(__file__).resolve().parent
 SHIM_DIR = HOST_DIR.parent
-REPO_ROOT = SHIM_DIR.parent
-GENERATED_DIR = REPO_ROOT / "generated"
+REPO_ROOT = toolchain.ROOT
+GENERATED_DIR = toolchain.GENERATED_DIR
 MODULE_DIR = SHIM_DIR / "src" / "modules" / "bdq_control"
 MSG_DIR = SHIM_DIR / "msg"
 BUILD_ROOT = REPO_ROOT / "build" / "host"
@@ -57,20 +55,8 @@ CXX_STRICT = [
     "-fno-exceptions",
     "-fno-rtti",
 ]
-CXXFLAGS = CXX_STRICT + ["-O2", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden"]
-CFLAGS = [
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Werror",
-    "-Wdouble-promotion",
-    "-Wshadow",
-    "-Wfloat-equal",
-    "-O2",
-    "-ffp-contract=off",
-    "-fPIC",
-]
+CXXFLAGS = CXX_STRICT + [*toolchain.OPT, "-fPIC", "-fvisibility=hidden"]
+CFLAGS = [*toolchain.C99_STRICT, *toolchain.OPT, "-fPIC"]  # the generated C as everywhere else
 LDFLAGS = ["-shared", "-Wl,--no-undefined"]
 PRECISIONS = {"float": 1, "double": 0}
 
@@ -287,7 +273,8 @@ class _MiniYaml:
         return "\n".join(out) + "\n"
 
 
-def load_module_yaml(path: Path = MODULE_DIR / "module.yaml") -> dict:
+def load_module_yaml(path: Path = GENERATED_DIR / "module.yaml") -> dict:
+    """The module's parameters: generated/module.yaml (codegen renders it from the config)."""
     return _MiniYaml(path.read_text()).load()
 
 
@@ -305,7 +292,7 @@ class ParamDef:
         return self.type == "float"
 
 
-def module_params(path: Path = MODULE_DIR / "module.yaml") -> tuple:
+def module_params(path: Path = GENERATED_DIR / "module.yaml") -> tuple:
     doc = load_module_yaml(path)
     out = []
     for group in doc.get("parameters", []):
@@ -344,7 +331,7 @@ def _inputs(generated: Path, msgs) -> list[Path]:
     for root in (MODULE_DIR, MSG_DIR, HOST_DIR / "include", HOST_DIR / "src"):
         files += sorted(p for p in root.rglob("*") if p.is_file())
     files += [Path(m.source) for m in msgs]  # PX4's .msg files (or the fallbacks), read where they are
-    files += sorted(generated.glob("bdq_*.[ch]"))
+    files += sorted(generated.glob("bdq_*.[ch]")) + [generated / "module.yaml"]
     return files
 
 
@@ -356,12 +343,10 @@ def _tool_version(tool: str) -> str:
 
 
 def _key(precision: str, generated: Path, msgs) -> str:
-    h = hashlib.sha256()
-    h.update(repr((precision, CXXFLAGS, CFLAGS, LDFLAGS, _tool_version(CXX), _tool_version(CC))).encode())
-    for p in _inputs(generated, msgs):
-        h.update(str(p).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    inputs = _inputs(generated, msgs)
+    return buildcache.content_key(
+        precision, CXXFLAGS, CFLAGS, LDFLAGS, _tool_version(CXX), _tool_version(CC), [str(p) for p in inputs], inputs
+    )
 
 
 def _run(cmd: list[str]) -> None:
@@ -370,7 +355,7 @@ def _run(cmd: list[str]) -> None:
         raise HostBuildError(f"command failed ({r.returncode}): {' '.join(cmd)}\n{r.stdout}{r.stderr}")
 
 
-def _write_generated(gen: Path, msgs) -> None:
+def _write_generated(gen: Path, msgs, generated: Path = GENERATED_DIR) -> None:
     (gen / "include" / "uORB" / "topics").mkdir(parents=True, exist_ok=True)
     (gen / "src").mkdir(parents=True, exist_ok=True)
     lookup = uorb_gen.lookup_in(msgs)
@@ -379,20 +364,10 @@ def _write_generated(gen: Path, msgs) -> None:
     topics, sitl = _topics_sources(msgs)
     (gen / "src" / "uorb_topics.cpp").write_text(topics)
     (gen / "src" / "sitl_topics.cpp").write_text(sitl)
-    hdr, src = _params_sources(module_params())
+    hdr, src = _params_sources(module_params(generated / "module.yaml"))
     (gen / "include" / "px4_parameters_host.hpp").write_text(hdr)
     (gen / "src" / "params_host.cpp").write_text(src)
     (gen / "cdef.h").write_text(_cdef(msgs) + SITL_CDEF)
-
-
-def _prune(root: Path, precision: str, keep: Path) -> None:
-    olds = sorted(
-        (p for p in root.glob(f"{precision}-*") if p.is_dir() and p != keep),
-        key=lambda p: p.stat().st_mtime,
-        reverse=True,
-    )
-    for p in olds[CACHE_KEEP - 1 :]:
-        shutil.rmtree(p, ignore_errors=True)
 
 
 def build_host_module(
@@ -411,20 +386,15 @@ def build_host_module(
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, not {precision!r}")
     generated = (generated_dir or GENERATED_DIR).resolve()
-    if not (generated / "bdq_controller.h").is_file():
-        raise HostBuildError(f"no bdq_controller.h in {generated}: run `make codegen`")
+    for need in ("bdq_controller.h", "module.yaml"):
+        if not (generated / need).is_file():
+            raise HostBuildError(f"no {need} in {generated}: run `make codegen`")
     root = (build_root or BUILD_ROOT).resolve()
     msgs = messages(msg_path)
-    out_dir = root / f"{precision}-{_key(precision, generated, msgs)}"
-    lib = out_dir / LIB_NAME
-    if lib.is_file() and (out_dir / "gen" / "cdef.h").is_file():
-        return lib
 
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{precision}-", dir=root))
-    try:
+    def build(tmp: Path) -> None:
         gen = tmp / "gen"
-        _write_generated(gen, msgs)
+        _write_generated(gen, msgs, generated)
         is_float = PRECISIONS[precision]
         defs = [f"-DBDQ_REAL_IS_FLOAT={is_float}"]
         cxx_inc = [
@@ -459,14 +429,16 @@ def build_host_module(
             for f in [ex.submit(_run, cmd) for _, cmd in jobs]:
                 f.result()
         _run([CXX, *LDFLAGS, "-o", str(tmp / LIB_NAME), *(str(o) for o, _ in jobs), "-lm", "-lpthread"])
-        if out_dir.exists():
-            shutil.rmtree(out_dir, ignore_errors=True)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    _prune(root, precision, out_dir)
-    return lib
+
+    folder, _ = buildcache.cached_build(
+        root,
+        precision,
+        _key(precision, generated, msgs),
+        build,
+        valid=lambda f: (f / LIB_NAME).is_file() and (f / "gen" / "cdef.h").is_file(),
+        keep=CACHE_KEEP,
+    )
+    return folder / LIB_NAME
 
 
 if __name__ == "__main__":  # python -m firmware_shim.host.build [float|double]
