@@ -31,6 +31,10 @@ Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
   (x, y: +-accel_max_body_xy_m_s2; z: collective_fraction of the rotors' range)
     L_k = |p_ref - p|^2_Qp + |v_ref - v|^2_Qv + |R0 f_b - u_ff|^2_Qut,  u_ff = m g e_z - f_xi
   (weighting the deviation from the hover force removes the offset the bare |u_tran|^2 gives).
+  R0 enters only through u_tran = R0 f_b and the model is LTI in u_tran: the condensed Hessian is
+  T' H_w T (T = I_N (x) R0) with H_w a constant (input_rotation_P, rotated_hessian), and the
+  gradient is an O(N) adjoint (gradient_function): the position QP is formed without the O(N^2)
+  condensing recursion.
 """
 
 from __future__ import annotations
@@ -60,10 +64,65 @@ class LtvOcp:
     stage_cost: ca.Function  # (x, u, theta_k, P) -> L_k
     terminal_cost: ca.Function  # (x, theta_N, P) -> L_N
     max_iterations: int
+    # P[input_rotation_P : +9] is a rotation R0 (row-major) through which the input acts, u_world = R0 u,
+    # and the OCP in u_world has a Hessian that depends on no parameter: H(R0) = T' H_w T, T = I_N (x) R0
+    # (checked by rotated_hessian). None: a general LTV OCP.
+    input_rotation_P: int | None = None
 
     @property
     def nz(self) -> int:
         return self.nu * self.horizon
+
+    # ---------------------------------------------------------------- rotated-input structure
+    def gradient_function(self) -> ca.Function:
+        """(x0, theta (N+1 stages, stage-major), P) -> g of the condensed QP, by reverse-mode AD of the
+        single-shooting cost at z = 0: CasADi's adjoint is the O(N) backward recursion."""
+        x0 = ca.SX.sym("x0", self.nx)
+        th = ca.SX.sym("theta", self.n_stage_param * (self.horizon + 1))
+        P = ca.SX.sym("P", self.n_solve_param)
+        z = ca.SX.sym("z", self.nz)
+        x, J = x0, ca.SX(0)
+        for k in range(self.horizon):
+            uk = z[k * self.nu : (k + 1) * self.nu]
+            tk = th[k * self.n_stage_param : (k + 1) * self.n_stage_param]
+            J = J + self.stage_cost(x, uk, tk, P)
+            x = self.dynamics(x, uk, tk, P)
+        J = J + self.terminal_cost(x, th[self.horizon * self.n_stage_param :], P)
+        g = ca.substitute(ca.gradient(J, z), z, ca.DM.zeros(self.nz))
+        return ca.Function(f"bdq_{self.name}_gradient", [x0, th, P], [ca.cse(g)], ["x0", "theta", "P"], ["g"])
+
+    def rotated_hessian(self) -> tuple[np.ndarray, tuple]:
+        """The constant world-frame Hessian H_w (nz x nz) with H(R0) = T' H_w T, and the (c, d) entries
+        of its 3x3 stage blocks that are non-zero in any block. Raises ValueError unless the condensed
+        Hessian depends on nothing but R0 and equals T' H_w T (at random rotations and parameters)."""
+        if self.input_rotation_P is None or self.nu != 3:
+            raise ValueError(f"{self.name}: no rotated input (input_rotation_P, nu = 3)")
+        off, N = self.input_rotation_P, self.horizon
+        x0 = ca.SX.sym("x0", self.nx)
+        Th = ca.SX.sym("Theta", self.n_stage_param, N + 1)
+        P = ca.SX.sym("P", self.n_solve_param)
+        H_sym, _ = self.condensed_qp()(x0, Th, P)
+        others = ca.vertcat(x0, ca.vec(Th), P[:off], P[off + 9 :])
+        if ca.depends_on(H_sym, others):
+            raise ValueError(f"{self.name}: the condensed Hessian depends on more than the input rotation")
+        ref = self.condensed_qp()
+        rng = np.random.default_rng(7)
+
+        def hess(R0: np.ndarray) -> np.ndarray:
+            Pv = rng.standard_normal(self.n_solve_param)
+            Pv[off : off + 9] = R0.ravel()
+            return np.array(ref(rng.standard_normal(self.nx), rng.standard_normal((self.n_stage_param, N + 1)), Pv)[0])
+
+        Hw = hess(np.eye(3))
+        for _ in range(4):
+            q, _r = np.linalg.qr(rng.standard_normal((3, 3)))
+            R0 = q * np.sign(np.linalg.det(q))
+            T = np.kron(np.eye(N), R0)
+            if np.max(np.abs(hess(R0) - T.T @ Hw @ T)) > 1e-12 * np.max(np.abs(Hw)):
+                raise ValueError(f"{self.name}: H(R0) != T' H_w T: the input does not act through R0 alone")
+        blocks = Hw.reshape(N, 3, N, 3).transpose(0, 2, 1, 3)
+        pairs = tuple((c, d) for c in range(3) for d in range(3) if np.any(blocks[:, :, c, d] != 0))
+        return Hw, pairs
 
     # ---------------------------------------------------------------- per-stage matrices
     def sparsity_AB(self) -> tuple[ca.Sparsity, ca.Sparsity]:
@@ -308,4 +367,5 @@ def position_ocp(cfg: ControllerConfig) -> LtvOcp:
         stage_cost=ca.Function("pos_L", args, [L]),
         terminal_cost=ca.Function("pos_LN", [x, th, P], [LN]),
         max_iterations=c.max_iterations,
+        input_rotation_P=0,
     )

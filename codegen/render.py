@@ -67,6 +67,40 @@ class _Problem:
     nnz_B: int
     kernel_codes: tuple
     kernel_protos: tuple
+    rotation: dict | None  # input through R0: H = T' H_w T from a table, g by the adjoint (ocp.LtvOcp)
+
+
+def _rotation(o: ocp_mod.LtvOcp) -> dict | None:
+    """What the rotated-input condensing needs: R0's offset in P, the non-zero (c, d) entries of H_w's 3x3
+    stage blocks, their values for the blocks i >= j (row by row), the adjoint gradient's C."""
+    if o.input_rotation_P is None:
+        return None
+    Hw, pairs = o.rotated_hessian()
+    N = o.horizon
+    table = [Hw[3 * i + c, 3 * j + d] for i in range(N) for j in range(i + 1) for c, d in pairs]
+    grad = o.gradient_function()
+    factor = None
+    if pairs == ((0, 0), (1, 1), (2, 2)):
+        # The QP's free list runs from the last variable to the first: in that order (stages and axes
+        # reversed, R~ = R0 J) H is T~' D T~ with D's blocks diagonal, so its Cholesky factor is
+        # L_ij = (R~' C_ij R~) L_jj, L_jj = chol(R~' Lam_jj^2 R~), Lam = the per-axis Cholesky factors
+        # of D (constant), C_ij = Lam_ij Lam_jj^-1 (docs/design.md §8).
+        lam = []
+        for c in range(3):
+            Mc = np.array([[Hw[3 * (N - 1 - i) + c, 3 * (N - 1 - j) + c] for j in range(N)] for i in range(N)])
+            lam.append(np.linalg.cholesky(Mc))
+        lam2 = [lam[c][j, j] ** 2 for j in range(N) for c in range(3)]
+        coef = [lam[c][i, j] / lam[c][j, j] for i in range(1, N) for j in range(i) for c in range(3)]
+        factor = {"lam2": _lits(lam2), "coef": _lits(coef)}
+    return {
+        "factor": factor,
+        "P_offset": o.input_rotation_P,
+        "pairs": pairs,
+        "table": _lits(table),
+        "n_blocks": N * (N + 1) // 2,
+        "gradient_code": emit_function(grad, grad.name(), public=True),
+        "gradient_proto": prototype(grad, grad.name()),
+    }
 
 
 def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Problem:
@@ -95,6 +129,7 @@ def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Prob
         nnz_B=spB.nnz(),
         kernel_codes=tuple(emit_function(f, f.name(), public=True) for f in kernels),
         kernel_protos=tuple(prototype(f, f.name()) for f in kernels),
+        rotation=_rotation(o),
     )
 
 

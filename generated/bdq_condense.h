@@ -24,20 +24,19 @@ typedef struct {
 bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
                                 bdq_att_condense_work *w, bdq_real *H, bdq_real *g);
 
+/* position MPC (eqs. 9-11): the input acts through R0 = P[0..+9]; H = T' H_w T with H_w constant, O(N^2)
+ * multiply-adds of a table, and g by the adjoint, O(N) (codegen/ocp.py: rotated_hessian). */
 typedef struct {
-    bdq_real A[BDQ_POS_N][9];   /* structural nonzeros of A_k */
-    bdq_real B[BDQ_POS_N][18];   /* structural nonzeros of B_k */
-    bdq_real c[BDQ_POS_N][6];
-    bdq_real Q[BDQ_POS_N + 1][36];
-    bdq_real q[BDQ_POS_N + 1][6];
-    bdq_real R[BDQ_POS_N][9];
-    bdq_real r[BDQ_POS_N][3];
-    bdq_real xbar[BDQ_POS_N + 1][6];
+    bdq_real O[3][9];   /* R0[c][a] R0[d][b] of each non-zero (c, d) of H_w's blocks */
 } bdq_pos_condense_work;
 
 /* x0[nx]; theta[(N+1) * NTHETA] (stage k at theta + k*NTHETA); P[NP];
  * H[NZ*NZ] row-major symmetric, g[NZ]. Returns BDQ_ERR_ARG on NULL, else BDQ_OK. */
 bdq_status bdq_pos_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
                                 bdq_pos_condense_work *w, bdq_real *H, bdq_real *g);
+/* The Cholesky factor of that H from its structure, O(N^2) instead of O(N^3 nu^3): L[NZ*NZ] row-major
+ * lower triangle in the reversed variable order (row r is variable NZ - 1 - r), dinv[NZ] = 1 / its
+ * diagonal: what bdq_qp_pos_solve_factored takes. Only the lower triangle is written. */
+void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv);
 
 #endif /* BDQ_CONDENSE_H */

@@ -44,14 +44,7 @@ void bdq_att_Btv(const bdq_real Bnz[2], const bdq_real v[7], bdq_real Btv[2]);
 /* dense stage data (tests and analysis) */
 void bdq_pos_stage(const bdq_real theta[6], const bdq_real P[12], bdq_real A[36], bdq_real B[18], bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
 void bdq_pos_terminal(const bdq_real theta[6], const bdq_real P[12], bdq_real Q[36], bdq_real q[6]);
-/* sparse stage data and the products the condensing uses (A, B as structural nonzeros) */
-void bdq_pos_stage_nz(const bdq_real theta[6], const bdq_real P[12], bdq_real Anz[9], bdq_real Bnz[18], bdq_real c[6], bdq_real Q[36], bdq_real R[9], bdq_real q[6], bdq_real r[3]);
-void bdq_pos_EA(const bdq_real E[18], const bdq_real Anz[9], bdq_real EA[18]);
-void bdq_pos_EB(const bdq_real E[18], const bdq_real Bnz[18], bdq_real EB[9]);
-void bdq_pos_BtS(const bdq_real Bnz[18], const bdq_real S[36], bdq_real BtS[18]);
-void bdq_pos_AtSA(const bdq_real Anz[9], const bdq_real S[36], bdq_real AtSA[36]);
-void bdq_pos_Av(const bdq_real Anz[9], const bdq_real v[6], bdq_real Av[6]);
-void bdq_pos_Atv(const bdq_real Anz[9], const bdq_real v[6], bdq_real Atv[6]);
-void bdq_pos_Btv(const bdq_real Bnz[18], const bdq_real v[6], bdq_real Btv[3]);
+/* the condensed QP's gradient (x0, theta[(N+1) * NTHETA], P) -> g[NZ]: CasADi's adjoint, O(N) */
+void bdq_pos_gradient(const bdq_real x0[6], const bdq_real theta[126], const bdq_real P[12], bdq_real g[60]);
 
 #endif /* BDQ_MODELS_H */

@@ -260,9 +260,11 @@ static bdq_qp_status bdq_qp_att_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
+ * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+static bdq_qp_status bdq_qp_att_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_att_work *w, int *iterations)
+                                     bdq_qp_att_work *w, int *iterations, int factored)
 {
     int i, k, it = 0, nf, pd;
     bdq_real gmax = BDQ_R(0.0), tol;
@@ -313,6 +315,13 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
     w->nf = -1;   /* no factorisation of this H yet */
+    if (factored) {
+        for (i = 0; i < 20; ++i) {
+            w->free_idx[i] = 20 - 1 - i;
+            w->in_free[i] = 1;
+        }
+        w->nf = 20;
+    }
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
@@ -477,6 +486,20 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         *iterations = it;
     }
     return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
+}
+
+bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_att_work *w, int *iterations)
+{
+    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 0);
+}
+
+bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_att_work *w, int *iterations)
+{
+    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
 }
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
@@ -714,9 +737,11 @@ static bdq_qp_status bdq_qp_pos_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
+ * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+static bdq_qp_status bdq_qp_pos_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_pos_work *w, int *iterations)
+                                     bdq_qp_pos_work *w, int *iterations, int factored)
 {
     int i, k, it = 0, nf, pd;
     bdq_real gmax = BDQ_R(0.0), tol;
@@ -767,6 +792,13 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
     w->nf = -1;   /* no factorisation of this H yet */
+    if (factored) {
+        for (i = 0; i < 60; ++i) {
+            w->free_idx[i] = 60 - 1 - i;
+            w->in_free[i] = 1;
+        }
+        w->nf = 60;
+    }
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
@@ -931,4 +963,18 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         *iterations = it;
     }
     return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
+}
+
+bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_pos_work *w, int *iterations)
+{
+    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 0);
+}
+
+bdq_qp_status bdq_qp_pos_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_pos_work *w, int *iterations)
+{
+    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
 }

@@ -40,6 +40,12 @@ typedef struct {
 bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_att_work *w, int *iterations);
+/* The same with w->L, w->dinv already holding the Cholesky factor of H with every variable free, in
+ * the order n - 1, ..., 0 (row r of L is variable n - 1 - r, stride n; dinv = 1 / its diagonal), e.g.
+ * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped. */
+bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_att_work *w, int *iterations);
 
 /* n = 60 (position MPC (eqs. 9-11)) */
 typedef struct {
@@ -54,6 +60,12 @@ typedef struct {
 } bdq_qp_pos_work;
 
 bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_pos_work *w, int *iterations);
+/* The same with w->L, w->dinv already holding the Cholesky factor of H with every variable free, in
+ * the order n - 1, ..., 0 (row r of L is variable n - 1 - r, stride n; dinv = 1 / its diagonal), e.g.
+ * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped. */
+bdq_qp_status bdq_qp_pos_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_pos_work *w, int *iterations);
 

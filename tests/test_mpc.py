@@ -125,3 +125,67 @@ def test_attitude_mpc_glue_matches_components(C, cfg):
         _, H, g = C.condense("att", x0, np.hstack([rs, rw]), P)
         _, z, _, _ = C.qp_solve("att", H, g, np.tile(-lim, nz // 2), np.tile(lim, nz // 2))
         assert np.allclose(C.arr(out, 2), z[:2], atol=1e-10)
+
+
+def test_position_factor_from_structure(C, sets):
+    """bdq_pos_condense_factor (L_ij = (R~' C_ij R~) L_jj from H = T' H_w T) is the Cholesky factor of
+    the condensed H in the QP's reversed order: against LAPACK's dense Cholesky of that H."""
+    for x0, theta, P in sets["pos"][:50]:
+        _, H, _ = C.condense("pos", x0, theta, P)
+        L, dinv = C.pos_factor(P)
+        Lr = np.linalg.cholesky(H[::-1, ::-1])
+        assert np.max(np.abs(L - Lr)) <= 1e-12 * np.max(np.abs(Lr))
+        assert np.max(np.abs(dinv * np.diag(L) - 1.0)) <= 1e-14
+
+
+def test_position_qp_from_structured_factor_vs_daqp(C, pos_ocp, sets):
+    """bdq_qp_pos_solve_factored from that factor, cold and from random (mostly wrong) warm sets (rows
+    deleted from and appended to the structured factor): the exact minimiser (DAQP, and the dense solve)."""
+    o = pos_ocp
+    lb, ub = np.tile(o.u_lb, o.horizon), np.tile(o.u_ub, o.horizon)
+    rng = np.random.default_rng(3)
+    worst, with_active = 0.0, 0
+    for x0, theta, P in sets["pos"]:
+        _, H, g = C.condense("pos", x0, theta, P)
+        fac = C.pos_factor(P)
+        zr, _, flag, _ = daqp.solve(H, g, np.zeros((0, o.nz)), ub, lb, primal_tol=1e-12)
+        assert flag == 1
+        W0 = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=o.nz, p=[0.2, 0.6, 0.2])
+        for w0 in (None, W0):
+            st, z, W, it = C.qp_solve("pos", H, g, lb, ub, W0=w0, factor=fac)
+            assert st == 0 and it <= o.max_iterations
+            st_d, z_d, _, _ = C.qp_solve("pos", H, g, lb, ub, W0=w0)
+            worst = max(worst, np.max(np.abs(z - zr)), np.max(np.abs(z - z_d)))
+            with_active += int(np.any(W != 0))
+    assert worst <= TOL_DOUBLE, worst
+    assert with_active >= N_SETS  # half the solves or more end with active bounds
+
+
+def test_position_mpc_glue_rotation_and_not(C, cfg):
+    """bdq_pos_mpc_solve = condense + QP + u_tran = R0 f_b,0, both with a rotation R0 (structured factor)
+    and with an R0 that is not one (never made by the controller: the dense factor): against DAQP on the
+    condensed QP."""
+    lib, ffi = C.lib, C.ffi
+    nz = C.dims["pos"][3]
+    lo, hi = (np.array(b, float) for b in cfg.position_force_bounds_N())
+    rng = np.random.default_rng(11)
+    for k in range(40):
+        R0 = Rotation.random(random_state=k).as_matrix()
+        if k % 2:
+            R0 = R0 * 1.05  # not a rotation
+        p, v = rng.normal(0, 2, 3), rng.normal(0, 2, 3)
+        p_ref, f_xi = rng.normal(0, 1, 3), rng.normal(0, 3, 3)
+        m = ffi.new("bdq_pos_mpc *")
+        lib.bdq_pos_mpc_init(m)
+        for i in range(nz):  # a cold, all-free warm start
+            m.z[i], m.W[i] = 0.0, 0
+        u = C.out(3)
+        st = lib.bdq_pos_mpc_solve(
+            m, C.buf(p, 3), C.buf(v, 3), C.buf(R0.ravel(), 9), C.buf(p_ref, 3), C.buf(np.zeros(3), 3), C.buf(f_xi, 3), u
+        )
+        assert st == 0
+        P = np.r_[R0.ravel(), f_xi]
+        _, H, g = C.condense("pos", np.r_[p, v], np.tile(np.r_[p_ref, np.zeros(3)], (C.dims["pos"][2] + 1, 1)), P)
+        zr, _, flag, _ = daqp.solve(H, g, np.zeros((0, nz)), np.tile(hi, nz // 3), np.tile(lo, nz // 3), primal_tol=1e-12)
+        assert flag == 1
+        assert np.max(np.abs(C.arr(u, 3) - R0 @ zr[:3])) <= 1e-7 * (1 + np.max(np.abs(zr)))

@@ -590,6 +590,7 @@ PROFILE_TREE = {
         "bdq_eso_force_update": (),
         "bdq_yaw_desired_rotation": (),
         "bdq_pos_condense": (
+            "bdq_pos_gradient",
             "bdq_pos_stage_nz",
             "bdq_pos_terminal",
             "bdq_pos_EA",
@@ -600,7 +601,9 @@ PROFILE_TREE = {
             "bdq_pos_Atv",
             "bdq_pos_Btv",
         ),
+        "bdq_pos_condense_factor": (),
         "bdq_qp_pos_solve": (),
+        "bdq_qp_pos_solve_factored": (),
     },
     "att_mpc": {
         "bdq_att_condense": (
@@ -700,11 +703,14 @@ def solver_iterations(prof: Replay, generated: Path = GENERATED) -> dict:
     for solver, it_key, cap in (
         ("bdq_qp_att_solve", "att_it", "BDQ_ATT_MAX_ITER"),
         ("bdq_qp_pos_solve", "pos_it", "BDQ_POS_MAX_ITER"),
+        ("bdq_qp_pos_solve_factored", "pos_it", "BDQ_POS_MAX_ITER"),
     ):
         if solver not in funcs:
             continue
         j = funcs.index(solver)
         ran = prof.profile[:, nf + j] > 0
+        if not ran.any():
+            continue
         v = (prof.profile[:, j] - prof.profile[:, nf + j] * prof.profile_cal[0])[ran]
         it = prof.info[it_key][ran]
         out[solver] = {
