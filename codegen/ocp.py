@@ -91,6 +91,44 @@ class LtvOcp:
         g = ca.substitute(ca.gradient(J, z), z, ca.DM.zeros(self.nz))
         return ca.Function(f"bdq_{self.name}_gradient", [x0, th, P], [ca.cse(g)], ["x0", "theta", "P"], ["g"])
 
+    def condensed_function(self) -> ca.Function:
+        """(x0, theta (N+1 stages, stage-major), P) -> (H dense, g): the condensing recursion of
+        templates/bdq_condense.c.j2 (free response forward; S_k, lam_k backward; H_ij = B_i' S_{i+1}
+        A_i ... A_{j+1} B_j) on SX, so that CasADi drops every product with a structural or numeric
+        zero or one and shares the common subexpressions (cse): straight-line code, no loop."""
+        N, nx, nu, nth = self.horizon, self.nx, self.nu, self.n_stage_param
+        x0 = ca.SX.sym("x0", nx)
+        th = ca.SX.sym("theta", nth * (N + 1))
+        P = ca.SX.sym("P", self.n_solve_param)
+        st, te = self.stage_matrices(), self.terminal_matrices()
+        stages = [st(th[k * nth : (k + 1) * nth], P) for k in range(N)]
+        A, B, c, Q, R, q, r = (list(m) for m in zip(*stages, strict=True))
+        QN, qN = te(th[N * nth :], P)
+        xbar = [x0]
+        for k in range(N):
+            xbar.append(A[k] @ xbar[k] + c[k])
+        S, lam = QN, QN @ xbar[N] + qN
+        H = ca.SX.zeros(N * nu, N * nu)
+        g = ca.SX.zeros(N * nu)
+        for i in range(N - 1, -1, -1):
+            D = B[i].T @ S
+            g[i * nu : (i + 1) * nu] = r[i] + B[i].T @ lam
+            Hii = R[i] + D @ B[i]
+            H[i * nu : (i + 1) * nu, i * nu : (i + 1) * nu] = 0.5 * (Hii + Hii.T)
+            E = D
+            for j in range(i - 1, -1, -1):
+                E = E @ A[j + 1]
+                Hb = E @ B[j]
+                H[i * nu : (i + 1) * nu, j * nu : (j + 1) * nu] = Hb
+                H[j * nu : (j + 1) * nu, i * nu : (i + 1) * nu] = Hb.T
+            if i == 0:
+                break
+            T = A[i].T @ S @ A[i]
+            lam = Q[i] @ xbar[i] + q[i] + A[i].T @ lam
+            S = 0.5 * (Q[i] + Q[i].T + T + T.T)
+        Hc, gc = ca.cse([ca.densify(H), g])
+        return ca.Function(f"bdq_{self.name}_condensed", [x0, th, P], [Hc, gc], ["x0", "theta", "P"], ["H", "g"])
+
     def rotated_hessian(self) -> tuple[np.ndarray, tuple]:
         """The constant world-frame Hessian H_w (nz x nz) with H(R0) = T' H_w T, and the (c, d) entries
         of its 3x3 stage blocks that are non-zero in any block. Raises ValueError unless the condensed

@@ -28,6 +28,10 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 PRECISIONS = ("double", "float")
 # The QP's primal-dual phase: iterations before the primal active-set fallback.
 PDAS_MAX_ITERATIONS = 12
+# Condensing as straight-line CasADi code (ocp.LtvOcp.condensed_function) up to this many SX
+# operations (the attitude MPC at N = 10: ~4,200, ~21 KB of Cortex-M7 text in float); longer
+# horizons keep the templated loop over the sparse kernels (its code does not grow with N^2).
+UNROLLED_CONDENSE_MAX_OPS = 8000
 
 
 def environment() -> jinja2.Environment:
@@ -68,6 +72,21 @@ class _Problem:
     kernel_codes: tuple
     kernel_protos: tuple
     rotation: dict | None  # input through R0: H = T' H_w T from a table, g by the adjoint (ocp.LtvOcp)
+    unrolled: dict | None  # condensing as one straight-line CasADi function (UNROLLED_CONDENSE_MAX_OPS)
+
+
+def _unrolled(o: ocp_mod.LtvOcp) -> dict | None:
+    if o.input_rotation_P is not None:
+        return None
+    f = o.condensed_function()
+    if f.n_instructions() > UNROLLED_CONDENSE_MAX_OPS:
+        return None
+    return {
+        "code": emit_function(f, f.name(), public=True, work_arg=True),
+        "proto": prototype(f, f.name(), work_arg=True),
+        "nw": max(f.sz_w(), 1),
+        "ops": f.n_instructions(),
+    }
 
 
 def _rotation(o: ocp_mod.LtvOcp) -> dict | None:
@@ -130,6 +149,7 @@ def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Prob
         kernel_codes=tuple(emit_function(f, f.name(), public=True) for f in kernels),
         kernel_protos=tuple(prototype(f, f.name()) for f in kernels),
         rotation=_rotation(o),
+        unrolled=_unrolled(o),
     )
 
 

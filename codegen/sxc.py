@@ -40,8 +40,10 @@ def emit_function(
     res_names: list[str] | None = None,
     *,
     public: bool = False,
+    work_arg: bool = False,
 ) -> str:
-    """A `void c_name(const bdq_real in[..]..., bdq_real out[..]...)` definition (static unless public)."""
+    """A `void c_name(const bdq_real in[..]..., bdq_real out[..]...)` definition (static unless public);
+    work_arg: the work vector is a last argument `bdq_real w[sz_w]` (caller-owned) instead of the stack."""
     if not f.is_a("SXFunction"):
         raise TypeError(f"{f.name()}: expected an SX function")
     arg_names = arg_names or [f.name_in(i) for i in range(f.n_in())]
@@ -62,9 +64,12 @@ def emit_function(
         rows, cols = sp.get_triplet()
         in_map.append([r * sp.size2() + c for r, c in zip(rows, cols, strict=True)])  # column vectors: identity
 
-    lines = [f"{'' if public else 'static '}void {c_name}({', '.join(params)})", "{"]
     nw = f.sz_w()
-    lines.append(f"    bdq_real w[{max(nw, 1)}];")
+    if work_arg:
+        params.append(f"bdq_real w[{max(nw, 1)}]")
+    lines = [f"{'' if public else 'static '}void {c_name}({', '.join(params)})", "{"]
+    if not work_arg:
+        lines.append(f"    bdq_real w[{max(nw, 1)}];")
     used = {f.instruction_input(k)[0] for k in range(f.n_instructions()) if f.instruction_id(k) == ca.OP_INPUT}
     for i, n in enumerate(arg_names):
         if i not in used:
@@ -104,8 +109,10 @@ def emit_function(
     return "\n".join(lines) + "\n"
 
 
-def prototype(f: ca.Function, c_name: str) -> str:
-    """The declaration matching emit_function(..., public=True)."""
+def prototype(f: ca.Function, c_name: str, *, work_arg: bool = False) -> str:
+    """The declaration matching emit_function(..., public=True, work_arg=...)."""
     params = [f"const bdq_real {f.name_in(i)}[{f.numel_in(i)}]" for i in range(f.n_in())]
     params += [f"bdq_real {f.name_out(i)}[{f.numel_out(i)}]" for i in range(f.n_out())]
+    if work_arg:
+        params.append(f"bdq_real w[{max(f.sz_w(), 1)}]")
     return f"void {c_name}({', '.join(params)});"

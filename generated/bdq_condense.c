@@ -8,93 +8,12 @@
 bdq_status bdq_att_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
                                 bdq_att_condense_work *w, bdq_real *H, bdq_real *g)
 {
-    bdq_real S[49], T[49], lam[7], tmp[7];
-    bdq_real D[14], E[14], E2[14], Hb[4];
-    int i, j, a, b, k;
-
     if (!x0 || !theta || !P || !w || !H || !g) {
         return BDQ_ERR_ARG;
     }
-    /* forward: stage data and the free response xbar_{k+1} = A_k xbar_k + c_k */
-    for (a = 0; a < 7; ++a) {
-        w->xbar[0][a] = x0[a];
-    }
-    for (k = 0; k < BDQ_ATT_N; ++k) {
-        bdq_att_stage_nz(theta + k * BDQ_ATT_NTHETA, P, w->A[k], w->B[k], w->c[k],
-                      w->Q[k], w->R[k], w->q[k], w->r[k]);
-        bdq_att_Av(w->A[k], w->xbar[k], tmp);
-        for (a = 0; a < 7; ++a) {
-            w->xbar[k + 1][a] = tmp[a] + w->c[k][a];
-        }
-    }
-    bdq_att_terminal(theta + BDQ_ATT_N * BDQ_ATT_NTHETA, P, w->Q[BDQ_ATT_N], w->q[BDQ_ATT_N]);
-
-    /* backward: S = Q_N, lam = Q_N xbar_N + q_N */
-    for (a = 0; a < 49; ++a) {
-        S[a] = w->Q[BDQ_ATT_N][a];
-    }
-    for (a = 0; a < 7; ++a) {
-        bdq_real s = w->q[BDQ_ATT_N][a];
-        for (b = 0; b < 7; ++b) {
-            s += w->Q[BDQ_ATT_N][a * 7 + b] * w->xbar[BDQ_ATT_N][b];
-        }
-        lam[a] = s;
-    }
-    for (i = BDQ_ATT_N - 1; i >= 0; --i) {
-        /* D = B_i' S_{i+1}; g_i = r_i + B_i' lam_{i+1}; H_ii = R_i + D B_i (symmetrised) */
-        bdq_att_BtS(w->B[i], S, D);
-        bdq_att_Btv(w->B[i], lam, tmp);
-        for (a = 0; a < 2; ++a) {
-            g[i * 2 + a] = w->r[i][a] + tmp[a];
-        }
-        bdq_att_EB(D, w->B[i], Hb);
-        for (a = 0; a < 2; ++a) {
-            for (b = 0; b <= a; ++b) {
-                const bdq_real h = BDQ_R(0.5) * (w->R[i][a * 2 + b] + w->R[i][b * 2 + a] +
-                                                  Hb[a * 2 + b] + Hb[b * 2 + a]);
-                H[(i * 2 + a) * BDQ_ATT_NZ + i * 2 + b] = h;
-                H[(i * 2 + b) * BDQ_ATT_NZ + i * 2 + a] = h;
-            }
-        }
-        /* H_ij = D A_i A_{i-1} ... A_{j+1} B_j for j < i */
-        for (a = 0; a < 14; ++a) {
-            E[a] = D[a];
-        }
-        for (j = i - 1; j >= 0; --j) {
-            bdq_att_EA(E, w->A[j + 1], E2);
-            for (a = 0; a < 14; ++a) {
-                E[a] = E2[a];
-            }
-            bdq_att_EB(E, w->B[j], Hb);
-            for (a = 0; a < 2; ++a) {
-                for (b = 0; b < 2; ++b) {
-                    H[(i * 2 + a) * BDQ_ATT_NZ + j * 2 + b] = Hb[a * 2 + b];
-                    H[(j * 2 + b) * BDQ_ATT_NZ + i * 2 + a] = Hb[a * 2 + b];
-                }
-            }
-        }
-        if (i == 0) {
-            break;
-        }
-        /* S_i = Q_i + A_i' S_{i+1} A_i (symmetrised); lam_i = Q_i xbar_i + q_i + A_i' lam_{i+1} */
-        bdq_att_AtSA(w->A[i], S, T);
-        bdq_att_Atv(w->A[i], lam, tmp);
-        for (a = 0; a < 7; ++a) {
-            bdq_real s = w->q[i][a] + tmp[a];
-            for (b = 0; b < 7; ++b) {
-                s += w->Q[i][a * 7 + b] * w->xbar[i][b];
-            }
-            lam[a] = s;
-        }
-        for (a = 0; a < 7; ++a) {
-            for (b = 0; b <= a; ++b) {
-                const bdq_real h = BDQ_R(0.5) * (w->Q[i][a * 7 + b] + w->Q[i][b * 7 + a] +
-                                                  T[a * 7 + b] + T[b * 7 + a]);
-                S[a * 7 + b] = h;
-                S[b * 7 + a] = h;
-            }
-        }
-    }
+    /* the recursion below, printed from CasADi with its zeros and ones folded and its common
+     * subexpressions shared (codegen/ocp.py: condensed_function) */
+    bdq_att_condensed(x0, theta, P, H, g, w->sx);
     return BDQ_OK;
 }
 

@@ -8,15 +8,9 @@
 
 #include "bdq_models.h"
 
+/* attitude MPC (eqs. 13-15): the recursion below as straight-line CasADi code (bdq_att_condensed) */
 typedef struct {
-    bdq_real A[BDQ_ATT_N][15];   /* structural nonzeros of A_k */
-    bdq_real B[BDQ_ATT_N][2];   /* structural nonzeros of B_k */
-    bdq_real c[BDQ_ATT_N][7];
-    bdq_real Q[BDQ_ATT_N + 1][49];
-    bdq_real q[BDQ_ATT_N + 1][7];
-    bdq_real R[BDQ_ATT_N][4];
-    bdq_real r[BDQ_ATT_N][2];
-    bdq_real xbar[BDQ_ATT_N + 1][7];
+    bdq_real sx[281];   /* its work vector */
 } bdq_att_condense_work;
 
 /* x0[nx]; theta[(N+1) * NTHETA] (stage k at theta + k*NTHETA); P[NP];

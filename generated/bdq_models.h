@@ -20,15 +20,9 @@
 /* dense stage data (tests and analysis) */
 void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
 void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[49], bdq_real q[7]);
-/* sparse stage data and the products the condensing uses (A, B as structural nonzeros) */
-void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz[15], bdq_real Bnz[2], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
-void bdq_att_EA(const bdq_real E[14], const bdq_real Anz[15], bdq_real EA[14]);
-void bdq_att_EB(const bdq_real E[14], const bdq_real Bnz[2], bdq_real EB[4]);
-void bdq_att_BtS(const bdq_real Bnz[2], const bdq_real S[49], bdq_real BtS[14]);
-void bdq_att_AtSA(const bdq_real Anz[15], const bdq_real S[49], bdq_real AtSA[49]);
-void bdq_att_Av(const bdq_real Anz[15], const bdq_real v[7], bdq_real Av[7]);
-void bdq_att_Atv(const bdq_real Anz[15], const bdq_real v[7], bdq_real Atv[7]);
-void bdq_att_Btv(const bdq_real Bnz[2], const bdq_real v[7], bdq_real Btv[2]);
+/* the condensed QP (x0, theta[(N+1) * NTHETA], P) -> H[NZ*NZ], g[NZ] as straight-line code (4154
+ * CasADi operations; w: the caller's work vector) */
+void bdq_att_condensed(const bdq_real x0[7], const bdq_real theta[55], const bdq_real P[8], bdq_real H[400], bdq_real g[20], bdq_real w[281]);
 
 /* position MPC (eqs. 9-11): nx = 6, nu = 3, theta = 6 (p_ref[3], v_ref[3]),
  * P = 12 (R0[9] row-major, f_xi[3]). */

@@ -607,6 +607,7 @@ PROFILE_TREE = {
     },
     "att_mpc": {
         "bdq_att_condense": (
+            "bdq_att_condensed",
             "bdq_att_stage_nz",
             "bdq_att_terminal",
             "bdq_att_EA",
