@@ -245,29 +245,96 @@ bdq_status bdq_pos_condense(const bdq_real *x0, const bdq_real *theta, const bdq
     }
     /* g: the adjoint of the single-shooting cost, O(N) */
     bdq_pos_gradient(x0, theta, P, g);
-    /* H = T' H_w T, T = I_N (x) R0: block (i, j) = sum over (c, d) of H_w,ij[c][d] R0[c][:]' R0[d][:] */
-    for (a = 0; a < 3; ++a) {
-        for (b = 0; b < 3; ++b) {
-            w->O[0][3 * a + b] = R0[0 + a] * R0[0 + b];
-            w->O[1][3 * a + b] = R0[3 + a] * R0[3 + b];
-            w->O[2][3 * a + b] = R0[6 + a] * R0[6 + b];
+    /* H = T' H_w T, T = I_N (x) R0: block (i, j) = sum over (c, d) of H_w,ij[c][d] R0[c][:]' R0[d][:]
+     * (O: those outer products, in locals so that the compiler may keep them in registers) */
+    {
+        bdq_real O[27];
+        for (a = 0; a < 3; ++a) {
+            for (b = 0; b < 3; ++b) {
+                O[0 + 3 * a + b] = R0[0 + a] * R0[0 + b];
+                O[9 + 3 * a + b] = R0[3 + a] * R0[3 + b];
+                O[18 + 3 * a + b] = R0[6 + a] * R0[6 + b];
+            }
         }
-    }
-    for (i = 0; i < BDQ_POS_N; ++i) {
-        for (j = 0; j <= i; ++j, hw += 3) {
-            bdq_real *Hij = &H[3 * i * BDQ_POS_NZ + 3 * j], *Hji = &H[3 * j * BDQ_POS_NZ + 3 * i];
-            for (a = 0; a < 3; ++a) {
-                for (b = 0; b < 3; ++b) {
-                    if (i == j && b > a) {
-                        break;   /* the diagonal block: its lower triangle, mirrored */
-                    }
-                    {
-                        const bdq_real h = hw[0] * w->O[0][3 * a + b] + hw[1] * w->O[1][3 * a + b] + hw[2] * w->O[2][3 * a + b];
-                        Hij[a * BDQ_POS_NZ + b] = h;
-                        Hji[b * BDQ_POS_NZ + a] = h;
-                    }
+        for (i = 0; i < BDQ_POS_N; ++i) {
+            bdq_real *Hi = &H[3 * i * BDQ_POS_NZ];
+            for (j = 0; j < i; ++j, hw += 3) {
+                bdq_real *Hj = &H[3 * j * BDQ_POS_NZ];
+                {
+                    const bdq_real h = hw[0] * O[0] + hw[1] * O[9] + hw[2] * O[18];
+                    Hi[0 * BDQ_POS_NZ + 3 * j + 0] = h;
+                    Hj[0 * BDQ_POS_NZ + 3 * i + 0] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[1] + hw[1] * O[10] + hw[2] * O[19];
+                    Hi[0 * BDQ_POS_NZ + 3 * j + 1] = h;
+                    Hj[1 * BDQ_POS_NZ + 3 * i + 0] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[2] + hw[1] * O[11] + hw[2] * O[20];
+                    Hi[0 * BDQ_POS_NZ + 3 * j + 2] = h;
+                    Hj[2 * BDQ_POS_NZ + 3 * i + 0] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[3] + hw[1] * O[12] + hw[2] * O[21];
+                    Hi[1 * BDQ_POS_NZ + 3 * j + 0] = h;
+                    Hj[0 * BDQ_POS_NZ + 3 * i + 1] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[4] + hw[1] * O[13] + hw[2] * O[22];
+                    Hi[1 * BDQ_POS_NZ + 3 * j + 1] = h;
+                    Hj[1 * BDQ_POS_NZ + 3 * i + 1] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[5] + hw[1] * O[14] + hw[2] * O[23];
+                    Hi[1 * BDQ_POS_NZ + 3 * j + 2] = h;
+                    Hj[2 * BDQ_POS_NZ + 3 * i + 1] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[6] + hw[1] * O[15] + hw[2] * O[24];
+                    Hi[2 * BDQ_POS_NZ + 3 * j + 0] = h;
+                    Hj[0 * BDQ_POS_NZ + 3 * i + 2] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[7] + hw[1] * O[16] + hw[2] * O[25];
+                    Hi[2 * BDQ_POS_NZ + 3 * j + 1] = h;
+                    Hj[1 * BDQ_POS_NZ + 3 * i + 2] = h;
+                }
+                {
+                    const bdq_real h = hw[0] * O[8] + hw[1] * O[17] + hw[2] * O[26];
+                    Hi[2 * BDQ_POS_NZ + 3 * j + 2] = h;
+                    Hj[2 * BDQ_POS_NZ + 3 * i + 2] = h;
                 }
             }
+            /* the diagonal block: its lower triangle, mirrored */
+            {
+                const bdq_real h = hw[0] * O[0] + hw[1] * O[9] + hw[2] * O[18];
+                Hi[0 * BDQ_POS_NZ + 3 * i + 0] = h;
+            }
+            {
+                const bdq_real h = hw[0] * O[3] + hw[1] * O[12] + hw[2] * O[21];
+                Hi[1 * BDQ_POS_NZ + 3 * i + 0] = h;
+                Hi[0 * BDQ_POS_NZ + 3 * i + 1] = h;
+            }
+            {
+                const bdq_real h = hw[0] * O[4] + hw[1] * O[13] + hw[2] * O[22];
+                Hi[1 * BDQ_POS_NZ + 3 * i + 1] = h;
+            }
+            {
+                const bdq_real h = hw[0] * O[6] + hw[1] * O[15] + hw[2] * O[24];
+                Hi[2 * BDQ_POS_NZ + 3 * i + 0] = h;
+                Hi[0 * BDQ_POS_NZ + 3 * i + 2] = h;
+            }
+            {
+                const bdq_real h = hw[0] * O[7] + hw[1] * O[16] + hw[2] * O[25];
+                Hi[2 * BDQ_POS_NZ + 3 * i + 1] = h;
+                Hi[1 * BDQ_POS_NZ + 3 * i + 2] = h;
+            }
+            {
+                const bdq_real h = hw[0] * O[8] + hw[1] * O[17] + hw[2] * O[26];
+                Hi[2 * BDQ_POS_NZ + 3 * i + 2] = h;
+            }
+            hw += 3;
         }
     }
     return BDQ_OK;
@@ -496,6 +563,7 @@ void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
     const bdq_real *cf = bdq_pos_coef;
     int i, j, a, b, c, k;
 
+
     /* O[c] = r~_c r~_c', r~_c = row c of R~ = R0 J (R0's row c reversed) */
     for (c = 0; c < 3; ++c) {
         for (a = 0; a < 3; ++a) {
@@ -526,20 +594,29 @@ void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
             dinv[3 * j + a] = BDQ_R(1.0) / D[4 * a];
         }
     }
-    /* blocks below: L_ij = (R~' C_ij R~) L_jj */
+    /* blocks below: L_ij = (R~' C_ij R~) L_jj (G symmetric: 6 entries) */
     for (i = 1; i < BDQ_POS_N; ++i) {
+        bdq_real *Li = &L[3 * i * BDQ_POS_NZ];
         for (j = 0; j < i; ++j, cf += 3) {
             const bdq_real *D = Ld[j];
-            for (k = 0; k < 9; ++k) {
-                G[k] = cf[0] * O[0][k] + cf[1] * O[1][k] + cf[2] * O[2][k];
-            }
-            for (a = 0; a < 3; ++a) {
-                bdq_real *Lr = &L[(3 * i + a) * BDQ_POS_NZ + 3 * j];
-                const bdq_real *Ga = &G[3 * a];
-                Lr[0] = Ga[0] * D[0] + Ga[1] * D[3] + Ga[2] * D[6];
-                Lr[1] = Ga[1] * D[4] + Ga[2] * D[7];
-                Lr[2] = Ga[2] * D[8];
-            }
+            const bdq_real c0 = cf[0], c1 = cf[1], c2 = cf[2];
+            const bdq_real g00 = c0 * O[0][0] + c1 * O[1][0] + c2 * O[2][0];
+            const bdq_real g10 = c0 * O[0][3] + c1 * O[1][3] + c2 * O[2][3];
+            const bdq_real g11 = c0 * O[0][4] + c1 * O[1][4] + c2 * O[2][4];
+            const bdq_real g20 = c0 * O[0][6] + c1 * O[1][6] + c2 * O[2][6];
+            const bdq_real g21 = c0 * O[0][7] + c1 * O[1][7] + c2 * O[2][7];
+            const bdq_real g22 = c0 * O[0][8] + c1 * O[1][8] + c2 * O[2][8];
+            const bdq_real d0 = D[0], d3 = D[3], d4 = D[4], d6 = D[6], d7 = D[7], d8 = D[8];
+            bdq_real *L0 = &Li[3 * j], *L1 = L0 + BDQ_POS_NZ, *L2 = L1 + BDQ_POS_NZ;
+            L0[0] = g00 * d0 + g10 * d3 + g20 * d6;
+            L0[1] = g10 * d4 + g20 * d7;
+            L0[2] = g20 * d8;
+            L1[0] = g10 * d0 + g11 * d3 + g21 * d6;
+            L1[1] = g11 * d4 + g21 * d7;
+            L1[2] = g21 * d8;
+            L2[0] = g20 * d0 + g21 * d3 + g22 * d6;
+            L2[1] = g21 * d4 + g22 * d7;
+            L2[2] = g22 * d8;
         }
     }
 }
