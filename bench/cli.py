@@ -465,19 +465,45 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     return doc
 
 
-def tick_counts() -> dict:
+# The generated C before the tick-cost work (the generic LTV condensing loop for both MPCs and a dense
+# factorisation of the position QP): replayed next to the current one on the same inputs.
+TICK_BASELINE_REV = "e8cc7aa"
+
+
+def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV) -> dict:
     """Instruction counts of the controller's tick and its parts on the emulated M7 (float, -O2,
     newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
-    from 1 m and 2 m from t = 0 through their costliest ticks)."""
+    from 1 m and 2 m from t = 0 through their costliest ticks); with baseline_rev, the generated/
+    of that commit replays the same inputs in the same run ("baseline")."""
+    import concurrent.futures
+
     from firmware_shim.m7 import wcet
 
-    rep = wcet.run_replay(wcet.load_fixture(), "float", wcet.COUNTED, "m7")
-    parts = {}
-    for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
-        x = np.asarray(rep.counts[comp])
-        x = x[x > 0]
-        parts[comp] = {"median": float(np.median(x)), "max": int(np.max(x)), "K": int(x.size)}
-    return {"parts": parts, "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+    def parts_of(rep) -> dict:
+        parts = {}
+        for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
+            x = np.asarray(rep.counts[comp])
+            x = x[x > 0]
+            parts[comp] = {"median": float(np.median(x)), "max": int(np.max(x)), "K": int(x.size)}
+        return parts
+
+    segs = wcet.load_fixture()
+    base_gen, base_err = None, None
+    if baseline_rev:
+        try:
+            base_gen = wcet.generated_at(baseline_rev)
+        except wcet.WcetError as e:
+            base_err = str(e)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
+        now = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7")
+        before = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7", generated=base_gen) if base_gen else None
+        rep = now.result()
+        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+        if before is not None:
+            out["baseline"] = {"rev": baseline_rev, "parts": parts_of(before.result())}
+        elif base_err:
+            out["baseline"] = {"rev": baseline_rev, "error": base_err}
+    return out
 
 
 def _doc_path() -> Path:

@@ -379,9 +379,16 @@ def _tick_table(doc) -> list[str]:
         "alloc": "allocation",
         "pos_mpc": "position update (bdq_controller_position_update: condense + QP)",
     }
-    L = ["| part | ticks | median instructions | max instructions |", "|---|---:|---:|---:|"]
+    base = (t.get("baseline") or {}).get("parts") or {}
+    rev = (t.get("baseline") or {}).get("rev", "")
+    L = [
+        f"| part | ticks | median instructions | max instructions | before ({rev}): median | before: max |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for k, v in t["parts"].items():
-        L.append(f"| {names.get(k, k)} | {v['K']} | {v['median']:.0f} | {v['max']} |")
+        b = base.get(k)
+        bm, bx = (f"{b['median']:.0f}", f"{b['max']}") if b else ("-", "-")
+        L.append(f"| {names.get(k, k)} | {v['K']} | {v['median']:.0f} | {v['max']} | {bm} | {bx} |")
     return L
 
 
@@ -499,6 +506,9 @@ def _numbers(doc) -> dict:
     t = (doc.get("tick") or {}).get("parts") or {}
     for k, v in t.items():
         n[f"tick_{k}_med"], n[f"tick_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
+    tb = ((doc.get("tick") or {}).get("baseline") or {}).get("parts") or {}
+    for k, v in tb.items():
+        n[f"tick0_{k}_med"], n[f"tick0_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
     return n
 
 

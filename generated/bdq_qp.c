@@ -144,23 +144,29 @@ static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed c
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        long upd = 0, nnew = nf;
-        int changes = 0;
-        for (p = 0; p < nf; ++p) {
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
+         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
+         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        long upd = 0, nnew = nf, m;
+        int changes = 0, below = 0;
+        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
-                upd += 3L * (nf - p) * nf;
+                m = below;
+                upd += 6L * m * m + 2L * m * nnew + 30L * m;
                 --nnew;
                 ++changes;
+            } else {
+                ++below;
             }
         }
         for (i = 0; i < 20; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
+                upd += 3L * nnew * nnew;
                 ++nnew;
-                upd += nnew * nnew;
                 ++changes;
             }
         }
-        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+        if (changes == 0 || upd < nnew * nnew * nnew) {
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
@@ -621,23 +627,29 @@ static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed c
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        long upd = 0, nnew = nf;
-        int changes = 0;
-        for (p = 0; p < nf; ++p) {
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
+         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
+         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        long upd = 0, nnew = nf, m;
+        int changes = 0, below = 0;
+        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
-                upd += 3L * (nf - p) * nf;
+                m = below;
+                upd += 6L * m * m + 2L * m * nnew + 30L * m;
                 --nnew;
                 ++changes;
+            } else {
+                ++below;
             }
         }
         for (i = 0; i < 60; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
+                upd += 3L * nnew * nnew;
                 ++nnew;
-                upd += nnew * nnew;
                 ++changes;
             }
         }
-        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+        if (changes == 0 || upd < nnew * nnew * nnew) {
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;

@@ -314,6 +314,37 @@ def snapshot_generated(src: Path = GENERATED, root: Path = BUILD_DIR / "generate
     return dest
 
 
+def generated_at(rev: str, root: Path = BUILD_DIR / "generated") -> Path:
+    """generated/ as committed at git revision rev (build/wcet/generated/rev-<sha>/): a baseline to
+    replay side by side with the current one on the same inputs. Raises WcetError without git."""
+
+    def git(*args: str) -> str:
+        try:
+            p = subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, check=True)
+        except (OSError, subprocess.CalledProcessError) as e:
+            raise WcetError(f"git {' '.join(args)}: {getattr(e, 'stderr', '') or e}") from e
+        return p.stdout
+
+    sha = git("rev-parse", "--verify", f"{rev}^{{commit}}").strip()
+    dest = root / f"rev-{sha[:12]}"
+    if dest.is_dir():
+        os.utime(dest)
+        return dest
+    names = [n for n in git("ls-tree", "--name-only", sha, "generated/").split() if n]
+    names = [n for n in names if Path(n).name == "manifest.json" or Path(n).suffix in (".c", ".h")]
+    if not names:
+        raise WcetError(f"{rev}: no generated/ in that commit")
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".rev-", dir=root))
+    for n in names:
+        (tmp / Path(n).name).write_text(git("show", f"{sha}:{n}"))
+    try:
+        os.replace(tmp, dest)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)  # a concurrent extraction got there first
+    return dest
+
+
 PX4_FLAGS = (
     "-fomit-frame-pointer",
     "-funsafe-math-optimizations",
