@@ -16,7 +16,7 @@ from pathlib import Path
 from .peers import CACHE, _lock
 from .variants import Variant, _hash
 
-_UPDATE = "if (changes == 0 || 6L * upd < nnew * nnew * nnew) {"
+_UPDATE = "if (changes == 0 || upd < nnew * nnew * nnew) {"
 _REFACTOR = "if (changes == 0) {  /* bench prototype: no factor updates, refactorise */"
 
 

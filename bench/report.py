@@ -549,6 +549,7 @@ def markdown(doc: dict) -> str:
         "host_tables": "\n".join(host),
         "m7_table": "\n".join(_m7_table(doc)) if doc["m7"] else f"Not run: {doc['m7_skip']}",
         "tick_table": "\n".join(_tick_table(doc)),
+        "tick_baseline_rev": ((doc.get("tick") or {}).get("baseline") or {}).get("rev", "-"),
         "condense_table": "\n".join(_condense_table(doc)),
         "proto_table": "\n".join(_proto_table(doc)),
         "sets": "\n".join(_sets(doc)),
