@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import os
 import platform
 import subprocess
@@ -149,10 +150,8 @@ def machine_info() -> dict:
             info[tool] = subprocess.run(cmd, capture_output=True, text=True, timeout=10).stdout.splitlines()[0]
         except (OSError, subprocess.SubprocessError, IndexError):
             info[tool] = "not found"
-    try:
+    with contextlib.suppress(OSError):
         info["loadavg_start"] = list(os.getloadavg())
-    except OSError:
-        pass
     import numpy
 
     info["numpy"] = numpy.__version__
@@ -426,10 +425,8 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
             _log(f"M7 tick counts failed: {e}", t0)
 
     wall = time.perf_counter() - t0
-    try:
+    with contextlib.suppress(OSError):
         machine["loadavg_end"] = list(os.getloadavg())
-    except OSError:
-        pass
     rows = _rows(plan, host, condense, m7res, meta)
     doc = {
         "rows": rows,

@@ -239,7 +239,8 @@ def _headline(doc) -> list[str]:
             continue
         win = _m7_window_label(plan, prob)
         L += [
-            f"**{prob}, N = {N}, closed loop, warm** (host: all {_row(rows, problem=prob, N=N, set='closed_loop', solver='bdq', start='warm')['K']} QPs; "
+            f"**{prob}, N = {N}, closed loop, warm** (host: all "
+            f"{_row(rows, problem=prob, N=N, set='closed_loop', solver='bdq', start='warm')['K']} QPs; "
             f"M7: the QPs with {win})",
             "",
             "| solver | host median us | host p99 us | host max us (best of N) | host max us (single shot) | "
@@ -258,7 +259,8 @@ def _headline(doc) -> list[str]:
             L.append(
                 f"| {b}{s}{b} | {b}{_f(r['host_us']['median'])}{b} | {_f(r['host_us']['p99'])} | "
                 f"{b}{_f(r['host_us']['max'], '.1f')}{b} | {_f(r['host_us_single']['max'], '.1f')} | "
-                f"{_mi(m7, 'median')} / {_mi(m7, 'max')} | {_f(r['iterations']['median'], '.0f')}/{r['iterations']['max']} | "
+                f"{_mi(m7, 'median')} / {_mi(m7, 'max')} | "
+                f"{_f(r['iterations']['median'], '.0f')}/{r['iterations']['max']} | "
                 f"{_e(r['max_abs_err'])} | {r['wrong_solutions']} / {r['failures']} |"
             )
         L.append("")
@@ -281,7 +283,8 @@ def _split(doc) -> list[str]:
             c, u = r["split"]["constrained"], r["split"]["unconstrained"]
             L.append(
                 f"| {prob} | {N} | {s} | {c['K']} | {_f(c['host_us']['median'])} | "
-                f"{_f(c['host_us']['max'], '.1f')} / {_f(c['host_us_single']['max'], '.1f')} | {c['iterations']['max']} | "
+                f"{_f(c['host_us']['max'], '.1f')} / {_f(c['host_us_single']['max'], '.1f')} | "
+                f"{c['iterations']['max']} | "
                 f"{u['K']} | {_f(u['host_us']['median'])} | {_f(u['host_us']['max'], '.1f')} / "
                 f"{_f(u['host_us_single']['max'], '.1f')} | {u['iterations']['max']} |"
             )
@@ -341,7 +344,8 @@ def _host_table(rows, prob, N, solvers) -> list[str]:
 def _m7_table(doc) -> list[str]:
     plan = doc["plan"]
     L = [
-        "| problem | N | QP window | K (constrained) | start | precision | bdq median | bdq max | daqp median | daqp max | "
+        "| problem | N | QP window | K (constrained) | start | precision | bdq median | bdq max | "
+        "daqp median | daqp max | "
         "bdq/daqp median | bdq/daqp max | bdq constrained median / max | daqp constrained median / max | "
         "bdq unconstrained median / max | daqp unconstrained median / max |",
         "|---|---:|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -519,9 +523,11 @@ def markdown(doc: dict) -> str:
     solvers = [s for s in SOLVER_ORDER if s in plan.solvers]
     versions = ["| solver | version / mode / settings |", "|---|---|"]
     for s in solvers:
-        versions.append(
-            f"| {s} | {doc['versions'].get(s, '?') if s != 'bdq' else 'bdq_qp_<problem>_solve, generated C99 (primal-dual active set with factor updates + primal active-set fallback), double on the host, float on the M7'} |"
+        ours = (
+            "bdq_qp_<problem>_solve, generated C99 (primal-dual active set with factor updates + primal "
+            "active-set fallback), double on the host, float on the M7"
         )
+        versions.append(f"| {s} | {doc['versions'].get(s, '?') if s != 'bdq' else ours} |")
     host = []
     for prob, N in plan.cases:
         sm = meta["sets"].get(f"{prob}_N{N}_closed_loop", {})

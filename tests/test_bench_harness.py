@@ -15,7 +15,7 @@ def test_set_horizon_changes_only_that_horizon():
     out = variants.set_horizon(text, "attitude_mpc", 40)
     a = [ln for ln in text.splitlines()]
     b = [ln for ln in out.splitlines()]
-    diff = [(x, y) for x, y in zip(a, b) if x != y]
+    diff = [(x, y) for x, y in zip(a, b, strict=False) if x != y]
     assert len(a) == len(b) and len(diff) == 1
     assert diff[0][1].startswith("horizon = 40")
     import tomllib

@@ -186,6 +186,8 @@ def test_position_mpc_glue_rotation_and_not(C, cfg):
         assert st == 0
         P = np.r_[R0.ravel(), f_xi]
         _, H, g = C.condense("pos", np.r_[p, v], np.tile(np.r_[p_ref, np.zeros(3)], (C.dims["pos"][2] + 1, 1)), P)
-        zr, _, flag, _ = daqp.solve(H, g, np.zeros((0, nz)), np.tile(hi, nz // 3), np.tile(lo, nz // 3), primal_tol=1e-12)
+        zr, _, flag, _ = daqp.solve(
+            H, g, np.zeros((0, nz)), np.tile(hi, nz // 3), np.tile(lo, nz // 3), primal_tol=1e-12
+        )
         assert flag == 1
         assert np.max(np.abs(C.arr(u, 3) - R0 @ zr[:3])) <= 1e-7 * (1 + np.max(np.abs(zr)))

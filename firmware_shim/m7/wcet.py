@@ -817,7 +817,7 @@ def compare(a: Replay, b: Replay) -> dict:
     if len(la) != len(lb):
         return {"bit_identical": False, "error": f"{len(la)} vs {len(lb)} lines"}
     diff_ticks = set()
-    for i, (x, y) in enumerate(zip(la, lb)):
+    for i, (x, y) in enumerate(zip(la, lb, strict=False)):
         if x != y:
             diff_ticks.add(i // per_tick_lines)
     res: dict = {"bit_identical": not diff_ticks, "ticks": int(len(a.k)), "ticks_differing": len(diff_ticks)}
@@ -849,7 +849,7 @@ def compare(a: Replay, b: Replay) -> dict:
 
 
 def assert_identical(a: Replay, b: Replay) -> None:
-    for i, (x, y) in enumerate(zip(a.lines, b.lines)):
+    for i, (x, y) in enumerate(zip(a.lines, b.lines, strict=False)):
         if x != y:
             t = i // 2
             raise ReplayMismatch(
@@ -897,7 +897,7 @@ def events(rep: Replay, rows_by_segment: Mapping[str, np.ndarray]) -> list[dict]
     for si, name in enumerate(rep.segments):
         sel = rep.seg == si
         ks, flips = rep.k[sel], rep.info["flip"][sel]
-        for k, f in zip(ks[flips != 0], flips[flips != 0]):
+        for k, f in zip(ks[flips != 0], flips[flips != 0], strict=False):
             ev.append({"scenario": name, "tick": int(k), "what": "commanded flip" if f == 1 else "disturbance flip"})
         sc = SCENARIO_BY_NAME.get(name.split("@")[0])
         if sc is not None and sc.sim == "impact" and name in rows_by_segment:
@@ -982,7 +982,9 @@ def analyse(rep: Replay, rows_by_segment: Mapping[str, np.ndarray], dt_s: float)
 def full_segments(force_record: bool = False) -> tuple[list[Segment], dict]:
     segs, meta = [], {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
-        paths = dict(zip([s.name for s in SCENARIOS], ex.map(lambda s: record(s, force=force_record), SCENARIOS)))
+        paths = dict(
+            zip([s.name for s in SCENARIOS], ex.map(lambda s: record(s, force=force_record), SCENARIOS), strict=False)
+        )
     for sc in SCENARIOS:
         rows = load_rows(paths[sc.name])
         segs.append(Segment(sc.name, rows, 0))
@@ -1265,7 +1267,7 @@ def load_fixture(path: Path = FIXTURE) -> list[Segment]:
     with np.load(path, allow_pickle=False) as d:
         rows = np.ascontiguousarray(d["rows_T"].T).astype(np.float64)
         out, r = [], 0
-        for name, n in zip(d["names"], d["n_rows"]):
+        for name, n in zip(d["names"], d["n_rows"], strict=False):
             out.append(Segment(str(name), rows[r : r + int(n)], 0))
             r += int(n)
     return out
