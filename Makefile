@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-tick bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz clean
 
 all: build
 
@@ -75,6 +75,12 @@ bench: build bench-deps
 # A smoke run of the benchmark (~1 min): a few QPs per solver, no timing claims.
 bench-quick: build bench-deps
 	$(BDQ) bench --quick
+
+# The controller's tick and position update on the emulated Cortex-M7 (float), the current generated C
+# and the baseline commit's (bench/cli.py TICK_BASELINE_REV) side by side on the same inputs:
+# out/bench/tick.json (a few minutes; `make bench` includes it in RESULTS.md).
+bench-tick: build
+	$(BDQ) bench --tick-only
 
 # Simulation speed (plant step, log append, realtime factor of `bdq sim flips` for the Python,
 # C and MuJoCo plants, per-part split): out/bench/sim_speed.json. Wall-clock figures live here,

@@ -650,7 +650,23 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
     return rows
 
 
+TICK_OUT = ROOT / "out" / "bench" / "tick.json"
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.tick_only:
+        from sim import jsonio
+
+        t = tick_counts()
+        TICK_OUT.parent.mkdir(parents=True, exist_ok=True)
+        TICK_OUT.write_text(jsonio.dumps(t, indent=2) + "\n")
+        base = (t.get("baseline") or {}).get("parts") or {}
+        for k, v in t["parts"].items():
+            b = base.get(k)
+            was = f" (baseline {t['baseline']['rev']}: {b['median']:.0f} / {b['max']})" if b else ""
+            print(f"{k:8} median {v['median']:.0f} / max {v['max']}{was}")
+        print(TICK_OUT)
+        return 0
     if args.report_only:
         for p in render_last(Path(args.out)):
             print(p)
@@ -664,6 +680,11 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="smoke run: default horizons + N=20, small sets (< 2 min)")
     p.add_argument("--out", default=str(BENCH_DIR), help="where results.json, RESULTS.md and plots go (default bench/)")
     p.add_argument("--no-m7", action="store_true", help="skip the emulated Cortex-M7 counts")
+    p.add_argument(
+        "--tick-only",
+        action="store_true",
+        help="only the controller's tick on the emulated M7, current and baseline C side by side (out/bench/tick.json)",
+    )
     p.add_argument(
         "--report-only",
         action="store_true",

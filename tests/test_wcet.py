@@ -46,16 +46,17 @@ pytestmark = [
     pytest.mark.skipif(_missing is not None, reason=f"M7 harness: {_missing}"),
 ]
 
-# The attitude tick: docs/design.md §8 allows 150,000 instructions (wcet.TICK_BUDGET); the
-# test holds it to 1.3 x the worst measured over every tick of the four recordings (float, -O2,
-# newlib) since the QP solver's factor updates: 69,667 (was 82,124), so a change
-# that costs a third more fails here. The position tick likewise: 497,730 (was 861,484 before
-# the factor updates; 1.0 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own
-# work item).
-TICK_MEASURED = 69_667
-TICK_BUDGET = min(wcet.TICK_BUDGET, 90_000)
-POS_MPC_MEASURED = 497_730
-POS_MPC_BUDGET = 650_000
+# The attitude tick: docs/design.md §8 allows 150,000 instructions (wcet.TICK_BUDGET); the test
+# holds it to the tick-cost goal, 50,000 at the worst tick of the four recordings (float, -O2,
+# newlib): measured 43,083 (was 66,474 before the straight-line attitude condensing, 82,124 before
+# the factor updates), so a change that costs a sixth more fails here. The position tick likewise
+# to 300,000: measured 290,172 (was 479,596 with the generic condensing and a dense factorisation,
+# 861,484 before the factor updates; 0.6 ms at 480 MHz if 1 cycle per instruction; it runs at
+# 50 Hz in its own work item).
+TICK_MEASURED = 43_083
+TICK_BUDGET = min(wcet.TICK_BUDGET, 50_000)
+POS_MPC_MEASURED = 290_172
+POS_MPC_BUDGET = 300_000
 
 
 def _say(capsys, msg: str) -> None:
