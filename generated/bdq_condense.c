@@ -559,7 +559,7 @@ static const bdq_real bdq_pos_coef[570] = {
 void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
 {
     const bdq_real *R0 = P + 0;
-    bdq_real O[3][9], Ld[BDQ_POS_N][9], G[9];
+    bdq_real O[3][9], D[9], G[9];
     const bdq_real *cf = bdq_pos_coef;
     int i, j, a, b, c, k;
 
@@ -575,7 +575,6 @@ void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
     /* diagonal blocks: L_jj = chol(R~' Lam_jj^2 R~), 3 x 3 */
     for (j = 0; j < BDQ_POS_N; ++j) {
         const bdq_real *l2 = &bdq_pos_lam2[3 * j];
-        bdq_real *D = Ld[j];
         for (k = 0; k < 9; ++k) {
             G[k] = l2[0] * O[0][k] + l2[1] * O[1][k] + l2[2] * O[2][k];
         }
@@ -594,11 +593,11 @@ void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
             dinv[3 * j + a] = BDQ_R(1.0) / D[4 * a];
         }
     }
-    /* blocks below: L_ij = (R~' C_ij R~) L_jj (G symmetric: 6 entries) */
+    /* blocks below: L_ij = (R~' C_ij R~) L_jj (G symmetric: 6 entries; L_jj read back from L) */
     for (i = 1; i < BDQ_POS_N; ++i) {
         bdq_real *Li = &L[3 * i * BDQ_POS_NZ];
         for (j = 0; j < i; ++j, cf += 3) {
-            const bdq_real *D = Ld[j];
+            const bdq_real *Lj0 = &L[3 * j * BDQ_POS_NZ + 3 * j], *Lj1 = Lj0 + BDQ_POS_NZ, *Lj2 = Lj1 + BDQ_POS_NZ;
             const bdq_real c0 = cf[0], c1 = cf[1], c2 = cf[2];
             const bdq_real g00 = c0 * O[0][0] + c1 * O[1][0] + c2 * O[2][0];
             const bdq_real g10 = c0 * O[0][3] + c1 * O[1][3] + c2 * O[2][3];
@@ -606,7 +605,7 @@ void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv)
             const bdq_real g20 = c0 * O[0][6] + c1 * O[1][6] + c2 * O[2][6];
             const bdq_real g21 = c0 * O[0][7] + c1 * O[1][7] + c2 * O[2][7];
             const bdq_real g22 = c0 * O[0][8] + c1 * O[1][8] + c2 * O[2][8];
-            const bdq_real d0 = D[0], d3 = D[3], d4 = D[4], d6 = D[6], d7 = D[7], d8 = D[8];
+            const bdq_real d0 = Lj0[0], d3 = Lj1[0], d4 = Lj1[1], d6 = Lj2[0], d7 = Lj2[1], d8 = Lj2[2];
             bdq_real *L0 = &Li[3 * j], *L1 = L0 + BDQ_POS_NZ, *L2 = L1 + BDQ_POS_NZ;
             L0[0] = g00 * d0 + g10 * d3 + g20 * d6;
             L0[1] = g10 * d4 + g20 * d7;
