@@ -94,7 +94,10 @@ def _rotation(o: ocp_mod.LtvOcp) -> dict | None:
     stage blocks, their values for the blocks i >= j (row by row), the adjoint gradient's C."""
     if o.input_rotation_P is None:
         return None
-    Hw, pairs = o.rotated_hessian()
+    try:
+        Hw, pairs = o.rotated_hessian()
+    except ValueError:
+        return None  # the model no longer has that structure: the generic condensing (correct, slower)
     N = o.horizon
     table = [Hw[3 * i + c, 3 * j + d] for i in range(N) for j in range(i + 1) for c, d in pairs]
     grad = o.gradient_function()
