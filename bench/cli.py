@@ -462,19 +462,45 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     return doc
 
 
-def tick_counts() -> dict:
+# The generated C before the tick-cost work (the generic LTV condensing loop for both MPCs and a dense
+# factorisation of the position QP): replayed next to the current one on the same inputs.
+TICK_BASELINE_REV = "e8cc7aa"
+
+
+def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV) -> dict:
     """Instruction counts of the controller's tick and its parts on the emulated M7 (float, -O2,
     newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
-    from 1 m and 2 m from t = 0 through their costliest ticks)."""
+    from 1 m and 2 m from t = 0 through their costliest ticks); with baseline_rev, the generated/
+    of that commit replays the same inputs in the same run ("baseline")."""
+    import concurrent.futures
+
     from firmware_shim.m7 import wcet
 
-    rep = wcet.run_replay(wcet.load_fixture(), "float", wcet.COUNTED, "m7")
-    parts = {}
-    for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
-        x = np.asarray(rep.counts[comp])
-        x = x[x > 0]
-        parts[comp] = {"median": float(np.median(x)), "max": int(np.max(x)), "K": int(x.size)}
-    return {"parts": parts, "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+    def parts_of(rep) -> dict:
+        parts = {}
+        for comp in ("tick", "eso", "lkt", "att_mpc", "alloc", "pos_mpc"):
+            x = np.asarray(rep.counts[comp])
+            x = x[x > 0]
+            parts[comp] = {"median": float(np.median(x)), "max": int(np.max(x)), "K": int(x.size)}
+        return parts
+
+    segs = wcet.load_fixture()
+    base_gen, base_err = None, None
+    if baseline_rev:
+        try:
+            base_gen = wcet.generated_at(baseline_rev)
+        except wcet.WcetError as e:
+            base_err = str(e)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
+        now = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7")
+        before = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7", generated=base_gen) if base_gen else None
+        rep = now.result()
+        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+        if before is not None:
+            out["baseline"] = {"rev": baseline_rev, "parts": parts_of(before.result())}
+        elif base_err:
+            out["baseline"] = {"rev": baseline_rev, "error": base_err}
+    return out
 
 
 def _doc_path() -> Path:
@@ -624,7 +650,23 @@ def _rows(plan: Plan, host: dict, condense: dict, m7res: dict, meta: dict) -> li
     return rows
 
 
+TICK_OUT = ROOT / "out" / "bench" / "tick.json"
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.tick_only:
+        from sim import jsonio
+
+        t = tick_counts()
+        TICK_OUT.parent.mkdir(parents=True, exist_ok=True)
+        TICK_OUT.write_text(jsonio.dumps(t, indent=2) + "\n")
+        base = (t.get("baseline") or {}).get("parts") or {}
+        for k, v in t["parts"].items():
+            b = base.get(k)
+            was = f" (baseline {t['baseline']['rev']}: {b['median']:.0f} / {b['max']})" if b else ""
+            print(f"{k:8} median {v['median']:.0f} / max {v['max']}{was}")
+        print(TICK_OUT)
+        return 0
     if args.report_only:
         for p in render_last(Path(args.out)):
             print(p)
@@ -638,6 +680,11 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="smoke run: default horizons + N=20, small sets (< 2 min)")
     p.add_argument("--out", default=str(BENCH_DIR), help="where results.json, RESULTS.md and plots go (default bench/)")
     p.add_argument("--no-m7", action="store_true", help="skip the emulated Cortex-M7 counts")
+    p.add_argument(
+        "--tick-only",
+        action="store_true",
+        help="only the controller's tick on the emulated M7, current and baseline C side by side (out/bench/tick.json)",
+    )
     p.add_argument(
         "--report-only",
         action="store_true",

@@ -18,7 +18,7 @@ from codegen.buildcache import content_key
 from .peers import CACHE, _lock
 from .variants import Variant
 
-_UPDATE = "if (changes == 0 || 6L * upd < nnew * nnew * nnew) {"
+_UPDATE = "if (changes == 0 || upd < nnew * nnew * nnew) {"
 _REFACTOR = "if (changes == 0) {  /* bench prototype: no factor updates, refactorise */"
 
 

@@ -30,6 +30,10 @@ CSRC_DIR = Path(__file__).resolve().parent / "csrc"
 PRECISIONS = ("double", "float")
 # The QP's primal-dual phase: iterations before the primal active-set fallback.
 PDAS_MAX_ITERATIONS = 12
+# Condensing as straight-line CasADi code (ocp.LtvOcp.condensed_function) up to this many SX
+# operations (the attitude MPC at N = 10: ~4,200, ~21 KB of Cortex-M7 text in float); longer
+# horizons keep the templated loop over the sparse kernels (its code does not grow with N^2).
+UNROLLED_CONDENSE_MAX_OPS = 8000
 
 
 def environment() -> jinja2.Environment:
@@ -69,6 +73,58 @@ class _Problem:
     nnz_B: int
     kernel_codes: tuple
     kernel_protos: tuple
+    rotation: dict | None  # input through R0: H = T' H_w T from a table, g by the adjoint (ocp.LtvOcp)
+    unrolled: dict | None  # condensing as one straight-line CasADi function (UNROLLED_CONDENSE_MAX_OPS)
+
+
+def _unrolled(o: ocp_mod.LtvOcp) -> dict | None:
+    if o.input_rotation_P is not None:
+        return None
+    f = o.condensed_function()
+    if f.n_instructions() > UNROLLED_CONDENSE_MAX_OPS:
+        return None
+    return {
+        "code": emit_function(f, f.name(), public=True, work_arg=True),
+        "proto": prototype(f, f.name(), work_arg=True),
+        "nw": max(f.sz_w(), 1),
+        "ops": f.n_instructions(),
+    }
+
+
+def _rotation(o: ocp_mod.LtvOcp) -> dict | None:
+    """What the rotated-input condensing needs: R0's offset in P, the non-zero (c, d) entries of H_w's 3x3
+    stage blocks, their values for the blocks i >= j (row by row), the adjoint gradient's C."""
+    if o.input_rotation_P is None:
+        return None
+    try:
+        Hw, pairs = o.rotated_hessian()
+    except ValueError:
+        return None  # the model no longer has that structure: the generic condensing (correct, slower)
+    N = o.horizon
+    table = [Hw[3 * i + c, 3 * j + d] for i in range(N) for j in range(i + 1) for c, d in pairs]
+    grad = o.gradient_function()
+    factor = None
+    if pairs == ((0, 0), (1, 1), (2, 2)):
+        # The QP's free list runs from the last variable to the first: in that order (stages and axes
+        # reversed, R~ = R0 J) H is T~' D T~ with D's blocks diagonal, so its Cholesky factor is
+        # L_ij = (R~' C_ij R~) L_jj, L_jj = chol(R~' Lam_jj^2 R~), Lam = the per-axis Cholesky factors
+        # of D (constant), C_ij = Lam_ij Lam_jj^-1 (docs/design.md §8).
+        lam = []
+        for c in range(3):
+            Mc = np.array([[Hw[3 * (N - 1 - i) + c, 3 * (N - 1 - j) + c] for j in range(N)] for i in range(N)])
+            lam.append(np.linalg.cholesky(Mc))
+        lam2 = [lam[c][j, j] ** 2 for j in range(N) for c in range(3)]
+        coef = [lam[c][i, j] / lam[c][j, j] for i in range(1, N) for j in range(i) for c in range(3)]
+        factor = {"lam2": _lits(lam2), "coef": _lits(coef)}
+    return {
+        "factor": factor,
+        "P_offset": o.input_rotation_P,
+        "pairs": pairs,
+        "table": _lits(table),
+        "n_blocks": N * (N + 1) // 2,
+        "gradient_code": emit_function(grad, grad.name(), public=True),
+        "gradient_proto": prototype(grad, grad.name()),
+    }
 
 
 def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Problem:
@@ -97,6 +153,8 @@ def _problem(o: ocp_mod.LtvOcp, title: str, theta_doc: str, P_doc: str) -> _Prob
         nnz_B=spB.nnz(),
         kernel_codes=tuple(emit_function(f, f.name(), public=True) for f in kernels),
         kernel_protos=tuple(prototype(f, f.name()) for f in kernels),
+        rotation=_rotation(o),
+        unrolled=_unrolled(o),
     )
 
 

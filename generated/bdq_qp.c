@@ -144,23 +144,29 @@ static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed c
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        long upd = 0, nnew = nf;
-        int changes = 0;
-        for (p = 0; p < nf; ++p) {
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
+         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
+         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        long upd = 0, nnew = nf, m;
+        int changes = 0, below = 0;
+        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
-                upd += 3L * (nf - p) * nf;
+                m = below;
+                upd += 6L * m * m + 2L * m * nnew + 30L * m;
                 --nnew;
                 ++changes;
+            } else {
+                ++below;
             }
         }
         for (i = 0; i < 20; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
+                upd += 3L * nnew * nnew;
                 ++nnew;
-                upd += nnew * nnew;
                 ++changes;
             }
         }
-        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+        if (changes == 0 || upd < nnew * nnew * nnew) {
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
@@ -260,9 +266,11 @@ static bdq_qp_status bdq_qp_att_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
+ * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+static bdq_qp_status bdq_qp_att_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_att_work *w, int *iterations)
+                                     bdq_qp_att_work *w, int *iterations, int factored)
 {
     int i, k, it = 0, nf, pd;
     bdq_real gmax = BDQ_R(0.0), tol;
@@ -313,6 +321,13 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
     w->nf = -1;   /* no factorisation of this H yet */
+    if (factored) {
+        for (i = 0; i < 20; ++i) {
+            w->free_idx[i] = 20 - 1 - i;
+            w->in_free[i] = 1;
+        }
+        w->nf = 20;
+    }
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
@@ -479,6 +494,20 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     return bdq_qp_att_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
 }
 
+bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_att_work *w, int *iterations)
+{
+    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 0);
+}
+
+bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_att_work *w, int *iterations)
+{
+    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
+}
+
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
 
 /* Row r of the Cholesky factor of H restricted to the free list (lower triangle, stride n),
@@ -598,23 +627,29 @@ static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed c
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        long upd = 0, nnew = nf;
-        int changes = 0;
-        for (p = 0; p < nf; ++p) {
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
+         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
+         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        long upd = 0, nnew = nf, m;
+        int changes = 0, below = 0;
+        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
-                upd += 3L * (nf - p) * nf;
+                m = below;
+                upd += 6L * m * m + 2L * m * nnew + 30L * m;
                 --nnew;
                 ++changes;
+            } else {
+                ++below;
             }
         }
         for (i = 0; i < 60; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
+                upd += 3L * nnew * nnew;
                 ++nnew;
-                upd += nnew * nnew;
                 ++changes;
             }
         }
-        if (changes == 0 || 6L * upd < nnew * nnew * nnew) {
+        if (changes == 0 || upd < nnew * nnew * nnew) {
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
@@ -714,9 +749,11 @@ static bdq_qp_status bdq_qp_pos_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
+ * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+static bdq_qp_status bdq_qp_pos_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_pos_work *w, int *iterations)
+                                     bdq_qp_pos_work *w, int *iterations, int factored)
 {
     int i, k, it = 0, nf, pd;
     bdq_real gmax = BDQ_R(0.0), tol;
@@ -767,6 +804,13 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     }
     tol = BDQ_QP_DUAL_TOL * (BDQ_R(1.0) + gmax);
     w->nf = -1;   /* no factorisation of this H yet */
+    if (factored) {
+        for (i = 0; i < 60; ++i) {
+            w->free_idx[i] = 60 - 1 - i;
+            w->in_free[i] = 1;
+        }
+        w->nf = 60;
+    }
 
     /* ---- phase 1: primal-dual active set from the warm working set ---- */
     for (pd = 0; pd < BDQ_QP_PDAS_MAX && it < max_iter; ++pd) {
@@ -931,4 +975,18 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
         *iterations = it;
     }
     return bdq_qp_pos_checked(lb, ub, z, W, BDQ_QP_MAX_ITER);
+}
+
+bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_pos_work *w, int *iterations)
+{
+    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 0);
+}
+
+bdq_qp_status bdq_qp_pos_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
+                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
+                                     bdq_qp_pos_work *w, int *iterations)
+{
+    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
 }
