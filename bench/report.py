@@ -239,8 +239,8 @@ def _headline(doc) -> list[str]:
             continue
         win = _m7_window_label(plan, prob)
         L += [
-            f"**{prob}, N = {N}, closed loop, warm** "
-            f"(host: all {_row(rows, problem=prob, N=N, set='closed_loop', solver='bdq', start='warm')['K']} QPs; "
+            f"**{prob}, N = {N}, closed loop, warm** (host: all "
+            f"{_row(rows, problem=prob, N=N, set='closed_loop', solver='bdq', start='warm')['K']} QPs; "
             f"M7: the QPs with {win})",
             "",
             "| solver | host median us | host p99 us | host max us (best of N) | host max us (single shot) | "
@@ -383,9 +383,16 @@ def _tick_table(doc) -> list[str]:
         "alloc": "allocation",
         "pos_mpc": "position update (bdq_controller_position_update: condense + QP)",
     }
-    L = ["| part | ticks | median instructions | max instructions |", "|---|---:|---:|---:|"]
+    base = (t.get("baseline") or {}).get("parts") or {}
+    rev = (t.get("baseline") or {}).get("rev", "")
+    L = [
+        f"| part | ticks | median instructions | max instructions | before ({rev}): median | before: max |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for k, v in t["parts"].items():
-        L.append(f"| {names.get(k, k)} | {v['K']} | {v['median']:.0f} | {v['max']} |")
+        b = base.get(k)
+        bm, bx = (f"{b['median']:.0f}", f"{b['max']}") if b else ("-", "-")
+        L.append(f"| {names.get(k, k)} | {v['K']} | {v['median']:.0f} | {v['max']} | {bm} | {bx} |")
     return L
 
 
@@ -503,6 +510,9 @@ def _numbers(doc) -> dict:
     t = (doc.get("tick") or {}).get("parts") or {}
     for k, v in t.items():
         n[f"tick_{k}_med"], n[f"tick_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
+    tb = ((doc.get("tick") or {}).get("baseline") or {}).get("parts") or {}
+    for k, v in tb.items():
+        n[f"tick0_{k}_med"], n[f"tick0_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
     return n
 
 
@@ -512,12 +522,12 @@ def markdown(doc: dict) -> str:
     plan, mach, meta = doc["plan"], doc["machine"], doc["_meta"]
     solvers = [s for s in SOLVER_ORDER if s in plan.solvers]
     versions = ["| solver | version / mode / settings |", "|---|---|"]
-    bdq_version = (
-        "bdq_qp_<problem>_solve, generated C99 (primal-dual active set with factor updates + primal active-set "
-        "fallback), double on the host, float on the M7"
-    )
     for s in solvers:
-        versions.append(f"| {s} | {doc['versions'].get(s, '?') if s != 'bdq' else bdq_version} |")
+        ours = (
+            "bdq_qp_<problem>_solve, generated C99 (primal-dual active set with factor updates + primal "
+            "active-set fallback), double on the host, float on the M7"
+        )
+        versions.append(f"| {s} | {doc['versions'].get(s, '?') if s != 'bdq' else ours} |")
     host = []
     for prob, N in plan.cases:
         sm = meta["sets"].get(f"{prob}_N{N}_closed_loop", {})
@@ -545,6 +555,7 @@ def markdown(doc: dict) -> str:
         "host_tables": "\n".join(host),
         "m7_table": "\n".join(_m7_table(doc)) if doc["m7"] else f"Not run: {doc['m7_skip']}",
         "tick_table": "\n".join(_tick_table(doc)),
+        "tick_baseline_rev": ((doc.get("tick") or {}).get("baseline") or {}).get("rev", "-"),
         "condense_table": "\n".join(_condense_table(doc)),
         "proto_table": "\n".join(_proto_table(doc)),
         "sets": "\n".join(_sets(doc)),

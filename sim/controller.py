@@ -92,7 +92,7 @@ class Components(_C):
         self.lib.bdq_eso_init(e, self.buf(omega0 if omega0 is not None else omega_seq[0], 3))
         acc = self.out(3)
         hist_tau, hist_acc = [], []
-        for w, t in zip(omega_seq, torque_seq, strict=True):
+        for w, t in zip(omega_seq, torque_seq, strict=False):
             self.lib.bdq_eso_update(e, self.buf(w, 3), self.buf(t, 3), dt_s, bandwidth)
             self.lib.bdq_eso_accel(e, acc)
             hist_tau.append(list(e.tau_hat_N_m))
@@ -162,13 +162,27 @@ class Components(_C):
         st = fn(self.buf(x0, nx), self.buf(np.asarray(theta).ravel(), (N + 1) * nth), self.buf(P, nP), w, H, g)
         return st, self.arr(H, nz * nz).reshape(nz, nz), self.arr(g, nz)
 
-    def qp_solve(self, problem: str, H, g, lb, ub, z0=None, W0=None, max_iter: int = 1000):
+    def pos_factor(self, P) -> tuple[np.ndarray, np.ndarray]:
+        """bdq_pos_condense_factor: (L lower, reversed variable order; 1 / diag(L))."""
+        nz = self.dims["pos"][3]
+        L, dinv = self.out(nz * nz), self.out(nz)
+        self.lib.bdq_pos_condense_factor(self.buf(P, self.dims["pos"][5]), L, dinv)
+        return np.tril(self.arr(L, nz * nz).reshape(nz, nz)), self.arr(dinv, nz)
+
+    def qp_solve(self, problem: str, H, g, lb, ub, z0=None, W0=None, max_iter: int = 1000, factor=None):
+        """bdq_qp_<problem>_solve; with factor = (L, dinv) (every variable free, order n - 1, ..., 0):
+        bdq_qp_<problem>_solve_factored."""
         nz = self.dims[problem][3]
         z = self.buf(np.zeros(nz) if z0 is None else z0, nz)
         W = self.ffi.new("signed char[]", [0] * nz if W0 is None else [int(x) for x in W0])
         w = self.ffi.new(f"bdq_qp_{problem}_work *")
         it = self.ffi.new("int *")
         fn = getattr(self.lib, f"bdq_qp_{problem}_solve")
+        if factor is not None:
+            L, dinv = factor
+            self.ffi.memmove(w.L, self.buf(np.asarray(L).ravel(), nz * nz), self.ffi.sizeof(w.L))
+            self.ffi.memmove(w.dinv, self.buf(dinv, nz), self.ffi.sizeof(w.dinv))
+            fn = getattr(self.lib, f"bdq_qp_{problem}_solve_factored")
         st = fn(
             self.buf(np.asarray(H).ravel(), nz * nz),
             self.buf(g, nz),

@@ -15,9 +15,8 @@ def test_set_horizon_changes_only_that_horizon():
     out = variants.set_horizon(text, "attitude_mpc", 40)
     a = [ln for ln in text.splitlines()]
     b = [ln for ln in out.splitlines()]
-    assert len(a) == len(b)
-    diff = [(x, y) for x, y in zip(a, b, strict=True) if x != y]
-    assert len(diff) == 1
+    diff = [(x, y) for x, y in zip(a, b, strict=False) if x != y]
+    assert len(a) == len(b) and len(diff) == 1
     assert diff[0][1].startswith("horizon = 40")
     import tomllib
 
@@ -63,13 +62,19 @@ def test_recorded_qps_are_the_controllers(closed_loop, prob):
 
 @pytest.mark.parametrize("prob", ["attitude", "position"])
 def test_our_harness_reproduces_the_controller(default, closed_loop, prob):
-    """Warm start along the sequence = bdq_<problem>_mpc_solve's: same solutions, same iterations."""
+    """Warm start along the sequence = bdq_<problem>_mpc_solve's: same solutions, same iterations
+    (bit for bit for the attitude QP; the controller starts the position QP from the factor its
+    structure gives, bdq_pos_condense_factor, the bench's solver factorises densely: equal to rounding)."""
     path = closed_loop[prob]
     qps = load_qpset(path)
     ex = problems.load_extra(path)
     b = ours.build_bdq(default, prob)
     res = peers.run_peers(["bdq"], path, "warm", rounds=1, qps=qps, extra_builds={"bdq": b})["bdq"]
-    assert np.array_equal(res["solutions"], ex["ctl_z"])
+    if prob == "attitude":
+        assert np.array_equal(res["solutions"], ex["ctl_z"])
+    else:
+        scale = 1.0 + np.max(np.abs(ex["ctl_z"]))
+        assert 0 < np.max(np.abs(res["solutions"] - ex["ctl_z"])) <= 1e-9 * scale
     assert np.array_equal(res["iters_per_qp"], ex["ctl_iter"])
     assert res["wrong_solutions"] == 0 and res["failures"] == 0 and res["max_abs_err"] < 1e-8
     cold = peers.run_peers(["bdq"], path, "cold", rounds=1, qps=qps, extra_builds={"bdq": b})["bdq"]
