@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
+from sim.frames import cross
 from sim.plant import ExternalWrench, Plant
 from sim.sim_config import ImpactParams, PlantParams, WindParams
 
@@ -280,7 +281,7 @@ class Combined:
                 fp = np.asarray(w.point_force_world_N, float)
                 force += fp
                 arm = np.asarray(w.point_body_m, float) - plant.com_body_m
-                torque += np.cross(arm, plant.rotation().T @ fp)
+                torque += cross(arm, plant.rotation().T @ fp)
         if not any_load:
             return None
         return ExternalWrench(force_world_N=tuple(force.tolist()), torque_body_N_m=tuple(torque.tolist()))

@@ -40,6 +40,7 @@ __all__ = [
     "quat_normalize",
     "quat_to_rotmat",
     "rotmat_to_quat",
+    "cross",
     "hat",
     "vee",
     "body_z_axis",
@@ -168,6 +169,15 @@ def rotmat_to_quat(r) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- rotation matrices
+def cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors in Python float math: numpy.cross's own products and differences
+    (a1 b2 - a2 b1, ...), so the same bits, without its per-call axis handling (this runs in
+    every substep of a captured sphere and every tick of the baselines)."""
+    ax, ay, az = a.tolist() if isinstance(a, np.ndarray) else a
+    bx, by, bz = b.tolist() if isinstance(b, np.ndarray) else b
+    return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+
+
 def hat(v) -> np.ndarray:
     """The skew matrix of a 3-vector: hat(a) b = a x b."""
     x, y, z = v

@@ -54,7 +54,7 @@ from typing import Protocol
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
-from sim.frames import quat_to_rotmat
+from sim.frames import cross, quat_to_rotmat
 from sim.rotors import RotorBank, thrust_N
 from sim.sim_config import PlantParams
 
@@ -99,10 +99,8 @@ class PlantState:
         if not params.reversible and np.any(h < 0.0):
             raise ValueError("plant: this geometry needs negative thrust to hover, but reversible is false")
         c = np.where(h >= 0.0, params.thrust_coeff_pos_N_s2, params.thrust_coeff_neg_N_s2)
-        if params.thrust_model == "linear":
-            w = h / (c * params.max_speed_rad_s)
-        else:
-            w = np.sign(h) * np.sqrt(np.abs(h) / c)
+        linear = params.thrust_model == "linear"
+        w = h / (c * params.max_speed_rad_s) if linear else np.sign(h) * np.sqrt(np.abs(h) / c)
         if np.any(np.abs(w) > params.max_speed_rad_s):
             raise ValueError("plant: hover needs more than max_speed_rad_s")
         q = np.array([math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)])
@@ -128,7 +126,7 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
     """Body force and body torque about O of rotor speeds w (eqs. 2-3), computed rotor by rotor."""
     force = np.zeros(3)
     torque = np.zeros(3)
-    for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s):
+    for d, s, w in zip(params.motor_positions_m, params.spin_sign, w_rad_s, strict=True):
         h = thrust_N(
             float(w),
             params.thrust_coeff_pos_N_s2,
@@ -137,7 +135,7 @@ def rotor_wrench(params: PlantParams, w_rad_s: Sequence[float]) -> tuple[np.ndar
         )
         f = np.array([0.0, 0.0, h])
         force += f
-        torque += np.cross(d, f) + np.array([0.0, 0.0, -s * params.yaw_moment_per_thrust_m * h])
+        torque += cross(d, f) + np.array([0.0, 0.0, -s * params.yaw_moment_per_thrust_m * h])
     return force, torque
 
 
@@ -213,9 +211,9 @@ class Plant:
         masses = [m0] + [m for m, _ in self._payload]
         points = [np.zeros(3)] + [r for _, r in self._payload]
         M = sum(masses)
-        c = sum(m * r for m, r in zip(masses, points)) / M
+        c = sum(m * r for m, r in zip(masses, points, strict=True)) / M
         J = self.params.inertia.copy()
-        for m, r in zip(masses, points):
+        for m, r in zip(masses, points, strict=True):
             a = r - c
             J += m * (a @ a * np.eye(3) - np.outer(a, a))
         self._mass = M
@@ -234,7 +232,7 @@ class Plant:
         """Set the motion of C from a position and velocity of O (q, Omega as they are)."""
         R = self.rotation()
         self._px, self._py, self._pz = (p_o + R @ self._c).tolist()
-        self._vx, self._vy, self._vz = (v_o + R @ np.cross(self.omega, self._c)).tolist()
+        self._vx, self._vy, self._vz = (v_o + R @ cross(self.omega, self._c)).tolist()
 
     def attach_point_mass(self, mass_kg: float, point_body_m: Sequence[float]) -> None:
         """Rigidly attach a point mass at a body point (moving with the body from now on)."""
@@ -330,7 +328,7 @@ class Plant:
         """World velocity of the body point now at point_world_m."""
         R = self.rotation()
         r = np.asarray(point_world_m, float) - self.com_position
-        return self.com_velocity + np.cross(R @ self.omega, r)
+        return self.com_velocity + cross(R @ self.omega, r)
 
     def rotor_wrench(self, w_rad_s: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """Body force and torque about O of rotor speeds w on this plant."""
@@ -347,9 +345,9 @@ class Plant:
         dv = self._f(
             self._qw, self._qx, self._qy, self._qz, self._wx, self._wy, self._wz, T, a + ex, b + ey, c + ez, fx, fy, fz
         )
-        w = self.omega
+        w = (self._wx, self._wy, self._wz)
         r = np.asarray(point_body_m, float) - self._c
-        rel = np.cross(np.array(dv[7:10]), r) + np.cross(w, np.cross(w, r))
+        rel = cross(dv[7:10], r) + cross(w, cross(w, r))
         return np.array(dv[0:3]) + self.rotation() @ rel
 
     # ------------------------------------------------------------------ impulses
@@ -366,7 +364,7 @@ class Plant:
         R = self.rotation()
         r_b = R.T @ (np.asarray(point_world_m, float) - self.com_position)
         self._vx, self._vy, self._vz = (self.com_velocity + J / self._mass).tolist()
-        dw = self._inertia_c_inv @ np.cross(r_b, R.T @ J)
+        dw = self._inertia_c_inv @ cross(r_b, R.T @ J)
         self._wx, self._wy, self._wz = (self.omega + dw).tolist()
         self.resting = False
 
@@ -448,7 +446,7 @@ class Plant:
         if gx == 0.0 and gy == 0.0 and gz == 0.0:
             return fx, fy, fz, ex, ey, ez
         arm = np.asarray(load.point_body_m, float) - self._c
-        mx, my, mz = np.cross(arm, self.rotation().T @ np.array([gx, gy, gz])).tolist()
+        mx, my, mz = cross(arm, self.rotation().T @ np.array([gx, gy, gz])).tolist()
         return fx + gx, fy + gy, fz + gz, ex + mx, ey + my, ez + mz
 
     def _rotor_load(self) -> tuple[float, float, float, float]:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
-from sim.frames import quat_to_rotmat
+from sim.frames import cross, quat_to_rotmat
 from sim.plant import ExternalWrench, PlantState
 from sim.rotors import RotorBank
 from sim.sim_config import ImpactParams, PlantParams
@@ -272,7 +272,7 @@ class MujocoPlant:
         gp = load.point_force_world_N
         tx, ty, tz = load.torque_body_N_m
         if gp[0] != 0.0 or gp[1] != 0.0 or gp[2] != 0.0:
-            mx, my, mz = np.cross(np.asarray(load.point_body_m, float), self.rotation().T @ np.asarray(gp, float))
+            mx, my, mz = cross(np.asarray(load.point_body_m, float), self.rotation().T @ np.asarray(gp, float))
             tx, ty, tz = tx + mx, ty + my, tz + mz
         fx, fy, fz = load.force_world_N
         xf[0:3] = (fx + gp[0], fy + gp[1], fz + gp[2])

@@ -178,7 +178,7 @@ def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
     rng = np.random.default_rng(100 + seed)
     qs = F.quat_normalize(rng.normal(size=(20, 4)))
     stack = F.quat_to_rotmat(qs)
-    for q, R in zip(qs, stack):
+    for q, R in zip(qs, stack, strict=True):
         assert np.array_equal(F.quat_to_rotmat(q), R)
         v = rng.normal(size=3)
         assert np.allclose(plant._rotate(*q, *v), R @ v, atol=1e-14)
@@ -193,3 +193,17 @@ def test_plant_hot_path_rotation_matches_the_rotation_module(seed):
     d = np.array(f(*q, *w, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     assert np.allclose(d[:3], 0.5 * 3.0 * F.body_z_axis(q) - [0.0, 0.0, plant.GRAVITY_M_S2], atol=1e-12)
     assert np.allclose(d[3:7], 0.5 * F.quat_mul(q, [0.0, *w]), atol=1e-15)  # q' = q (x) (0, w) / 2
+
+
+def test_cross_is_numpy_cross_bit_for_bit():
+    """frames.cross (Python floats, the hot paths) against numpy.cross: the same bits, for
+    arrays, lists and tuples, including vectors of very different magnitudes."""
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        a = rng.normal(size=3) * 10.0 ** rng.integers(-8, 8, size=3)
+        b = rng.normal(size=3) * 10.0 ** rng.integers(-8, 8, size=3)
+        ref = np.cross(a, b)
+        for x, y in ((a, b), (a.tolist(), b), (a, tuple(b.tolist()))):
+            got = F.cross(x, y)
+            assert got.dtype == np.float64 and got.shape == (3,)
+            assert got.tobytes() == ref.tobytes()

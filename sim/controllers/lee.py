@@ -29,7 +29,7 @@ import numpy as np
 from codegen.config import GRAVITY_M_S2
 from sim.controllers.base import E3 as _E3
 from sim.controllers.base import BaselineController, VehicleModel
-from sim.frames import vee
+from sim.frames import cross, vee
 
 
 # ------------------------------------------------------------------------------ Lee 2010
@@ -55,17 +55,17 @@ def lee_desired_rotation(b3_d, yaw_rad: float, b1_prev=None) -> np.ndarray:
     b1_c parallel to b3_d (tilt of 90 deg towards the heading) has no b2_d: keep the previous b1."""
     b3 = np.asarray(b3_d, float)
     b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    c = np.cross(b3, b1c)
+    c = cross(b3, b1c)
     n = np.linalg.norm(c)
     if n < 1e-6:
         b1c = np.asarray(b1_prev, float) if b1_prev is not None else np.array([0.0, 0.0, -1.0])
-        c = np.cross(b3, b1c)
+        c = cross(b3, b1c)
         n = np.linalg.norm(c)
         if n < 1e-6:
-            c = np.cross(b3, [0.0, 1.0, 0.0] if abs(b3[1]) < 0.9 else [1.0, 0.0, 0.0])
+            c = cross(b3, [0.0, 1.0, 0.0] if abs(b3[1]) < 0.9 else [1.0, 0.0, 0.0])
             n = np.linalg.norm(c)
     b2 = c / n
-    b1 = np.cross(b2, b3)
+    b1 = cross(b2, b3)
     return np.column_stack([b1, b2, b3])
 
 
@@ -122,8 +122,8 @@ class LeeController(BaselineController):
         M = (
             -self.gains.k_R * e_R
             - self.gains.k_Omega * e_W
-            + np.cross(omega, self.J @ omega)
-            - self.J @ np.cross(omega, Wd_b)
+            + cross(omega, self.J @ omega)
+            - self.J @ cross(omega, Wd_b)
         )  # Omega_d' = 0
         f = float(self.F_des @ R[:, 2])
         if not self.reversible:
@@ -138,13 +138,13 @@ def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
     b2, b3 = R_d[:, 1], R_d[:, 2]
     b3_dot = F_dot_over_norm - b3 * float(b3 @ F_dot_over_norm)
     b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-    c = np.cross(b3, b1c)
+    c = cross(b3, b1c)
     nc = np.linalg.norm(c)
     if nc < 1e-6:
         return np.zeros(3)
-    c_dot = np.cross(b3_dot, b1c)
+    c_dot = cross(b3_dot, b1c)
     b2_dot = (c_dot - b2 * float(b2 @ c_dot)) / nc
-    b1_dot = np.cross(b2_dot, b3) + np.cross(b2, b3_dot)
+    b1_dot = cross(b2_dot, b3) + cross(b2, b3_dot)
     A = R_d.T @ np.column_stack([b1_dot, b2_dot, b3_dot])
     return 0.5 * vee(A - A.T)
 

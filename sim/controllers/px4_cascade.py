@@ -55,7 +55,7 @@ import numpy as np
 from codegen.config import GRAVITY_M_S2
 from sim.controllers.base import E3 as _E3
 from sim.controllers.base import BaselineController, VehicleModel
-from sim.frames import enu_to_ned, ned_to_enu, quat_conj, quat_mul, quat_to_rotmat
+from sim.frames import cross, enu_to_ned, ned_to_enu, quat_conj, quat_mul, quat_to_rotmat
 
 FLT_EPSILON = 1.1920929e-07
 
@@ -94,7 +94,7 @@ def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
     """matrix::Quaternion(src, dst): the shortest rotation taking src to dst (180 deg handled)."""
     src = np.asarray(src, float)
     dst = np.asarray(dst, float)
-    cr = np.cross(src, dst)
+    cr = cross(src, dst)
     dt = float(src @ dst)
     if np.linalg.norm(cr) < eps and dt < 0:
         a = np.abs(src)
@@ -103,7 +103,7 @@ def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
         else:
             axis = np.array([0, 1.0, 0]) if a[1] < a[2] else np.array([0, 0, 1.0])
         w = 0.0
-        cr = np.cross(src, axis)
+        cr = cross(src, axis)
     else:
         w = dt + math.sqrt(float(src @ src) * float(dst @ dst))
     q = np.array([w, cr[0], cr[1], cr[2]])
@@ -118,13 +118,13 @@ def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
     n = np.linalg.norm(b3)
     b3 = _E3.copy() if n * n < FLT_EPSILON else b3 / n
     y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
-    b1 = np.cross(y_c, b3)
+    b1 = cross(y_c, b3)
     if b3[2] < 0.0:
         b1 = -b1
     if abs(b3[2]) < 1e-6:
         b1 = _E3.copy()
     b1 = b1 / np.linalg.norm(b1)
-    b2 = np.cross(b3, b1)
+    b2 = cross(b3, b1)
     return np.column_stack([b1, b2, b3])
 
 
