@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
+from sim.frames import quat_to_rotmat
 from sim.plant import ExternalWrench, Plant, PlantState
 from sim.sim_config import PlantParams
 
@@ -98,6 +99,7 @@ class CPlant(Plant):
         self._s = ffi.new("bdq_plant_state *")
         self._ld = ffi.new("bdq_plant_load *")
         self._cmd = ffi.new("double[4]")
+        self._acc = ffi.new("double[3]")
         self._snap = ffi.new("double[18]")
         self._snap_np = np.frombuffer(ffi.buffer(self._snap), dtype=np.float64)
         pp = self._pp
@@ -187,6 +189,15 @@ class CPlant(Plant):
         pp.Jinv = self._inertia_c_inv.ravel().tolist()
         pp.arm_x, pp.arm_y, pp.arm_z = self._arm_x, self._arm_y, self._arm_z
         pp.c_body = self._c.tolist()
+
+    def rotation(self) -> np.ndarray:
+        return quat_to_rotmat(self._ffi.unpack(self._s.q, 4), normalize=False)
+
+    def point_acceleration(self, point_body_m: Sequence[float]) -> np.ndarray:
+        """Plant.point_acceleration in one C call (a captured sphere asks every substep)."""
+        x, y, z = point_body_m.tolist() if isinstance(point_body_m, np.ndarray) else point_body_m
+        self._lib.bdq_plant_point_accel(self._pp, self._s, (x, y, z), self._acc)
+        return np.array(self._ffi.unpack(self._acc, 3))
 
     # ---------------------------------------------------------------- stepping in C
     def _c_load(self, load: ExternalWrench | None):

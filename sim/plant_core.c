@@ -302,3 +302,27 @@ void bdq_plant_snapshot(const bdq_plant_params *pp, const bdq_plant_state *s, do
         out[14 + i] = s->speed[i];
     }
 }
+
+void bdq_plant_point_accel(const bdq_plant_params *pp, const bdq_plant_state *s, const double point_body[3],
+                           double out[3])
+{
+    if (s->resting || s->crashed) {
+        out[0] = out[1] = out[2] = 0.0;
+        return;
+    }
+    double r4[4], k[10];
+    const double *L = s->last_load;
+    const double F[3] = {L[0], L[1], L[2]};
+    rotor_load(pp, s, r4);
+    deriv(pp, s->q, s->w, r4[0], r4[1] + L[3], r4[2] + L[4], r4[3] + L[5], F, k);
+    double rx = point_body[0] - pp->c_body[0], ry = point_body[1] - pp->c_body[1], rz = point_body[2] - pp->c_body[2];
+    double wx = s->w[0], wy = s->w[1], wz = s->w[2], ax = k[7], ay = k[8], az = k[9];
+    double ux = wy * rz - wz * ry, uy = wz * rx - wx * rz, uz = wx * ry - wy * rx; /* Omega x r */
+    double relx = (ay * rz - az * ry) + (wy * uz - wz * uy);
+    double rely = (az * rx - ax * rz) + (wz * ux - wx * uz);
+    double relz = (ax * ry - ay * rx) + (wx * uy - wy * ux);
+    double qw = s->q[0], qx = s->q[1], qy = s->q[2], qz = s->q[3];  /* R(q) as sim.frames.quat_to_rotmat */
+    out[0] = k[0] + ((1 - 2 * (qy * qy + qz * qz)) * relx + 2 * (qx * qy - qw * qz) * rely + 2 * (qx * qz + qw * qy) * relz);
+    out[1] = k[1] + (2 * (qx * qy + qw * qz) * relx + (1 - 2 * (qx * qx + qz * qz)) * rely + 2 * (qy * qz - qw * qx) * relz);
+    out[2] = k[2] + (2 * (qx * qz - qw * qy) * relx + 2 * (qy * qz + qw * qx) * rely + (1 - 2 * (qx * qx + qy * qy)) * relz);
+}

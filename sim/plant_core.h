@@ -51,6 +51,11 @@ void bdq_plant_ground_check(const bdq_plant_params *pp, bdq_plant_state *s);
 void bdq_plant_step(const bdq_plant_params *pp, bdq_plant_state *s, const double cmd[4], double dt_s,
                     double max_substep_s, const bdq_plant_load *load);
 
+/* Plant.point_acceleration: world acceleration of a body point (from O, body frame) now, from the
+ * equations of motion at the current state, rotor speeds and last_load (0 while resting or crashed). */
+void bdq_plant_point_accel(const bdq_plant_params *pp, const bdq_plant_state *s, const double point_body[3],
+                           double out[3]);
+
 /* The snapshot at the body origin O (Plant.state): t, p_O[3], v_O[3], q[4], omega[3], speeds[4]. */
 void bdq_plant_snapshot(const bdq_plant_params *pp, const bdq_plant_state *s, double out[18]);
 

@@ -140,6 +140,31 @@ def test_sphere_impact_capture_and_release_match_the_python_plant(height_m):
     assert worst < 1e-9, worst
 
 
+def test_point_acceleration_in_c_matches_the_python_plant():
+    """CPlant.point_acceleration (one C call) against Plant.point_acceleration on the same states:
+    tumbling, an offset centre of mass (an attached point mass), an external load, reversed rotors."""
+    rng = np.random.default_rng(5)
+    s0 = PlantState.hover(PP, (0.0, 0.0, 5.0))
+    a, b = Plant(PP, s0), CPlant(PP, s0)
+    load = ExternalWrench(
+        force_world_N=(1.0, -2.0, 0.5), point_force_world_N=(0.3, 0.1, -4.0), point_body_m=(0.2, 0, 0)
+    )
+    for pl in (a, b):
+        pl.apply_impulse([0.4, -0.3, 0.2], pl.to_world([0.25, 0.1, 0.0]))
+        pl.attach_point_mass(0.8, [0.2, -0.1, 0.05])
+    worst, scale = 0.0, 0.0
+    for k, cmd in enumerate(varied(9, 300, 0.4, (2, 7))):
+        a.step(cmd, 0.002, load)
+        b.step(cmd, 0.002, load)
+        if k % 10 == 0:
+            for point in (rng.normal(size=3) * 0.3, np.zeros(3), [0.2, -0.1, 0.05]):
+                pa, pb = a.point_acceleration(point), b.point_acceleration(point)
+                worst, scale = max(worst, float(np.max(np.abs(pa - pb)))), max(scale, float(np.max(np.abs(pa))))
+    assert scale > 1.0 and worst < 1e-9, (worst, scale)
+    b.crashed = True
+    assert np.array_equal(b.point_acceleration([0.1, 0.0, 0.0]), np.zeros(3))
+
+
 def test_plant_core_is_warning_free_c99():
     src = Path(__file__).resolve().parent.parent / "sim" / "plant_core.c"
     r = subprocess.run(
