@@ -313,6 +313,19 @@ LANDED_UNKNOWN, LANDED_YES, LANDED_NO = 0, 1, 2  # bdq_input.landed
 GROUND_FLYING, GROUND_LANDED, GROUND_TAKEOFF = 0, 1, 2  # bdq_output.ground
 
 
+def _seq(x):
+    """What a cffi array field takes: a list or tuple as it is, anything else (an array) as a list."""
+    return x if type(x) is tuple or type(x) is list else list(x)
+
+
+def _step_output(**fields) -> StepOutput:
+    """StepOutput(**fields) for all its fields at once, without the frozen dataclass's per-field
+    __setattr__ (made at every tick; the same object as the constructor's)."""
+    out = object.__new__(StepOutput)
+    out.__dict__.update(fields)
+    return out
+
+
 class Controller(_C):
     """The generated controller step. One instance = one caller-owned bdq_controller."""
 
@@ -376,25 +389,25 @@ class Controller(_C):
         i, sp, o = self._in, self._sp, self._out
         i.landed = landed
         i.dt_s = dt_s
-        i.q_wxyz = list(q_wxyz)
-        i.omega_rad_s = list(omega_rad_s)
-        i.pos_m = list(pos_m)
-        i.vel_m_s = list(vel_m_s)
-        sp.pos_m = list(pos_sp_m)
-        sp.vel_m_s = list(vel_sp_m_s)
+        i.q_wxyz = _seq(q_wxyz)
+        i.omega_rad_s = _seq(omega_rad_s)
+        i.pos_m = _seq(pos_m)
+        i.vel_m_s = _seq(vel_m_s)
+        sp.pos_m = _seq(pos_sp_m)
+        sp.vel_m_s = _seq(vel_sp_m_s)
         i.gyro_age_s = gyro_age_s
         i.pose_age_s = pose_age_s
         if motor_speed_rad_s is None:
             i.motor_speed_valid = 0
         else:
             i.motor_speed_valid = 1
-            i.motor_speed_rad_s = list(motor_speed_rad_s)
+            i.motor_speed_rad_s = _seq(motor_speed_rad_s)
         sp.yaw_rad = yaw_sp_rad
         sp.mode_request = mode_request
         sp.flip_axis[0], sp.flip_axis[1] = flip_axis
         st = self.lib.bdq_controller_step(self.c, i, sp, o)
         u = self.ffi.unpack  # plain lists: this runs every tick (numpy accepts them as they are)
-        return StepOutput(
+        return _step_output(
             status=st,
             motor_cmd_rad_s=u(o.motor_cmd_rad_s, 4),
             u_request=u(o.u_request, 4),

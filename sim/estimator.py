@@ -49,12 +49,17 @@ def _slerp_to(q0: tuple, q1: tuple, gain: float) -> tuple:
     return tuple(x * m for x in q)
 
 
+def _floats(x) -> tuple:
+    """A vector as a tuple of Python floats (the same values as numpy's float64)."""
+    return tuple(x.tolist() if isinstance(x, np.ndarray) else np.asarray(x, float).tolist())
+
+
 class Estimator:
     def __init__(self, attitude_gain: float = 1.0, history_s: float = 0.2):
         self.gain = attitude_gain
-        self.q: np.ndarray | None = None
-        self.p = np.full(3, math.nan)
-        self.v = np.full(3, math.nan)
+        self.q: tuple | None = None
+        self.p: tuple = (math.nan,) * 3  # Python floats (every tick: no numpy on 3-vectors)
+        self.v: tuple = (math.nan,) * 3
         self._gyro_hist: deque = deque()  # (t, omega, dt) applied at tick t
         self._history_s = history_s
         self._last_pose_stamp = -math.inf
@@ -62,7 +67,7 @@ class Estimator:
 
     def update(self, t_s: float, dt_s: float, gyro, pose) -> dict:
         """gyro, pose: the sensors' newest samples (or None). Returns the controller's inputs."""
-        omega = tuple(np.asarray(gyro.omega_rad_s, float).tolist()) if gyro is not None else (0.0, 0.0, 0.0)
+        omega = _floats(gyro.omega_rad_s) if gyro is not None else (0.0, 0.0, 0.0)
         if self.q is not None:
             self.q = _propagate(self.q, omega, dt_s)
         self._gyro_hist.append((t_s, omega, dt_s))
@@ -70,7 +75,7 @@ class Estimator:
             self._gyro_hist.popleft()
         if pose is not None and pose.stamp_s > self._last_pose_stamp:
             self._last_pose_stamp = pose.stamp_s
-            q = tuple(float(x) for x in pose.q_wxyz)
+            q = _floats(pose.q_wxyz)
             since = []  # the gyro ticks after the sample, newest first
             for entry in reversed(self._gyro_hist):
                 if entry[0] <= pose.stamp_s:
@@ -79,11 +84,16 @@ class Estimator:
             for tg, w, dg in reversed(since):  # replay the gyro since the sample
                 q = _propagate(q, w, dg)
             self.q = q if self.q is None else _slerp_to(self.q, q, self.gain)
-            self.v = np.asarray(pose.v_m_s, float)
-            self.p = np.asarray(pose.p_m, float) + self.v * (t_s - pose.stamp_s)
+            self.v = vx, vy, vz = _floats(pose.v_m_s)
+            px, py, pz = _floats(pose.p_m)
+            age = t_s - pose.stamp_s
+            self.p = (px + vx * age, py + vy * age, pz + vz * age)
             self._pose_t = t_s
-        elif math.isfinite(self.p[0]) and math.isfinite(self.p[1]) and math.isfinite(self.p[2]):
-            self.p = self.p + self.v * dt_s
+        else:
+            px, py, pz = self.p
+            if math.isfinite(px) and math.isfinite(py) and math.isfinite(pz):
+                vx, vy, vz = self.v
+                self.p = (px + vx * dt_s, py + vy * dt_s, pz + vz * dt_s)
         return {
             "q_wxyz": self.q if self.q is not None else (math.nan,) * 4,
             "omega_rad_s": omega if gyro is not None else (math.nan,) * 3,

@@ -361,6 +361,7 @@ def _fly(
         mission = Mission(plan, params.plant.ground_z_m)
         flight = {k: [] for k in ("t", "z_sp", "armed", "ground", "f_xi_z", "resting")}
     armed, ground_state = True, None
+    armable = hasattr(ctl, "set_armed")
     for k in range(n):
         t = k * dt
         while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
@@ -372,7 +373,7 @@ def _fly(
         if mission is not None:
             was_armed, armed = armed, mission.update(t, ground_state)
             z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
-            if hasattr(ctl, "set_armed") and (k == 0 or armed != was_armed):
+            if armable and (k == 0 or armed != was_armed):
                 ctl.set_armed(armed)  # PX4: commander's actuator_armed and vehicle_control_mode
                 ctl.publish_control_mode(armed=armed, rates=False, allocation=False)
         kw = dict(
@@ -390,13 +391,15 @@ def _fly(
             kw["landed"] = 1 if plant.resting else 2
         if inputs is not None:
             inputs.add(kw)
-        if armed or hasattr(ctl, "set_armed"):
+        if armed or armable:
             t0 = time.perf_counter_ns()
             out = ctl.step(**kw)
             step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
         else:  # the direct controller does not run disarmed; a fresh one starts at arming
             out = _DISARMED
-        cmd = np.nan_to_num(np.asarray(out.motor_cmd_rad_s, float), nan=0.0)  # NaN: stopped
+        cmd = out.motor_cmd_rad_s
+        if not all(map(math.isfinite, cmd)):
+            cmd = np.nan_to_num(np.asarray(cmd, float), nan=0.0).tolist()  # NaN: stopped
         ground_state = out.ground if armed else None
         if flight is not None:
             for key, v in (

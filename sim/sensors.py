@@ -16,14 +16,16 @@ Motion capture (pose of the body origin O):
     v_meas = finite difference of the last two p_meas over their stamps (a mocap system gives
     no velocity); the first sample takes the true velocity.
 All randomness comes from the one `numpy.random.Generator` given, in a fixed order, so a run is
-reproducible from its seed.
+reproducible from its seed. Every draw is N(0, sigma^2) per axis = 0 + sigma z with z standard
+normal (numpy's own formula): the z are drawn from the generator in blocks (`_NormalStream`),
+the same numbers in the same order as one `rng.normal(0, sigma, 3)` per draw, so the same bits.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,15 +35,14 @@ from sim.sim_config import SensorParams
 _EPS_S = 1e-9  # time comparisons tolerate float round-off of accumulated time
 
 
-@dataclass(frozen=True)
-class GyroSample:
+# Named tuples (immutable, made at every tick: a tuple is ~10x cheaper to make than a frozen dataclass)
+class GyroSample(NamedTuple):
     stamp_s: float  # when the plant was sampled
     age_s: float  # read time - stamp_s
     omega_rad_s: np.ndarray
 
 
-@dataclass(frozen=True)
-class PoseSample:
+class PoseSample(NamedTuple):
     stamp_s: float
     age_s: float
     p_m: np.ndarray
@@ -49,8 +50,7 @@ class PoseSample:
     v_m_s: np.ndarray
 
 
-@dataclass(frozen=True)
-class SensorReadout:
+class SensorReadout(NamedTuple):
     """Newest delivered sample of each sensor; None until its first one arrives."""
 
     gyro: GyroSample | None
@@ -79,8 +79,29 @@ class _DelayLine:
             self.newest = self._pending.popleft()
 
 
+class _NormalStream:
+    """Standard normals of a generator, drawn in blocks (one numpy call per 128 draws of 3)."""
+
+    BLOCK = 384
+
+    def __init__(self, rng: np.random.Generator):
+        self._rng = rng
+        self._z: list[float] = []
+        self._i = 0
+
+    def normal3(self, sigma: float) -> tuple[float, float, float]:
+        """rng.normal(0.0, sigma, 3) as Python floats (0 + sigma z, the same bits)."""
+        i = self._i
+        if i == len(self._z):
+            self._z, i = self._rng.standard_normal(self.BLOCK).tolist(), 0
+        z = self._z
+        self._i = i + 3
+        return 0.0 + sigma * z[i], 0.0 + sigma * z[i + 1], 0.0 + sigma * z[i + 2]
+
+
 class Sensors:
-    """Gyro + motion capture of one run."""
+    """Gyro + motion capture of one run. The generator is read ahead in blocks (_NormalStream):
+    give Sensors a generator of its own."""
 
     def __init__(self, params: SensorParams, rng: np.random.Generator):
         self.params = params
@@ -94,6 +115,7 @@ class Sensors:
             rng.normal(0.0, params.gyro_bias_std_rad_s, 3) if params.gyro_bias_std_rad_s > 0 else np.zeros(3)
         )
         self._last_p: tuple[float, np.ndarray] | None = None
+        self._normal = _NormalStream(rng)
 
     def read(self, t_s: float, state: PlantState) -> SensorReadout:
         """Sample whatever is due at t_s from the truth `state`, return the newest delivered data."""
@@ -113,17 +135,22 @@ class Sensors:
         return SensorReadout(gyro, pose)
 
     def _measure_gyro(self, omega: np.ndarray) -> np.ndarray:
+        # omega + b + n in Python floats, numpy's order ((omega + b) + n): the same bits
+        bx, by, bz = self.gyro_bias_rad_s.tolist()
         if self._bias_step_sigma > 0.0:
-            self.gyro_bias_rad_s = self.gyro_bias_rad_s + self._rng.normal(0.0, self._bias_step_sigma, 3)
-        noise = self._rng.normal(0.0, self._gyro_sigma, 3) if self._gyro_sigma > 0.0 else 0.0
-        return np.asarray(omega, float) + self.gyro_bias_rad_s + noise
+            dx, dy, dz = self._normal.normal3(self._bias_step_sigma)
+            bx, by, bz = bx + dx, by + dy, bz + dz
+            self.gyro_bias_rad_s = np.array([bx, by, bz])
+        nx, ny, nz = self._normal.normal3(self._gyro_sigma) if self._gyro_sigma > 0.0 else (0.0, 0.0, 0.0)
+        wx, wy, wz = omega.tolist() if isinstance(omega, np.ndarray) else np.asarray(omega, float).tolist()
+        return np.array([wx + bx + nx, wy + by + ny, wz + bz + nz])
 
     def _measure_pose(self, t_s: float, state: PlantState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sp, sa = self.params.mocap_position_noise_m, self.params.mocap_attitude_noise_rad
-        p = state.p_m + (self._rng.normal(0.0, sp, 3) if sp > 0.0 else 0.0)
+        p = state.p_m + (np.array(self._normal.normal3(sp)) if sp > 0.0 else 0.0)
         q = np.asarray(state.q_wxyz, float)
         if sa > 0.0:
-            q = _quat_mul_exp(q, self._rng.normal(0.0, sa, 3))
+            q = _quat_mul_exp(q, np.array(self._normal.normal3(sa)))
         if self._last_p is None:
             v = np.asarray(state.v_m_s, float).copy()
         else:

@@ -122,3 +122,27 @@ def test_runs_are_reproducible_from_the_seed():
 
     np.testing.assert_array_equal(flat(first), flat(again))
     assert not np.allclose(flat(first), flat(other))
+
+
+def test_block_drawn_noise_is_one_rng_normal_per_draw():
+    """The sensors read their generator in blocks; a reference written here draws
+    rng.normal(0, sigma, 3) per sample in the documented order (bias step, gyro noise; position
+    noise, attitude noise) and must give the same bits, over more than one block."""
+    p = SensorParams(gyro_bias_random_walk_rad_s2_sqrt_hz=0.01, mocap_latency_s=0.0)
+    s = Sensors(p, np.random.default_rng(11))
+    rng = np.random.default_rng(11)
+    bias = rng.normal(0.0, p.gyro_bias_std_rad_s, 3)
+    g_sig = p.gyro_noise_density_rad_s_sqrt_hz * math.sqrt(p.gyro_rate_hz)
+    b_sig = p.gyro_bias_random_walk_rad_s2_sqrt_hz / math.sqrt(p.gyro_rate_hz)
+    dt = 1.0 / p.gyro_rate_hz
+    for k in range(400):  # 400 gyro + 80 mocap samples: > 3 blocks of draws
+        t = k * dt
+        x = truth(t)
+        r = s.read(t, x)
+        bias = bias + rng.normal(0.0, b_sig, 3)
+        ref_w = x.omega_rad_s + bias + rng.normal(0.0, g_sig, 3)
+        assert r.gyro.omega_rad_s.tobytes() == ref_w.tobytes()
+        if k % 5 == 0:  # a mocap sample (100 Hz), delivered at once
+            ref_p = x.p_m + rng.normal(0.0, p.mocap_position_noise_m, 3)
+            rng.normal(0.0, p.mocap_attitude_noise_rad, 3)
+            assert r.pose.stamp_s == t and r.pose.p_m.tobytes() == ref_p.tobytes()
