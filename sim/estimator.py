@@ -42,9 +42,9 @@ def _propagate(q: tuple, w: tuple, dt: float) -> tuple:
 def _slerp_to(q0: tuple, q1: tuple, gain: float) -> tuple:
     if gain >= 1.0:
         return q1
-    if sum(a * b for a, b in zip(q0, q1)) < 0:
+    if sum(a * b for a, b in zip(q0, q1, strict=True)) < 0:
         q1 = tuple(-b for b in q1)
-    q = [(1 - gain) * a + gain * b for a, b in zip(q0, q1)]
+    q = [(1 - gain) * a + gain * b for a, b in zip(q0, q1, strict=True)]
     m = 1.0 / math.sqrt(sum(x * x for x in q))
     return tuple(x * m for x in q)
 
@@ -81,7 +81,7 @@ class Estimator:
                 if entry[0] <= pose.stamp_s:
                     break
                 since.append(entry)
-            for tg, w, dg in reversed(since):  # replay the gyro since the sample
+            for _tg, w, dg in reversed(since):  # replay the gyro since the sample
                 q = _propagate(q, w, dg)
             self.q = q if self.q is None else _slerp_to(self.q, q, self.gain)
             self.v = vx, vy, vz = _floats(pose.v_m_s)

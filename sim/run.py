@@ -574,7 +574,8 @@ def summary(m: dict) -> str:
         f"   ESO peak {f(m.get('eso_peak_rad_s2'))} rad/s^2",
         f"  flips {[(round(e['t_s'], 3), e['cause']) for e in m.get('flips', [])]}"
         f"   motor reversals {m.get('motor_reversals')}"
-        f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, {f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s",
+        f"   motor speed [{f(m.get('min_motor_speed_rad_s'), '.0f')}, "
+        f"{f(m.get('max_motor_speed_rad_s'), '.0f')}] rad/s",
     ]
     if m.get("flip_rise_90_s"):
         lines.append(

@@ -103,7 +103,7 @@ def test_noise_levels_match_the_parameters():
 
 def test_velocity_is_the_finite_difference_of_mocap_positions():
     p = SensorParams(mocap_rate_hz=100.0, mocap_latency_s=0.0, **QUIET)
-    for t, r in run(p, t_end=0.2):
+    for _t, r in run(p, t_end=0.2):
         np.testing.assert_allclose(r.pose.v_m_s, [1.0, -2.0, 0.5], atol=1e-9)
     noisy = SensorParams(mocap_rate_hz=100.0, mocap_latency_s=0.0, mocap_position_noise_m=1e-3)
     out = run(noisy, t_end=0.2)
