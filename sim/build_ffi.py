@@ -111,11 +111,19 @@ def cdef(precision: str, generated: Path = GENERATED) -> str:
     decls = _strip_function_bodies(_preprocess(f'#include "{HEADER}"\n', generated, is_float))
     ints, reals = _constant_macros(generated, is_float)
     macros = "".join(f"#define {n} ...\n" for n in ints) + "".join(f"static const double {n};\n" for n in reals)
-    return decls + "\n" + macros + "static const char *const bdq_config_sha256;\n"
+    return decls + "\n" + macros + "static const char *const bdq_config_sha256;\n" + TICK_CONTROLLER_DECL
 
 
+# the controller's step as sim/tick_core.c calls it (through a function pointer: the whole run in C)
+TICK_CONTROLLER_SOURCE = Path(__file__).resolve().parent / "tick_controller.c"
+TICK_CONTROLLER_DECL = (
+    "int bdq_tick_controller_step(void *c, void *in, void *sp, void *out, const double *x, double *y);\n"
+)
 # the config hash of the generated C, as its bdq_common.h states it (BDQ_CONFIG_SHA256)
-SOURCE_PRELUDE = '#include "bdq_controller.h"\nstatic const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n'
+SOURCE_PRELUDE = (
+    '#include "bdq_controller.h"\nstatic const char *const bdq_config_sha256 = BDQ_CONFIG_SHA256;\n'
+    + TICK_CONTROLLER_SOURCE.read_text()
+)
 
 
 VARIANTS = {"double": ("_bdq_ffi", "double", 0), "float": ("_bdq_ffi_float", "float", 1)}
@@ -139,18 +147,21 @@ def builder(precision: str, generated: Path = GENERATED, module_name: str | None
 
 
 PLANT_SOURCE = Path(__file__).resolve().parent / "plant_core.c"
+TICK_SOURCE = Path(__file__).resolve().parent / "tick_core.c"  # a whole run in C (sim/tick_c.py)
+PLANT_SOURCES = [PLANT_SOURCE, PLANT_SOURCE.with_suffix(".h"), TICK_SOURCE, TICK_SOURCE.with_suffix(".h")]
 
 
 def plant_builder() -> cffi.FFI:
-    """sim/_bdq_plant: the built-in plant's hot loop (sim/plant_core.c, see sim/plant_c.py)."""
-    header = PLANT_SOURCE.with_suffix(".h").read_text()
+    """sim/_bdq_plant: the built-in plant's hot loop (sim/plant_core.c, see sim/plant_c.py) and the
+    whole-run loop (sim/tick_core.c, see sim/tick_c.py)."""
+    header = PLANT_SOURCE.with_suffix(".h").read_text() + TICK_SOURCE.with_suffix(".h").read_text()
     decls = "\n".join(line for line in header.splitlines() if not line.startswith("#"))
     ffi = cffi.FFI()
     ffi.cdef(decls)
     ffi.set_source(
         "sim._bdq_plant",
-        '#include "plant_core.h"\n',
-        sources=[str(PLANT_SOURCE)],
+        '#include "tick_core.h"\n',
+        sources=[str(PLANT_SOURCE), str(TICK_SOURCE)],
         include_dirs=[str(PLANT_SOURCE.parent)],
         extra_compile_args=["-O2", "-ffp-contract=off"],
         libraries=["m"],
@@ -164,9 +175,13 @@ def build(precisions=("double", "float", "plant")) -> None:
     the compiler and Python."""
     for p in precisions:
         if p == "plant":
-            ffi, sources, name = plant_builder(), [PLANT_SOURCE, PLANT_SOURCE.with_suffix(".h")], "_bdq_plant"
+            ffi, sources, name = plant_builder(), PLANT_SOURCES, "_bdq_plant"
         else:
-            ffi, sources, name = builder(p), sorted(GENERATED.glob("bdq_*.[ch]")), VARIANTS[p][0]
+            ffi, sources, name = (
+                builder(p),
+                sorted(GENERATED.glob("bdq_*.[ch]")) + [TICK_CONTROLLER_SOURCE],
+                VARIANTS[p][0],
+            )
         key = buildcache.content_key(
             p,
             sources,
@@ -204,6 +219,7 @@ def _codegen_digest() -> str:
             h.update(str(p.relative_to(ROOT)).encode())
             h.update(p.read_bytes())
     h.update(Path(__file__).read_bytes())
+    h.update(TICK_CONTROLLER_SOURCE.read_bytes())
     return h.hexdigest()
 
 

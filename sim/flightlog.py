@@ -248,6 +248,27 @@ class FlightLogRecorder:
             raise ValueError(f"mode must be 0 or 1, got {r[22]!r}")
         self._row(float(r[0]))[:] = r
 
+    def extend(self, rows: np.ndarray) -> None:
+        """Many ticks at once, as full rows in COLUMNS order (what append_row checks, for all)."""
+        r = np.asarray(rows, dtype=float)
+        if r.ndim != 2 or r.shape[1] != NCOL:
+            raise ValueError(f"rows must be (N, {NCOL}), got shape {r.shape}")
+        if not len(r):
+            return
+        t = r[:, 0]
+        if not (t[0] >= self._last_t and np.all(t[1:] >= t[:-1])):  # also rejects nan
+            raise ValueError("time must not decrease")
+        if not np.all((r[:, 22] == MODE_NORMAL) | (r[:, 22] == MODE_REVERSED)):
+            raise ValueError("mode must be 0 or 1")
+        need = self._n + len(r)
+        if need > self._buf.shape[0]:
+            grown = np.empty((max(need, 2 * self._buf.shape[0]), NCOL))
+            grown[: self._n] = self._buf[: self._n]
+            self._buf = grown
+        self._buf[self._n : need] = r
+        self._n = need
+        self._last_t = float(t[-1])
+
     def add_flip(self, t_s: float, cause: str) -> None:
         self._flips.append(FlipEvent(float(t_s), cause))
 
@@ -299,10 +320,7 @@ def read_csv(path: str | Path) -> FlightLog:
         if tuple(cols) != COLUMNS:
             raise ValueError(f"{path}: columns {cols} differ from {list(COLUMNS)}")
         body = f.read()
-    if body.strip():
-        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
-    else:
-        data = np.empty((0, NCOL))
+    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2) if body.strip() else np.empty((0, NCOL))
     return FlightLog(
         data=data,
         flips=tuple(FlipEvent(float(e["t_s"]), e["cause"]) for e in head["flips"]),
@@ -339,7 +357,7 @@ def synthetic_flip_log(
     mode = np.zeros(n)
     z = np.full(n, float(altitude_m))
     up = True
-    for k, tf in enumerate(sorted(flip_times_s)):
+    for tf in sorted(flip_times_s):
         s = np.clip((t - tf) / flip_duration_s, 0.0, 1.0)
         step = s * s * s * (s * (6 * s - 15) + 10)  # smootherstep 0..1
         # overshoot: a bump that peaks after the nominal end and decays

@@ -189,10 +189,15 @@ def run(
     progress: bool = False,
     controller_instance=None,
     plant: str = "builtin",
+    tick_loop: str = "auto",
 ) -> RunResult:
     """Fly one scenario. plant: one of PLANTS. controller_instance: fly this object (a Controller
     or Px4ModuleInLoop built from another config's generated C) instead of making `controller` from
-    generated/; `controller` then only names the run and selects its handling (e.g. "px4-module")."""
+    generated/; `controller` then only names the run and selects its handling (e.g. "px4-module").
+    tick_loop: "auto" flies the whole run in C when it can (sim/tick_c.py: the same trajectory),
+    "python" always the loop below (the reference)."""
+    if tick_loop not in ("auto", "python"):
+        raise SetupError(f"tick_loop: {tick_loop!r} is not one of auto, python")
     try:
         setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance, plant)
     except SetupError:
@@ -209,6 +214,7 @@ def run(
         mavlink=mavlink,
         record_inputs=record_inputs,
         progress=progress,
+        tick_loop=tick_loop,
     )
     res.metrics["plant"] = plant
     return res
@@ -318,6 +324,7 @@ def _fly(
     mavlink,
     record_inputs,
     progress,
+    tick_loop="auto",
 ) -> RunResult:
     dt = cfg.control.dt_s
     w_max = params.plant.max_speed_rad_s
@@ -362,7 +369,26 @@ def _fly(
         flight = {k: [] for k in ("t", "z_sp", "armed", "ground", "f_xi_z", "resting")}
     armed, ground_state = True, None
     armable = hasattr(ctl, "set_armed")
-    for k in range(n):
+    n_python = n  # ticks flown by the loop below
+    if tick_loop == "auto":
+        from sim import tick_c
+
+        needs_python = ext is not None or mission is not None or streamer is not None or inputs is not None
+        if controller != "px4-module" and tick_c.eligible(
+            plant, ctl, sensors, estimator, dt, needs_python=needs_python
+        ):
+            mr = np.empty(n, dtype=int)
+            for k in range(n):  # the loop's mode requests, per tick
+                while req_idx < len(requests) and k * dt >= requests[req_idx][0] - 1e-12:
+                    mode_request = requests[req_idx][1]
+                    req_idx += 1
+                mr[k] = mode_request
+            step_us = tick_c.fly(
+                plant, ctl, sensors, estimator, rec, dt_s=dt, mode_requests=mr,
+                pos_sp_m=(0.0, 0.0, float(altitude)), max_substep_s=params.plant.max_substep_s,
+            )  # fmt: skip
+            n_python = 0
+    for k in range(n_python):
         t = k * dt
         while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
             mode_request = requests[req_idx][1]

@@ -89,6 +89,12 @@ class _NormalStream:
         self._z: list[float] = []
         self._i = 0
 
+    def take(self, n: int) -> np.ndarray:
+        """The next n standard normals of the stream, in order (for sim/tick_core.c)."""
+        rest = self._z[self._i :]
+        self._z, self._i = [], 0
+        return np.concatenate([np.asarray(rest, float), self._rng.standard_normal(max(0, n - len(rest)))])[:n]
+
     def normal3(self, sigma: float) -> tuple[float, float, float]:
         """rng.normal(0.0, sigma, 3) as Python floats (0 + sigma z, the same bits)."""
         i = self._i
