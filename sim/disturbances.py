@@ -202,6 +202,7 @@ class SphereImpact:
         self.attached_point_body_m = np.asarray(point_body_m, float)
         n = np.asarray(normal_body, float)
         self.normal_body = n / np.linalg.norm(n)
+        self._normal_body = tuple(self.normal_body.tolist())
         self._released = True
 
     def contact_force_N(self, plant: Plant) -> np.ndarray:
@@ -211,13 +212,16 @@ class SphereImpact:
     def _lets_go(self, plant: Plant) -> str | None:
         if self._cos_release is not None:  # the old fixed-tilt rule
             return "tilt" if plant.rotation()[2, 2] < self._cos_release else None
-        F = self.contact_force_N(plant)
-        n = plant.rotation() @ self.normal_body
-        fn = float(F @ n)
+        # F . n and |F - (F . n) n| in Python floats (every substep while the sphere is held)
+        fx, fy, fz = self.contact_force_N(plant).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = plant.rotation().tolist()
+        bx, by, bz = self._normal_body
+        nx, ny, nz = r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz
+        fn = fx * nx + fy * ny + fz * nz
         if fn <= 0.0:
             return "lift-off"
-        ft = F - fn * n
-        if math.sqrt(float(ft @ ft)) > self.params.friction_coeff * fn:
+        tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
+        if math.sqrt(tx * tx + ty * ty + tz * tz) > self.params.friction_coeff * fn:
             return "slide"
         return None
 

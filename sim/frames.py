@@ -41,6 +41,7 @@ __all__ = [
     "quat_to_rotmat",
     "rotmat_to_quat",
     "cross",
+    "norm",
     "hat",
     "vee",
     "body_z_axis",
@@ -84,6 +85,17 @@ def quat_mul(a, b) -> np.ndarray:
     """Hamilton product a (x) b, w-first, broadcasting over leading axes."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    if a.ndim == 1 and b.ndim == 1:  # one product (every tick of the PX4 baseline): Python floats
+        aw, ax, ay, az = a.tolist()
+        bw, bx, by, bz = b.tolist()
+        return np.array(
+            [
+                aw * bw - ax * bx - ay * by - az * bz,
+                aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx,
+                aw * bz + ax * by - ay * bx + az * bw,
+            ]
+        )
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
@@ -176,6 +188,15 @@ def cross(a, b) -> np.ndarray:
     ax, ay, az = a.tolist() if isinstance(a, np.ndarray) else a
     bx, by, bz = b.tolist() if isinstance(b, np.ndarray) else b
     return np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+
+
+def norm(v) -> float:
+    """np.linalg.norm of one short float vector in Python floats: numpy's formula for it, the square
+    root of the sum of squares taken in order, so the same bits (the baselines' hot paths)."""
+    s = 0.0
+    for x in v.tolist() if isinstance(v, np.ndarray) else v:
+        s += x * x
+    return math.sqrt(s)
 
 
 def hat(v) -> np.ndarray:

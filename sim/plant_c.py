@@ -100,6 +100,7 @@ class CPlant(Plant):
         self._ld = ffi.new("bdq_plant_load *")
         self._cmd = ffi.new("double[4]")
         self._acc = ffi.new("double[3]")
+        self._target = ffi.new("double[4]")
         self._snap = ffi.new("double[18]")
         self._snap_np = np.frombuffer(ffi.buffer(self._snap), dtype=np.float64)
         pp = self._pp
@@ -224,7 +225,7 @@ class CPlant(Plant):
         lib, pp = self._lib, self._pp
         n = max(1, math.ceil(dt_s / self._substep_h - 1e-9))
         h = dt_s / n
-        target = self._ffi.new("double[4]")
+        target = self._target
         lib.bdq_plant_command(pp, cmd, target)
         wrench_of, after = ext.wrench, ext.after_substep
         for _ in range(n):

@@ -296,7 +296,7 @@ def _setup(
             parts.append(impact)
     if params.wind.speed_m_s > 0 or params.wind.gust_amplitude_m_s > 0:
         parts.append(Wind(params.wind))
-    ext = Combined(*parts) if parts else None
+    ext = (Combined(*parts) if len(parts) > 1 else parts[0]) if parts else None
     try:
         ctl = controller_instance if controller_instance is not None else make_controller(controller, cfg)
     except ImportError as e:

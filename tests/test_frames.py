@@ -207,3 +207,21 @@ def test_cross_is_numpy_cross_bit_for_bit():
             got = F.cross(x, y)
             assert got.dtype == np.float64 and got.shape == (3,)
             assert got.tobytes() == ref.tobytes()
+
+
+def test_norm_is_numpy_linalg_norm_bit_for_bit():
+    """frames.norm (Python floats) against np.linalg.norm for 2-, 3- and 4-vectors of mixed scales."""
+    rng = np.random.default_rng(4)
+    for n in (2, 3, 4):
+        for _ in range(3000):
+            v = rng.normal(size=n) * 10.0 ** rng.integers(-8, 8, size=n)
+            assert F.norm(v) == float(np.linalg.norm(v))
+            assert F.norm(tuple(v.tolist())) == float(np.linalg.norm(v))
+
+
+def test_quat_mul_of_one_pair_is_the_stacked_product():
+    rng = np.random.default_rng(6)
+    a, b = rng.normal(size=(50, 4)), rng.normal(size=(50, 4))
+    stacked = F.quat_mul(a, b)
+    for i in range(50):
+        assert F.quat_mul(a[i], b[i]).tobytes() == stacked[i].tobytes()

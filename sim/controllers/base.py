@@ -26,7 +26,7 @@ import numpy as np
 
 from codegen.config import GRAVITY_M_S2
 from sim.controller import BAD_INPUT_BITS, Components, StepOutput
-from sim.frames import quat_to_rotmat
+from sim.frames import norm, quat_to_rotmat
 
 QUAT_NORM_TOL = 0.05  # as BDQ_QUAT_NORM_TOL in the generated step
 E3 = np.array([0.0, 0.0, 1.0])
@@ -78,6 +78,12 @@ class VehicleModel:
 
 
 def _finite(x, n: int) -> bool:
+    if type(x) is tuple or type(x) is list or (type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64):
+        v = x.tolist() if type(x) is np.ndarray else x
+        try:  # a flat vector of numbers (every input, every tick): no numpy
+            return len(v) == n and all(map(math.isfinite, v))
+        except TypeError:
+            pass  # e.g. nested or strings: as numpy reads them
     try:
         a = np.asarray(x, dtype=float).ravel()
     except (TypeError, ValueError):
@@ -121,7 +127,7 @@ class BaselineController:
     def _command(self, u_req) -> None:
         u_req = np.asarray(u_req, float)
         st, w, ua, al, be = self.alloc.alloc(u_req, self.reversible)
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(ua))):
+        if not (all(map(math.isfinite, w.tolist())) and all(map(math.isfinite, ua.tolist()))):
             w, ua = self.motor_cmd_rad_s.copy(), self.u_applied.copy()  # never send NaN
         self.motor_cmd_rad_s, self.u_applied, self.u_request = w, ua, u_req.copy()
         self.alloc_alpha, self.alloc_beta = al, be
@@ -159,7 +165,7 @@ class BaselineController:
             bad |= BAD_INPUT_BITS["setpoint"]
         rate_ok = _finite(omega_rad_s, 3) and _age_ok(gyro_age_s, veh.gyro_timeout_s)
         att_ok = _finite(q_wxyz, 4) and _age_ok(pose_age_s, veh.pose_timeout_s)
-        qn = float(np.linalg.norm(np.asarray(q_wxyz, float))) if att_ok else 0.0
+        qn = norm(np.asarray(q_wxyz, float)) if att_ok else 0.0
         att_ok = att_ok and abs(qn - 1.0) < QUAT_NORM_TOL
         pos_ok = att_ok and _finite(pos_m, 3) and _finite(vel_m_s, 3)
         if not rate_ok:
@@ -230,21 +236,35 @@ class BaselineController:
 _ZERO_FIELD_SIZES = {"f_xi_N": 3, "torque_box_N_m": 4}
 
 
+def _defaults() -> dict:
+    """Each StepOutput field's "none" value by its annotation: ("zeros", size), False, 0.0 or 0."""
+    out = {}
+    for f in dataclasses.fields(StepOutput):
+        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        if "ndarray" in t:
+            out[f.name] = ("zeros", _ZERO_FIELD_SIZES.get(f.name, 3))
+        elif "bool" in t:
+            out[f.name] = False
+        elif "float" in t:
+            out[f.name] = 0.0
+        else:
+            out[f.name] = 0
+    return out
+
+
+_DEFAULTS: dict | None = None  # made once (dataclasses.fields is slow; this runs every tick)
+
+
 def make_step_output(**values) -> StepOutput:
     """A sim.controller.StepOutput from the fields given; any other field of StepOutput (the
     generated controller's internals a baseline does not have) is 0 / False / zeros."""
+    global _DEFAULTS
+    if _DEFAULTS is None:
+        _DEFAULTS = _defaults()
     kw = {}
-    for f in dataclasses.fields(StepOutput):
-        if f.name in values:
-            kw[f.name] = values[f.name]
-            continue
-        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-        if "ndarray" in t:
-            kw[f.name] = np.zeros(_ZERO_FIELD_SIZES.get(f.name, 3))
-        elif "bool" in t:
-            kw[f.name] = False
-        elif "float" in t:
-            kw[f.name] = 0.0
+    for name, d in _DEFAULTS.items():
+        if name in values:
+            kw[name] = values[name]
         else:
-            kw[f.name] = 0
+            kw[name] = np.zeros(d[1]) if type(d) is tuple else d
     return StepOutput(**kw)

@@ -29,7 +29,7 @@ import numpy as np
 from codegen.config import GRAVITY_M_S2
 from sim.controllers.base import E3 as _E3
 from sim.controllers.base import BaselineController, VehicleModel
-from sim.frames import cross, vee
+from sim.frames import cross, norm, vee
 
 
 # ------------------------------------------------------------------------------ Lee 2010
@@ -56,14 +56,14 @@ def lee_desired_rotation(b3_d, yaw_rad: float, b1_prev=None) -> np.ndarray:
     b3 = np.asarray(b3_d, float)
     b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
     c = cross(b3, b1c)
-    n = np.linalg.norm(c)
+    n = norm(c)
     if n < 1e-6:
         b1c = np.asarray(b1_prev, float) if b1_prev is not None else np.array([0.0, 0.0, -1.0])
         c = cross(b3, b1c)
-        n = np.linalg.norm(c)
+        n = norm(c)
         if n < 1e-6:
             c = cross(b3, [0.0, 1.0, 0.0] if abs(b3[1]) < 0.9 else [1.0, 0.0, 0.0])
-            n = np.linalg.norm(c)
+            n = norm(c)
     b2 = c / n
     b1 = cross(b2, b3)
     return np.column_stack([b1, b2, b3])
@@ -108,7 +108,7 @@ class LeeController(BaselineController):
             a = self.u_applied[3] * R[:, 2] / m - GRAVITY_M_S2 * _E3
             self.F_des_dot = -self.k_x * e_v - self.k_v * a
             solved = True
-        n = np.linalg.norm(self.F_des)
+        n = norm(self.F_des)
         b3_d = self.F_des / n if n > 1e-9 else _E3.copy()
         self.R_d = lee_desired_rotation(b3_d, yaw_sp, self.R_d[:, 0])
         if self.feedforward and n > 1e-9:
@@ -139,7 +139,7 @@ def lee_desired_rate(R_d, F_dot_over_norm, yaw_rad: float) -> np.ndarray:
     b3_dot = F_dot_over_norm - b3 * float(b3 @ F_dot_over_norm)
     b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
     c = cross(b3, b1c)
-    nc = np.linalg.norm(c)
+    nc = norm(c)
     if nc < 1e-6:
         return np.zeros(3)
     c_dot = cross(b3_dot, b1c)

@@ -55,7 +55,7 @@ import numpy as np
 from codegen.config import GRAVITY_M_S2
 from sim.controllers.base import E3 as _E3
 from sim.controllers.base import BaselineController, VehicleModel
-from sim.frames import cross, enu_to_ned, ned_to_enu, quat_conj, quat_mul, quat_to_rotmat
+from sim.frames import cross, enu_to_ned, ned_to_enu, norm, quat_conj, quat_mul, quat_to_rotmat
 
 FLT_EPSILON = 1.1920929e-07
 
@@ -79,7 +79,7 @@ def px4_quat_from_dcm(R) -> np.ndarray:
         t = math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
         q = [(R[1, 0] - R[0, 1]) * 0.5 / t, (R[0, 2] + R[2, 0]) * 0.5 / t, (R[1, 2] + R[2, 1]) * 0.5 / t, 0.5 * t]
     q = np.array(q)
-    return q / np.linalg.norm(q)
+    return q / norm(q)
 
 
 def qcanonical(q) -> np.ndarray:
@@ -96,7 +96,7 @@ def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
     dst = np.asarray(dst, float)
     cr = cross(src, dst)
     dt = float(src @ dst)
-    if np.linalg.norm(cr) < eps and dt < 0:
+    if norm(cr) < eps and dt < 0:
         a = np.abs(src)
         if a[0] < a[1]:
             axis = np.array([1.0, 0, 0]) if a[0] < a[2] else np.array([0, 0, 1.0])
@@ -107,7 +107,7 @@ def quat_from_two_vectors(src, dst, eps: float = 1e-5) -> np.ndarray:
     else:
         w = dt + math.sqrt(float(src @ src) * float(dst @ dst))
     q = np.array([w, cr[0], cr[1], cr[2]])
-    return q / np.linalg.norm(q)
+    return q / norm(q)
 
 
 def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
@@ -115,7 +115,7 @@ def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
     lateral axis (-sin yaw, cos yaw, 0); b1 flipped when b3_d points down (nose kept forward
     inverted); the degenerate horizontal-b3 case as PX4 (b1 = e3)."""
     b3 = np.asarray(b3_d, float)
-    n = np.linalg.norm(b3)
+    n = norm(b3)
     b3 = _E3.copy() if n * n < FLT_EPSILON else b3 / n
     y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
     b1 = cross(y_c, b3)
@@ -123,7 +123,7 @@ def desired_rotation_px4(b3_d, yaw_rad: float) -> np.ndarray:
         b1 = -b1
     if abs(b3[2]) < 1e-6:
         b1 = _E3.copy()
-    b1 = b1 / np.linalg.norm(b1)
+    b1 = b1 / norm(b1)
     b2 = cross(b3, b1)
     return np.column_stack([b1, b2, b3])
 
@@ -236,7 +236,7 @@ class Px4AttitudeControl:
 
     def update(self, q, qd, yawspeed_sp: float = 0.0) -> np.ndarray:
         q = np.asarray(q, float)
-        qd = np.asarray(qd, float) / np.linalg.norm(qd)
+        qd = np.asarray(qd, float) / norm(qd)
         e_z = quat_to_rotmat(q, normalize=False)[:, 2]
         e_z_d = quat_to_rotmat(qd, normalize=False)[:, 2]
         qd_red = quat_from_two_vectors(e_z, e_z_d)
@@ -261,15 +261,15 @@ def constrain_xy(v0, v1, vmax: float) -> np.ndarray:
     """ControlMath::constrainXY: |v0 + v1| <= max, v0 has priority."""
     v0 = np.asarray(v0, float)
     v1 = np.asarray(v1, float)
-    if np.linalg.norm(v0 + v1) <= vmax:
+    if norm(v0 + v1) <= vmax:
         return v0 + v1
-    if np.linalg.norm(v0) >= vmax:
-        return v0 / np.linalg.norm(v0) * vmax
-    if abs(np.linalg.norm(v1 - v0)) < 0.001:
-        return v0 / np.linalg.norm(v0) * vmax
-    if np.linalg.norm(v0) < 0.001:
-        return v1 / np.linalg.norm(v1) * vmax
-    u1 = v1 / np.linalg.norm(v1)
+    if norm(v0) >= vmax:
+        return v0 / norm(v0) * vmax
+    if abs(norm(v1 - v0)) < 0.001:
+        return v0 / norm(v0) * vmax
+    if norm(v0) < 0.001:
+        return v1 / norm(v1) * vmax
+    u1 = v1 / norm(v1)
     m = float(u1 @ v0)
     c = float(v0 @ v0) - vmax * vmax
     s = -m + math.sqrt(m * m - c)
@@ -286,7 +286,7 @@ def limit_tilt(body_unit, world_unit, max_angle: float) -> np.ndarray:
     if float(rejection @ rejection) < FLT_EPSILON:
         rejection = rejection.copy()
         rejection[0] = 1.0
-    return math.cos(angle) * world_unit + math.sin(angle) * rejection / np.linalg.norm(rejection)
+    return math.cos(angle) * world_unit + math.sin(angle) * rejection / norm(rejection)
 
 
 @dataclass(frozen=True)
@@ -344,7 +344,7 @@ class Px4PositionControl:
         ):
             vel_error[2] = 0.0
         thr_xy = thr[:2].copy()
-        thr_xy_norm = float(np.linalg.norm(thr_xy))
+        thr_xy_norm = float(norm(thr_xy))
         thrust_max_sq = self.lim_thr_max**2
         allocated_horizontal = min(thr_xy_norm, self.g.thrust_xy_margin)
         thrust_z_max_sq = thrust_max_sq - allocated_horizontal**2
@@ -372,7 +372,7 @@ class Px4PositionControl:
     def _acceleration_control(self) -> None:
         g = GRAVITY_M_S2
         body_z = np.array([-self.acc_sp[0], -self.acc_sp[1], g])
-        body_z = body_z / np.linalg.norm(body_z)
+        body_z = body_z / norm(body_z)
         body_z = limit_tilt(body_z, np.array([0.0, 0.0, 1.0]), self.lim_tilt)
         collective = self.acc_sp[2] * (self.hover_thrust / g) - self.hover_thrust
         collective /= body_z[2]
@@ -513,7 +513,7 @@ class Px4CascadeController(BaselineController):
                 dt_pos, enu_to_ned(pos), vel_ned, vel_dot, enu_to_ned(pos_sp), enu_to_ned(vel_sp)
             )
             thr_enu = ned_to_enu(self.thr_sp_ned)
-            self.thrust_norm = float(np.linalg.norm(thr_enu))
+            self.thrust_norm = float(norm(thr_enu))
             self.R_d = desired_rotation_px4(thr_enu, yaw_sp)
             self.q_d = px4_quat_from_dcm(self.R_d)
             solved = True
