@@ -145,6 +145,12 @@ class SphereImpact:
     def captured(self) -> bool:
         return self.attached_point_body_m is not None
 
+    @property
+    def idle(self) -> bool:
+        """Nothing more to do, ever: the sphere was released and has left the scene (no load, no
+        contact; a plant may then step without calling back, sim/plant_c.py)."""
+        return self._released and self.ball is None and self.attached_point_body_m is None
+
     def position_m(self, plant: Plant) -> np.ndarray | None:
         """The sphere centre (world); None before release and once it left the scene."""
         if self.attached_point_body_m is not None:
@@ -293,3 +299,7 @@ class Combined:
     def after_substep(self, plant: Plant) -> None:
         for part in self.parts:
             part.after_substep(plant)
+
+    @property
+    def idle(self) -> bool:
+        return all(getattr(part, "idle", False) for part in self.parts)

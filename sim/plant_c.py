@@ -217,7 +217,9 @@ class CPlant(Plant):
             return
         cmd = self._cmd
         cmd[0], cmd[1], cmd[2], cmd[3] = w_cmd_rad_s
-        if ext is None or isinstance(ext, ExternalWrench):
+        if ext is None or isinstance(ext, ExternalWrench) or getattr(ext, "idle", False):
+            if ext is not None and not isinstance(ext, ExternalWrench):
+                ext = None  # a disturbance that is done (`idle`): the same substeps, no call back
             self._lib.bdq_plant_step(
                 self._pp, s, cmd, dt_s, self._substep_h, self._ffi.NULL if ext is None else self._c_load(ext)
             )

@@ -140,6 +140,31 @@ def test_sphere_impact_capture_and_release_match_the_python_plant(height_m):
     assert worst < 1e-9, worst
 
 
+def test_a_sphere_that_left_steps_in_one_c_call_and_matches_the_python_plant():
+    """A bounced sphere falls away and below the ground: the disturbance is then `idle` and the C
+    plant steps without calling back into Python; the flight is still the Python plant's."""
+    imp = ImpactParams(height_m=1.0, t_s=0.5, capture=False)
+    s0 = PlantState.hover(PP, (0.0, 0.0, 1.5))
+    hits = {}
+
+    def ext_of(pl):
+        hits[id(pl)] = SphereImpact(imp, PP)
+        return hits[id(pl)]
+
+    calls = []
+    a, b, worst = fly(PP, s0, [list(W0)] * 300, ext_of)
+    hb = hits[id(b)]
+    assert hb.contacts and not hb.idle  # hit, still falling
+    orig = hb.after_substep
+    hb.after_substep = lambda pl: calls.append(1) or orig(pl)
+    for _ in range(600):
+        a.step(list(W0), 0.002, hits[id(a)])
+        b.step(list(W0), 0.002, hb)
+        worst = max(worst, float(np.max(np.abs(state_vec(a) - state_vec(b)))))
+    assert hb.idle and hits[id(a)].idle and 0 < len(calls) < 4 * 600  # no call backs once it left
+    assert worst < 1e-9, worst
+
+
 def test_point_acceleration_in_c_matches_the_python_plant():
     """CPlant.point_acceleration (one C call) against Plant.point_acceleration on the same states:
     tumbling, an offset centre of mass (an attached point mass), an external load, reversed rotors."""
