@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick sweeps-mujoco firmware wcet fixtures fuzz clean
 
 all: build
 
@@ -95,6 +95,12 @@ sweeps-quick: build
 sweeps: build
 	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
 	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
+
+# The impact grid where MuJoCo and the built-in contact model could differ, on both plants
+# (120 + 240 runs on 1 worker each): out/sweeps/envelope-mujoco{,-builtin}/report.md.
+sweeps-mujoco: build
+	$(BDQ) sweep sweeps/envelope-mujoco.toml --out out/sweeps/envelope-mujoco --workers 1
+	$(BDQ) sweep sweeps/envelope-mujoco-builtin.toml --out out/sweeps/envelope-mujoco-builtin --workers 1
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware

@@ -142,7 +142,7 @@ class SweepSpec:
         return self.grid_keys + self.random_keys
 
     def parameter_sets(self) -> list[ParameterSet]:
-        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
+        points = [dict(zip(self.grid, combo, strict=True)) for combo in itertools.product(*self.grid.values())]
         if not self.random:
             return [ParameterSet(p) for p in points]
         rng = np.random.default_rng(self.random_seed)
@@ -376,7 +376,8 @@ def config_sha256(config: Path | None) -> str:
 
 def code_version() -> str:
     """sha256 over generated/manifest.json (the generated controller, by its files' hashes), the
-    simulation's sources (sim/*.py) and the outcome classification (sim/sweep/outcome.py), 16 hex
+    simulation's sources (sim/*.py, sim/*.c, sim/*.h: the plant core and the C run loop, and the
+    baselines in sim/controllers/) and the outcome classification (sim/sweep/outcome.py), 16 hex
     digits. A change there gives new run ids, so a resumed sweep re-flies what the change may
     alter; the rest of sim/sweep/ (spec, engine, report, CLI) decides which runs and how they are
     stored and shown, not a run's result."""
@@ -386,7 +387,8 @@ def code_version() -> str:
     h = hashlib.sha256()
     manifest = sim_dir.parent / "generated" / "manifest.json"
     h.update(manifest.read_bytes() if manifest.is_file() else b"no manifest")
-    for p in sorted(sim_dir.glob("*.py")) + [sim_dir / "sweep" / "outcome.py"]:
+    sources = [p for ext in ("py", "c", "h") for p in sim_dir.glob(f"*.{ext}")] + list(sim_dir.glob("controllers/*.py"))
+    for p in sorted(sources) + [sim_dir / "sweep" / "outcome.py"]:
         rel = p.relative_to(sim_dir).as_posix()
         h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:16]
@@ -441,7 +443,7 @@ def plan(spec: SweepSpec) -> list[Run]:
     where = [_dry_run(spec, spec.controllers[0], ps) for ps in sets]
     cfg_hash, code = config_sha256(spec.config), code_version()
     runs = []
-    for ps, (hold, ground) in zip(sets, where):
+    for ps, (hold, ground) in zip(sets, where, strict=True):
         ov = ps.overrides()
         for c in spec.controllers:
             for s in spec.seeds:
