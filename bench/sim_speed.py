@@ -237,7 +237,7 @@ class _TimedLib:
 
 def split_c_loop(scenario: str, repeats: int) -> dict:
     """The whole run in C: CPU per tick of the run (set-up and metrics included), of which the
-    controller's C call (its own clock per tick, `step_us`, wall) and the rest of the C loop
+    controller's C call (its thread CPU time per tick, `step_us`) and the rest of the C loop
     (sensors, estimator, plant, log row) with Python's set-up and metrics."""
     from sim.run import run
 
@@ -259,7 +259,7 @@ def split_c_loop(scenario: str, repeats: int) -> dict:
         "realtime_factor_cpu": ticks * res.log.dt_s / cpu,
         "us_per_tick": {
             "whole run (CPU)": 1e6 * cpu / ticks,
-            "controller: bare C call (bdq_controller_step, wall)": ctl_us,
+            "controller: bare C call (bdq_controller_step, thread CPU)": ctl_us,
             "sensors, estimator, plant, log row in C + Python set-up and metrics": 1e6 * cpu / ticks - ctl_us,
         },
     }

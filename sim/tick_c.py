@@ -10,7 +10,8 @@ recording. The controller's step is reached through a function pointer into its 
 (sim/tick_controller.c, compiled there by sim/build_ffi.py), so any config's C flies this way.
 The noise is the sensors' own stream of standard normals (Sensors._normal), read ahead by the
 most a run can use (the generator is the run's own; its state after the run is not used).
-The per-tick controller time (`step_us`) is that of the C call alone here.
+The per-tick controller time (`step_us`, metrics.json's controller_step_us) is that of the C call
+alone here, by this thread's CPU clock (the Python loop times its wrapper call by the wall clock).
 """
 
 from __future__ import annotations

@@ -174,10 +174,10 @@ static void est_update(estimator *e, const bdq_tick_params *tp, double t, double
 }
 
 /* ------------------------------------------------------------------ the run (sim/run.py _fly) */
-static double now_us(void)
+static double now_us(void) /* this thread's CPU time: what the controller call cost, whatever the load */
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (double)ts.tv_sec * 1e6 + (double)ts.tv_nsec * 1e-3;
 }
 
