@@ -39,7 +39,9 @@ def eligible(plant, ctl, sensors: Sensors, estimator: Estimator, dt_s: float, *,
 
     if needs_python or type(plant) is not CPlant or not isinstance(ctl, Controller):
         return False
-    if not hasattr(ctl.lib, "bdq_tick_controller_step"):
+    try:  # its own extension (not a wrapper around it, e.g. a profiler's) with the tick entry point
+        ctl.ffi.addressof(ctl.lib, "bdq_tick_controller_step")
+    except (AttributeError, TypeError):
         return False
     try:
         _lib()

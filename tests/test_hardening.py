@@ -457,7 +457,7 @@ def test_closed_loop_spikes_do_not_flip_or_crash(monkeypatch):
         return out
 
     monkeypatch.setattr(ctl_mod.Controller, "step", step)
-    res = R.run("hover", "proposed", duration_s=2.5)
+    res = R.run("hover", "proposed", duration_s=2.5, tick_loop="python")  # the inputs go through step
     assert res.metrics["crashed"] is False
     assert not any(f for *_, f in seen["status"])  # no flip at all
     flagged = {k for k, st, b, f, _ in seen["status"] if b or f}

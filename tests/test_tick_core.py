@@ -78,6 +78,29 @@ def test_runs_that_need_python_between_ticks_fly_the_python_loop(monkeypatch):
     run("hover", "proposed", duration_s=0.2, overrides={"wind.speed_m_s": "2"})
 
 
+def test_a_wrapped_controller_library_flies_the_python_loop(monkeypatch):
+    """A profiler's wrapper around the cffi lib (sim/demo.py's profile) cannot be called from C."""
+    import sim.run as R
+
+    class Wrapped:
+        def __init__(self, lib):
+            self._lib = lib
+
+        def __getattr__(self, name):
+            return getattr(self._lib, name)
+
+    orig = R.make_controller
+
+    def make(name, cfg):
+        ctl = orig(name, cfg)
+        ctl.lib = Wrapped(ctl.lib)
+        return ctl
+
+    monkeypatch.setattr(R, "make_controller", make)
+    monkeypatch.setattr(tick_c, "fly", lambda *a, **k: pytest.fail("a wrapped lib flew the C loop"))
+    assert len(run("hover", "proposed", duration_s=0.2).log) == 100
+
+
 @pytest.mark.parametrize("name", ["tick_core.c", "plant_core.c"])
 def test_tick_core_is_warning_free_c99(name):
     src = Path(__file__).resolve().parent.parent / "sim" / name
