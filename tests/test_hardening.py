@@ -188,7 +188,7 @@ def test_setpoint_outside_the_flight_box_is_held(precision, sp):
             )
             for k, v in sp.items()
         }
-    for k in range(40):  # across several position ticks: the held setpoint flies, not zero thrust
+    for _k in range(40):  # across several position ticks: the held setpoint flies, not zero thrust
         out = c.step(**dict(NOMINAL, **sp))
         assert out.bad_input == BAD["setpoint"] and out.status == 1
         _safe(out)
