@@ -117,3 +117,12 @@ def test_step_us_and_rows_are_one_per_tick():
     res = run("hover", "proposed", duration_s=1.0)
     assert len(res.step_us) == len(res.log) == 500 and np.all(res.step_us > 0)
     assert np.all(np.diff(res.log.t) > 0)
+
+
+def test_the_float_build_flies_the_same_in_c():
+    """bdq_real float: the C loop hands the controller the same float inputs as cffi does."""
+    from sim.controller import Controller
+
+    a = run("flip", "proposed", controller_instance=Controller("float"), tick_loop="python")
+    b = run("flip", "proposed", controller_instance=Controller("float"))
+    _same(a, b)
