@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
+from sim.frames import cross
 from sim.plant import ExternalWrench, Plant
 from sim.sim_config import ImpactParams, PlantParams, WindParams
 
@@ -144,6 +145,12 @@ class SphereImpact:
     def captured(self) -> bool:
         return self.attached_point_body_m is not None
 
+    @property
+    def idle(self) -> bool:
+        """Nothing more to do, ever: the sphere was released and has left the scene (no load, no
+        contact; a plant may then step without calling back, sim/plant_c.py)."""
+        return self._released and self.ball is None and self.attached_point_body_m is None
+
     def position_m(self, plant: Plant) -> np.ndarray | None:
         """The sphere centre (world); None before release and once it left the scene."""
         if self.attached_point_body_m is not None:
@@ -201,6 +208,7 @@ class SphereImpact:
         self.attached_point_body_m = np.asarray(point_body_m, float)
         n = np.asarray(normal_body, float)
         self.normal_body = n / np.linalg.norm(n)
+        self._normal_body = tuple(self.normal_body.tolist())
         self._released = True
 
     def contact_force_N(self, plant: Plant) -> np.ndarray:
@@ -210,13 +218,16 @@ class SphereImpact:
     def _lets_go(self, plant: Plant) -> str | None:
         if self._cos_release is not None:  # the old fixed-tilt rule
             return "tilt" if plant.rotation()[2, 2] < self._cos_release else None
-        F = self.contact_force_N(plant)
-        n = plant.rotation() @ self.normal_body
-        fn = float(F @ n)
+        # F . n and |F - (F . n) n| in Python floats (every substep while the sphere is held)
+        fx, fy, fz = self.contact_force_N(plant).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = plant.rotation().tolist()
+        bx, by, bz = self._normal_body
+        nx, ny, nz = r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz
+        fn = fx * nx + fy * ny + fz * nz
         if fn <= 0.0:
             return "lift-off"
-        ft = F - fn * n
-        if math.sqrt(float(ft @ ft)) > self.params.friction_coeff * fn:
+        tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
+        if math.sqrt(tx * tx + ty * ty + tz * tz) > self.params.friction_coeff * fn:
             return "slide"
         return None
 
@@ -280,7 +291,7 @@ class Combined:
                 fp = np.asarray(w.point_force_world_N, float)
                 force += fp
                 arm = np.asarray(w.point_body_m, float) - plant.com_body_m
-                torque += np.cross(arm, plant.rotation().T @ fp)
+                torque += cross(arm, plant.rotation().T @ fp)
         if not any_load:
             return None
         return ExternalWrench(force_world_N=tuple(force.tolist()), torque_body_N_m=tuple(torque.tolist()))
@@ -288,3 +299,7 @@ class Combined:
     def after_substep(self, plant: Plant) -> None:
         for part in self.parts:
             part.after_substep(plant)
+
+    @property
+    def idle(self) -> bool:
+        return all(getattr(part, "idle", False) for part in self.parts)

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from codegen.config import GRAVITY_M_S2
+from sim.frames import quat_to_rotmat
 from sim.plant import ExternalWrench, Plant, PlantState
 from sim.sim_config import PlantParams
 
@@ -98,6 +99,8 @@ class CPlant(Plant):
         self._s = ffi.new("bdq_plant_state *")
         self._ld = ffi.new("bdq_plant_load *")
         self._cmd = ffi.new("double[4]")
+        self._acc = ffi.new("double[3]")
+        self._target = ffi.new("double[4]")
         self._snap = ffi.new("double[18]")
         self._snap_np = np.frombuffer(ffi.buffer(self._snap), dtype=np.float64)
         pp = self._pp
@@ -188,6 +191,15 @@ class CPlant(Plant):
         pp.arm_x, pp.arm_y, pp.arm_z = self._arm_x, self._arm_y, self._arm_z
         pp.c_body = self._c.tolist()
 
+    def rotation(self) -> np.ndarray:
+        return quat_to_rotmat(self._ffi.unpack(self._s.q, 4), normalize=False)
+
+    def point_acceleration(self, point_body_m: Sequence[float]) -> np.ndarray:
+        """Plant.point_acceleration in one C call (a captured sphere asks every substep)."""
+        x, y, z = point_body_m.tolist() if isinstance(point_body_m, np.ndarray) else point_body_m
+        self._lib.bdq_plant_point_accel(self._pp, self._s, (x, y, z), self._acc)
+        return np.array(self._ffi.unpack(self._acc, 3))
+
     # ---------------------------------------------------------------- stepping in C
     def _c_load(self, load: ExternalWrench | None):
         if load is None:
@@ -205,7 +217,9 @@ class CPlant(Plant):
             return
         cmd = self._cmd
         cmd[0], cmd[1], cmd[2], cmd[3] = w_cmd_rad_s
-        if ext is None or isinstance(ext, ExternalWrench):
+        if ext is None or isinstance(ext, ExternalWrench) or getattr(ext, "idle", False):
+            if ext is not None and not isinstance(ext, ExternalWrench):
+                ext = None  # a disturbance that is done (`idle`): the same substeps, no call back
             self._lib.bdq_plant_step(
                 self._pp, s, cmd, dt_s, self._substep_h, self._ffi.NULL if ext is None else self._c_load(ext)
             )
@@ -213,7 +227,7 @@ class CPlant(Plant):
         lib, pp = self._lib, self._pp
         n = max(1, math.ceil(dt_s / self._substep_h - 1e-9))
         h = dt_s / n
-        target = self._ffi.new("double[4]")
+        target = self._target
         lib.bdq_plant_command(pp, cmd, target)
         wrench_of, after = ext.wrench, ext.after_substep
         for _ in range(n):

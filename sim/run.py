@@ -187,10 +187,15 @@ def run(
     progress: bool = False,
     controller_instance=None,
     plant: str = "builtin",
+    tick_loop: str = "auto",
 ) -> RunResult:
     """Fly one scenario. plant: one of PLANTS. controller_instance: fly this object (a Controller
     or Px4ModuleInLoop built from another config's generated C) instead of making `controller` from
-    generated/; `controller` then only names the run and selects its handling (e.g. "px4-module")."""
+    generated/; `controller` then only names the run and selects its handling (e.g. "px4-module").
+    tick_loop: "auto" flies the whole run in C when it can (sim/tick_c.py: the same trajectory),
+    "python" always the loop below (the reference)."""
+    if tick_loop not in ("auto", "python"):
+        raise SetupError(f"tick_loop: {tick_loop!r} is not one of auto, python")
     try:
         setup = _setup(scenario_name, controller, config_path, overrides, seed, duration_s, controller_instance, plant)
     except SetupError:
@@ -207,6 +212,7 @@ def run(
         mavlink=mavlink,
         record_inputs=record_inputs,
         progress=progress,
+        tick_loop=tick_loop,
     )
     res.metrics["plant"] = plant
     return res
@@ -288,7 +294,7 @@ def _setup(
             parts.append(impact)
     if params.wind.speed_m_s > 0 or params.wind.gust_amplitude_m_s > 0:
         parts.append(Wind(params.wind))
-    ext = Combined(*parts) if parts else None
+    ext = (Combined(*parts) if len(parts) > 1 else parts[0]) if parts else None
     try:
         ctl = controller_instance if controller_instance is not None else make_controller(controller, cfg)
     except ImportError as e:
@@ -316,6 +322,7 @@ def _fly(
     mavlink,
     record_inputs,
     progress,
+    tick_loop="auto",
 ) -> RunResult:
     dt = cfg.control.dt_s
     w_max = params.plant.max_speed_rad_s
@@ -359,7 +366,27 @@ def _fly(
         mission = Mission(plan, params.plant.ground_z_m)
         flight = {k: [] for k in ("t", "z_sp", "armed", "ground", "f_xi_z", "resting")}
     armed, ground_state = True, None
-    for k in range(n):
+    armable = hasattr(ctl, "arm")  # the PX4 module in the loop: armed through commander's checks
+    n_python = n  # ticks flown by the loop below
+    if tick_loop == "auto":
+        from sim import tick_c
+
+        needs_python = ext is not None or mission is not None or streamer is not None or inputs is not None
+        if controller != "px4-module" and tick_c.eligible(
+            plant, ctl, sensors, estimator, dt, needs_python=needs_python
+        ):
+            mr = np.empty(n, dtype=int)
+            for k in range(n):  # the loop's mode requests, per tick
+                while req_idx < len(requests) and k * dt >= requests[req_idx][0] - 1e-12:
+                    mode_request = requests[req_idx][1]
+                    req_idx += 1
+                mr[k] = mode_request
+            step_us = tick_c.fly(
+                plant, ctl, sensors, estimator, rec, dt_s=dt, mode_requests=mr,
+                pos_sp_m=(0.0, 0.0, float(altitude)), max_substep_s=params.plant.max_substep_s,
+            )  # fmt: skip
+            n_python = 0
+    for k in range(n_python):
         t = k * dt
         while req_idx < len(requests) and t >= requests[req_idx][0] - 1e-12:
             mode_request = requests[req_idx][1]
@@ -372,7 +399,7 @@ def _fly(
             z_sp, vz_sp = mission.setpoint_z(t), mission.setpoint_vz(t)
             # PX4's commander: arming checks (the module's external check among them), then
             # actuator_armed and vehicle_control_mode; a refused arming is retried next tick
-            if hasattr(ctl, "arm") and (k == 0 or armed != was_armed) and not ctl.arm(armed):
+            if armable and (k == 0 or armed != was_armed) and not ctl.arm(armed):
                 armed = mission.arming_refused(t, ctl.arming_refusal)
         kw = dict(
             dt_s=dt,
@@ -389,13 +416,15 @@ def _fly(
             kw["landed"] = 1 if plant.resting else 2
         if inputs is not None:
             inputs.add(kw)
-        if armed or hasattr(ctl, "arm"):
+        if armed or armable:
             t0 = time.perf_counter_ns()
             out = ctl.step(**kw)
             step_us[k] = (time.perf_counter_ns() - t0) * 1e-3
         else:  # the direct controller does not run disarmed; a fresh one starts at arming
             out = _DISARMED
-        cmd = np.nan_to_num(np.asarray(out.motor_cmd_rad_s, float), nan=0.0)  # NaN: stopped
+        cmd = out.motor_cmd_rad_s
+        if not all(map(math.isfinite, cmd)):
+            cmd = np.nan_to_num(np.asarray(cmd, float), nan=0.0).tolist()  # NaN: stopped
         ground_state = out.ground if armed else None
         if flight is not None:
             for key, v in (
