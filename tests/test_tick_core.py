@@ -79,7 +79,7 @@ def test_runs_that_need_python_between_ticks_fly_the_python_loop(monkeypatch):
 
 
 def test_a_wrapped_controller_library_flies_the_python_loop(monkeypatch):
-    """A profiler's wrapper around the cffi lib (sim/demo.py's profile) cannot be called from C."""
+    """A profiler's wrapper around the cffi lib (sim/tick_profile.py's TimedLib) cannot be called from C."""
     import sim.run as R
 
     class Wrapped:
