@@ -152,6 +152,8 @@ class ControlSpec:
     velocity_max_m_s: float = 50.0  # measured or commanded speeds beyond this are not real
     pose_jump_max_m: float = 2.0  # position step beyond velocity_max_m_s * dt (one tick)
     flight_box_m: tuple = (1000.0, 1000.0, 1000.0)  # |setpoint_i| <= box_i (world ENU, about the origin)
+    attitude_noise_deg: float = 5.0  # attitude disagreement with the gyro-propagated attitude always admitted
+    attitude_reset_s: float = 0.02  # a self-consistent attitude stream off the propagation this long: a reset
 
     @property
     def dt_s(self) -> float:
@@ -452,6 +454,8 @@ def _read(doc: dict) -> dict:
                 ("motor_speed_margin", 0.0, 1.0),
                 ("velocity_max_m_s", 1.0, 1000.0),
                 ("pose_jump_max_m", 0.01, 1000.0),
+                ("attitude_noise_deg", 0.1, 90.0),
+                ("attitude_reset_s", 0.0, 10.0),
             ),
         ),
         **_optional_vec(t, s, "flight_box_m", 3, 1.0, 1e6),

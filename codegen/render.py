@@ -194,6 +194,8 @@ def _plausibility(cfg: ControllerConfig) -> dict:
         "velocity": ctl.velocity_max_m_s,
         "pose_jump": ctl.pose_jump_max_m,
         "box": list(ctl.flight_box_m),
+        "att_noise": math.radians(ctl.attitude_noise_deg),
+        "att_reset": ctl.attitude_reset_s,
         "gain_step": OBSERVER_GAIN_STEP_MAX,
         # state checks: a value beyond these is a broken state, not a flight condition
         "eso_accel_absurd": 1000.0 * accel,

@@ -123,6 +123,11 @@ bdq_status bdq_controller_init(bdq_controller *c)
     }
     c->since_gyro_ok_s = c->since_pose_ok_s = BDQ_R(0.0);
     c->gyro_seen = c->pose_seen = 0;
+    for (i = 0; i < 4; ++i) {
+        c->q_ok_wxyz[i] = c->q_raw_wxyz[i] = c->q_att_wxyz[i] = i == 0 ? BDQ_R(1.0) : BDQ_R(0.0);
+    }
+    c->since_att_ok_s = c->att_consistent_s = BDQ_R(0.0);
+    c->att_seen = 0;
     c->tau_xy_good_N_m[0] = c->tau_xy_good_N_m[1] = BDQ_R(0.0);
     c->pos_fault = 0u;
     return BDQ_OK;
@@ -249,6 +254,92 @@ static int bdq_pose_plausible(bdq_controller *c, const bdq_input *in, bdq_real d
     return ok;
 }
 
+/* q <- q (x) exp(w t / 2): a body rotation by the rate w over t, renormalised (a non-finite
+ * rotation leaves q as it is). */
+static void bdq_quat_propagate(bdq_real q[4], const bdq_real w[3], bdq_real t)
+{
+    const bdq_real th[3] = { w[0] * t, w[1] * t, w[2] * t };
+    const bdq_real a = bdq_sqrt(bdq_dot3(th, th));
+    bdq_real b[4], r[4], n, k;
+    int i;
+    if (!(a > BDQ_R(0.0) && a < BDQ_R(1e3))) {
+        return;
+    }
+    k = bdq_sin(BDQ_R(0.5) * a) / a;
+    b[0] = bdq_cos(BDQ_R(0.5) * a);
+    b[1] = k * th[0]; b[2] = k * th[1]; b[3] = k * th[2];
+    r[0] = q[0] * b[0] - q[1] * b[1] - q[2] * b[2] - q[3] * b[3];
+    r[1] = q[0] * b[1] + q[1] * b[0] + q[2] * b[3] - q[3] * b[2];
+    r[2] = q[0] * b[2] - q[1] * b[3] + q[2] * b[0] + q[3] * b[1];
+    r[3] = q[0] * b[3] + q[1] * b[2] - q[2] * b[1] + q[3] * b[0];
+    n = bdq_sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]);
+    for (i = 0; i < 4; ++i) {
+        q[i] = r[i] / n;
+    }
+}
+
+/* The rotation angle between two unit quaternions (q and -q are the same attitude), in [0, pi]. */
+static bdq_real bdq_quat_angle(const bdq_real a[4], const bdq_real b[4])
+{
+    /* conj(a) (x) b = (a.b, aw bv - bw av - av x bv) */
+    const bdq_real w = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    const bdq_real v[3] = {
+        a[0] * b[1] - b[0] * a[1] - (a[2] * b[3] - a[3] * b[2]),
+        a[0] * b[2] - b[0] * a[2] - (a[3] * b[1] - a[1] * b[3]),
+        a[0] * b[3] - b[0] * a[3] - (a[1] * b[2] - a[2] * b[1]),
+    };
+    return BDQ_R(2.0) * bdq_atan2(bdq_sqrt(bdq_dot3(v, v)), bdq_fabs(w));
+}
+
+/* The attitude change the gyro-propagated attitude cannot explain, admitted over t since the
+ * last accepted sample for a sample of this age on a tick of dt (BDQ_BAD_ATTITUDE_JUMP). */
+static bdq_real bdq_att_jump_bound(bdq_real t, bdq_real age, bdq_real dt)
+{
+    const bdq_real h = t + age;
+    return BDQ_ATT_NOISE_RAD + BDQ_GYRO_STEP_MAX_RAD_S * dt + BDQ_R(0.5) * BDQ_ANG_ACCEL_MAX_RAD_S2 * h * h;
+}
+
+/* The attitude check of the step (bdq_controller.h, BDQ_BAD_ATTITUDE_JUMP). q: this tick's
+ * usable sample, normalised; age: its age; the last accepted and the last raw sample have been
+ * propagated to now. Returns 1 when q is flown; c->q_att_wxyz is what is flown. */
+static int bdq_attitude_plausible(bdq_controller *c, const bdq_real q[4], bdq_real age, bdq_real dt, int reset)
+{
+    bdq_real qnow[4];
+    int ok = 1, i;
+    for (i = 0; i < 4; ++i) {
+        qnow[i] = q[i];
+    }
+    bdq_quat_propagate(qnow, c->omega_ok_rad_s, age);   /* the sample brought to now */
+    if (c->att_seen && !reset) {
+        const int consistent = bdq_quat_angle(qnow, c->q_raw_wxyz) <= bdq_att_jump_bound(dt, age, dt);
+        ok = bdq_quat_angle(qnow, c->q_ok_wxyz) <= bdq_att_jump_bound(c->since_att_ok_s + dt, age, dt);
+        c->att_consistent_s = consistent ? c->att_consistent_s + dt : BDQ_R(0.0);
+        if (!ok && consistent && c->att_consistent_s > BDQ_ATT_RESET_S - BDQ_R(0.5) * dt) {
+            ok = 1;   /* a stream that agrees with itself, not with the propagation: a reset */
+        }
+    }
+    for (i = 0; i < 4; ++i) {
+        c->q_raw_wxyz[i] = qnow[i];
+    }
+    c->att_seen = 1;
+    if (ok) {
+        for (i = 0; i < 4; ++i) {
+            c->q_ok_wxyz[i] = qnow[i];
+            c->q_att_wxyz[i] = q[i];   /* flown as measured */
+        }
+        c->since_att_ok_s = BDQ_R(0.0);
+        c->att_consistent_s = BDQ_R(0.0);
+    } else {
+        for (i = 0; i < 4; ++i) {
+            c->q_att_wxyz[i] = c->q_ok_wxyz[i];   /* the propagated attitude */
+        }
+        if (c->since_att_ok_s < BDQ_R(1e3)) {
+            c->since_att_ok_s += dt;
+        }
+    }
+    return ok;
+}
+
 /* The position part of a setpoint: finite, inside the flight box, |v| <= BDQ_VELOCITY_MAX_M_S. */
 static int bdq_setpoint_position_ok(const bdq_setpoint *sp)
 {
@@ -327,6 +418,17 @@ static uint32_t bdq_check_state(bdq_controller *c)
         c->tau_xy_good_N_m[0] = c->tau_xy_good_N_m[1] = BDQ_R(0.0);
         f |= BDQ_FAULT_STATE;
     }
+    if (!bdq_all_within(c->q_ok_wxyz, 4, BDQ_R(1.5)) || !bdq_all_within(c->q_raw_wxyz, 4, BDQ_R(1.5)) ||
+        !bdq_all_within(c->q_att_wxyz, 4, BDQ_R(1.5)) || !bdq_isfinite(c->since_att_ok_s) ||
+        !bdq_isfinite(c->att_consistent_s)) {
+        int i;
+        for (i = 0; i < 4; ++i) {   /* the attitude check starts over: the next sample is taken */
+            c->q_ok_wxyz[i] = c->q_raw_wxyz[i] = c->q_att_wxyz[i] = i == 0 ? BDQ_R(1.0) : BDQ_R(0.0);
+        }
+        c->since_att_ok_s = c->att_consistent_s = BDQ_R(0.0);
+        c->att_seen = 0;
+        f |= BDQ_FAULT_STATE;
+    }
     return f;
 }
 
@@ -387,24 +489,16 @@ static void bdq_command(bdq_controller *c, const bdq_real u_req[4], bdq_output *
 /* The position tick: eqs. (9)-(12) with the force ESO for f_xi. The bounds (10) are taken in
  * the measured frame R0 = R, except while the tilt error is large (a flip) or on a flip tick:
  * the body frame is then transient and would drag b3_d along with it; R_d is where it goes. */
-static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, int pose_ok)
+static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, const bdq_real *q, int pose_ok)
 {
-    bdq_real q[4], qn, R[9], R0[9];
+    bdq_real R[9], R0[9];
     bdq_qp_status st;
     int i;
-    qn = bdq_all_finite(in->q_wxyz, 4)
-             ? bdq_sqrt(in->q_wxyz[0] * in->q_wxyz[0] + in->q_wxyz[1] * in->q_wxyz[1] +
-                        in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3])
-             : BDQ_R(0.0);
     c->pos_fault = 0u;
-    if (!pose_ok || !(bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL) ||
-        !bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S) || !bdq_pose_bounded(in)) {
+    if (!pose_ok || !q || !bdq_age_ok(in->pose_age_s, BDQ_POSE_TIMEOUT_S) || !bdq_pose_bounded(in)) {
         bdq_hover_force(c->u_tran_N);
         c->since_pos_s = BDQ_R(0.0);
         return BDQ_DEGRADED;
-    }
-    for (i = 0; i < 4; ++i) {
-        q[i] = in->q_wxyz[i] / qn;
     }
     bdq_quat_to_rot(q, R);
     {
@@ -468,10 +562,32 @@ static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, int 
 
 bdq_status bdq_controller_position_update(bdq_controller *c, const bdq_input *in)
 {
+    bdq_real q[4], qn;
+    int i;
     if (!c || !in) {
         return BDQ_ERR_ARG;
     }
-    return bdq_position_tick(c, in, 1);
+    qn = bdq_all_finite(in->q_wxyz, 4)
+             ? bdq_sqrt(in->q_wxyz[0] * in->q_wxyz[0] + in->q_wxyz[1] * in->q_wxyz[1] +
+                        in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3])
+             : BDQ_R(0.0);
+    if (!(bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL)) {
+        return bdq_position_tick(c, in, (const bdq_real *)0, 0);
+    }
+    for (i = 0; i < 4; ++i) {
+        q[i] = in->q_wxyz[i] / qn;
+    }
+    /* an attitude the step would not fly (a jump from the attitude it flew last, at most a tick
+     * ago) is not flown here either: the step's attitude is */
+    if (c->att_seen && !in->attitude_reset &&
+        !(bdq_quat_angle(q, c->q_att_wxyz) <=
+          bdq_att_jump_bound(c->since_att_ok_s + BDQ_TICK_DT_S, BDQ_R(0.0), BDQ_TICK_DT_S) +
+              bdq_sqrt(bdq_dot3(c->omega_ok_rad_s, c->omega_ok_rad_s)) * BDQ_TICK_DT_S)) {
+        for (i = 0; i < 4; ++i) {
+            q[i] = c->q_att_wxyz[i];
+        }
+    }
+    return bdq_position_tick(c, in, q, 1);
 }
 
 bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq_setpoint *sp,
@@ -480,7 +596,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     bdq_real dt, q[4], qn, R[9], Rd[9], omega[3], accel[3], tau_hat[3], torque_in[3];
     bdq_real b3d[3], s[3], un, tau_xy[2], tau_z, u_req[4], max_speed = BDQ_R(0.0);
     bdq_status status = BDQ_OK;
-    int i, rate_ok, att_ok, pose_ok, speed_ok, flip;
+    int i, rate_ok, att_ok, att_jump, pose_ok, speed_ok, flip;
 
     if (!c || !in || !sp || !out) {
         return BDQ_ERR_ARG;
@@ -536,6 +652,24 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                       in->q_wxyz[2] * in->q_wxyz[2] + in->q_wxyz[3] * in->q_wxyz[3]);
         att_ok = bdq_fabs(qn - BDQ_R(1.0)) < BDQ_QUAT_NORM_TOL;
     }
+    /* the attitude against the gyro: the last accepted and the last raw sample move on with the
+     * last accepted rate, then a usable sample is checked (a jump: the propagated one is flown) */
+    att_jump = 0;
+    if (c->att_seen) {
+        bdq_quat_propagate(c->q_ok_wxyz, c->omega_ok_rad_s, dt);
+        bdq_quat_propagate(c->q_raw_wxyz, c->omega_ok_rad_s, dt);
+    }
+    if (att_ok) {
+        for (i = 0; i < 4; ++i) {
+            q[i] = in->q_wxyz[i] / qn;
+        }
+        att_jump = !bdq_attitude_plausible(c, q, in->pose_age_s, dt, in->attitude_reset != 0);
+        for (i = 0; i < 4; ++i) {
+            q[i] = c->q_att_wxyz[i];
+        }
+    } else if (c->since_att_ok_s < BDQ_R(1e3)) {
+        c->since_att_ok_s += dt;
+    }
     pose_ok = att_ok && bdq_pose_plausible(c, in, dt);
     if (pose_ok) {
         c->pos_ok_m[0] = in->pos_m[0]; c->pos_ok_m[1] = in->pos_m[1]; c->pos_ok_m[2] = in->pos_m[2];
@@ -551,6 +685,9 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     if (!att_ok) {
         out->bad_input |= BDQ_BAD_ATTITUDE;
+    }
+    if (att_jump) {
+        out->bad_input |= BDQ_BAD_ATTITUDE_JUMP;
     }
     if (!pose_ok) {
         out->bad_input |= BDQ_BAD_POSITION;
@@ -579,9 +716,6 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         return BDQ_FAILSAFE;
     }
     c->unusable_s = BDQ_R(0.0);
-    for (i = 0; i < 4; ++i) {
-        q[i] = in->q_wxyz[i] / qn;
-    }
     for (i = 0; i < 3; ++i) {
         omega[i] = in->omega_rad_s[i];
     }
@@ -756,7 +890,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     c->since_pos_s += dt;
     if (!c->params.position_external && c->tick % (uint32_t)BDQ_POS_EVERY_N_TICKS == 0u) {
         BDQ_PROBE_BEGIN(BDQ_PROBE_POS_MPC);
-        (void)bdq_position_tick(c, in, pose_ok);
+        (void)bdq_position_tick(c, in, q, pose_ok);
         BDQ_PROBE_END(BDQ_PROBE_POS_MPC);
         out->pos_solved = 1;
     }

@@ -36,6 +36,15 @@
 #define BDQ_BAD_POSITION    (1u << 3)
 #define BDQ_BAD_SETPOINT    (1u << 4)
 #define BDQ_BAD_MOTOR_SPEED (1u << 5)
+/* an attitude the gyro cannot explain: its change since the last accepted attitude, against that
+ * attitude propagated with the gyro, exceeds BDQ_ATT_NOISE_RAD + BDQ_GYRO_STEP_MAX_RAD_S dt +
+ * BDQ_ANG_ACCEL_MAX_RAD_S2 (T + age)^2 / 2 (T: time since the last accepted one, age: this
+ * sample's pose_age_s). Not flown: the propagated attitude is (DEGRADED, never a flip trigger).
+ * Re-accepted (an estimator reset) when bdq_input.attitude_reset is set, when the samples have
+ * agreed among themselves (each with the previous one propagated, within the same bound for one
+ * tick) for BDQ_ATT_RESET_S, or when the bound's growth with T admits it (at the latest after
+ * sqrt(2 pi / BDQ_ANG_ACCEL_MAX_RAD_S2)). */
+#define BDQ_BAD_ATTITUDE_JUMP (1u << 6)
 
 /* bdq_input.landed: what the flight stack's land detector says (PX4: vehicle_land_detected).
  * UNKNOWN (0, a zeroed input) = no land detector: the controller's own detection decides. */
@@ -100,6 +109,8 @@ typedef struct {
     bdq_real motor_speed_rad_s[4]; /* measured signed speeds, if motor_speed_valid */
     int motor_speed_valid;
     int landed;                    /* BDQ_LANDED_*: the land detector's verdict (0: none) */
+    int attitude_reset;            /* nonzero: the estimator reset q_wxyz with this sample (PX4:
+                                    * quat_reset_counter changed): a jump is taken at once */
 } bdq_input;
 
 typedef struct {
@@ -163,6 +174,10 @@ typedef struct {
     bdq_real omega_ok_rad_s[3], omega_raw_rad_s[3], since_gyro_ok_s;
     bdq_real pos_ok_m[3], pos_raw_m[3], since_pose_ok_s;
     int gyro_seen, pose_seen;
+    /* attitude plausibility: the last accepted attitude and the last raw sample, both brought to
+     * now (by their age) and propagated with the gyro each tick; the attitude flown this tick */
+    bdq_real q_ok_wxyz[4], q_raw_wxyz[4], q_att_wxyz[4], since_att_ok_s, att_consistent_s;
+    int att_seen;
     bdq_real tau_xy_good_N_m[2];   /* last torque of an attitude QP that solved */
     uint32_t pos_fault;            /* BDQ_FAULT_* of the last position tick */
 } bdq_controller;

@@ -298,7 +298,15 @@ class StepOutput:
     fault: int = 0  # BDQ_FAULT_* bits
 
 
-BAD_INPUT_BITS = {"dt": 1, "gyro": 2, "attitude": 4, "position": 8, "setpoint": 16, "motor_speed": 32}
+BAD_INPUT_BITS = {
+    "dt": 1,
+    "gyro": 2,
+    "attitude": 4,
+    "position": 8,
+    "setpoint": 16,
+    "motor_speed": 32,
+    "attitude_jump": 64,
+}
 FAULT_BITS = {
     "eso": 1,
     "force_eso": 2,
@@ -372,9 +380,11 @@ class Controller(_C):
         pose_age_s: float = 0.0,
         motor_speed_rad_s=None,
         landed: int = LANDED_UNKNOWN,
+        attitude_reset: bool = False,
     ) -> StepOutput:
         i, sp, o = self._in, self._sp, self._out
         i.landed = landed
+        i.attitude_reset = int(attitude_reset)
         i.dt_s = dt_s
         i.q_wxyz = list(q_wxyz)
         i.omega_rad_s = list(omega_rad_s)
