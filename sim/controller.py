@@ -92,7 +92,7 @@ class Components(_C):
         self.lib.bdq_eso_init(e, self.buf(omega0 if omega0 is not None else omega_seq[0], 3))
         acc = self.out(3)
         hist_tau, hist_acc = [], []
-        for w, t in zip(omega_seq, torque_seq):
+        for w, t in zip(omega_seq, torque_seq, strict=False):
             self.lib.bdq_eso_update(e, self.buf(w, 3), self.buf(t, 3), dt_s, bandwidth)
             self.lib.bdq_eso_accel(e, acc)
             hist_tau.append(list(e.tau_hat_N_m))

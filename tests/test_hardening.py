@@ -9,6 +9,7 @@ vehicle (codegen/config.py, bdq_common.h); the tests recompute them independentl
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -166,6 +167,165 @@ def test_pose_jump_is_flagged_unless_it_persists(precision):
         assert _ticks_to_ok(c) <= 1
 
 
+def _quat(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return (math.cos(angle / 2), *(math.sin(angle / 2) * axis))
+
+
+def _qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def test_attitude_limits_are_the_configs(cfg):
+    lib = Controller().lib
+    assert pytest.approx(math.radians(cfg.control.attitude_noise_deg), rel=1e-12) == lib.BDQ_ATT_NOISE_RAD
+    assert lib.BDQ_ATT_RESET_S == cfg.control.attitude_reset_s == 0.02
+
+
+@pytest.mark.parametrize("precision", PREC)
+@pytest.mark.parametrize("angle_deg", [15.0, 45.0, 90.0, 180.0])
+@pytest.mark.parametrize("axis", [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, -1, 0.5)])
+def test_attitude_spike_is_rejected_and_the_propagated_attitude_flown(precision, angle_deg, axis):
+    """One sample off by more than noise + rate step x dt (5 + 2.9 deg): BAD_ATTITUDE_JUMP, the
+    propagated attitude (level: the rate is zero) is flown, so the command is bit for bit that of
+    a twin controller that saw no spike; no flip; OK on the next sample."""
+    c, twin = _ctl(precision), _ctl(precision)
+    out = c.step(**dict(NOMINAL, q_wxyz=_quat(axis, math.radians(angle_deg))))
+    ref = twin.step(**NOMINAL)
+    assert out.bad_input == BAD["attitude_jump"] and out.status == 1
+    assert out.motor_cmd_rad_s == ref.motor_cmd_rad_s and out.flip == 0
+    _safe(out)
+    assert _ticks_to_ok(c) == 1
+    assert c.c.sw.flip_count == 0
+
+
+@pytest.mark.parametrize("precision", PREC)
+def test_attitude_spike_while_rotating_flies_the_gyro_propagated_attitude(precision):
+    """Yawing and rolling at 3 rad/s: the stream is consistent with the gyro (never flagged); a 90
+    deg spike is replaced by the last attitude rotated by omega dt, which is the stream's own
+    next sample: the command agrees with the twin's that got the true sample."""
+    w = (3.0, 0.0, 3.0)
+    dq = _quat(w, math.hypot(*w) * 0.002)
+    c, twin = _ctl(precision), _ctl(precision)
+    c.params.switching.enabled = twin.params.switching.enabled = 0
+    q = (1.0, 0.0, 0.0, 0.0)
+    for k in range(60):
+        q = _qmul(q, dq)
+        kw = dict(NOMINAL, q_wxyz=q, omega_rad_s=w)
+        ref = twin.step(**kw)
+        out = c.step(**(dict(kw, q_wxyz=_qmul(q, _quat((0, 1, 0), math.pi / 2))) if k == 40 else kw))
+        assert ref.bad_input & BAD["attitude_jump"] == 0
+        assert out.bad_input & BAD["attitude_jump"] == (BAD["attitude_jump"] if k == 40 else 0), k
+        np.testing.assert_allclose(
+            out.motor_cmd_rad_s, ref.motor_cmd_rad_s, rtol=2e-3 if precision == "float" else 1e-7
+        )
+        assert out.flip == 0
+
+
+@pytest.mark.parametrize("precision", PREC)
+def test_small_attitude_changes_are_not_jumps(precision):
+    c = _ctl(precision)
+    for q in ((-1.0, 0.0, 0.0, 0.0), _quat((1, 0, 0), math.radians(4.0)), _quat((0, 0, 1), math.radians(-4.0))):
+        out = c.step(**dict(NOMINAL, q_wxyz=q))  # -q is the same attitude; 4 deg is within the noise margin
+        assert out.bad_input & BAD["attitude_jump"] == 0, q
+
+
+@pytest.mark.parametrize("precision", PREC)
+def test_attitude_reset_is_taken_within_the_reset_time(precision):
+    """A 90 deg yaw reset (the stream stays at the new heading): flagged while the samples have
+    agreed among themselves for less than attitude_reset_s = 20 ms, taken on the 11th sample at
+    500 Hz; with bdq_input.attitude_reset (PX4: quat_reset_counter) on the first one."""
+    lib = Controller().lib
+    n_rejected = round(lib.BDQ_ATT_RESET_S / 0.002)
+    assert n_rejected == 10
+    yawed = dict(NOMINAL, q_wxyz=_quat((0, 0, 1), math.pi / 2))
+    c = _ctl(precision)
+    outs = [c.step(**yawed) for _ in range(n_rejected + 5)]
+    assert [bool(o.bad_input & BAD["attitude_jump"]) for o in outs] == [True] * n_rejected + [False] * 5
+    for o in outs:
+        _safe(o)
+    assert outs[-1].status == 0
+    c = _ctl(precision)
+    out = c.step(**dict(yawed, attitude_reset=True))
+    assert out.bad_input == 0 and out.status == 0
+    assert c.step(**yawed).status == 0
+
+
+@pytest.mark.parametrize("precision", PREC)
+def test_inconsistent_attitude_stream_is_taken_when_the_acceleration_bound_admits_it(precision):
+    """Samples alternating between +90 and -90 deg roll never agree among themselves; the bound
+    noise + step dt + alpha_max T^2 / 2 grows with the time T since the last accepted sample and
+    admits one at the first T where it reaches 90 deg (0.17 s here: recomputed from the vehicle)."""
+    alpha = 2 * 0.14849242404917498 * 2 * 4.6e-6 * 1750.0**2 / 0.083
+    step = 10.0 * 0.21 / 0.083
+    first = next(
+        k for k in range(1, 1000) if math.radians(5.0) + step * 0.002 + 0.5 * alpha * (k * 0.002) ** 2 >= math.pi / 2
+    )
+    c = _ctl(precision)
+    c.params.switching.enabled = 0
+    flags = []
+    for k in range(1, first + 3):
+        out = c.step(**dict(NOMINAL, q_wxyz=_quat((1, 0, 0), (1 if k % 2 else -1) * math.pi / 2)))
+        flags.append(bool(out.bad_input & BAD["attitude_jump"]))
+        assert np.all(np.isfinite(out.motor_cmd_rad_s)) and out.flip == 0
+    assert flags.index(False) + 1 in (first, first + 1), (flags.index(False) + 1, first)
+    assert 80 <= first <= 90
+
+
+REAL_LOG = Path("/work/shared/real-logs/px4_auav_x21_handheld.ulg")
+
+
+@pytest.mark.parametrize("precision", PREC)
+def test_real_ulog_gives_no_false_rejections(precision):
+    """The real PX4 log (69 s handheld, rates to 2.8 rad/s, attitude at ~90 Hz, gyro at 248 Hz)
+    replayed through the controller's input handling at the gyro rate, converted NED/FRD ->
+    ENU/FLU as the PX4 module does: no sample is flagged bad except the ticks whose dt is beyond
+    dt_max (the log's own gaps > 20 ms)."""
+    if not REAL_LOG.exists():
+        pytest.skip(f"{REAL_LOG} is not on this machine")
+    from pyulog import ULog
+
+    from sim import frames
+
+    log = {
+        d.name: d.data
+        for d in ULog(str(REAL_LOG), ["sensor_combined", "vehicle_attitude", "vehicle_local_position"]).data_list
+    }
+    g, a, p = log["sensor_combined"], log["vehicle_attitude"], log["vehicle_local_position"]
+    tg, ta, tp = g["timestamp"], a["timestamp"], p["timestamp"]
+    ia = np.searchsorted(ta, tg, side="right") - 1
+    ip = np.searchsorted(tp, tg, side="right") - 1
+    c = Controller(precision)
+    ticks = flagged = 0
+    for k in range(1, len(tg)):
+        if ia[k] < 0 or ip[k] < 0:
+            continue
+        j, i = ia[k], ip[k]
+        dt = (tg[k] - tg[k - 1]) * 1e-6
+        pos = frames.ned_to_enu([p["x"][i], p["y"][i], p["z"][i]])
+        out = c.step(
+            dt_s=dt,
+            q_wxyz=frames.quat_frd_ned_to_flu_enu([a[f"q[{n}]"][j] for n in range(4)]),
+            omega_rad_s=frames.frd_to_flu([g[f"gyro_rad[{n}]"][k] for n in range(3)]),
+            pos_m=pos,
+            vel_m_s=frames.ned_to_enu([p["vx"][i], p["vy"][i], p["vz"][i]]),
+            pos_sp_m=pos,
+            pose_age_s=(tg[k] - ta[j]) * 1e-6,
+        )
+        ticks += 1
+        expected = BAD["dt"] if dt > 0.02 else 0
+        flagged += out.bad_input != 0
+        assert out.bad_input == expected, (k, out.bad_input, dt)
+    assert ticks > 17000 and flagged == int(np.sum(np.diff(tg[ia >= 0]) > 20000))
+
+
 @pytest.mark.parametrize("precision", PREC)
 @pytest.mark.parametrize(
     "sp",
@@ -188,7 +348,7 @@ def test_setpoint_outside_the_flight_box_is_held(precision, sp):
             )
             for k, v in sp.items()
         }
-    for k in range(40):  # across several position ticks: the held setpoint flies, not zero thrust
+    for _k in range(40):  # across several position ticks: the held setpoint flies, not zero thrust
         out = c.step(**dict(NOMINAL, **sp))
         assert out.bad_input == BAD["setpoint"] and out.status == 1
         _safe(out)
@@ -445,6 +605,8 @@ def test_closed_loop_spikes_do_not_flip_or_crash(monkeypatch):
         600: dict(motor_speed_rad_s=(1e300,) * 4),
         700: dict(pos_sp_m=(0.0, 0.0, 1e305)),
         800: dict(flip_axis=(math.nan, 0.0), mode_request=1),
+        900: dict(q_wxyz=_quat((1, 0, 0), math.pi / 2)),  # a 90 deg attitude spike
+        1000: dict(q_wxyz=_quat((0, 1, 0), math.pi)),  # and a 180 deg one
     }
     seen = {"n": 0, "status": []}
 

@@ -39,7 +39,7 @@ pytestmark = [pytest.mark.slow]
 
 DT = 0.002
 HOVER = (0.0, 0.0, 1.0)
-BAD_DT, BAD_GYRO, BAD_ATT, BAD_POS, BAD_SP, BAD_SPEED = 1, 2, 4, 8, 16, 32
+BAD_DT, BAD_GYRO, BAD_ATT, BAD_POS, BAD_SP, BAD_SPEED, BAD_ATT_JUMP = 1, 2, 4, 8, 16, 32, 64
 STEP_OK, STEP_DEGRADED, STEP_FAILSAFE, STEP_NOT_RUN = 0, 1, 2, 3
 FLAG_NO_ATTITUDE, FLAG_LPOS_REJECTED, FLAG_NO_SETPOINT, FLAG_ESC, FLAG_WATCHDOG = 2, 8, 16, 32, 64
 FLAG_NOT_IN_CHARGE, FLAG_NOT_READY, FLAG_LAND_DETECTOR = 256, 512, 1024
@@ -177,7 +177,7 @@ def quat_axis_angle(axis, angle):
 
 def hover_sequence(n=250, seed=0):
     rng = np.random.default_rng(seed)
-    for k in range(n):
+    for _k in range(n):
         q = frames.quat_normalize(np.array([1.0, *(rng.normal(size=3) * 0.01)]))
         yield dict(
             dt_s=DT,
@@ -215,14 +215,22 @@ def flip_sequence(n=400):
 
 
 def perturbation_sequence(n=300, seed=4, with_speeds=False):
+    """Random rates, tilts up to ~0.8 rad and noisy positions; the attitude is a consistent
+    stream (the gyro integrated, plus 0.2 deg of noise), so the controller's attitude-jump check
+    takes every sample (an inconsistent one is BAD_ATTITUDE_JUMP: test_attitude_jump_*)."""
     rng = np.random.default_rng(seed)
+    q_true = quat_axis_angle(rng.normal(size=3), rng.uniform(0, 1.2))
+    drift = rng.normal(size=3) * 2.0  # a slowly varying rate: the tilt wanders over ~1 rad
     for k in range(n):
-        axis = rng.normal(size=3)
-        q = quat_axis_angle(axis, rng.uniform(0, 1.2))
+        omega = drift + rng.normal(size=3) * 2.0
+        q_true = frames.quat_normalize(frames.quat_mul(q_true, quat_axis_angle(omega, np.linalg.norm(omega) * DT)))
+        q = frames.quat_normalize(frames.quat_mul(q_true, np.array([1.0, *(rng.normal(size=3) * 0.0017)])))
+        if k % 100 == 99:
+            drift = -drift
         kw = dict(
             dt_s=DT,
             q_wxyz=q,
-            omega_rad_s=rng.normal(size=3) * 2.0,
+            omega_rad_s=omega,
             pos_m=rng.normal(size=3) * 0.5 + HOVER,
             vel_m_s=rng.normal(size=3) * 0.5,
             pos_sp_m=HOVER,
@@ -278,6 +286,29 @@ def test_random_perturbations_match_direct_controller(libs, precision):
     m = module(libs, precision)
     c = reference(precision, m)
     run_pair(m, c, perturbation_sequence(), Seen(precision), f"perturb/{precision}")
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_attitude_jump_and_estimator_reset(libs, precision):
+    """A 90 deg attitude spike is BAD_ATTITUDE_JUMP (degraded, the gyro-propagated attitude flown,
+    no flip); a 90 deg yaw reset with vehicle_attitude.quat_reset_counter changed is taken at
+    once (no flag); the same reset without the counter after control.attitude_reset_s (20 ms =
+    the 11th sample at 500 Hz). Module and direct controller agree on every tick."""
+    m = module(libs, precision)
+    c = reference(precision, m)
+    seen = Seen(precision)
+    level = dict(next(hover_sequence()), q_wxyz=(1.0, 0.0, 0.0, 0.0), omega_rad_s=(0.0, 0.0, 0.0))
+    run_pair(m, c, [level] * 30, seen, "settle")
+    spike = dict(level, q_wxyz=quat_axis_angle((1, 0, 0), math.pi / 2))
+    (a, _), (a2, _) = run_pair(m, c, [spike, level], seen, "spike")
+    assert a.bad_input == BAD_ATT_JUMP and a.status == STEP_DEGRADED and a.flip == 0
+    assert a2.bad_input == 0 and a2.status == STEP_OK
+    yawed = dict(level, q_wxyz=quat_axis_angle((0, 0, 1), math.pi / 2))
+    ((a, _),) = run_pair(m, c, [dict(yawed, attitude_reset=True)], seen, "reset counter")
+    assert a.bad_input == 0 and a.status == STEP_OK and m.quat_reset_counter == 1
+    outs = run_pair(m, c, [level] * 12, seen, "reset without the counter")
+    assert [bool(a.bad_input & BAD_ATT_JUMP) for a, _ in outs] == [True] * 10 + [False] * 2
+    assert all(a.flip == 0 for a, _ in outs)
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)

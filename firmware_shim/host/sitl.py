@@ -29,6 +29,7 @@ Differences from Controller.step that follow from PX4 (documented in firmware_sh
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import shutil
@@ -112,6 +113,8 @@ class Px4ModuleInLoop:
         if self.lib.bdq_sitl_start() != 0:
             raise RuntimeError("bdq_control start failed")
         self._esc_published = False
+        #: vehicle_attitude.quat_reset_counter published with each pose (step(attitude_reset=True) adds 1)
+        self.quat_reset_counter = 0
         self.set_armed(armed)
 
     # ------------------------------------------------------------------ lifecycle
@@ -128,10 +131,8 @@ class Px4ModuleInLoop:
         self.close()
 
     def __del__(self):
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------------------ parameters
     def set_param(self, name: str, value) -> None:
@@ -241,11 +242,18 @@ class Px4ModuleInLoop:
         attitude: bool = True,
         local_position: bool = True,
         valid: bool = True,
+        quat_reset_counter: int = 0,
     ) -> None:
         ts = self._stamp(age_s)
         if attitude:
             q = frames.quat_flu_enu_to_frd_ned(np.asarray(q_wxyz, dtype=float))
-            self.publish("vehicle_attitude", timestamp=ts, timestamp_sample=ts, q=q.tolist())
+            self.publish(
+                "vehicle_attitude",
+                timestamp=ts,
+                timestamp_sample=ts,
+                q=q.tolist(),
+                quat_reset_counter=quat_reset_counter,
+            )
         if local_position:
             p = frames.enu_to_ned(np.asarray(pos_m, dtype=float))
             v = frames.enu_to_ned(np.asarray(vel_m_s, dtype=float))
@@ -360,14 +368,18 @@ class Px4ModuleInLoop:
         pose_age_s: float = 0.0,
         motor_speed_rad_s=None,
         landed: int | None = None,
+        attitude_reset: bool = False,
     ) -> StepOutput:
         """sim.controller.Controller.step through PX4: publish, run the work item once, read back.
         landed (sim.controller.LANDED_*): published as vehicle_land_detected (UNKNOWN: nothing is
-        published, the module's controller detects the ground itself)."""
+        published, the module's controller detects the ground itself). attitude_reset: the
+        estimator reset the attitude with this sample (vehicle_attitude.quat_reset_counter + 1)."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be finite and >= 0 (hrt time cannot go back): {dt_s!r}")
         self.set_time_us(self.t_us + round(dt_s * 1e6))
-        self.publish_pose(q_wxyz, pos_m, vel_m_s, pose_age_s)
+        if attitude_reset:
+            self.quat_reset_counter = (self.quat_reset_counter + 1) % 256
+        self.publish_pose(q_wxyz, pos_m, vel_m_s, pose_age_s, quat_reset_counter=self.quat_reset_counter)
         self.publish_setpoint(pos_sp_m, vel_sp_m_s, yaw_sp_rad)
         self.publish_mode_request(mode_request, flip_axis)
         if landed is not None and landed != 0:

@@ -2,7 +2,7 @@
  * position task) with fuzzed inputs, setpoints, parameters and poisoned state.
  *
  * Input: byte 0 = options (bit 0 external position task, bit 1 measured motor speeds valid,
- * bit 2 ESO off, bit 3 one-way thrust), then ops until the end (op = byte % 8):
+ * bit 2 ESO off, bit 3 one-way thrust), then ops until the end (op = byte % 9):
  *   0 n        n % 16 + 1 nominal ticks
  *   1 f v      field f = value v for the next tick only, then that tick
  *   2 f v      field f = v from now on (sticky)
@@ -11,17 +11,24 @@
  *   5          bdq_controller_position_update (the external task)
  *   6 m a b    mode request m % 5 - 2 with flip axis (a, b) for the next tick, then that tick
  *   7 k v      poison state field k with v, then a tick
+ *   8 m a x y z  attitude: the unit quaternion of angle a about (x, y, z) (x axis if that is not
+ *              a direction); m bit 0: from now on (sticky, op 3 clears it), else the next tick
+ *              only; bit 1: attitude_reset set on that tick; then that tick
  * Values as fz_value (fuzz_common.h). At most MAX_TICKS ticks; then CLEAN_TICKS nominal ticks: the
  * state must be finite and the last tick free of bad_input and of faults other than a QP
  * iteration limit (a feasible answer in an odd open-loop state).
  * Properties on every tick: fz_check_output; and a rejected input acts exactly as an absent
  * one: on a tick that flags BAD_MOTOR_SPEED or BAD_POSITION, a copy of the controller stepped
  * with the speeds marked invalid / the pose NaN gives bit for bit the same motor command, flip
- * and mode (so a rejected input is never a flip trigger nor fed to an observer). */
+ * and mode (so a rejected input is never a flip trigger nor fed to an observer); on a tick that
+ * flags BAD_ATTITUDE_JUMP, the copy stepped with another jumped attitude (the last accepted one
+ * turned over, 180 deg about body x), when it flags that too, gives the same command: the value
+ * of a rejected attitude has no effect. */
 #include "fuzz_common.h"
 
 #define N_FIELDS 29
-#define CLEAN_TICKS 20
+/* 20, plus the ticks a jumped attitude stream needs to be taken (BDQ_ATT_RESET_S) */
+#define CLEAN_TICKS (20 + (int)(BDQ_ATT_RESET_S / BDQ_TICK_DT_S) + 1)
 #define MAX_TICKS 600
 
 typedef struct {
@@ -118,11 +125,39 @@ static void fz_check_as_absent(const fz_frame *frame, const bdq_output *out, int
             f2.in.vel_m_s[i] = (bdq_real)NAN;
         }
     }
+    if (out->bad_input & BDQ_BAD_ATTITUDE_JUMP) {
+        /* q_ok (x) (0, 1, 0, 0): the last accepted attitude turned over about body x */
+        const bdq_real *a = shadow.q_ok_wxyz;
+        f2.in.q_wxyz[0] = -a[1];
+        f2.in.q_wxyz[1] = a[0];
+        f2.in.q_wxyz[2] = a[3];
+        f2.in.q_wxyz[3] = -a[2];
+        f2.in.attitude_reset = 0;
+    }
     (void)bdq_controller_step(&shadow, &f2.in, &f2.sp, &o2);
+    if ((out->bad_input & BDQ_BAD_ATTITUDE_JUMP) && !(o2.bad_input & BDQ_BAD_ATTITUDE_JUMP)) {
+        return;   /* the other attitude was taken (the bound had grown that far): nothing to compare */
+    }
     if (memcmp(o2.motor_cmd_rad_s, out->motor_cmd_rad_s, sizeof o2.motor_cmd_rad_s) != 0 ||
         o2.flip != out->flip || o2.mode != out->mode) {
-        fz_fail("a rejected motor speed or pose changed the command (not the same as absent)", tick);
+        fz_fail("a rejected motor speed, pose or attitude changed the command (not the same as absent)", tick);
     }
+}
+
+/* The unit quaternion of angle a about (x, y, z); the x axis if that is no direction. */
+static void fz_attitude(bdq_real q[4], bdq_real a, bdq_real x, bdq_real y, bdq_real z)
+{
+    double n = sqrt((double)x * (double)x + (double)y * (double)y + (double)z * (double)z);
+    double h = isfinite((double)a) ? 0.5 * fmod((double)a, 6.283185307179586) : 0.0;
+    if (!(n > 1e-9 && isfinite(n))) {
+        x = (bdq_real)1.0;
+        y = z = (bdq_real)0.0;
+        n = 1.0;
+    }
+    q[0] = (bdq_real)cos(h);
+    q[1] = (bdq_real)(sin(h) * (double)x / n);
+    q[2] = (bdq_real)(sin(h) * (double)y / n);
+    q[3] = (bdq_real)(sin(h) * (double)z / n);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
@@ -133,7 +168,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     bdq_real sticky_val[N_FIELDS];
     bdq_output out;
     bdq_status st;
-    int tick = 0, k, opts, speeds;
+    int tick = 0, k, opts, speeds, att_sticky = 0;
+    bdq_real att_sticky_q[4] = { (bdq_real)1.0, (bdq_real)0.0, (bdq_real)0.0, (bdq_real)0.0 };
 
     memset(sticky_mask, 0, sizeof sticky_mask);
     memset(sticky_val, 0, sizeof sticky_val);
@@ -146,9 +182,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     fz_nominal(&sticky, speeds);
 
     while (r.n > 0 && tick < MAX_TICKS) {
-        const int op = fz_u8(&r) % 8;
-        int reps = 1, once = -1, f;
-        bdq_real once_val = (bdq_real)0.0;
+        const int op = fz_u8(&r) % 9;
+        int reps = 1, once = -1, f, att_once = 0, att_reset = 0;
+        bdq_real once_val = (bdq_real)0.0, att_q[4];
         int mode = -1;
         bdq_real axis[2] = { (bdq_real)1.0, (bdq_real)0.0 };
         switch (op) {
@@ -167,6 +203,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             break;
         case 3:
             memset(sticky_mask, 0, sizeof sticky_mask);
+            att_sticky = 0;
             reps = 0;
             break;
         case 4:
@@ -191,10 +228,23 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             axis[0] = fz_value(&r);
             axis[1] = fz_value(&r);
             break;
-        default:
+        case 7:
             k = fz_u8(&r);
             fz_poison(&ctl, k, fz_value(&r));
             break;
+        default: {
+            const int m = fz_u8(&r);
+            const bdq_real a = fz_value(&r), x = fz_value(&r), y = fz_value(&r), z = fz_value(&r);
+            fz_attitude(att_q, a, x, y, z);
+            att_reset = (m >> 1) & 1;
+            if (m & 1) {
+                att_sticky = 1;
+                memcpy(att_sticky_q, att_q, sizeof att_q);
+            } else {
+                att_once = 1;
+            }
+            break;
+        }
         }
         for (; reps > 0 && tick < MAX_TICKS; --reps) {
             fz_nominal(&frame, speeds);
@@ -206,6 +256,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (once >= 0) {
                 *fz_field(&frame, once) = once_val;
             }
+            if (att_sticky) {
+                memcpy(frame.in.q_wxyz, att_sticky_q, sizeof att_sticky_q);
+            }
+            if (att_once) {
+                memcpy(frame.in.q_wxyz, att_q, sizeof att_q);
+            }
+            frame.in.attitude_reset = att_reset;
             if (op == 6) {
                 frame.sp.mode_request = mode;
                 frame.sp.flip_axis[0] = axis[0];
@@ -216,7 +273,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             }
             st = bdq_controller_step(&ctl, &frame.in, &frame.sp, &out);
             fz_check_output(st, &out, tick);
-            if (op != 0 && (out.bad_input & (BDQ_BAD_MOTOR_SPEED | BDQ_BAD_POSITION))) {
+            if (op != 0 && (out.bad_input & (BDQ_BAD_MOTOR_SPEED | BDQ_BAD_POSITION | BDQ_BAD_ATTITUDE_JUMP))) {
                 fz_check_as_absent(&frame, &out, tick);
             }
             ++tick;

@@ -78,6 +78,11 @@ def poison(k: int, elem: int, x: float) -> bytes:
     return bytes([7, k + 14 * elem]) + v(x)
 
 
+def attitude(angle: float, axis, *, sticky: bool = False, reset: bool = False) -> bytes:
+    """op 8: the attitude of `angle` about `axis` for the next tick (or from now on), then a tick."""
+    return bytes([8, int(sticky) | 2 * int(reset)]) + v(angle) + b"".join(v(x) for x in axis)
+
+
 def vec_once(field: int, values) -> bytes:
     return b"".join(sticky(field + i, x) for i, x in enumerate(values)) + ticks(1) + clear()
 
@@ -131,6 +136,33 @@ def step_cases() -> dict[str, bytes]:
     c["poison-u-tran"] = bytes([0]) + WARM + poison(S_U_TRAN, 2, NAN) + ticks(40)
     c["pose-jump"] = bytes([0]) + WARM + once(POS + 2, 30.0) + ticks(30)
     c["pose-reset"] = bytes([0]) + WARM + sticky(POS, 5.0) + ticks(60) + clear() + ticks(30)
+    c["attitude-spike-90-roll"] = bytes([0]) + WARM + attitude(math.pi / 2, (1, 0, 0)) + ticks(40)
+    c["attitude-spike-180-pitch"] = bytes([0]) + WARM + attitude(math.pi, (0, 1, 0)) + ticks(40)
+    c["attitude-spike-while-rolling"] = (
+        bytes([0])
+        + WARM
+        + sticky(OMEGA, 3.0)
+        + ticks(10)
+        + attitude(math.pi / 2, (0, 1, 1))
+        + ticks(10)
+        + clear()
+        + ticks(30)
+    )
+    c["attitude-yaw-reset"] = (
+        bytes([0]) + WARM + attitude(math.pi / 2, (0, 0, 1), sticky=True) + ticks(40) + clear() + ticks(40)
+    )
+    c["attitude-yaw-reset-flagged"] = (
+        bytes([0]) + WARM + attitude(math.pi / 2, (0, 0, 1), sticky=True, reset=True) + ticks(40) + clear() + ticks(40)
+    )
+    c["attitude-alternating-90"] = (
+        bytes([0])
+        + WARM
+        + b"".join(attitude((1 if k % 2 else -1) * math.pi / 2, (1, 0, 0)) for k in range(120))
+        + ticks(40)
+    )
+    c["attitude-upside-down-held"] = (
+        bytes([0]) + WARM + attitude(math.pi, (1, 0, 0), sticky=True) + ticks(200) + clear() + ticks(40)
+    )
     c["dt-garbage"] = bytes([0]) + WARM + once(DT, NAN) + once(DT, 1e300) + once(DT, -1.0) + once(DT, 0.3) + ticks(30)
     return c
 

@@ -214,6 +214,10 @@ void BdqControl::fill_input(hrt_abstime now, bool new_gyro, bdq_input &in, uint1
 		cast_in(_attitude.q, q);
 		quat_frd_ned_to_flu_enu(q, in.q_wxyz);
 		in.pose_age_s = seconds_between(_attitude.timestamp, now);
+		// the estimator reset the attitude (EKF yaw reset): the controller takes the jump at once
+		in.attitude_reset = (_att_reset_counter_valid && _attitude.quat_reset_counter != _att_reset_counter) ? 1 : 0;
+		_att_reset_counter = _attitude.quat_reset_counter;
+		_att_reset_counter_valid = true;
 
 	} else {
 		for (int i = 0; i < 4; ++i) { in.q_wxyz[i] = nan_real(); }

@@ -125,6 +125,8 @@ private:
 	bool _refused{false};              ///< armed while not ready: motors kept stopped until disarmed
 	bool _have_gyro{false};
 	bool _have_attitude{false};
+	uint8_t _att_reset_counter{0};        ///< vehicle_attitude.quat_reset_counter seen last tick
+	bool _att_reset_counter_valid{false};
 	bool _have_local_position{false};
 	bool _have_setpoint{false};
 	bool _have_command{false};
