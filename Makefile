@@ -103,11 +103,13 @@ wcet: build
 	$(PY) -m firmware_shim.build wcet
 
 # libFuzzer + ASan + UBSan over tick sequences and components, double and float (tests/fuzz/):
-# FUZZ_SECONDS per harness binary (4 of them), then coverage of generated/ -> out/fuzz/campaign.json.
+# FUZZ_SECONDS per harness binary (4 of them, one after the other; the tick-sequence harness
+# FUZZ_STEP_SECONDS if set), then coverage of generated/ -> out/fuzz/campaign.json.
 # Needs clang and libclang-rt-14-dev (.ci/run installs them). `make test` runs a 40 s campaign.
 FUZZ_SECONDS ?= 300
+FUZZ_STEP_SECONDS ?=
 fuzz: $(STAMP)
-	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS)
+	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS) $(FUZZ_STEP_SECONDS)
 
 # Regenerate the small recorded-input fixtures the M7 cost tests replay.
 fixtures: build

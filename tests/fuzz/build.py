@@ -2,7 +2,7 @@
 
     python -m tests.fuzz.build build                 # build/fuzz/<hash>/{step,components}_{double,float}
     python -m tests.fuzz.build regress               # run every corpus file once (the regression set)
-    python -m tests.fuzz.build campaign SECONDS      # fuzz each harness SECONDS, growing build/fuzz/corpus
+    python -m tests.fuzz.build campaign SECONDS [STEP]  # each harness SECONDS (step: STEP), growing build/fuzz/corpus
     python -m tests.fuzz.build coverage              # line/branch coverage of generated/ over the corpora
 
 The generated C is compiled once per precision (objects cached by a hash of the sources and
@@ -126,7 +126,7 @@ def build(coverage: bool = False) -> dict:
 
 def _run_all(cmds: list[list[str]]) -> None:
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as ex:
-        for cmd, r in zip(cmds, ex.map(lambda c: subprocess.run(c, capture_output=True, text=True), cmds)):
+        for cmd, r in zip(cmds, ex.map(lambda c: subprocess.run(c, capture_output=True, text=True), cmds), strict=True):
             if r.returncode != 0:
                 raise RuntimeError(f"{' '.join(cmd[-3:])}: {r.stderr[-2000:]}")
 
@@ -146,20 +146,24 @@ def regress(bins: dict | None = None) -> list[tuple]:
     return res
 
 
-def campaign(seconds: float, bins: dict | None = None, work: Path | None = None, seed: int = 1) -> list[dict]:
-    """Fuzz each binary `seconds` (libFuzzer's -max_total_time), from the committed corpus plus a
-    working corpus; returns the libFuzzer statistics of each run."""
+def campaign(
+    seconds: float, bins: dict | None = None, work: Path | None = None, seed: int = 1, step_seconds: float | None = None
+) -> list[dict]:
+    """Fuzz each binary `seconds` (libFuzzer's -max_total_time; the step harness `step_seconds`
+    if given), one after the other, from the committed corpus plus a working corpus; returns the
+    libFuzzer statistics of each run."""
     bins = bins or build()
     work = work or (BUILD / "corpus")
     stats = []
     for (h, p), b in sorted(bins.items()):
+        secs = step_seconds if (h == "step" and step_seconds is not None) else seconds
         wd = work / f"{h}_{p}"
         wd.mkdir(parents=True, exist_ok=True)
         art = BUILD / "artifacts" / f"{h}_{p}"
         art.mkdir(parents=True, exist_ok=True)
         cmd = [
             str(b),
-            f"-max_total_time={int(seconds)}",
+            f"-max_total_time={int(secs)}",
             f"-seed={seed}",
             "-max_len=512",
             "-timeout=10",
@@ -169,8 +173,8 @@ def campaign(seconds: float, bins: dict | None = None, work: Path | None = None,
             str(wd),
             str(CORPUS / h),
         ]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 3 + 120)
-        st = {"harness": h, "precision": p, "returncode": r.returncode, "seconds": seconds}
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=secs * 3 + 120)
+        st = {"harness": h, "precision": p, "returncode": r.returncode, "seconds": secs}
         for line in r.stderr.splitlines():
             if line.startswith("stat::"):
                 k, v = line[6:].split(":", 1)
@@ -257,7 +261,7 @@ def main(argv: list[str]) -> int:
         return 1 if bad else 0
     if cmd == "campaign":
         secs = float(argv[1]) if len(argv) > 1 else 600.0
-        stats = campaign(secs)
+        stats = campaign(secs, step_seconds=float(argv[2]) if len(argv) > 2 and argv[2] else None)
         out = ROOT / "out" / "fuzz"
         out.mkdir(parents=True, exist_ok=True)
         cov = coverage()
