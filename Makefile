@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-quick bench-sim bench-plants sweeps sweeps-quick firmware wcet fixtures fuzz hardening-findings clean
 
 all: build
 
@@ -110,6 +110,12 @@ FUZZ_SECONDS ?= 300
 FUZZ_STEP_SECONDS ?=
 fuzz: $(STAMP)
 	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS) $(FUZZ_STEP_SECONDS)
+
+# The hardening findings replayed (controller, PX4 module, closed loop, CLI): every row asserted,
+# written to out/hardening/{findings,cli_failures}.md (README "Hardening" quotes them). Run after
+# `make fuzz` to include the campaign's numbers.
+hardening-findings: build
+	$(PY) -m pytest -q tests/test_hardening_findings.py
 
 # Regenerate the small recorded-input fixtures the M7 cost tests replay.
 fixtures: build
