@@ -304,16 +304,29 @@ def test_real_ulog_gives_no_false_rejections(precision):
     ip = np.searchsorted(tp, tg, side="right") - 1
     c = Controller(precision)
     ticks = flagged = 0
+    worst, q_prev = 0.0, None  # an independent measure: the attitude vs the last one propagated by the gyro
+
+    def turn(q, w, t):
+        th = np.asarray(w) * t
+        n = float(np.linalg.norm(th))
+        return q if n == 0 else frames.quat_mul(q, np.concatenate([[math.cos(n / 2)], math.sin(n / 2) * th / n]))
+
     for k in range(1, len(tg)):
         if ia[k] < 0 or ip[k] < 0:
             continue
         j, i = ia[k], ip[k]
         dt = (tg[k] - tg[k - 1]) * 1e-6
         pos = frames.ned_to_enu([p["x"][i], p["y"][i], p["z"][i]])
+        q = frames.quat_frd_ned_to_flu_enu([a[f"q[{n}]"][j] for n in range(4)])
+        w = frames.frd_to_flu([g[f"gyro_rad[{n}]"][k] for n in range(3)])
+        q_now = turn(q, w, (tg[k] - ta[j]) * 1e-6)
+        if q_prev is not None and dt <= 0.02:
+            worst = max(worst, 2 * math.acos(min(1.0, abs(float(np.dot(q_now, turn(q_prev, w, dt)))))))
+        q_prev = q_now
         out = c.step(
             dt_s=dt,
-            q_wxyz=frames.quat_frd_ned_to_flu_enu([a[f"q[{n}]"][j] for n in range(4)]),
-            omega_rad_s=frames.frd_to_flu([g[f"gyro_rad[{n}]"][k] for n in range(3)]),
+            q_wxyz=q,
+            omega_rad_s=w,
             pos_m=pos,
             vel_m_s=frames.ned_to_enu([p["vx"][i], p["vy"][i], p["vz"][i]]),
             pos_sp_m=pos,
@@ -324,6 +337,8 @@ def test_real_ulog_gives_no_false_rejections(precision):
         flagged += out.bad_input != 0
         assert out.bad_input == expected, (k, out.bad_input, dt)
     assert ticks > 17000 and flagged == int(np.sum(np.diff(tg[ia >= 0]) > 20000))
+    # the real stream disagrees with the gyro by at most ~0.5 deg: a tenth of the 5 deg margin
+    assert 0.1 < math.degrees(worst) < 1.0, math.degrees(worst)
 
 
 @pytest.mark.parametrize("precision", PREC)
