@@ -508,6 +508,25 @@ def test_eso_is_stable_for_every_accepted_dt(precision):
 
 
 @pytest.mark.parametrize("precision", PREC)
+@pytest.mark.parametrize("dt", [4e-320, 1e-300, 1e-45, 1e-30])
+def test_eso_gain_stays_finite_for_a_subnormal_dt(precision, dt):
+    """A fuzz finding: dt = 3.9e-320 made l_max = 0.25 / dt infinite, l = 1e200 then gave l^2 = inf
+    and inf x 0 = NaN in both ESOs at zero error. The gain is also capped absolutely now."""
+    from sim.controller import Components
+
+    C = Components(precision)
+    if precision == "float":
+        dt = max(dt, 1.4e-45)
+    for l in (1e200, 3e38, 1e30, 2000.0):
+        n = 50
+        tau, _ = C.eso_run([(0.0, 0.0, 0.0)] * n, [(0.0, 0.0, 0.0)] * n, dt, l)
+        assert np.all(np.isfinite(tau)) and np.all(np.asarray(tau) == 0.0), (l, dt)
+        w = [(1.0, -2.0, 0.5)] * n  # a bounded error: the estimate moves, and stays finite
+        tau, _ = C.eso_run(w, [(0.0, 0.0, 0.0)] * n, dt, l)
+        assert np.all(np.isfinite(tau)), (l, dt)
+
+
+@pytest.mark.parametrize("precision", PREC)
 @pytest.mark.parametrize(
     "field, value, clamped",
     [

@@ -13,14 +13,26 @@ void bdq_eso_init(bdq_eso *e, const bdq_real omega_rad_s[3])
     }
 }
 
+/* A gain whose square stays finite with room for the error terms (l^2 dt multiplies the
+ * error): reached only for a dt far below any tick (l dt <= BDQ_OBSERVER_GAIN_STEP_MAX holds). */
+#if BDQ_REAL_IS_FLOAT
+#define BDQ_ESO_GAIN_ABS_MAX BDQ_R(1e15)
+#else
+#define BDQ_ESO_GAIN_ABS_MAX BDQ_R(1e150)
+#endif
+
 /* The observer gain for this step: l dt <= BDQ_OBSERVER_GAIN_STEP_MAX (forward Euler with a
  * double pole at -l stays monotone and stable for any dt; a long tick lowers the bandwidth of
- * that one step instead of overshooting). A non-finite or negative l is taken as 0. */
+ * that one step instead of overshooting), and l <= BDQ_ESO_GAIN_ABS_MAX (a subnormal dt made
+ * l_max infinite and l^2 overflow). A non-finite or negative l is taken as 0. */
 static bdq_real bdq_eso_gain(bdq_real bandwidth_rad_s, bdq_real dt_s)
 {
-    const bdq_real l_max = BDQ_OBSERVER_GAIN_STEP_MAX / dt_s;
+    bdq_real l_max = BDQ_OBSERVER_GAIN_STEP_MAX / dt_s;
     if (!(bandwidth_rad_s > BDQ_R(0.0)) || !bdq_isfinite(bandwidth_rad_s)) {
         return BDQ_R(0.0);
+    }
+    if (!(l_max <= BDQ_ESO_GAIN_ABS_MAX)) {
+        l_max = BDQ_ESO_GAIN_ABS_MAX;
     }
     return bandwidth_rad_s < l_max ? bandwidth_rad_s : l_max;
 }
