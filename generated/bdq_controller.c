@@ -836,6 +836,9 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                 out->u_request[i] = out->u_applied[i];
             }
             out->mode = c->sw.mode;
+            if (out->bad_input || out->fault) {
+                status = BDQ_DEGRADED;   /* as at the end of the step: OK only with no bit */
+            }
             c->tick += 1u;
             BDQ_PROBE_END(BDQ_PROBE_TICK);
             return status;

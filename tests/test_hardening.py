@@ -384,6 +384,27 @@ def test_bad_flip_axis_does_not_poison_later_ticks_nor_the_position_setpoint(pre
         assert out.bad_input == BAD["setpoint"] and out.flip == 0
 
 
+@pytest.mark.parametrize("precision", PREC)
+def test_landed_status_agrees_with_the_bits(precision):
+    """A fuzz finding: on the ground (LANDED) the step returned OK with BAD_DT set (its early
+    return skipped the status rule). Every flagged input on the ground is DEGRADED now."""
+    from sim.controller import GROUND_LANDED, LANDED_YES
+
+    c = Controller(precision)
+    ground = dict(NOMINAL, pos_m=(0.0, 0.0, 0.0), pos_sp_m=(0.0, 0.0, 0.0), landed=LANDED_YES)
+    for _ in range(10):
+        assert c.step(**ground).ground == GROUND_LANDED
+    for kw, bit in (
+        (dict(dt_s=0.3), BAD["dt"]),
+        (dict(motor_speed_rad_s=(1e5, 0.0, 0.0, 0.0)), BAD["motor_speed"]),
+        (dict(pos_sp_m=(0.0, 0.0, 1e305)), BAD["setpoint"]),
+        (dict(q_wxyz=_quat((1, 0, 0), math.pi / 2)), BAD["attitude_jump"]),
+    ):
+        out = c.step(**dict(ground, **kw))
+        assert out.ground == GROUND_LANDED and out.bad_input == bit and out.status == 1, (kw, out)
+        assert c.step(**ground).status == 0
+
+
 # ------------------------------------------------------------------ 2. no poisoned state
 POISON = {
     "eso": (lambda c: c.c.eso.tau_hat_N_m.__setitem__(0, math.nan), "eso"),
