@@ -8,7 +8,7 @@ BDQ := $(VENV)/bin/bdq
 CONFIG ?= configs/paper.toml
 STAMP := $(VENV)/.installed
 
-.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-tick bench-quick bench-sim bench-plants sweeps sweeps-quick sweeps-mujoco firmware wcet fixtures fuzz clean
+.PHONY: all venv dev lint codegen codegen-check build test test-fast demo bench bench-deps bench-tick bench-quick bench-sim bench-plants sweeps sweeps-quick sweeps-mujoco firmware wcet fixtures fuzz hardening-findings clean
 
 all: build
 
@@ -115,11 +115,19 @@ wcet: build
 	$(PY) -m firmware_shim.build wcet
 
 # libFuzzer + ASan + UBSan over tick sequences and components, double and float (tests/fuzz/):
-# FUZZ_SECONDS per harness binary (4 of them), then coverage of generated/ -> out/fuzz/campaign.json.
+# FUZZ_SECONDS per harness binary (4 of them, one after the other; the tick-sequence harness
+# FUZZ_STEP_SECONDS if set), then coverage of generated/ -> out/fuzz/campaign.json.
 # Needs clang and libclang-rt-14-dev (.ci/run installs them). `make test` runs a 40 s campaign.
 FUZZ_SECONDS ?= 300
+FUZZ_STEP_SECONDS ?=
 fuzz: $(STAMP)
-	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS)
+	$(PY) -m tests.fuzz.build campaign $(FUZZ_SECONDS) $(FUZZ_STEP_SECONDS)
+
+# The hardening findings replayed (controller, PX4 module, closed loop, CLI): every row asserted,
+# written to out/hardening/{findings,cli_failures}.md (README "Hardening" quotes them). Run after
+# `make fuzz` to include the campaign's numbers.
+hardening-findings: build
+	$(PY) -m pytest -q tests/test_hardening_findings.py
 
 # Regenerate the small recorded-input fixtures the M7 cost tests replay.
 fixtures: build

@@ -102,6 +102,12 @@ class ControlSpec:
     flight_box_m: tuple = vec(
         3, "m", 1.0, 1e6, default=(1000.0, 1000.0, 1000.0), doc="|setpoint_i| <= box_i (world ENU, about the origin)"
     )
+    attitude_noise_deg: float = num(
+        "deg", 0.1, 90.0, default=5.0, doc="attitude disagreement with the gyro-propagated attitude always admitted"
+    )
+    attitude_reset_s: float = num(
+        "s", 0.0, 10.0, default=0.02, doc="a self-consistent attitude stream off the propagation this long: a reset"
+    )
 
     @property
     def dt_s(self) -> float:
