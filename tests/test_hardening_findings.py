@@ -333,7 +333,7 @@ def closed_loop_rows(monkeypatch) -> list[dict]:
         return out
 
     monkeypatch.setattr(ctl_mod.Controller, "step", step)
-    res = R.run("hover", "proposed", duration_s=2.5)
+    res = R.run("hover", "proposed", duration_s=2.5, tick_loop="python")  # the injection patches Python
     assert res.metrics["crashed"] is False and not any(o.flip for o in log)
     rows = []
     for k, (name, _) in events.items():
