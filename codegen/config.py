@@ -187,6 +187,13 @@ class AttitudeMpcSpec:
     envelope_below_tilt_deg: float  # ... applied while the tilt error is below this (0: never)
     collective_keep_fraction: float  # else: the box the rotors give keeping min(T_d, this x m g) (0: fixed box)
     max_iterations: int
+    # the MPC models the motor lag as this x rotor.time_constant_s (optional; 1: the nominal lag).
+    # Under-modelled lag destabilises the loop, over-modelled lag only slows it: > 1 is a margin.
+    lag_model_factor: float = 1.0
+
+    def model_time_constant_s(self, rotor_time_constant_s: float) -> float:
+        """The motor time constant the attitude MPC's lag state uses."""
+        return self.lag_model_factor * rotor_time_constant_s
 
 
 @dataclass(frozen=True)
@@ -492,6 +499,7 @@ def _read(doc: dict) -> dict:
         _num(t, s, "envelope_below_tilt_deg", 0.0, 180.0),
         _num(t, s, "collective_keep_fraction", 0.0, 1.0),
         _int(t, s, "max_iterations", 1, 10000),
+        **_optional(t, s, (("lag_model_factor", 1.0, 5.0),)),
     )
 
     s = "position_mpc"

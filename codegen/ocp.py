@@ -14,7 +14,7 @@ Attitude (eqs. 13-15), body-frame reduced attitude (docs/design.md §3.2-3.3):
     tau_act the tilt torque the rotors give now, u = tau_xy the torque commanded.
     s_{k+1}      = s_k + dt * (s_ref,k x Omega_k),          Omega_k = (Omega_xy,k, Omega_z)
     Omega_xy,k+1 = Omega_xy,k + dt * [I^-1 (tau_k - Omega_lin x I Omega_k + tau_hat)]_xy
-    tau_act,k+1  = a tau_act,k + (1 - a) u_k,                a = exp(-dt / rotor.time_constant_s)
+    tau_act,k+1  = a tau_act,k + (1 - a) u_k,                a = exp(-dt / T_m)
   with tau_k = (tau_act,k, tau_z) and per-solve parameters Omega_z, tau_z (from the yaw law),
   Omega_lin (the rate the gyroscopic term is frozen at) and tau_hat (ESO).
     L_k = |s_ref,k - s_k|^2_Qb3 + |Omega_ref,k - Omega_xy,k|^2_QOmega + |u_k - u_ff|^2_Ru
@@ -23,6 +23,8 @@ Attitude (eqs. 13-15), body-frame reduced attitude (docs/design.md §3.2-3.3):
   steady tilt offset under a sustained disturbance (a captured ball).
   The motor-lag states are not in eq. (13): without them the MPC (2 ms stages) limit-cycles
   against 30 ms motors (measured: +-10 deg at 2 Hz, then a crash, on the paper's vehicle).
+  T_m = attitude_mpc.lag_model_factor x rotor.time_constant_s: a margin on the lag (a plant
+  slower than modelled loses phase and limit-cycles, one faster only gets a gentler loop).
 
 Position (eqs. 9-11) with the body-frame bounds (10) made a plain box:
     x = (p, v), u = f_b = R0^T u_tran (force in the body frame at the solve time),
@@ -234,7 +236,8 @@ def attitude_ocp(cfg: ControllerConfig) -> LtvOcp:
     Ru = _weights([a.r_accel[i] / J[i, i] ** 2 for i in range(2)])
     Pb, Pw = _weights(a.p_b3), _weights(a.p_omega)
     # motor lag: the torque acting follows the command through exp(-dt / T_m) per stage
-    lag = float(np.exp(-dt / cfg.rotor.time_constant_s)) if cfg.rotor.time_constant_s > 0 else 0.0
+    t_m = a.model_time_constant_s(cfg.rotor.time_constant_s)
+    lag = float(np.exp(-dt / t_m)) if t_m > 0 else 0.0
 
     x = ca.SX.sym("x", 7)
     u = ca.SX.sym("u", 2)

@@ -159,7 +159,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
             for p, s in zip(cfg.vehicle.motor_positions_m, cfg.vehicle.motor_spin, strict=True)
         ],
         "torque_max": [float(t) for t in cfg.tilt_torque_max_N_m()],
-        "time_constant_s": cfg.rotor.time_constant_s,
+        "time_constant_s": cfg.attitude_mpc.model_time_constant_s(cfg.rotor.time_constant_s),
         "torque_floor": cfg.attitude_mpc.torque_floor_fraction,
         "force_eso_tilt_rad": math.radians(cfg.eso.force_max_tilt_deg),
         "envelope_tilt_rad": math.radians(cfg.attitude_mpc.envelope_below_tilt_deg),

@@ -30,7 +30,7 @@ void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49],
     A[37] = w[1];
     A[44] = w[1];
     A[3] = w[1];
-    w[2] = BDQ_R(0.004);
+    w[2] = BDQ_R(0.006);
     w[3] = theta[2];
     w[4] = w[2] * w[3];
     A[10] = w[4];
@@ -60,10 +60,10 @@ void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49],
     A[5] = w[1];
     A[12] = w[1];
     A[19] = w[1];
-    w[0] = BDQ_R(0.048192771084337345);
+    w[0] = BDQ_R(0.07228915662650602);
     A[26] = w[0];
     A[33] = w[1];
-    w[7] = BDQ_R(0.8751733190429475);
+    w[7] = BDQ_R(0.9048374180359595);
     A[40] = w[7];
     A[47] = w[1];
     A[6] = w[1];
@@ -78,7 +78,7 @@ void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49],
     B[4] = w[1];
     B[6] = w[1];
     B[8] = w[1];
-    w[7] = BDQ_R(0.12482668095705252);
+    w[7] = BDQ_R(0.09516258196404048);
     B[10] = w[7];
     B[12] = w[1];
     B[1] = w[1];
@@ -295,7 +295,7 @@ void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz
     Anz[0] = w[0];
     Anz[1] = w[0];
     Anz[2] = w[0];
-    w[1] = BDQ_R(0.004);
+    w[1] = BDQ_R(0.006);
     w[2] = theta[2];
     w[3] = w[1] * w[2];
     Anz[3] = w[3];
@@ -317,13 +317,13 @@ void bdq_att_stage_nz(const bdq_real theta[5], const bdq_real P[8], bdq_real Anz
     w[6] = w[1] * w[4];
     Anz[9] = w[6];
     Anz[10] = w[0];
-    w[0] = BDQ_R(0.048192771084337345);
+    w[0] = BDQ_R(0.07228915662650602);
     Anz[11] = w[0];
-    w[6] = BDQ_R(0.8751733190429475);
+    w[6] = BDQ_R(0.9048374180359595);
     Anz[12] = w[6];
     Anz[13] = w[0];
     Anz[14] = w[6];
-    w[6] = BDQ_R(0.12482668095705252);
+    w[6] = BDQ_R(0.09516258196404048);
     Bnz[0] = w[6];
     Bnz[1] = w[6];
     w[6] = P[0];

@@ -14,7 +14,7 @@
 #define BDQ_ATT_NZ 20
 #define BDQ_ATT_NTHETA 5
 #define BDQ_ATT_NP 8
-#define BDQ_ATT_DT_S BDQ_R(0.004)
+#define BDQ_ATT_DT_S BDQ_R(0.006)
 #define BDQ_ATT_NNZ_A 15
 #define BDQ_ATT_NNZ_B 2
 /* dense stage data (tests and analysis) */
