@@ -31,7 +31,7 @@ def test_commanded_flip(name):
     m = run("flip", "proposed", config_path=CONFIGS[name], seed=1).metrics
     assert not m["crashed"] and len(m["flip_rise_90_s"]) == 2
     assert all(r is not None and r <= 0.51 for r in m["flip_rise_90_s"])
-    if name != "fpv_3d":  # the FPV quad overshoots ~5.5 % (README: not met)
+    if name != "fpv_3d":  # the FPV quad overshoots ~6 % (README: not met)
         assert max(m["flip_overshoot_pct"]) < 2.0
     assert max(m["altitude_drop_per_flip_m"]) <= 0.4
 
