@@ -151,6 +151,17 @@ class AttitudeMpcSpec:
         "", 0.0, 1.0, doc="thrust priority: the box keeping min(T_d, this × m g) (0: off)"
     )
     max_iterations: int = integer(1, 10000)
+    lag_model_factor: float = num(
+        "",
+        1.0,
+        5.0,
+        default=1.0,
+        doc="the MPC and the ESO model the motor lag as this × rotor.time_constant_s (> 1: a margin; under-modelled lag destabilises, over-modelled only slows)",
+    )
+
+    def model_time_constant_s(self, rotor_time_constant_s: float) -> float:
+        """The motor time constant the attitude MPC's lag state uses."""
+        return self.lag_model_factor * rotor_time_constant_s
 
 
 @dataclass(frozen=True)

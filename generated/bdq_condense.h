@@ -10,7 +10,7 @@
 
 /* attitude MPC (eqs. 13-15): the recursion below as straight-line CasADi code (bdq_att_condensed) */
 typedef struct {
-    bdq_real sx[281];   /* its work vector */
+    bdq_real sx[282];   /* its work vector */
 } bdq_att_condense_work;
 
 /* x0[nx]; theta[(N+1) * NTHETA] (stage k at theta + k*NTHETA); P[NP];

@@ -14,15 +14,15 @@
 #define BDQ_ATT_NZ 20
 #define BDQ_ATT_NTHETA 5
 #define BDQ_ATT_NP 8
-#define BDQ_ATT_DT_S BDQ_R(0.004)
+#define BDQ_ATT_DT_S BDQ_R(0.006)
 #define BDQ_ATT_NNZ_A 15
 #define BDQ_ATT_NNZ_B 2
 /* dense stage data (tests and analysis) */
 void bdq_att_stage(const bdq_real theta[5], const bdq_real P[8], bdq_real A[49], bdq_real B[14], bdq_real c[7], bdq_real Q[49], bdq_real R[4], bdq_real q[7], bdq_real r[2]);
 void bdq_att_terminal(const bdq_real theta[5], const bdq_real P[8], bdq_real Q[49], bdq_real q[7]);
-/* the condensed QP (x0, theta[(N+1) * NTHETA], P) -> H[NZ*NZ], g[NZ] as straight-line code (4154
+/* the condensed QP (x0, theta[(N+1) * NTHETA], P) -> H[NZ*NZ], g[NZ] as straight-line code (4159
  * CasADi operations; w: the caller's work vector) */
-void bdq_att_condensed(const bdq_real x0[7], const bdq_real theta[55], const bdq_real P[8], bdq_real H[400], bdq_real g[20], bdq_real w[281]);
+void bdq_att_condensed(const bdq_real x0[7], const bdq_real theta[55], const bdq_real P[8], bdq_real H[400], bdq_real g[20], bdq_real w[282]);
 
 /* position MPC (eqs. 9-11): nx = 6, nu = 3, theta = 6 (p_ref[3], v_ref[3]),
  * P = 12 (R0[9] row-major, f_xi[3]). */
