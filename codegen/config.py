@@ -156,7 +156,8 @@ class AttitudeMpcSpec:
         1.0,
         5.0,
         default=1.0,
-        doc="the MPC and the ESO model the motor lag as this × rotor.time_constant_s (> 1: a margin; under-modelled lag destabilises, over-modelled only slows)",
+        doc="the MPC and the ESO model the motor lag as this × rotor.time_constant_s "
+        "(> 1: a margin; under-modelled lag destabilises, over-modelled only slows)",
     )
 
     def model_time_constant_s(self, rotor_time_constant_s: float) -> float:
