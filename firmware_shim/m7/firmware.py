@@ -289,7 +289,7 @@ def _write_topics(dest: Path) -> None:
     """The host uORB topic headers, as firmware_shim/host/build.py writes them."""
     from firmware_shim.host import build as host_build
 
-    host_build._write_generated(dest)  # noqa: SLF001 (read-only use of the host build)
+    host_build._write_generated(dest, host_build.messages())  # noqa: SLF001 (read-only use of the host build)
 
 
 def _sizeof(tools, obj: Path) -> dict[str, int]:
