@@ -92,98 +92,152 @@ static int bdq_qp_att_factor_pair(const bdq_real *H, bdq_qp_att_work *w, int r)
     return 0;
 }
 
-/* Remove free position p from the factor: the rows below it keep their first p entries; the
+/* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
- * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
- * squeezed out. O((nf - p) nf). */
-static void bdq_qp_att_delete(bdq_qp_att_work *w, int p)
+ * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
+ * (descending, all > p) were rotated out before and are holes: skipped, not yet squeezed out,
+ * so deleting several positions moves the factor once (squeeze) instead of once per position;
+ * the arithmetic is that of deleting them one by one. O((nf - p) nf). */
+static void bdq_qp_att_rotate_out(bdq_qp_att_work *w, int p, const int *del, int nd)
 {
     const int nf = w->nf;
     bdq_real x[20];
-    int i, k;
+    int i, k, h, end, hk = nd - 1;   /* del[hk]: the first hole above k */
     for (i = p + 1; i < nf; ++i) {
         x[i] = w->L[i * 20 + p];
     }
     for (k = p + 1; k < nf; ++k) {
         bdq_real *Lk = &w->L[k * 20];
-        const bdq_real a = Lk[k], b = x[k];
-        const bdq_real r = bdq_sqrt(a * a + b * b);
-        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        bdq_real a, b, r, c, sn, ci;
+        if (hk >= 0 && del[hk] == k) {
+            --hk;
+            continue;
+        }
+        a = Lk[k];
+        b = x[k];
+        r = bdq_sqrt(a * a + b * b);
+        c = r * w->dinv[k];
+        sn = b * w->dinv[k];
+        ci = a / r;
         Lk[k] = r;
         w->dinv[k] = BDQ_R(1.0) / r;
-        for (i = k + 1; i < nf; ++i) {
-            bdq_real *Lik = &w->L[i * 20 + k];
-            const bdq_real l = (*Lik + sn * x[i]) * ci;
-            *Lik = l;
-            x[i] = c * x[i] - sn * l;
+        i = k + 1;
+        for (h = hk;; --h) {          /* the kept rows below k, a run between holes at a time */
+            end = h >= 0 ? del[h] : nf;
+            for (; i < end; ++i) {
+                bdq_real *Lik = &w->L[i * 20 + k];
+                const bdq_real l = (*Lik + sn * x[i]) * ci;
+                *Lik = l;
+                x[i] = c * x[i] - sn * l;
+            }
+            if (h < 0) {
+                break;
+            }
+            i = end + 1;
         }
     }
-    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+}
+
+/* Squeeze the holes del[0..nd) (descending) out of the factor's rows and columns, once: the
+ * rows above the first hole stay, every later kept row moves up, its columns a run between
+ * holes at a time. */
+static void bdq_qp_att_squeeze(bdq_qp_att_work *w, const int *del, int nd)
+{
+    const int nf = w->nf;
+    int i, r = del[nd - 1], h = nd - 1;
+    for (i = r + 1; i < nf; ++i) {
         const bdq_real *src = &w->L[i * 20];
-        bdq_real *dst = &w->L[(i - 1) * 20];
-        for (k = 0; k < p; ++k) {
-            dst[k] = src[k];
+        bdq_real *dst = &w->L[r * 20];
+        int c = 0, e, q;
+        if (h > 0 && del[h - 1] == i) {   /* a hole row */
+            --h;
+            continue;
         }
-        for (k = p + 1; k <= i; ++k) {
-            dst[k - 1] = src[k];
+        for (q = nd - 1; q >= h; --q) {    /* the runs before each hole left of the diagonal */
+            for (e = del[q]; c < e; ++c) {
+                *dst++ = src[c];
+            }
+            ++c;
         }
-        w->dinv[i - 1] = w->dinv[i];
-        w->free_idx[i - 1] = w->free_idx[i];
+        for (; c <= i; ++c) {
+            *dst++ = src[c];
+        }
+        w->dinv[r] = w->dinv[i];
+        w->free_idx[r] = w->free_idx[i];
+        ++r;
     }
-    w->nf = nf - 1;
+    w->nf = r;
 }
 
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
  * or where updating would cost more than refactorising, the free list is rebuilt from the last
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are deleted from the factor (rank-1 updates) and the variables that became free are
- * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
+ * them) and the variables that became free are appended (two new rows at a time): O(k n^2) for
+ * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
-         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
-         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
+         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
+         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
+         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
         long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0;
-        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
+        int changes = 0, below = 0, first = -1;
+        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
                 m = below;
-                upd += 6L * m * m + 2L * m * nnew + 30L * m;
+                upd += 8L * m * m + 30L * m;
                 --nnew;
                 ++changes;
+                first = p;
             } else {
                 ++below;
             }
         }
+        if (first >= 0) {
+            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
+        }
         for (i = 0; i < 20; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
-                upd += 3L * nnew * nnew;
+                upd += 13L * nnew * nnew / 5 + 15L * nnew;
                 ++nnew;
                 ++changes;
             }
         }
         if (changes == 0 || upd < nnew * nnew * nnew) {
+            int del[20], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
-                    bdq_qp_att_delete(w, p);
+                    bdq_qp_att_rotate_out(w, p, del, nd);
+                    del[nd++] = p;
                 }
             }
-            for (i = 20 - 1; i >= 0; --i) {
+            if (nd > 0) {
+                bdq_qp_att_squeeze(w, del, nd);
+            }
+            nf = w->nf;
+            for (i = 20 - 1; i >= 0; --i) {   /* the new free variables, appended two rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
-                    w->free_idx[w->nf] = i;
-                    if (bdq_qp_att_factor_row(H, w, w->nf) != 0) {
-                        w->nf = -1;
-                        return -1;
-                    }
+                    w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
-                    ++w->nf;
                 }
             }
+            for (p = w->nf; p + 2 <= nf; p += 2) {
+                if (bdq_qp_att_factor_pair(H, w, p) != 0) {
+                    w->nf = -1;
+                    return -1;
+                }
+            }
+            if (p < nf && bdq_qp_att_factor_row(H, w, p) != 0) {
+                w->nf = -1;
+                return -1;
+            }
+            w->nf = nf;
             for (i = 20 - 1; i >= 0; --i) {
                 if (W[i] != 0) {
                     w->active_idx[na++] = i;
@@ -575,98 +629,152 @@ static int bdq_qp_pos_factor_pair(const bdq_real *H, bdq_qp_pos_work *w, int r)
     return 0;
 }
 
-/* Remove free position p from the factor: the rows below it keep their first p entries; the
+/* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
- * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
- * squeezed out. O((nf - p) nf). */
-static void bdq_qp_pos_delete(bdq_qp_pos_work *w, int p)
+ * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
+ * (descending, all > p) were rotated out before and are holes: skipped, not yet squeezed out,
+ * so deleting several positions moves the factor once (squeeze) instead of once per position;
+ * the arithmetic is that of deleting them one by one. O((nf - p) nf). */
+static void bdq_qp_pos_rotate_out(bdq_qp_pos_work *w, int p, const int *del, int nd)
 {
     const int nf = w->nf;
     bdq_real x[60];
-    int i, k;
+    int i, k, h, end, hk = nd - 1;   /* del[hk]: the first hole above k */
     for (i = p + 1; i < nf; ++i) {
         x[i] = w->L[i * 60 + p];
     }
     for (k = p + 1; k < nf; ++k) {
         bdq_real *Lk = &w->L[k * 60];
-        const bdq_real a = Lk[k], b = x[k];
-        const bdq_real r = bdq_sqrt(a * a + b * b);
-        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        bdq_real a, b, r, c, sn, ci;
+        if (hk >= 0 && del[hk] == k) {
+            --hk;
+            continue;
+        }
+        a = Lk[k];
+        b = x[k];
+        r = bdq_sqrt(a * a + b * b);
+        c = r * w->dinv[k];
+        sn = b * w->dinv[k];
+        ci = a / r;
         Lk[k] = r;
         w->dinv[k] = BDQ_R(1.0) / r;
-        for (i = k + 1; i < nf; ++i) {
-            bdq_real *Lik = &w->L[i * 60 + k];
-            const bdq_real l = (*Lik + sn * x[i]) * ci;
-            *Lik = l;
-            x[i] = c * x[i] - sn * l;
+        i = k + 1;
+        for (h = hk;; --h) {          /* the kept rows below k, a run between holes at a time */
+            end = h >= 0 ? del[h] : nf;
+            for (; i < end; ++i) {
+                bdq_real *Lik = &w->L[i * 60 + k];
+                const bdq_real l = (*Lik + sn * x[i]) * ci;
+                *Lik = l;
+                x[i] = c * x[i] - sn * l;
+            }
+            if (h < 0) {
+                break;
+            }
+            i = end + 1;
         }
     }
-    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+}
+
+/* Squeeze the holes del[0..nd) (descending) out of the factor's rows and columns, once: the
+ * rows above the first hole stay, every later kept row moves up, its columns a run between
+ * holes at a time. */
+static void bdq_qp_pos_squeeze(bdq_qp_pos_work *w, const int *del, int nd)
+{
+    const int nf = w->nf;
+    int i, r = del[nd - 1], h = nd - 1;
+    for (i = r + 1; i < nf; ++i) {
         const bdq_real *src = &w->L[i * 60];
-        bdq_real *dst = &w->L[(i - 1) * 60];
-        for (k = 0; k < p; ++k) {
-            dst[k] = src[k];
+        bdq_real *dst = &w->L[r * 60];
+        int c = 0, e, q;
+        if (h > 0 && del[h - 1] == i) {   /* a hole row */
+            --h;
+            continue;
         }
-        for (k = p + 1; k <= i; ++k) {
-            dst[k - 1] = src[k];
+        for (q = nd - 1; q >= h; --q) {    /* the runs before each hole left of the diagonal */
+            for (e = del[q]; c < e; ++c) {
+                *dst++ = src[c];
+            }
+            ++c;
         }
-        w->dinv[i - 1] = w->dinv[i];
-        w->free_idx[i - 1] = w->free_idx[i];
+        for (; c <= i; ++c) {
+            *dst++ = src[c];
+        }
+        w->dinv[r] = w->dinv[i];
+        w->free_idx[r] = w->free_idx[i];
+        ++r;
     }
-    w->nf = nf - 1;
+    w->nf = r;
 }
 
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
  * or where updating would cost more than refactorising, the free list is rebuilt from the last
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are deleted from the factor (rank-1 updates) and the variables that became free are
- * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
+ * them) and the variables that became free are appended (two new rows at a time): O(k n^2) for
+ * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
-         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
-         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
+         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
+         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
+         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
         long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0;
-        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
+        int changes = 0, below = 0, first = -1;
+        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
                 m = below;
-                upd += 6L * m * m + 2L * m * nnew + 30L * m;
+                upd += 8L * m * m + 30L * m;
                 --nnew;
                 ++changes;
+                first = p;
             } else {
                 ++below;
             }
         }
+        if (first >= 0) {
+            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
+        }
         for (i = 0; i < 60; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
-                upd += 3L * nnew * nnew;
+                upd += 13L * nnew * nnew / 5 + 15L * nnew;
                 ++nnew;
                 ++changes;
             }
         }
         if (changes == 0 || upd < nnew * nnew * nnew) {
+            int del[60], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
-                    bdq_qp_pos_delete(w, p);
+                    bdq_qp_pos_rotate_out(w, p, del, nd);
+                    del[nd++] = p;
                 }
             }
-            for (i = 60 - 1; i >= 0; --i) {
+            if (nd > 0) {
+                bdq_qp_pos_squeeze(w, del, nd);
+            }
+            nf = w->nf;
+            for (i = 60 - 1; i >= 0; --i) {   /* the new free variables, appended two rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
-                    w->free_idx[w->nf] = i;
-                    if (bdq_qp_pos_factor_row(H, w, w->nf) != 0) {
-                        w->nf = -1;
-                        return -1;
-                    }
+                    w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
-                    ++w->nf;
                 }
             }
+            for (p = w->nf; p + 2 <= nf; p += 2) {
+                if (bdq_qp_pos_factor_pair(H, w, p) != 0) {
+                    w->nf = -1;
+                    return -1;
+                }
+            }
+            if (p < nf && bdq_qp_pos_factor_row(H, w, p) != 0) {
+                w->nf = -1;
+                return -1;
+            }
+            w->nf = nf;
             for (i = 60 - 1; i >= 0; --i) {
                 if (W[i] != 0) {
                     w->active_idx[na++] = i;
