@@ -42,7 +42,8 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                                      bdq_qp_att_work *w, int *iterations);
 /* The same with w->L, w->dinv already holding the Cholesky factor of H with every variable free, in
  * the order n - 1, ..., 0 (row r of L is variable n - 1 - r, stride n; dinv = 1 / its diagonal), e.g.
- * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped. */
+ * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped,
+ * and so is the check that H is finite (the caller's structure guarantees it; g, lb, ub are checked). */
 bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_att_work *w, int *iterations);
@@ -64,7 +65,8 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
                                      bdq_qp_pos_work *w, int *iterations);
 /* The same with w->L, w->dinv already holding the Cholesky factor of H with every variable free, in
  * the order n - 1, ..., 0 (row r of L is variable n - 1 - r, stride n; dinv = 1 / its diagonal), e.g.
- * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped. */
+ * from a structure that makes it cheap (bdq_pos_condense_factor): the first factorisation is skipped,
+ * and so is the check that H is finite (the caller's structure guarantees it; g, lb, ub are checked). */
 bdq_qp_status bdq_qp_pos_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_pos_work *w, int *iterations);
