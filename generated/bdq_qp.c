@@ -92,6 +92,117 @@ static int bdq_qp_att_factor_pair(const bdq_real *H, bdq_qp_att_work *w, int r)
     return 0;
 }
 
+/* Rows r .. r + 3 of the factor at once (the rows before r being final): as the pair, with each
+ * load of row j of L shared by four rows, the loop over j run once for four, and the products of
+ * the four rows among themselves (the 4 x 4 block on the diagonal) accumulated in the same loop
+ * (no dot-product calls). 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_quad(const bdq_real *H, bdq_qp_att_work *w, int r)
+{
+    const int f0 = w->free_idx[r], f1 = w->free_idx[r + 1], f2 = w->free_idx[r + 2], f3 = w->free_idx[r + 3];
+    const bdq_real *H0 = &H[f0 * 20], *H1 = &H[f1 * 20], *H2 = &H[f2 * 20], *H3 = &H[f3 * 20];
+    bdq_real *L0 = &w->L[r * 20], *L1 = &w->L[(r + 1) * 20];
+    bdq_real *L2 = &w->L[(r + 2) * 20], *L3 = &w->L[(r + 3) * 20];
+    bdq_real s00 = BDQ_R(0.0), s10 = BDQ_R(0.0), s11 = BDQ_R(0.0), s20 = BDQ_R(0.0), s21 = BDQ_R(0.0);
+    bdq_real s22 = BDQ_R(0.0), s30 = BDQ_R(0.0), s31 = BDQ_R(0.0), s32 = BDQ_R(0.0), s33 = BDQ_R(0.0);
+    bdq_real d;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 20];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), a2 = BDQ_R(0.0), a3 = BDQ_R(0.0);
+        bdq_real b0 = BDQ_R(0.0), b1 = BDQ_R(0.0), b2 = BDQ_R(0.0), b3 = BDQ_R(0.0);
+        bdq_real x0, x1, x2, x3;
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += L0[k] * l0;
+            b0 += L0[k + 1] * l1;
+            a1 += L1[k] * l0;
+            b1 += L1[k + 1] * l1;
+            a2 += L2[k] * l0;
+            b2 += L2[k + 1] * l1;
+            a3 += L3[k] * l0;
+            b3 += L3[k + 1] * l1;
+        }
+        if (k < j) {
+            const bdq_real l0 = Lj[k];
+            a0 += L0[k] * l0;
+            a1 += L1[k] * l0;
+            a2 += L2[k] * l0;
+            a3 += L3[k] * l0;
+        }
+        d = w->dinv[j];
+        x0 = (H0[fj] - (a0 + b0)) * d;
+        x1 = (H1[fj] - (a1 + b1)) * d;
+        x2 = (H2[fj] - (a2 + b2)) * d;
+        x3 = (H3[fj] - (a3 + b3)) * d;
+        L0[j] = x0;
+        L1[j] = x1;
+        L2[j] = x2;
+        L3[j] = x3;
+        s00 += x0 * x0;
+        s10 += x1 * x0;
+        s11 += x1 * x1;
+        s20 += x2 * x0;
+        s21 += x2 * x1;
+        s22 += x2 * x2;
+        s30 += x3 * x0;
+        s31 += x3 * x1;
+        s32 += x3 * x2;
+        s33 += x3 * x3;
+    }
+    /* the 4 x 4 block on the diagonal */
+    d = H0[f0] - s00;
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L0[r] = bdq_sqrt(d);
+    w->dinv[r] = BDQ_R(1.0) / L0[r];
+    L1[r] = (H1[f0] - s10) * w->dinv[r];
+    L2[r] = (H2[f0] - s20) * w->dinv[r];
+    L3[r] = (H3[f0] - s30) * w->dinv[r];
+    d = H1[f1] - s11 - L1[r] * L1[r];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L1[r + 1] = bdq_sqrt(d);
+    w->dinv[r + 1] = BDQ_R(1.0) / L1[r + 1];
+    L2[r + 1] = (H2[f1] - s21 - L2[r] * L1[r]) * w->dinv[r + 1];
+    L3[r + 1] = (H3[f1] - s31 - L3[r] * L1[r]) * w->dinv[r + 1];
+    d = H2[f2] - s22 - L2[r] * L2[r] - L2[r + 1] * L2[r + 1];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L2[r + 2] = bdq_sqrt(d);
+    w->dinv[r + 2] = BDQ_R(1.0) / L2[r + 2];
+    L3[r + 2] = (H3[f2] - s32 - L3[r] * L2[r] - L3[r + 1] * L2[r + 1]) * w->dinv[r + 2];
+    d = H3[f3] - s33 - L3[r] * L3[r] - L3[r + 1] * L3[r + 1] - L3[r + 2] * L3[r + 2];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L3[r + 3] = bdq_sqrt(d);
+    w->dinv[r + 3] = BDQ_R(1.0) / L3[r + 3];
+    return 0;
+}
+
+/* Rows from .. to - 1 of the factor (the rows before from being final): four at a time, then
+ * two, then one. 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_rows(const bdq_real *H, bdq_qp_att_work *w, int from, int to)
+{
+    int r = from;
+    for (; r + 4 <= to; r += 4) {
+        if (bdq_qp_att_factor_quad(H, w, r) != 0) {
+            return -1;
+        }
+    }
+    if (r + 2 <= to) {
+        if (bdq_qp_att_factor_pair(H, w, r) != 0) {
+            return -1;
+        }
+        r += 2;
+    }
+    return r < to ? bdq_qp_att_factor_row(H, w, r) : 0;
+}
+
 /* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
  * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
@@ -174,7 +285,7 @@ static void bdq_qp_att_squeeze(bdq_qp_att_work *w, const int *del, int nd)
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
  * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
- * them) and the variables that became free are appended (two new rows at a time): O(k n^2) for
+ * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
  * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed char *W)
@@ -221,19 +332,13 @@ static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed c
                 bdq_qp_att_squeeze(w, del, nd);
             }
             nf = w->nf;
-            for (i = 20 - 1; i >= 0; --i) {   /* the new free variables, appended two rows at a time */
+            for (i = 20 - 1; i >= 0; --i) {   /* the new free variables, appended four rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
                     w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
                 }
             }
-            for (p = w->nf; p + 2 <= nf; p += 2) {
-                if (bdq_qp_att_factor_pair(H, w, p) != 0) {
-                    w->nf = -1;
-                    return -1;
-                }
-            }
-            if (p < nf && bdq_qp_att_factor_row(H, w, p) != 0) {
+            if (bdq_qp_att_factor_rows(H, w, w->nf, nf) != 0) {
                 w->nf = -1;
                 return -1;
             }
@@ -257,13 +362,7 @@ static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed c
         }
     }
     w->na = na;
-    for (p = 0; p + 2 <= nf; p += 2) {
-        if (bdq_qp_att_factor_pair(H, w, p) != 0) {
-            w->nf = -1;
-            return -1;
-        }
-    }
-    if (p < nf && bdq_qp_att_factor_row(H, w, p) != 0) {
+    if (bdq_qp_att_factor_rows(H, w, 0, nf) != 0) {
         w->nf = -1;
         return -1;
     }
@@ -631,6 +730,117 @@ static int bdq_qp_pos_factor_pair(const bdq_real *H, bdq_qp_pos_work *w, int r)
     return 0;
 }
 
+/* Rows r .. r + 3 of the factor at once (the rows before r being final): as the pair, with each
+ * load of row j of L shared by four rows, the loop over j run once for four, and the products of
+ * the four rows among themselves (the 4 x 4 block on the diagonal) accumulated in the same loop
+ * (no dot-product calls). 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_quad(const bdq_real *H, bdq_qp_pos_work *w, int r)
+{
+    const int f0 = w->free_idx[r], f1 = w->free_idx[r + 1], f2 = w->free_idx[r + 2], f3 = w->free_idx[r + 3];
+    const bdq_real *H0 = &H[f0 * 60], *H1 = &H[f1 * 60], *H2 = &H[f2 * 60], *H3 = &H[f3 * 60];
+    bdq_real *L0 = &w->L[r * 60], *L1 = &w->L[(r + 1) * 60];
+    bdq_real *L2 = &w->L[(r + 2) * 60], *L3 = &w->L[(r + 3) * 60];
+    bdq_real s00 = BDQ_R(0.0), s10 = BDQ_R(0.0), s11 = BDQ_R(0.0), s20 = BDQ_R(0.0), s21 = BDQ_R(0.0);
+    bdq_real s22 = BDQ_R(0.0), s30 = BDQ_R(0.0), s31 = BDQ_R(0.0), s32 = BDQ_R(0.0), s33 = BDQ_R(0.0);
+    bdq_real d;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 60];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), a2 = BDQ_R(0.0), a3 = BDQ_R(0.0);
+        bdq_real b0 = BDQ_R(0.0), b1 = BDQ_R(0.0), b2 = BDQ_R(0.0), b3 = BDQ_R(0.0);
+        bdq_real x0, x1, x2, x3;
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += L0[k] * l0;
+            b0 += L0[k + 1] * l1;
+            a1 += L1[k] * l0;
+            b1 += L1[k + 1] * l1;
+            a2 += L2[k] * l0;
+            b2 += L2[k + 1] * l1;
+            a3 += L3[k] * l0;
+            b3 += L3[k + 1] * l1;
+        }
+        if (k < j) {
+            const bdq_real l0 = Lj[k];
+            a0 += L0[k] * l0;
+            a1 += L1[k] * l0;
+            a2 += L2[k] * l0;
+            a3 += L3[k] * l0;
+        }
+        d = w->dinv[j];
+        x0 = (H0[fj] - (a0 + b0)) * d;
+        x1 = (H1[fj] - (a1 + b1)) * d;
+        x2 = (H2[fj] - (a2 + b2)) * d;
+        x3 = (H3[fj] - (a3 + b3)) * d;
+        L0[j] = x0;
+        L1[j] = x1;
+        L2[j] = x2;
+        L3[j] = x3;
+        s00 += x0 * x0;
+        s10 += x1 * x0;
+        s11 += x1 * x1;
+        s20 += x2 * x0;
+        s21 += x2 * x1;
+        s22 += x2 * x2;
+        s30 += x3 * x0;
+        s31 += x3 * x1;
+        s32 += x3 * x2;
+        s33 += x3 * x3;
+    }
+    /* the 4 x 4 block on the diagonal */
+    d = H0[f0] - s00;
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L0[r] = bdq_sqrt(d);
+    w->dinv[r] = BDQ_R(1.0) / L0[r];
+    L1[r] = (H1[f0] - s10) * w->dinv[r];
+    L2[r] = (H2[f0] - s20) * w->dinv[r];
+    L3[r] = (H3[f0] - s30) * w->dinv[r];
+    d = H1[f1] - s11 - L1[r] * L1[r];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L1[r + 1] = bdq_sqrt(d);
+    w->dinv[r + 1] = BDQ_R(1.0) / L1[r + 1];
+    L2[r + 1] = (H2[f1] - s21 - L2[r] * L1[r]) * w->dinv[r + 1];
+    L3[r + 1] = (H3[f1] - s31 - L3[r] * L1[r]) * w->dinv[r + 1];
+    d = H2[f2] - s22 - L2[r] * L2[r] - L2[r + 1] * L2[r + 1];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L2[r + 2] = bdq_sqrt(d);
+    w->dinv[r + 2] = BDQ_R(1.0) / L2[r + 2];
+    L3[r + 2] = (H3[f2] - s32 - L3[r] * L2[r] - L3[r + 1] * L2[r + 1]) * w->dinv[r + 2];
+    d = H3[f3] - s33 - L3[r] * L3[r] - L3[r + 1] * L3[r + 1] - L3[r + 2] * L3[r + 2];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L3[r + 3] = bdq_sqrt(d);
+    w->dinv[r + 3] = BDQ_R(1.0) / L3[r + 3];
+    return 0;
+}
+
+/* Rows from .. to - 1 of the factor (the rows before from being final): four at a time, then
+ * two, then one. 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_rows(const bdq_real *H, bdq_qp_pos_work *w, int from, int to)
+{
+    int r = from;
+    for (; r + 4 <= to; r += 4) {
+        if (bdq_qp_pos_factor_quad(H, w, r) != 0) {
+            return -1;
+        }
+    }
+    if (r + 2 <= to) {
+        if (bdq_qp_pos_factor_pair(H, w, r) != 0) {
+            return -1;
+        }
+        r += 2;
+    }
+    return r < to ? bdq_qp_pos_factor_row(H, w, r) : 0;
+}
+
 /* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
  * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
@@ -713,7 +923,7 @@ static void bdq_qp_pos_squeeze(bdq_qp_pos_work *w, const int *del, int nd)
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
  * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
- * them) and the variables that became free are appended (two new rows at a time): O(k n^2) for
+ * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
  * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed char *W)
@@ -760,19 +970,13 @@ static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed c
                 bdq_qp_pos_squeeze(w, del, nd);
             }
             nf = w->nf;
-            for (i = 60 - 1; i >= 0; --i) {   /* the new free variables, appended two rows at a time */
+            for (i = 60 - 1; i >= 0; --i) {   /* the new free variables, appended four rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
                     w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
                 }
             }
-            for (p = w->nf; p + 2 <= nf; p += 2) {
-                if (bdq_qp_pos_factor_pair(H, w, p) != 0) {
-                    w->nf = -1;
-                    return -1;
-                }
-            }
-            if (p < nf && bdq_qp_pos_factor_row(H, w, p) != 0) {
+            if (bdq_qp_pos_factor_rows(H, w, w->nf, nf) != 0) {
                 w->nf = -1;
                 return -1;
             }
@@ -796,13 +1000,7 @@ static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed c
         }
     }
     w->na = na;
-    for (p = 0; p + 2 <= nf; p += 2) {
-        if (bdq_qp_pos_factor_pair(H, w, p) != 0) {
-            w->nf = -1;
-            return -1;
-        }
-    }
-    if (p < nf && bdq_qp_pos_factor_row(H, w, p) != 0) {
+    if (bdq_qp_pos_factor_rows(H, w, 0, nf) != 0) {
         w->nf = -1;
         return -1;
     }
