@@ -48,14 +48,15 @@ pytestmark = [
 
 # The attitude tick: docs/design.md §8 allows 150,000 instructions (wcet.TICK_BUDGET); the test
 # holds it to the tick-cost goal, 50,000 at the worst tick of the four recordings (float, -O2,
-# newlib): measured 43,083 (was 66,474 before the straight-line attitude condensing, 82,124 before
-# the factor updates), so a change that costs a sixth more fails here. The position tick likewise
-# to 300,000: measured 290,273 (was 479,596 with the generic condensing and a dense factorisation,
-# 861,484 before the factor updates; 0.6 ms at 480 MHz if 1 cycle per instruction; it runs at
-# 50 Hz in its own work item).
-TICK_MEASURED = 43_083
+# newlib): measured 46,453 (the merged controller with the motor-lag model: 50,255 before the
+# four-row factorisation, 66,474 before the straight-line attitude condensing), so a change that
+# costs 8 % more fails here. The position tick likewise to 300,000: measured 275,376 (319,251 with
+# the merged controller before the single squeeze, the four-row appends and the factored solve
+# without the H pass; 479,596 with the generic condensing and a dense factorisation; 0.6 ms at
+# 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its own work item).
+TICK_MEASURED = 46_453
 TICK_BUDGET = min(wcet.TICK_BUDGET, 50_000)
-POS_MPC_MEASURED = 290_273
+POS_MPC_MEASURED = 275_376
 POS_MPC_BUDGET = 300_000
 
 
