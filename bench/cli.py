@@ -462,9 +462,10 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
     return doc
 
 
-# The generated C before the tick-cost work (the generic LTV condensing loop for both MPCs and a dense
-# factorisation of the position QP): replayed next to the current one on the same inputs.
-TICK_BASELINE_REV = "e8cc7aa"
+# The generated C of the merged controller (motor-lag model, attitude-jump check) before the QP's
+# four-row factorisation, single squeeze and factored solve without the H pass: replayed next to the
+# current one on the same inputs (e8cc7aa was the one before the condensing work).
+TICK_BASELINE_REV = "71eb1fd"
 
 
 def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV) -> dict:
