@@ -92,98 +92,257 @@ static int bdq_qp_att_factor_pair(const bdq_real *H, bdq_qp_att_work *w, int r)
     return 0;
 }
 
-/* Remove free position p from the factor: the rows below it keep their first p entries; the
+/* Rows r .. r + 3 of the factor at once (the rows before r being final): as the pair, with each
+ * load of row j of L shared by four rows, the loop over j run once for four, and the products of
+ * the four rows among themselves (the 4 x 4 block on the diagonal) accumulated in the same loop
+ * (no dot-product calls). 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_quad(const bdq_real *H, bdq_qp_att_work *w, int r)
+{
+    const int f0 = w->free_idx[r], f1 = w->free_idx[r + 1], f2 = w->free_idx[r + 2], f3 = w->free_idx[r + 3];
+    const bdq_real *H0 = &H[f0 * 20], *H1 = &H[f1 * 20], *H2 = &H[f2 * 20], *H3 = &H[f3 * 20];
+    bdq_real *L0 = &w->L[r * 20], *L1 = &w->L[(r + 1) * 20];
+    bdq_real *L2 = &w->L[(r + 2) * 20], *L3 = &w->L[(r + 3) * 20];
+    bdq_real s00 = BDQ_R(0.0), s10 = BDQ_R(0.0), s11 = BDQ_R(0.0), s20 = BDQ_R(0.0), s21 = BDQ_R(0.0);
+    bdq_real s22 = BDQ_R(0.0), s30 = BDQ_R(0.0), s31 = BDQ_R(0.0), s32 = BDQ_R(0.0), s33 = BDQ_R(0.0);
+    bdq_real d;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 20];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), a2 = BDQ_R(0.0), a3 = BDQ_R(0.0);
+        bdq_real b0 = BDQ_R(0.0), b1 = BDQ_R(0.0), b2 = BDQ_R(0.0), b3 = BDQ_R(0.0);
+        bdq_real x0, x1, x2, x3;
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += L0[k] * l0;
+            b0 += L0[k + 1] * l1;
+            a1 += L1[k] * l0;
+            b1 += L1[k + 1] * l1;
+            a2 += L2[k] * l0;
+            b2 += L2[k + 1] * l1;
+            a3 += L3[k] * l0;
+            b3 += L3[k + 1] * l1;
+        }
+        if (k < j) {
+            const bdq_real l0 = Lj[k];
+            a0 += L0[k] * l0;
+            a1 += L1[k] * l0;
+            a2 += L2[k] * l0;
+            a3 += L3[k] * l0;
+        }
+        d = w->dinv[j];
+        x0 = (H0[fj] - (a0 + b0)) * d;
+        x1 = (H1[fj] - (a1 + b1)) * d;
+        x2 = (H2[fj] - (a2 + b2)) * d;
+        x3 = (H3[fj] - (a3 + b3)) * d;
+        L0[j] = x0;
+        L1[j] = x1;
+        L2[j] = x2;
+        L3[j] = x3;
+        s00 += x0 * x0;
+        s10 += x1 * x0;
+        s11 += x1 * x1;
+        s20 += x2 * x0;
+        s21 += x2 * x1;
+        s22 += x2 * x2;
+        s30 += x3 * x0;
+        s31 += x3 * x1;
+        s32 += x3 * x2;
+        s33 += x3 * x3;
+    }
+    /* the 4 x 4 block on the diagonal */
+    d = H0[f0] - s00;
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L0[r] = bdq_sqrt(d);
+    w->dinv[r] = BDQ_R(1.0) / L0[r];
+    L1[r] = (H1[f0] - s10) * w->dinv[r];
+    L2[r] = (H2[f0] - s20) * w->dinv[r];
+    L3[r] = (H3[f0] - s30) * w->dinv[r];
+    d = H1[f1] - s11 - L1[r] * L1[r];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L1[r + 1] = bdq_sqrt(d);
+    w->dinv[r + 1] = BDQ_R(1.0) / L1[r + 1];
+    L2[r + 1] = (H2[f1] - s21 - L2[r] * L1[r]) * w->dinv[r + 1];
+    L3[r + 1] = (H3[f1] - s31 - L3[r] * L1[r]) * w->dinv[r + 1];
+    d = H2[f2] - s22 - L2[r] * L2[r] - L2[r + 1] * L2[r + 1];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L2[r + 2] = bdq_sqrt(d);
+    w->dinv[r + 2] = BDQ_R(1.0) / L2[r + 2];
+    L3[r + 2] = (H3[f2] - s32 - L3[r] * L2[r] - L3[r + 1] * L2[r + 1]) * w->dinv[r + 2];
+    d = H3[f3] - s33 - L3[r] * L3[r] - L3[r + 1] * L3[r + 1] - L3[r + 2] * L3[r + 2];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L3[r + 3] = bdq_sqrt(d);
+    w->dinv[r + 3] = BDQ_R(1.0) / L3[r + 3];
+    return 0;
+}
+
+/* Rows from .. to - 1 of the factor (the rows before from being final): four at a time, then
+ * two, then one. 0 ok, -1 not PD. */
+static int bdq_qp_att_factor_rows(const bdq_real *H, bdq_qp_att_work *w, int from, int to)
+{
+    int r = from;
+    for (; r + 4 <= to; r += 4) {
+        if (bdq_qp_att_factor_quad(H, w, r) != 0) {
+            return -1;
+        }
+    }
+    if (r + 2 <= to) {
+        if (bdq_qp_att_factor_pair(H, w, r) != 0) {
+            return -1;
+        }
+        r += 2;
+    }
+    return r < to ? bdq_qp_att_factor_row(H, w, r) : 0;
+}
+
+/* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
- * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
- * squeezed out. O((nf - p) nf). */
-static void bdq_qp_att_delete(bdq_qp_att_work *w, int p)
+ * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
+ * (descending, all > p) were rotated out before and are holes: skipped, not yet squeezed out,
+ * so deleting several positions moves the factor once (squeeze) instead of once per position;
+ * the arithmetic is that of deleting them one by one. O((nf - p) nf). */
+static void bdq_qp_att_rotate_out(bdq_qp_att_work *w, int p, const int *del, int nd)
 {
     const int nf = w->nf;
     bdq_real x[20];
-    int i, k;
+    int i, k, h, end, hk = nd - 1;   /* del[hk]: the first hole above k */
     for (i = p + 1; i < nf; ++i) {
         x[i] = w->L[i * 20 + p];
     }
     for (k = p + 1; k < nf; ++k) {
         bdq_real *Lk = &w->L[k * 20];
-        const bdq_real a = Lk[k], b = x[k];
-        const bdq_real r = bdq_sqrt(a * a + b * b);
-        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        bdq_real a, b, r, c, sn, ci;
+        if (hk >= 0 && del[hk] == k) {
+            --hk;
+            continue;
+        }
+        a = Lk[k];
+        b = x[k];
+        r = bdq_sqrt(a * a + b * b);
+        c = r * w->dinv[k];
+        sn = b * w->dinv[k];
+        ci = a / r;
         Lk[k] = r;
         w->dinv[k] = BDQ_R(1.0) / r;
-        for (i = k + 1; i < nf; ++i) {
-            bdq_real *Lik = &w->L[i * 20 + k];
-            const bdq_real l = (*Lik + sn * x[i]) * ci;
-            *Lik = l;
-            x[i] = c * x[i] - sn * l;
+        i = k + 1;
+        for (h = hk;; --h) {          /* the kept rows below k, a run between holes at a time */
+            end = h >= 0 ? del[h] : nf;
+            for (; i < end; ++i) {
+                bdq_real *Lik = &w->L[i * 20 + k];
+                const bdq_real l = (*Lik + sn * x[i]) * ci;
+                *Lik = l;
+                x[i] = c * x[i] - sn * l;
+            }
+            if (h < 0) {
+                break;
+            }
+            i = end + 1;
         }
     }
-    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+}
+
+/* Squeeze the holes del[0..nd) (descending) out of the factor's rows and columns, once: the
+ * rows above the first hole stay, every later kept row moves up, its columns a run between
+ * holes at a time. */
+static void bdq_qp_att_squeeze(bdq_qp_att_work *w, const int *del, int nd)
+{
+    const int nf = w->nf;
+    int i, r = del[nd - 1], h = nd - 1;
+    for (i = r + 1; i < nf; ++i) {
         const bdq_real *src = &w->L[i * 20];
-        bdq_real *dst = &w->L[(i - 1) * 20];
-        for (k = 0; k < p; ++k) {
-            dst[k] = src[k];
+        bdq_real *dst = &w->L[r * 20];
+        int c = 0, e, q;
+        if (h > 0 && del[h - 1] == i) {   /* a hole row */
+            --h;
+            continue;
         }
-        for (k = p + 1; k <= i; ++k) {
-            dst[k - 1] = src[k];
+        for (q = nd - 1; q >= h; --q) {    /* the runs before each hole left of the diagonal */
+            for (e = del[q]; c < e; ++c) {
+                *dst++ = src[c];
+            }
+            ++c;
         }
-        w->dinv[i - 1] = w->dinv[i];
-        w->free_idx[i - 1] = w->free_idx[i];
+        for (; c <= i; ++c) {
+            *dst++ = src[c];
+        }
+        w->dinv[r] = w->dinv[i];
+        w->free_idx[r] = w->free_idx[i];
+        ++r;
     }
-    w->nf = nf - 1;
+    w->nf = r;
 }
 
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
  * or where updating would cost more than refactorising, the free list is rebuilt from the last
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are deleted from the factor (rank-1 updates) and the variables that became free are
- * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
+ * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
+ * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
-         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
-         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
+         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
+         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
+         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
         long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0;
-        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
+        int changes = 0, below = 0, first = -1;
+        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
                 m = below;
-                upd += 6L * m * m + 2L * m * nnew + 30L * m;
+                upd += 8L * m * m + 30L * m;
                 --nnew;
                 ++changes;
+                first = p;
             } else {
                 ++below;
             }
         }
+        if (first >= 0) {
+            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
+        }
         for (i = 0; i < 20; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
-                upd += 3L * nnew * nnew;
+                upd += 13L * nnew * nnew / 5 + 15L * nnew;
                 ++nnew;
                 ++changes;
             }
         }
         if (changes == 0 || upd < nnew * nnew * nnew) {
+            int del[20], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
-                    bdq_qp_att_delete(w, p);
+                    bdq_qp_att_rotate_out(w, p, del, nd);
+                    del[nd++] = p;
                 }
             }
-            for (i = 20 - 1; i >= 0; --i) {
+            if (nd > 0) {
+                bdq_qp_att_squeeze(w, del, nd);
+            }
+            nf = w->nf;
+            for (i = 20 - 1; i >= 0; --i) {   /* the new free variables, appended four rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
-                    w->free_idx[w->nf] = i;
-                    if (bdq_qp_att_factor_row(H, w, w->nf) != 0) {
-                        w->nf = -1;
-                        return -1;
-                    }
+                    w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
-                    ++w->nf;
                 }
             }
+            if (bdq_qp_att_factor_rows(H, w, w->nf, nf) != 0) {
+                w->nf = -1;
+                return -1;
+            }
+            w->nf = nf;
             for (i = 20 - 1; i >= 0; --i) {
                 if (W[i] != 0) {
                     w->active_idx[na++] = i;
@@ -203,13 +362,7 @@ static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed c
         }
     }
     w->na = na;
-    for (p = 0; p + 2 <= nf; p += 2) {
-        if (bdq_qp_att_factor_pair(H, w, p) != 0) {
-            w->nf = -1;
-            return -1;
-        }
-    }
-    if (p < nf && bdq_qp_att_factor_row(H, w, p) != 0) {
+    if (bdq_qp_att_factor_rows(H, w, 0, nf) != 0) {
         w->nf = -1;
         return -1;
     }
@@ -299,10 +452,12 @@ static bdq_qp_status bdq_qp_att_solve_from(const bdq_real *H, const bdq_real *g,
             W[i] = 0;
         }
     }
-    {
+    if (!factored) {
         /* H finite: x - x is 0 for a finite x and NaN for an infinite or NaN one, so the sum is 0
          * (finite) exactly when every entry is finite (no overflow whatever the magnitudes); 3 instead
-         * of 7 instructions per entry on the Cortex-M7 */
+         * of 7 instructions per entry on the Cortex-M7. A caller that hands over the factor of H
+         * (factored) vouches for H: bdq_pos_mpc_solve's H comes from a checked rotation and constant
+         * tables, so it is finite (the check cost ~5 % of the position update). */
         bdq_real h0 = BDQ_R(0.0), h1 = BDQ_R(0.0);
         for (i = 0; i + 2 <= 400; i += 2) {
             h0 += H[i] - H[i];
@@ -575,98 +730,257 @@ static int bdq_qp_pos_factor_pair(const bdq_real *H, bdq_qp_pos_work *w, int r)
     return 0;
 }
 
-/* Remove free position p from the factor: the rows below it keep their first p entries; the
+/* Rows r .. r + 3 of the factor at once (the rows before r being final): as the pair, with each
+ * load of row j of L shared by four rows, the loop over j run once for four, and the products of
+ * the four rows among themselves (the 4 x 4 block on the diagonal) accumulated in the same loop
+ * (no dot-product calls). 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_quad(const bdq_real *H, bdq_qp_pos_work *w, int r)
+{
+    const int f0 = w->free_idx[r], f1 = w->free_idx[r + 1], f2 = w->free_idx[r + 2], f3 = w->free_idx[r + 3];
+    const bdq_real *H0 = &H[f0 * 60], *H1 = &H[f1 * 60], *H2 = &H[f2 * 60], *H3 = &H[f3 * 60];
+    bdq_real *L0 = &w->L[r * 60], *L1 = &w->L[(r + 1) * 60];
+    bdq_real *L2 = &w->L[(r + 2) * 60], *L3 = &w->L[(r + 3) * 60];
+    bdq_real s00 = BDQ_R(0.0), s10 = BDQ_R(0.0), s11 = BDQ_R(0.0), s20 = BDQ_R(0.0), s21 = BDQ_R(0.0);
+    bdq_real s22 = BDQ_R(0.0), s30 = BDQ_R(0.0), s31 = BDQ_R(0.0), s32 = BDQ_R(0.0), s33 = BDQ_R(0.0);
+    bdq_real d;
+    int j, k;
+    for (j = 0; j < r; ++j) {
+        const bdq_real *Lj = &w->L[j * 60];
+        bdq_real a0 = BDQ_R(0.0), a1 = BDQ_R(0.0), a2 = BDQ_R(0.0), a3 = BDQ_R(0.0);
+        bdq_real b0 = BDQ_R(0.0), b1 = BDQ_R(0.0), b2 = BDQ_R(0.0), b3 = BDQ_R(0.0);
+        bdq_real x0, x1, x2, x3;
+        const int fj = w->free_idx[j];
+        for (k = 0; k + 2 <= j; k += 2) {
+            const bdq_real l0 = Lj[k], l1 = Lj[k + 1];
+            a0 += L0[k] * l0;
+            b0 += L0[k + 1] * l1;
+            a1 += L1[k] * l0;
+            b1 += L1[k + 1] * l1;
+            a2 += L2[k] * l0;
+            b2 += L2[k + 1] * l1;
+            a3 += L3[k] * l0;
+            b3 += L3[k + 1] * l1;
+        }
+        if (k < j) {
+            const bdq_real l0 = Lj[k];
+            a0 += L0[k] * l0;
+            a1 += L1[k] * l0;
+            a2 += L2[k] * l0;
+            a3 += L3[k] * l0;
+        }
+        d = w->dinv[j];
+        x0 = (H0[fj] - (a0 + b0)) * d;
+        x1 = (H1[fj] - (a1 + b1)) * d;
+        x2 = (H2[fj] - (a2 + b2)) * d;
+        x3 = (H3[fj] - (a3 + b3)) * d;
+        L0[j] = x0;
+        L1[j] = x1;
+        L2[j] = x2;
+        L3[j] = x3;
+        s00 += x0 * x0;
+        s10 += x1 * x0;
+        s11 += x1 * x1;
+        s20 += x2 * x0;
+        s21 += x2 * x1;
+        s22 += x2 * x2;
+        s30 += x3 * x0;
+        s31 += x3 * x1;
+        s32 += x3 * x2;
+        s33 += x3 * x3;
+    }
+    /* the 4 x 4 block on the diagonal */
+    d = H0[f0] - s00;
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L0[r] = bdq_sqrt(d);
+    w->dinv[r] = BDQ_R(1.0) / L0[r];
+    L1[r] = (H1[f0] - s10) * w->dinv[r];
+    L2[r] = (H2[f0] - s20) * w->dinv[r];
+    L3[r] = (H3[f0] - s30) * w->dinv[r];
+    d = H1[f1] - s11 - L1[r] * L1[r];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L1[r + 1] = bdq_sqrt(d);
+    w->dinv[r + 1] = BDQ_R(1.0) / L1[r + 1];
+    L2[r + 1] = (H2[f1] - s21 - L2[r] * L1[r]) * w->dinv[r + 1];
+    L3[r + 1] = (H3[f1] - s31 - L3[r] * L1[r]) * w->dinv[r + 1];
+    d = H2[f2] - s22 - L2[r] * L2[r] - L2[r + 1] * L2[r + 1];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L2[r + 2] = bdq_sqrt(d);
+    w->dinv[r + 2] = BDQ_R(1.0) / L2[r + 2];
+    L3[r + 2] = (H3[f2] - s32 - L3[r] * L2[r] - L3[r + 1] * L2[r + 1]) * w->dinv[r + 2];
+    d = H3[f3] - s33 - L3[r] * L3[r] - L3[r + 1] * L3[r + 1] - L3[r + 2] * L3[r + 2];
+    if (!(d > BDQ_R(0.0))) {
+        return -1;
+    }
+    L3[r + 3] = bdq_sqrt(d);
+    w->dinv[r + 3] = BDQ_R(1.0) / L3[r + 3];
+    return 0;
+}
+
+/* Rows from .. to - 1 of the factor (the rows before from being final): four at a time, then
+ * two, then one. 0 ok, -1 not PD. */
+static int bdq_qp_pos_factor_rows(const bdq_real *H, bdq_qp_pos_work *w, int from, int to)
+{
+    int r = from;
+    for (; r + 4 <= to; r += 4) {
+        if (bdq_qp_pos_factor_quad(H, w, r) != 0) {
+            return -1;
+        }
+    }
+    if (r + 2 <= to) {
+        if (bdq_qp_pos_factor_pair(H, w, r) != 0) {
+            return -1;
+        }
+        r += 2;
+    }
+    return r < to ? bdq_qp_pos_factor_row(H, w, r) : 0;
+}
+
+/* Rotate free position p out of the factor: the rows below it keep their first p entries; the
  * trailing block L22 becomes the factor of L22 L22' + l l' (l = column p below the diagonal),
- * a rank-1 update by plane rotations (always stable: no downdate), then row and column p are
- * squeezed out. O((nf - p) nf). */
-static void bdq_qp_pos_delete(bdq_qp_pos_work *w, int p)
+ * a rank-1 update by plane rotations (always stable: no downdate). The positions in del[0..nd)
+ * (descending, all > p) were rotated out before and are holes: skipped, not yet squeezed out,
+ * so deleting several positions moves the factor once (squeeze) instead of once per position;
+ * the arithmetic is that of deleting them one by one. O((nf - p) nf). */
+static void bdq_qp_pos_rotate_out(bdq_qp_pos_work *w, int p, const int *del, int nd)
 {
     const int nf = w->nf;
     bdq_real x[60];
-    int i, k;
+    int i, k, h, end, hk = nd - 1;   /* del[hk]: the first hole above k */
     for (i = p + 1; i < nf; ++i) {
         x[i] = w->L[i * 60 + p];
     }
     for (k = p + 1; k < nf; ++k) {
         bdq_real *Lk = &w->L[k * 60];
-        const bdq_real a = Lk[k], b = x[k];
-        const bdq_real r = bdq_sqrt(a * a + b * b);
-        const bdq_real c = r * w->dinv[k], sn = b * w->dinv[k], ci = a / r;
+        bdq_real a, b, r, c, sn, ci;
+        if (hk >= 0 && del[hk] == k) {
+            --hk;
+            continue;
+        }
+        a = Lk[k];
+        b = x[k];
+        r = bdq_sqrt(a * a + b * b);
+        c = r * w->dinv[k];
+        sn = b * w->dinv[k];
+        ci = a / r;
         Lk[k] = r;
         w->dinv[k] = BDQ_R(1.0) / r;
-        for (i = k + 1; i < nf; ++i) {
-            bdq_real *Lik = &w->L[i * 60 + k];
-            const bdq_real l = (*Lik + sn * x[i]) * ci;
-            *Lik = l;
-            x[i] = c * x[i] - sn * l;
+        i = k + 1;
+        for (h = hk;; --h) {          /* the kept rows below k, a run between holes at a time */
+            end = h >= 0 ? del[h] : nf;
+            for (; i < end; ++i) {
+                bdq_real *Lik = &w->L[i * 60 + k];
+                const bdq_real l = (*Lik + sn * x[i]) * ci;
+                *Lik = l;
+                x[i] = c * x[i] - sn * l;
+            }
+            if (h < 0) {
+                break;
+            }
+            i = end + 1;
         }
     }
-    for (i = p + 1; i < nf; ++i) {           /* squeeze out row and column p */
+}
+
+/* Squeeze the holes del[0..nd) (descending) out of the factor's rows and columns, once: the
+ * rows above the first hole stay, every later kept row moves up, its columns a run between
+ * holes at a time. */
+static void bdq_qp_pos_squeeze(bdq_qp_pos_work *w, const int *del, int nd)
+{
+    const int nf = w->nf;
+    int i, r = del[nd - 1], h = nd - 1;
+    for (i = r + 1; i < nf; ++i) {
         const bdq_real *src = &w->L[i * 60];
-        bdq_real *dst = &w->L[(i - 1) * 60];
-        for (k = 0; k < p; ++k) {
-            dst[k] = src[k];
+        bdq_real *dst = &w->L[r * 60];
+        int c = 0, e, q;
+        if (h > 0 && del[h - 1] == i) {   /* a hole row */
+            --h;
+            continue;
         }
-        for (k = p + 1; k <= i; ++k) {
-            dst[k - 1] = src[k];
+        for (q = nd - 1; q >= h; --q) {    /* the runs before each hole left of the diagonal */
+            for (e = del[q]; c < e; ++c) {
+                *dst++ = src[c];
+            }
+            ++c;
         }
-        w->dinv[i - 1] = w->dinv[i];
-        w->free_idx[i - 1] = w->free_idx[i];
+        for (; c <= i; ++c) {
+            *dst++ = src[c];
+        }
+        w->dinv[r] = w->dinv[i];
+        w->free_idx[r] = w->free_idx[i];
+        ++r;
     }
-    w->nf = nf - 1;
+    w->nf = r;
 }
 
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
  * or where updating would cost more than refactorising, the free list is rebuilt from the last
  * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
  * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are deleted from the factor (rank-1 updates) and the variables that became free are
- * appended (one new row each): O(k n^2) for k changes instead of O(n^3). The active list is
+ * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
+ * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
+ * k changes instead of O(n^3). The active list is
  * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
 static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor): deleting position p
-         * with m rows below it ~ 6 m^2 (plane rotations) + 2 m nf (squeeze) + 30 m; appending a row
-         * to a factor of k rows ~ 3 k^2; factorising k rows from scratch ~ k^3 */
+        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
+         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
+         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
+         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
         long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0;
-        for (p = nf - 1; p >= 0; --p) {   /* deleted from the last position up, as below */
+        int changes = 0, below = 0, first = -1;
+        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
             if (W[w->free_idx[p]] != 0) {
                 m = below;
-                upd += 6L * m * m + 2L * m * nnew + 30L * m;
+                upd += 8L * m * m + 30L * m;
                 --nnew;
                 ++changes;
+                first = p;
             } else {
                 ++below;
             }
         }
+        if (first >= 0) {
+            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
+        }
         for (i = 0; i < 60; ++i) {
             if (W[i] == 0 && !w->in_free[i]) {
-                upd += 3L * nnew * nnew;
+                upd += 13L * nnew * nnew / 5 + 15L * nnew;
                 ++nnew;
                 ++changes;
             }
         }
         if (changes == 0 || upd < nnew * nnew * nnew) {
+            int del[60], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
                 if (W[w->free_idx[p]] != 0) {
                     w->in_free[w->free_idx[p]] = 0;
-                    bdq_qp_pos_delete(w, p);
+                    bdq_qp_pos_rotate_out(w, p, del, nd);
+                    del[nd++] = p;
                 }
             }
-            for (i = 60 - 1; i >= 0; --i) {
+            if (nd > 0) {
+                bdq_qp_pos_squeeze(w, del, nd);
+            }
+            nf = w->nf;
+            for (i = 60 - 1; i >= 0; --i) {   /* the new free variables, appended four rows at a time */
                 if (W[i] == 0 && !w->in_free[i]) {
-                    w->free_idx[w->nf] = i;
-                    if (bdq_qp_pos_factor_row(H, w, w->nf) != 0) {
-                        w->nf = -1;
-                        return -1;
-                    }
+                    w->free_idx[nf++] = i;
                     w->in_free[i] = 1;
-                    ++w->nf;
                 }
             }
+            if (bdq_qp_pos_factor_rows(H, w, w->nf, nf) != 0) {
+                w->nf = -1;
+                return -1;
+            }
+            w->nf = nf;
             for (i = 60 - 1; i >= 0; --i) {
                 if (W[i] != 0) {
                     w->active_idx[na++] = i;
@@ -686,13 +1000,7 @@ static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed c
         }
     }
     w->na = na;
-    for (p = 0; p + 2 <= nf; p += 2) {
-        if (bdq_qp_pos_factor_pair(H, w, p) != 0) {
-            w->nf = -1;
-            return -1;
-        }
-    }
-    if (p < nf && bdq_qp_pos_factor_row(H, w, p) != 0) {
+    if (bdq_qp_pos_factor_rows(H, w, 0, nf) != 0) {
         w->nf = -1;
         return -1;
     }
@@ -782,10 +1090,12 @@ static bdq_qp_status bdq_qp_pos_solve_from(const bdq_real *H, const bdq_real *g,
             W[i] = 0;
         }
     }
-    {
+    if (!factored) {
         /* H finite: x - x is 0 for a finite x and NaN for an infinite or NaN one, so the sum is 0
          * (finite) exactly when every entry is finite (no overflow whatever the magnitudes); 3 instead
-         * of 7 instructions per entry on the Cortex-M7 */
+         * of 7 instructions per entry on the Cortex-M7. A caller that hands over the factor of H
+         * (factored) vouches for H: bdq_pos_mpc_solve's H comes from a checked rotation and constant
+         * tables, so it is finite (the check cost ~5 % of the position update). */
         bdq_real h0 = BDQ_R(0.0), h1 = BDQ_R(0.0);
         for (i = 0; i + 2 <= 3600; i += 2) {
             h0 += H[i] - H[i];
