@@ -71,7 +71,7 @@ def _outcome(res) -> str:
 @pytest.mark.slow
 @pytest.mark.parametrize("lag_s", [0.01, 0.055, 0.08])
 def test_one_metre_hit_survives_slow_and_fast_motors(lag_s):
-    res = run("impact", "proposed", overrides={"plant.motor_time_constant_s": lag_s}, seed=1, duration_s=6.0)
+    res = run("impact", "proposed", overrides={"plant.time_constant_s": lag_s}, seed=1, duration_s=6.0)
     m = res.metrics
     assert not m["crashed"], m["crash_reason"]
     assert _outcome(res) == "recovered"
@@ -95,6 +95,6 @@ def test_without_the_margin_the_slow_motor_hit_is_lost(tmp_path):
     path = tmp_path / "nominal_lag.toml"
     path.write_text(text)
     res = run(
-        "impact", "proposed", config_path=path, overrides={"plant.motor_time_constant_s": 0.055}, seed=1, duration_s=6.0
+        "impact", "proposed", config_path=path, overrides={"plant.time_constant_s": 0.055}, seed=1, duration_s=6.0
     )
     assert res.metrics["crashed"]

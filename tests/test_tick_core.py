@@ -62,9 +62,10 @@ def test_the_c_run_is_the_python_loop_bit_for_bit(scenario, controller, override
 
 
 def test_a_crash_ends_the_c_run_where_the_python_loop_ends():
-    """Motors far slower than the controller's model (100 ms against 30 ms): it oscillates,
-    falls and touches down too fast, the plant stops and so do both loops, at the same tick."""
-    kw = dict(overrides={"plant.time_constant_s": "0.1"}, duration_s=4.0)
+    """Motors far slower than the controller's model (200 ms against the 60 ms it models with
+    its lag margin): it oscillates, falls and touches down too fast, the plant stops and so do
+    both loops, at the same tick."""
+    kw = dict(overrides={"plant.time_constant_s": "0.2"}, duration_s=4.0)
     a, b = run("hover", "proposed", tick_loop="python", **kw), run("hover", "proposed", **kw)
     assert b.metrics["crashed"] and "touchdown" in b.metrics["crash_reason"] and len(b.log) < 2000
     _same(a, b)
