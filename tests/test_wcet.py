@@ -14,8 +14,8 @@ exact instruction counter (firmware_shim/m7/harness.py).
   * every component is counted (ESO, LKT, attitude MPC, allocation inside the step; the
     position tick every 10th tick) and adds up within the step;
   * the emulated M7's outputs equal the host's bit for bit, float, on every tick, when both
-    link the same libm source (the transcendentals per tick are atan2 and the attitude-jump check's sin/cos; newlib's and
-    glibc's differ in the last bit on some arguments: `python -m firmware_shim.build wcet`
+    link the same libm source (the transcendentals per tick are atan2 and the attitude-jump
+    check's sin/cos; newlib's and glibc's differ in the last bit on some arguments: `python -m firmware_shim.build wcet`
     reports that deviation for the normal build);
 skipped (with the reason) where the cross toolchain / qemu is missing, unless
 BDQ_REQUIRE_M7=1 (then the missing toolchain is an error).
