@@ -163,6 +163,8 @@ typedef struct {
     bdq_real tilt_error_rad;       /* last tilt error */
     bdq_real s_last[3];            /* last reduced attitude s */
     bdq_real collective_req_N;     /* last collective asked of the allocator */
+    int flip_balance;              /* a commanded flip's lateral impulse is being balanced */
+    bdq_real flip_v0_m_s[3];       /* the velocity at that flip's command (world) */
     uint32_t tick;
     int eso_started;
     int ground;                    /* BDQ_GROUND_* */

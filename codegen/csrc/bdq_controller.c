@@ -5,6 +5,8 @@
 /* a force-ESO update over a longer gap than this restarts it (keeping f_xi) */
 #define BDQ_POS_GAP_MAX_S (BDQ_R(4.0) * (bdq_real)BDQ_POS_EVERY_N_TICKS * BDQ_TICK_DT_S)
 #define BDQ_FLIP_AXIS_MAX BDQ_R(1e6)
+/* every this many LKT entries in a flip's lateral-impulse sum (the sum is smooth; 4: 8 ms) */
+#define BDQ_FLIP_BALANCE_STRIDE 4
 
 void bdq_params_default(bdq_params *p)
 {
@@ -71,6 +73,50 @@ static void bdq_hover_force(bdq_real u[3])
     u[2] = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
 }
 
+/* The collective of a commanded flip's second half (docs/design.md §10, "Flip collective").
+ * The first half (b3 on the start's side of horizontal) thrusts sideways along d, the
+ * horizontal direction b3 turns to; the second half thrusts back. Their impulses balance only
+ * by chance: the halves take different times, the vertical loop makes up the first half's sink
+ * in the second, 3D props give less reverse thrust. So once b3 is past horizontal, until it is
+ * within the reference's linear zone r h0^2 of the target vertical, |T| is at most what brings
+ * the lateral velocity along d back to the command's over the rest of the reference
+ * (constant T: dv = T S / m, S = the integral of sin(tilt) dt over the LKT from the current
+ * tilt), and at least the weight's tilt-compensated share (what the first half flew). */
+static bdq_real bdq_flip_collective(bdq_controller *c, const bdq_real R[9], const bdq_real vel_m_s[3],
+                                    bdq_real T)
+{
+    const bdq_real bz = c->sw.mode == BDQ_MODE_REVERSED ? -R[8] : R[8];   /* towards the target */
+    const bdq_real bh = bdq_sqrt(R[2] * R[2] + R[5] * R[5]);
+    const bdq_real tilt = bdq_atan2(bh, bz);   /* b3 from the target vertical */
+    const bdq_real w = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
+    bdq_real den, T_w, e, S = BDQ_R(0.0), T_b, mag;
+    int k;
+    if (tilt <= BDQ_LKT_R_RAD_S2 * BDQ_LKT_H0_S * BDQ_LKT_H0_S) {
+        c->flip_balance = 0;
+        return T;
+    }
+    if (tilt >= BDQ_R(1.5707963267948966) || !vel_m_s) {
+        return T;   /* the first half (or no velocity this tick): the collective as it is */
+    }
+    /* the weight's share, tilt-compensated as in step 5 (T_w b3_z = w up to the limit) */
+    den = R[8] * R[8] > BDQ_THRUST_COMP_COS2 ? R[8] * R[8] : BDQ_THRUST_COMP_COS2;
+    T_w = w * R[8] / den;
+    /* the lateral velocity the first half left, along d = b3's horizontal direction */
+    e = ((vel_m_s[0] - c->flip_v0_m_s[0]) * R[2] + (vel_m_s[1] - c->flip_v0_m_s[1]) * R[5]) / bh;
+    for (k = bdq_lkt_nearest(c->lkt, tilt); k < c->lkt->n; k += BDQ_FLIP_BALANCE_STRIDE) {
+        S += c->lkt->sin_tilt[k];
+    }
+    S *= (bdq_real)BDQ_FLIP_BALANCE_STRIDE * c->lkt->step_s;
+    /* T b3.d = T bh pushes along d: T_b = -m e / S (0 if the first half left nothing to undo) */
+    T_b = S > BDQ_R(0.0) ? -BDQ_MASS_KG * e / S : BDQ_R(0.0);
+    if (!(T_b * T_w > BDQ_R(0.0))) {
+        T_b = BDQ_R(0.0);
+    }
+    mag = bdq_fabs(T) < bdq_fabs(T_b) ? bdq_fabs(T) : bdq_fabs(T_b);
+    mag = mag > bdq_fabs(T_w) ? mag : bdq_fabs(T_w);
+    return bdq_clamp(T_w < BDQ_R(0.0) ? -mag : mag, BDQ_POS_FORCE_MIN_Z_N, BDQ_POS_FORCE_MAX_Z_N);
+}
+
 bdq_status bdq_controller_init(bdq_controller *c)
 {
     static const bdq_real zero3[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
@@ -110,6 +156,8 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->s_last[0] = c->s_last[1] = BDQ_R(0.0);
     c->s_last[2] = BDQ_R(1.0);
     c->collective_req_N = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
+    c->flip_balance = 0;
+    c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
     c->tick = 0u;
     c->eso_started = 0;
     c->ground = BDQ_GROUND_FLYING;
@@ -405,6 +453,11 @@ static uint32_t bdq_check_state(bdq_controller *c)
         bdq_switch_init(&c->sw);
         c->sw.mode = mode;
         c->sw.flip_count = flips;
+        f |= BDQ_FAULT_STATE;
+    }
+    if ((c->flip_balance != 0 && c->flip_balance != 1) || !bdq_all_within(c->flip_v0_m_s, 3, BDQ_VELOCITY_MAX_M_S)) {
+        c->flip_balance = 0;   /* the flip's collective as it is */
+        c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
         f |= BDQ_FAULT_STATE;
     }
     if (!bdq_all_within(c->u_tran_N, 3, BDQ_FORCE_ABSURD_N) || !bdq_all_within(c->f_xi_N, 3, BDQ_FORCE_ABSURD_N) ||
@@ -884,6 +937,10 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     if (flip != BDQ_FLIP_NONE) {
         bdq_att_mpc_reset_warm_start(&c->att);
+        c->flip_balance = flip == BDQ_FLIP_COMMAND && pose_ok;
+        for (i = 0; i < 3; ++i) {
+            c->flip_v0_m_s[i] = pose_ok ? in->vel_m_s[i] : BDQ_R(0.0);
+        }
     }
     out->flip = flip;
     out->mode = c->sw.mode;
@@ -940,6 +997,9 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         /* within the position MPC's body-z bounds (the rotors' collective range) */
         u_req[3] = bdq_clamp(den > BDQ_R(0.0) ? uu * proj / den : BDQ_R(0.0),
                              BDQ_POS_FORCE_MIN_Z_N, BDQ_POS_FORCE_MAX_Z_N);
+        if (c->flip_balance) {
+            u_req[3] = bdq_flip_collective(c, R, pose_ok ? in->vel_m_s : (const bdq_real *)0, u_req[3]);
+        }
         c->collective_req_N = u_req[3];
     }
     /* ---- 6. the torque box (14): near level flight, what the rotors give at T_d (at least
