@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from codegen import config
@@ -31,9 +32,23 @@ def test_commanded_flip(name):
     m = run("flip", "proposed", config_path=CONFIGS[name], seed=1).metrics
     assert not m["crashed"] and len(m["flip_rise_90_s"]) == 2
     assert all(r is not None and r <= 0.51 for r in m["flip_rise_90_s"])
-    if name != "fpv_3d":  # the FPV quad overshoots ~6 % (README: not met)
-        assert max(m["flip_overshoot_pct"]) < 2.0
+    assert max(m["flip_overshoot_pct"]) < 2.0  # the FPV quad: 6 % before the flip collective
     assert max(m["altitude_drop_per_flip_m"]) <= 0.4
+
+
+@pytest.mark.parametrize("name", ["paper", "fpv_3d"])
+def test_flip_leaves_little_sideways_velocity(name):
+    """The cause of the FPV quad's overshoot: the lateral impulses of the flip's two halves did
+    not cancel (0.75 m/s left along the flip plane, which the position loop then stopped with a
+    10 deg tilt beyond the target). Momentum: the velocity 0.6 s after each command (the flip
+    done, before the position loop has had time to remove it) is what the flip's net impulse
+    left. The heavy vehicle's second half is torque-limited and still leaves 0.5-0.9 m/s on the
+    other side (an undershoot, README "Other vehicles")."""
+    res = run("flip", "proposed", config_path=CONFIGS[name], seed=1)
+    log = res.log
+    for tc in (1.0, 3.0):
+        i = int(np.searchsorted(log.t, tc + 0.6))
+        assert abs(float(log["vy"][i])) < 0.3, (name, tc, float(log["vy"][i]))
 
 
 @pytest.mark.parametrize("name,seeds", [("paper", (1, 2, 3)), ("fpv_3d", (1, 2)), ("heavy", (1, 2))])
