@@ -168,7 +168,7 @@ class AttitudeModel:
 def attitude_model(cfg: ControllerConfig) -> AttitudeModel:
     a = cfg.attitude_mpc
     I = np.asarray(cfg.vehicle.inertia, float)
-    if np.any(I != np.diag(np.diag(I))):
+    if np.count_nonzero(I - np.diag(np.diag(I))):
         raise ValueError("the certificate assumes a diagonal inertia (omega_lin,xy then leave H unchanged)")
     Iinv = np.linalg.inv(I)
     N, dt = a.horizon, a.dt_s
@@ -186,9 +186,7 @@ def attitude_model(cfg: ControllerConfig) -> AttitudeModel:
     n = table.n
     idx = np.minimum(np.arange(n)[:, None] + stride * np.arange(N)[None, :], n - 1)
     seqs = np.unique(table.tilt_rad[idx], axis=0)
-    return AttitudeModel(
-        N, dt, lag, dt * Iinv[0:2, 0:2], K, Qs, Qw, Ru, float(cfg.control.gyro_range_rad_s), seqs
-    )
+    return AttitudeModel(N, dt, lag, dt * Iinv[0:2, 0:2], K, Qs, Qw, Ru, float(cfg.control.gyro_range_rad_s), seqs)
 
 
 def _w_maps(m: AttitudeModel, omega_z: float) -> np.ndarray:

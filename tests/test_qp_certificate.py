@@ -66,9 +66,8 @@ def random_dominant_qp(rng, n, rho, margin, width=1.0, lam_max=5.0):
     y = np.where(status < 0, lb - gap, np.where(status > 0, ub + gap, 0.0))
     free = status == 0
     y[free] = rng.uniform(lb[free] + margin, ub[free] - margin)
-    gap_free = np.where(rng.random(n) < 0.5, margin, None)
-    for i in np.flatnonzero(free & (gap_free != None)):  # noqa: E711
-        y[i] = lb[i] + margin if rng.random() < 0.5 else ub[i] - margin
+    edge = free & (rng.random(n) < 0.5)  # free, Jacobi value just inside a bound
+    y[edge] = np.where(rng.random(int(edge.sum())) < 0.5, lb[edge] + margin, ub[edge] - margin)
     z = np.clip(y, lb, ub)
     g = -np.diag(H) * y - (H @ z - np.diag(H) * z)
     return H, g, lb, ub, z
