@@ -507,6 +507,19 @@ def _numbers(doc) -> dict:
             n[f"bound_{k}_cap"] = f"{cap}"
             n[f"bound_{k}"] = f"{mx['it1'] + (cap - 1) * per:.0f}"
             n[f"bound_{k}_cap6"] = f"{mx['it1'] + 5 * per:.0f}"
+    cert = doc.get("certificate") or {}
+    paper = ((cert.get("configs") or {}).get("paper") or {}).get("weights", {}).get("perron")
+    if paper:
+        from codegen.render import PDAS_MAX_ITERATIONS
+
+        its = paper["iterations_to_exact"]
+        n["cert_it_10"], n["cert_it_1000"] = its.get("10"), its.get("1000")
+        n["cert_pdas_max"] = PDAS_MAX_ITERATIONS
+        n["cert_within_pdas"] = bool(its.get("1000")) and its["1000"] <= PDAS_MAX_ITERATIONS
+        if "bound_att10_it1" in n and its.get("10") and its.get("1000"):
+            it1, per = float(n["bound_att10_it1"]), float(n["bound_att10_per"])
+            n["cert_instr_10"] = f"{it1 + (its['10'] - 1) * per:.0f}"
+            n["cert_instr_1000"] = f"{it1 + (its['1000'] - 1) * per:.0f}"
     t = (doc.get("tick") or {}).get("parts") or {}
     for k, v in t.items():
         n[f"tick_{k}_med"], n[f"tick_{k}_max"] = f"{v['median']:.0f}", f"{v['max']}"
@@ -519,6 +532,9 @@ def _numbers(doc) -> dict:
 def markdown(doc: dict) -> str:
     import jinja2
 
+    from bench import certify
+
+    doc = {**doc, "certificate": certify.compute()}  # cached in out/bench/certificate.json
     plan, mach, meta = doc["plan"], doc["machine"], doc["_meta"]
     solvers = [s for s in SOLVER_ORDER if s in plan.solvers]
     versions = ["| solver | version / mode / settings |", "|---|---|"]
@@ -557,6 +573,7 @@ def markdown(doc: dict) -> str:
         "tick_table": "\n".join(_tick_table(doc)),
         "tick_baseline_rev": ((doc.get("tick") or {}).get("baseline") or {}).get("rev", "-"),
         "condense_table": "\n".join(_condense_table(doc)),
+        "certificate_table": "\n".join(certify.table(doc["certificate"])),
         "proto_table": "\n".join(_proto_table(doc)),
         "sets": "\n".join(_sets(doc)),
         "versions": "\n".join(versions),

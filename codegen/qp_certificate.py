@@ -32,6 +32,7 @@ from codegen.config import ControllerConfig
 
 # bdq_qp.c.j2's BDQ_QP_DUAL_TOL (the multiplier test is grad < -tol (1 + max|g|))
 DUAL_TOL = {"float": 1e-5, "double": 1e-11}
+WEIGHT_FLOOR = 0.1  # the smallest weight of the region's fixed Perron weights
 UNIT_ROUNDOFF = {"float": 2.0**-24, "double": 2.0**-53}
 
 
@@ -324,19 +325,28 @@ def attitude_rho_bound(
     slack: float = 0.01,
     max_cells: int = 64,
     chunk: int = 4096,
+    stop_above: float = math.inf,
 ) -> RhoBound:
     """An upper bound of rho_w over every attitude H the controller can produce (the module's
     docstring): every LKT tilt sequence exactly, psi at the centres of n_psi cells of [0, pi),
     omega_z on [0, omega_max] by bisection until each cell's bound (its centre's value + the
-    Lipschitz terms) is within `slack` of the largest value seen, or max_cells cells.
+    Lipschitz terms) is within `slack` of the largest value seen, or max_cells cells, or a value
+    >= stop_above is seen (a witness that the precondition fails: no bound needed).
     Symmetries used (both exact): psi + pi negates the z row of every C_k (H unchanged, Q_b3
     diagonal); the mirror y -> -y maps (psi, omega_z) to (-psi, -omega_z) and H to P H P, P =
     I_N (x) diag(1, -1) (|H| unchanged; for a diagonal inertia P K P = -K), and the psi grid is
-    symmetric under psi -> pi - psi. weights: "unit" (w = 1) or "perron" (the Perron vector of |J|
-    at level hover, fixed for the whole region)."""
+    symmetric under psi -> pi - psi. weights: "unit" (w = 1) or "perron": the Perron vector of |J|
+    at the worst point of a coarse unit-weight pass, floored at WEIGHT_FLOOR (the last stage's inputs
+    couple to nothing: their Perron weight is 0, and a tiny w_i would inflate tau_w), then fixed for
+    the whole region."""
     m = attitude_model(cfg)
     nz = 2 * m.N
-    w = np.ones(nz) if weights == "unit" else perron_weights(hover_hessian(m))[1]
+    if weights == "unit":
+        w = np.ones(nz)
+    else:
+        si, psi, om = attitude_rho_bound(cfg, "unit", n_psi=6, slack=0.05, max_cells=4, chunk=chunk).worst
+        H = attitude_hessians(m, m.tilt_seqs[si : si + 1], np.array([psi]), om)[0]
+        w = np.maximum(perron_weights(H)[1], WEIGHT_FLOOR)
     crude, Lp, Lw = _lipschitz(m, w)
     h_psi = math.pi / n_psi
     psis = (np.arange(n_psi) + 0.5) * h_psi  # cell centres: any psi is within h_psi / 2 of one
@@ -356,7 +366,7 @@ def attitude_rho_bound(
     while len(cells) < max_cells:
         cells.sort(reverse=True)
         ub, lo, hi, _ = cells[0]
-        if ub <= best + slack:
+        if ub <= best + slack or best >= stop_above:
             break
         cells.pop(0)
         add(lo, 0.5 * (lo + hi))
@@ -378,18 +388,20 @@ def attitude_rho_bound(
 
 
 def certificate(cfg: ControllerConfig, **kw) -> dict:
-    """The numbers bench/RESULTS.md states: rho bounds (unit and Perron weights), kappa, and the
-    iterations to exact termination for a few ratios e0 / mu (error after the first iteration over
-    the margin), tolerance-free; None where the theorem does not apply."""
-    out = {}
+    """The numbers docs/design.md §14 and bench/RESULTS.md state for one config: the region bounds
+    (unit and Perron weights), rho and the Perron radius at level hover, kappa, and the PDAS
+    iterations to exact termination for a few ratios e1 / mu (weighted error of the first iterate
+    over the margin; tolerance-free), None where the theorem does not apply."""
+    m = attitude_model(cfg)
+    Hh = hover_hessian(m)
+    out: dict = {"rho_hover": jacobi_rho(Hh), "perron_hover": perron_weights(Hh)[0], "weights": {}}
     for wname in ("unit", "perron"):
-        rb = attitude_rho_bound(cfg, weights=wname, **kw)
+        rb = attitude_rho_bound(cfg, weights=wname, stop_above=0.5, **kw)
         rho = rb.bound
         kappa = rho / (1.0 - rho) if rho < 0.5 else None
         ks = {}
         for ratio in (1e1, 1e3, 1e6):
-            ks[f"{ratio:g}"] = (
-                iterations_to_exact(QpConstants(rho, kappa, math.inf, 0.0), ratio, 1.0) if kappa else None
-            )
-        out[wname] = {"rho_bound": rb, "kappa": kappa, "iterations_to_exact": ks}
+            c = QpConstants(rho, kappa if kappa else math.inf, math.inf, 0.0)
+            ks[f"{ratio:g}"] = iterations_to_exact(c, ratio, 1.0)
+        out["weights"][wname] = {"bound": rb, "kappa": kappa, "iterations_to_exact": ks}
     return out
