@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "out" / "bench" / "certificate.json"
 CONFIGS = ("configs/paper.toml", "configs/fpv_3d.toml", "configs/heavy.toml")
 RESOLUTION = {"n_psi": 24, "slack": 0.01, "max_cells": 64}
+QUICK = {"n_psi": 6, "slack": 0.05, "max_cells": 4}  # `make bench-quick`: looser bounds, still bounds
 RATIOS = ("10", "1000", "1e+06")
 
 
@@ -40,32 +41,57 @@ def _position_rho(cfg, n_rot: int = 200) -> dict:
     return {"level": rhos[0], "max_sampled": max(rhos), "n_rotations": n_rot}
 
 
-def _key(paths) -> str:
+def _perron_sampled(cfg, n_psi: int = 12, stride: int = 4) -> dict:
+    """The largest spectral radius of |J| on a sample of the region (every stride-th tilt sequence,
+    n_psi torsions, omega_z = 0 and the gyro range): above 1/2 it is a witness that no weighting
+    gives the theorem's precondition (rho_w >= that radius for every w)."""
+    m = qc.attitude_model(cfg)
+    best, where = 0.0, None
+    for om in (0.0, m.omega_max):
+        for psi in np.arange(n_psi) * np.pi / n_psi:
+            seqs = np.arange(0, len(m.tilt_seqs), stride)
+            Hs = qc.attitude_hessians(m, m.tilt_seqs[seqs], np.full(len(seqs), psi), om)
+            for i, h in zip(seqs, Hs, strict=True):
+                r = qc.perron_weights(h)[0]
+                if r > best:
+                    best, where = r, [int(i), float(psi), float(om)]
+    return {"max": best, "at": where}
+
+
+def _key(paths, res) -> str:
     h = hashlib.sha256(Path(qc.__file__).read_bytes())
-    h.update(json.dumps(RESOLUTION, sort_keys=True).encode())
+    h.update(json.dumps(res, sort_keys=True).encode())
     for p in paths:
         h.update((ROOT / p).read_bytes())
     return h.hexdigest()[:16]
 
 
-def compute(paths=CONFIGS, force: bool = False) -> dict:
-    key = _key(paths)
-    if OUT.exists() and not force:
-        doc = json.loads(OUT.read_text())
+def compute(paths=CONFIGS, force: bool = False, quick: bool = False) -> dict:
+    res = QUICK if quick else RESOLUTION
+    out = OUT.with_name("certificate_quick.json") if quick else OUT
+    key = _key(paths, res)
+    if out.exists() and not force:
+        doc = json.loads(out.read_text())
         if doc.get("key") == key:
+            missing = [p for p in paths if "perron_sampled" not in doc["configs"][Path(p).stem]]
+            for p in missing:
+                doc["configs"][Path(p).stem]["perron_sampled"] = _perron_sampled(cfgmod.load(ROOT / p))
+            if missing:
+                out.write_text(json.dumps(doc, indent=1) + "\n")
             return doc
-    doc: dict = {"key": key, "resolution": RESOLUTION, "configs": {}}
+    doc: dict = {"key": key, "resolution": res, "configs": {}}
     for p in paths:
         cfg = cfgmod.load(ROOT / p)
-        c = qc.certificate(cfg, **RESOLUTION)
+        c = qc.certificate(cfg, **res)
         for w in c["weights"].values():
             b = w["bound"]
             w["bound"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in b.__dict__.items()}
         c["position"] = _position_rho(cfg)
+        c["perron_sampled"] = _perron_sampled(cfg)
         c["gyro_range_rad_s"] = cfg.control.gyro_range_rad_s
         doc["configs"][Path(p).stem] = c
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(doc, indent=1) + "\n")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
     return doc
 
 
@@ -78,19 +104,27 @@ def table(doc: dict) -> list[str]:
     the certified upper bound over the region, kappa, and the iterations to exact termination."""
     rows = [
         "| config | weights | rho at hover (unit / Perron radius) | largest rho on the grid | "
-        "bound over the region | kappa | iterations, e1/mu = 10 / 1e3 / 1e6 | "
-        "position QP rho (level / max of 200 rotations) |",
-        "|---|---|---|---|---|---|---|---|",
+        "bound over the region | kappa | iterations in all, e1/mu = 10 / 1e3 / 1e6 | "
+        "Perron radius, largest sampled | position QP rho (level / max of 200 rotations) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, c in doc["configs"].items():
+        ps = c.get("perron_sampled") or {}
         for wname, w in c["weights"].items():
             b = w["bound"]
-            closed = b["rho_grid"] < 0.5
-            its = " / ".join(str(w["iterations_to_exact"].get(r) or "-") for r in RATIOS)
+            if b["rho_grid"] >= 0.5:
+                bound = "none: >= 1/2 reached"
+            elif b["bound"] >= 0.5:
+                bound = f"{b['bound']:.3f}: not < 1/2 at this resolution"
+            else:
+                bound = f"**{b['bound']:.3f}**"
+            its = " / ".join(
+                str(1 + w["iterations_to_exact"][r]) if w["iterations_to_exact"].get(r) else "-" for r in RATIOS
+            )
             pos = c["position"]
             rows.append(
                 f"| {name} | {wname} | {_f(c['rho_hover'])} / {_f(c['perron_hover'])} | {_f(b['rho_grid'])} | "
-                f"{_f(b['bound']) if closed else 'none (>= 1/2 reached)'} | {_f(w['kappa'])} | {its} | "
+                f"{bound} | {_f(w['kappa'])} | {its} | {_f(ps.get('max'))} | "
                 f"{_f(pos['level'])} / {_f(pos['max_sampled'])} |"
             )
     return rows
@@ -99,10 +133,11 @@ def table(doc: dict) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.certify", description=__doc__.split("\n")[0])
     ap.add_argument("--force", action="store_true", help="recompute even when the cache matches")
+    ap.add_argument("--quick", action="store_true", help="coarse grid (looser bounds, seconds)")
     a = ap.parse_args(argv)
-    doc = compute(force=a.force)
+    doc = compute(force=a.force, quick=a.quick)
     print("\n".join(table(doc)))
-    print(OUT)
+    print(OUT.with_name("certificate_quick.json") if a.quick else OUT)
     return 0
 
 

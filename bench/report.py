@@ -512,10 +512,16 @@ def _numbers(doc) -> dict:
     if paper:
         from codegen.render import PDAS_MAX_ITERATIONS
 
-        its = paper["iterations_to_exact"]
+        # iterations in all: the first, then iterations_to_exact more
+        its = {r: 1 + k for r, k in paper["iterations_to_exact"].items() if k}
         n["cert_it_10"], n["cert_it_1000"] = its.get("10"), its.get("1000")
         n["cert_pdas_max"] = PDAS_MAX_ITERATIONS
         n["cert_within_pdas"] = bool(its.get("1000")) and its["1000"] <= PDAS_MAX_ITERATIONS
+        n["cert_rho"], n["cert_kappa"] = f"{paper['bound']['bound']:.3f}", f"{paper['kappa']:.3f}"
+        from codegen.qp_certificate import largest_ratio
+
+        r = largest_ratio(paper["bound"]["bound"], PDAS_MAX_ITERATIONS)
+        n["cert_ratio_pdas"] = f"{r:.0f}" if r else None
         if "bound_att10_it1" in n and its.get("10") and its.get("1000"):
             it1, per = float(n["bound_att10_it1"]), float(n["bound_att10_per"])
             n["cert_instr_10"] = f"{it1 + (its['10'] - 1) * per:.0f}"
@@ -534,7 +540,7 @@ def markdown(doc: dict) -> str:
 
     from bench import certify
 
-    doc = {**doc, "certificate": certify.compute()}  # cached in out/bench/certificate.json
+    doc = {**doc, "certificate": certify.compute(quick=doc["plan"].quick)}  # cached in out/bench/
     plan, mach, meta = doc["plan"], doc["machine"], doc["_meta"]
     solvers = [s for s in SOLVER_ORDER if s in plan.solvers]
     versions = ["| solver | version / mode / settings |", "|---|---|"]

@@ -138,6 +138,15 @@ def iterations_to_exact(c: QpConstants, e0: float, mu: float) -> int | None:
     return k + 1
 
 
+def largest_ratio(rho: float, iterations: int) -> float | None:
+    """The largest e1 / mu (tolerance-free) for which the theorem stops the solve within
+    `iterations` iterations in all (the first, then iterations_to_exact): e1 / mu < 1 / (rho
+    kappa^(iterations - 2)). None when rho >= 1/2."""
+    if not rho < 0.5 or iterations < 2:
+        return None
+    return 1.0 / (rho * (rho / (1.0 - rho)) ** (iterations - 2))
+
+
 def iterations_to_accuracy(c: QpConstants, e0: float, eps: float) -> int | None:
     """The least k with kappa^k e0 + tau / (1 - 2 rho) <= eps: the weighted error bound after k
     further iterations (none when eps is below the tolerance floor or the theorem does not apply)."""

@@ -241,3 +241,38 @@ def test_other_vehicles_region(name):
     else:
         rb = qc.attitude_rho_bound(cfg, n_psi=6, slack=0.05, max_cells=4)
         assert rb.bound < 0.5 and rho_hover <= rb.bound
+
+
+def test_largest_ratio_matches_iterations_to_exact():
+    """largest_ratio is the boundary of iterations_to_exact: just below it the solve stops within
+    the given iterations in all, just above it needs one more."""
+    for rho in (0.17, 0.364, 0.47):
+        c = qc.QpConstants(rho, rho / (1 - rho), math.inf, 0.0)
+        for total in (3, 5, 12):
+            r = qc.largest_ratio(rho, total)
+            assert 1 + qc.iterations_to_exact(c, 0.999 * r, 1.0) <= total
+            assert 1 + qc.iterations_to_exact(c, 1.001 * r, 1.0) == total + 1
+
+
+def test_certificate_table_renders():
+    """bench.certify's table from a minimal document: certified, not closed at the resolution, and
+    failing rows are told apart."""
+    from bench import certify
+
+    def w(grid, bound, kappa, its):
+        return {"bound": {"rho_grid": grid, "bound": bound}, "kappa": kappa, "iterations_to_exact": its}
+
+    c = {
+        "rho_hover": 0.3,
+        "perron_hover": 0.2,
+        "position": {"level": 7.0, "max_sampled": 8.0},
+        "perron_sampled": {"max": 0.3},
+        "weights": {
+            "unit": w(0.4, 0.45, 0.8, {"10": 3, "1000": 9, "1e+06": 20}),
+            "perron": w(0.35, 0.6, None, {}),
+        },
+    }
+    bad = {**c, "weights": {"unit": w(0.7, 0.8, None, {})}}
+    rows = certify.table({"configs": {"a": c, "b": bad}})
+    assert "**0.450**" in rows[2] and "4 / 10 / 21" in rows[2]
+    assert "not < 1/2 at this resolution" in rows[3] and "none: >= 1/2 reached" in rows[4]
