@@ -147,17 +147,6 @@ def largest_ratio(rho: float, iterations: int) -> float | None:
     return 1.0 / (rho * (rho / (1.0 - rho)) ** (iterations - 2))
 
 
-def iterations_to_accuracy(c: QpConstants, e0: float, eps: float) -> int | None:
-    """The least k with kappa^k e0 + tau / (1 - 2 rho) <= eps: the weighted error bound after k
-    further iterations (none when eps is below the tolerance floor or the theorem does not apply)."""
-    if not c.rho < 0.5 or not e0 < c.beta:
-        return None
-    floor = c.tau / (1.0 - 2.0 * c.rho)
-    if not floor < eps:
-        return None
-    return max(0, math.ceil(math.log((eps - floor) / e0) / math.log(c.kappa))) if e0 > eps - floor else 0
-
-
 # ------------------------------------------------------------------------ the attitude H over its region
 @dataclass(frozen=True)
 class AttitudeModel:
@@ -236,9 +225,8 @@ def attitude_hessians(m: AttitudeModel, tilts: np.ndarray, psi: np.ndarray, omeg
     for c in range(3):
         Cc = C[:, :, c, :]
         A += (m.dt**2 * Cc[:, :, :, None, None] * Cc[:, None, None, :, :]) * qx[None, :, None, :, c, None]
-    A = A.reshape(B, 4 * N * N)
     Phi = W[:N].reshape(2 * N, nz)
-    H = (A @ np.kron(Phi, Phi)).reshape(B, nz, nz)
+    H = (A.reshape(B, 4 * N * N) @ np.kron(Phi, Phi)).reshape(B, nz, nz)
     Wq = W[1:] * np.sqrt(m.Qw)[:, :, None]
     H += np.einsum("kci,kcj->ij", Wq, Wq)[None]
     H[:, np.arange(nz), np.arange(nz)] += m.Ru
