@@ -58,12 +58,88 @@ def _perron_sampled(cfg, n_psi: int = 12, stride: int = 4) -> dict:
     return {"max": best, "at": where}
 
 
+CLOSED_LOOP = (("impact", {"impact.height_m": "1"}), ("impact", {"impact.height_m": "2"}), ("flip", {}))
+
+
+def _closed_loop(config_path: Path, w, duration_s: float = 3.0) -> dict:
+    """The theorem applied per QP to the attitude QPs of closed-loop runs (CLOSED_LOOP, the
+    config's generated C through the default cffi build): the first iterate from the controller's
+    own warm start (the last working set shifted one stage), the solve's result as z*, the region's
+    weights; how many have e1 < beta and a certified bound, that bound vs the iterations taken."""
+    import sim.run as sr
+    from bench.problems import _patched, _Recorder
+    from sim.controller import Controller
+
+    rec: dict = {}
+
+    def make(_name, _cfg):
+        rec["r"] = _Recorder(Controller())
+        return rec["r"]
+
+    w = np.asarray(w, float)
+    n = n_beta = n_cert = 0
+    bounds, taken, ratios = [], [], []
+    for scen, ov in CLOSED_LOOP:
+        with _patched(sr, "make_controller", make):
+            sr.run(scen, "proposed", config_path=config_path, overrides=ov, duration_s=duration_s)
+        rows = rec["r"].rows["attitude"]
+        for prev, row in zip(rows, rows[1:], strict=False):
+            H, g, lb, ub, zs, _W, it, st, reset, _t = row
+            if reset or prev[8] or st != 0:  # the first solve, or a reset warm start (flip)
+                continue
+            nz = len(g)
+            H = H.reshape(nz, nz)
+            W0 = np.concatenate([prev[5][2:], prev[5][-2:]]).astype(int)
+            W0[~(lb < ub)] = -1
+            z1 = np.where(W0 < 0, lb, np.where(W0 > 0, ub, 0.0))
+            F = W0 == 0
+            if np.any(F):
+                z1[F] = np.linalg.solve(H[np.ix_(F, F)], -(g[F] + H[np.ix_(F, ~F)] @ z1[~F]))
+            c = qc.qp_constants(H, g, lb, ub, w=w)
+            e1, mu = qc.wnorm(z1 - zs, w), qc.margin(H, g, lb, ub, zs, w=w)
+            n += 1
+            n_beta += e1 < c.beta
+            K = qc.iterations_to_exact(c, e1, mu)
+            if K is not None:
+                n_cert += 1
+                bounds.append(1 + K)
+                taken.append(it)
+                if e1 > 0:
+                    ratios.append(e1 / mu)
+    return {
+        "qps": n,
+        "within_beta": n_beta,
+        "certified": n_cert,
+        "bound_max": max(bounds, default=None),
+        "bound_median": float(np.median(bounds)) if bounds else None,
+        "taken_max": max(taken, default=None),
+        "ratio_max": max(ratios, default=None),
+        "scenarios": [f"{s} {ov}" for s, ov in CLOSED_LOOP],
+        "duration_s": duration_s,
+    }
+
+
 def _key(paths, res) -> str:
     h = hashlib.sha256(Path(qc.__file__).read_bytes())
     h.update(json.dumps(res, sort_keys=True).encode())
     for p in paths:
         h.update((ROOT / p).read_bytes())
     return h.hexdigest()[:16]
+
+
+def _complete(doc: dict, paths) -> bool:
+    """Add the parts computed after the region bounds (the Perron witness; for the default config,
+    the per-QP closed-loop application); True if anything was added."""
+    added = False
+    for p in paths:
+        c = doc["configs"][Path(p).stem]
+        if "perron_sampled" not in c:
+            c["perron_sampled"] = _perron_sampled(cfgmod.load(ROOT / p))
+            added = True
+        if Path(p).name == "paper.toml" and "closed_loop" not in c:
+            c["closed_loop"] = _closed_loop(ROOT / p, c["weights"]["perron"]["bound"]["weights"])
+            added = True
+    return added
 
 
 def compute(paths=CONFIGS, force: bool = False, quick: bool = False) -> dict:
@@ -73,10 +149,7 @@ def compute(paths=CONFIGS, force: bool = False, quick: bool = False) -> dict:
     if out.exists() and not force:
         doc = json.loads(out.read_text())
         if doc.get("key") == key:
-            missing = [p for p in paths if "perron_sampled" not in doc["configs"][Path(p).stem]]
-            for p in missing:
-                doc["configs"][Path(p).stem]["perron_sampled"] = _perron_sampled(cfgmod.load(ROOT / p))
-            if missing:
+            if _complete(doc, paths):
                 out.write_text(json.dumps(doc, indent=1) + "\n")
             return doc
     doc: dict = {"key": key, "resolution": res, "configs": {}}

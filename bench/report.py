@@ -522,6 +522,10 @@ def _numbers(doc) -> dict:
 
         r = largest_ratio(paper["bound"]["bound"], PDAS_MAX_ITERATIONS)
         n["cert_ratio_pdas"] = f"{r:.0f}" if r else None
+        cl = cert["configs"]["paper"].get("closed_loop") or {}
+        for k in ("qps", "within_beta", "certified", "bound_max", "taken_max", "duration_s"):
+            n[f"cert_cl_{k}"] = cl.get(k)
+        n["cert_cl_ratio_max"] = f"{cl['ratio_max']:.0f}" if cl.get("ratio_max") else None
         if "bound_att10_it1" in n and its.get("10") and its.get("1000"):
             it1, per = float(n["bound_att10_it1"]), float(n["bound_att10_per"])
             n["cert_instr_10"] = f"{it1 + (its['10'] - 1) * per:.0f}"
