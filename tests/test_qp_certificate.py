@@ -147,10 +147,11 @@ def test_region_bound_covers_closed_loop_qps(closed_loop_rows, coarse_bound):
 @pytest.mark.slow
 def test_contraction_per_iteration_closed_loop(closed_loop_rows):
     """On the run's QPs, from the controller's own warm start (the last working set shifted by one
-    stage): the reference reproduces the controller's iteration count, and every iteration with
-    e_k < beta contracts by kappa (plus the tolerance term)."""
+    stage): the reference reproduces the controller's iteration count, every iteration with
+    e_k < beta contracts by kappa (plus the tolerance term), and where the theorem applies to the
+    first iterate its bound holds for the controller's iteration count."""
     n = int(round(math.sqrt(len(closed_loop_rows[0][0]))))
-    checked, multi = 0, 0
+    checked, multi, certified = 0, 0, 0
     for prev, row in zip(closed_loop_rows, closed_loop_rows[1:], strict=False):
         H, g, lb, ub, _z, _W, it_ctl, st, reset, _t = row
         if reset or prev[8] or st != 0:
@@ -167,9 +168,13 @@ def test_contraction_per_iteration_closed_loop(closed_loop_rows):
         for k in range(len(errs) - 1):
             if errs[k] < c.beta:
                 assert errs[k + 1] <= c.kappa * errs[k] + c.tau / (1 - c.rho) + 1e-12
+        K = qc.iterations_to_exact(c, errs[0], qc.margin(H, g, lb, ub, zs))
+        if K is not None:
+            certified += 1
+            assert it_ctl <= 1 + K
         checked += 1
         multi += it > 2
-    assert checked > 500 and multi > 0
+    assert checked > 500 and multi > 0 and certified > 0.9 * checked
 
 
 def _theorem_run(Cs, rng, precision, rho, margin, n=20, trials=300):
