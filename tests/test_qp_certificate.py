@@ -281,3 +281,18 @@ def test_certificate_table_renders():
     rows = certify.table({"configs": {"a": c, "b": bad}})
     assert "**0.450**" in rows[2] and "4 / 10 / 21" in rows[2]
     assert "not < 1/2 at this resolution" in rows[3] and "none: >= 1/2 reached" in rows[4]
+
+
+def test_contraction_needs_the_box_width_radius():
+    """Outside e_k < beta the lemma's hypothesis is not idle: from random warm sets with large
+    multipliers the error grows (a bound released across to the opposite one), so the theorem
+    cannot start from an arbitrary first iterate."""
+    rng = np.random.default_rng(5)
+    grown = 0
+    for _ in range(100):
+        H, g, lb, ub, zs = random_dominant_qp(rng, 20, 0.4, 1e-3, lam_max=20)
+        iterates, _ = pdas_reference(H, g, lb, ub, rng.choice([-1, 0, 1], size=20), 1e-11 * (1 + np.abs(g).max()))
+        c = qc.qp_constants(H, g, lb, ub)
+        e = [float(np.max(np.abs(z - zs))) for z in iterates]
+        grown += any(e[k + 1] > e[k] and e[k] >= c.beta for k in range(len(e) - 1))
+    assert grown > 10
