@@ -207,6 +207,15 @@ class SwitchingSpec:
     authority_window_s: float = num("s", 0.0, 1.0, doc="... held this long")
     lockout_s: float = num("s", 0.0, 100.0, doc="no second disturbance flip within this time")
     enabled: bool = flag(doc="disturbance flips at all")
+    authority_sink_limit_m: float = num(
+        "m",
+        0.0,
+        100.0,
+        lo_open=True,
+        default=2.0,
+        doc="authority rule, lift: flip when a sink cannot be stopped within this with the tilt held",
+    )
+    authority_lift_window_s: float = num("s", 0.0, 10.0, default=0.2, doc="... held this long (net)")
 
 
 @dataclass(frozen=True)

@@ -163,6 +163,8 @@ typedef struct {
     bdq_real tilt_error_rad;       /* last tilt error */
     bdq_real s_last[3];            /* last reduced attitude s */
     bdq_real collective_req_N;     /* last collective asked of the allocator */
+    bdq_real vz_lp_m_s, az_m_s2;   /* low-passed vertical velocity, filtered vertical acceleration */
+    int vz_seen;
     uint32_t tick;
     int eso_started;
     int ground;                    /* BDQ_GROUND_* */

@@ -8,6 +8,18 @@ void bdq_switch_init(bdq_switch *sw)
     sw->since_flip_s = BDQ_R(1e9);
     sw->flip_count = 0;
     sw->lost_s = BDQ_R(0.0);
+    sw->lift_lost_s = BDQ_R(0.0);
+}
+
+int bdq_switch_lift_lost(const bdq_switch_params *p, bdq_real vz_up_m_s, bdq_real a_up_m_s2)
+{
+    if (!bdq_isfinite(vz_up_m_s) || !bdq_isfinite(a_up_m_s2) || !(vz_up_m_s < BDQ_R(0.0))) {
+        return 0;
+    }
+    if (!(a_up_m_s2 > BDQ_R(0.0))) {
+        return 1;
+    }
+    return vz_up_m_s * vz_up_m_s > BDQ_R(2.0) * a_up_m_s2 * p->authority_sink_limit_m;
 }
 
 int bdq_switch_authority(const bdq_switch_params *p, const bdq_real tau_hat_xy_N_m[2], bdq_real tau_av_N_m,
@@ -44,11 +56,15 @@ static int bdq_switch_torsion(const bdq_real a_x, const bdq_real a_y, bdq_real t
 bdq_flip_cause bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, const bdq_real eso_accel_rad_s2[3],
                                  bdq_real max_motor_speed_rad_s, int mode_request,
                                  const bdq_real flip_axis[2], bdq_real dt_s, bdq_real torsion[2],
-                                 int authority_lost)
+                                 int authority_lost, int lift_lost)
 {
     bdq_flip_cause cause = BDQ_FLIP_NONE;
     sw->since_flip_s += dt_s;
     sw->lost_s = authority_lost ? sw->lost_s + dt_s : BDQ_R(0.0);
+    /* the lift condition integrates (a tick without it takes one tick back): measured
+     * accelerations are noisy around a sink that does not stop */
+    sw->lift_lost_s = lift_lost ? sw->lift_lost_s + dt_s
+                                : (sw->lift_lost_s > dt_s ? sw->lift_lost_s - dt_s : BDQ_R(0.0));
     if (mode_request == BDQ_MODE_NORMAL || mode_request == BDQ_MODE_REVERSED) {
         if (mode_request != sw->last_request) {
             sw->last_request = mode_request;
@@ -64,16 +80,20 @@ bdq_flip_cause bdq_switch_update(bdq_switch *sw, const bdq_switch_params *p, con
         const bdq_real ax = eso_accel_rad_s2[0], ay = eso_accel_rad_s2[1];
         const bdq_real mag = bdq_sqrt(ax * ax + ay * ay);
         const int fire = p->rule == BDQ_SWITCH_RULE_AUTHORITY
-                             ? (authority_lost && sw->lost_s >= p->authority_window_s)
+                             ? ((authority_lost && sw->lost_s >= p->authority_window_s) ||
+                                (lift_lost && sw->lift_lost_s >= p->authority_lift_window_s))
                              : (mag > p->eso_threshold_rad_s2 &&
                                 max_motor_speed_rad_s > p->motor_speed_fraction * BDQ_MAX_SPEED_RAD_S);
         if (fire) {
             cause = BDQ_FLIP_DISTURBANCE;
-            (void)bdq_switch_torsion(ax, ay, torsion);
+            if (!bdq_switch_torsion(ax, ay, torsion) && !bdq_switch_torsion(flip_axis[0], flip_axis[1], torsion)) {
+                (void)bdq_switch_torsion(BDQ_R(1.0), BDQ_R(0.0), torsion);
+            }
         }
     }
     if (cause != BDQ_FLIP_NONE) {
         sw->lost_s = BDQ_R(0.0);
+        sw->lift_lost_s = BDQ_R(0.0);
         sw->mode = sw->mode == BDQ_MODE_NORMAL ? BDQ_MODE_REVERSED : BDQ_MODE_NORMAL;
         sw->since_flip_s = BDQ_R(0.0);
         sw->flip_count += 1;

@@ -229,6 +229,8 @@ class Components(_C):
         authority_fraction=1.0,
         tilt_limit_rad=math.pi / 2,
         window_s=0.02,
+        sink_limit_m=2.0,
+        lift_window_s=0.2,
     ):
         p = self.ffi.new("bdq_switch_params *")
         p.enabled, p.eso_threshold_rad_s2, p.motor_speed_fraction, p.lockout_s = (
@@ -243,7 +245,11 @@ class Components(_C):
             tilt_limit_rad,
             window_s,
         )
+        p.authority_sink_limit_m, p.authority_lift_window_s = sink_limit_m, lift_window_s
         return p
+
+    def switch_lift_lost(self, params, vz_up_m_s: float, a_up_m_s2: float) -> bool:
+        return bool(self.lib.bdq_switch_lift_lost(params, vz_up_m_s, a_up_m_s2))
 
     def switch_authority(self, params, tau_hat_xy, tau_av, inertia_xy, tilt_rad, tilt_rate) -> bool:
         return bool(
@@ -269,6 +275,7 @@ class Components(_C):
         dt=0.002,
         torsion=(0.0, 1.0),
         authority_lost=False,
+        lift_lost=False,
     ):
         tors = self.buf(torsion, 2)
         cause = self.lib.bdq_switch_update(
@@ -281,6 +288,7 @@ class Components(_C):
             dt,
             tors,
             int(authority_lost),
+            int(lift_lost),
         )
         return int(cause), self.arr(tors, 2)
 

@@ -186,3 +186,81 @@ def test_tilt_max_along_any_collective_is_the_rotor_lp(C, cfg, reversible, deg):
     r = linprog(np.r_[0, 0, 0, 0, -1.0], A_eq=A_eq, b_eq=np.zeros(3), bounds=bounds, method="highs")
     assert r.status == 0
     assert C.tilt_max_along(u, None, reversible) == pytest.approx(-r.fun, rel=1e-9)
+
+
+def test_lift_condition_is_the_closed_form(C):
+    """Lost when sinking and the stopping distance v^2 / (2 a) passes the limit (or a <= 0)."""
+    rng = np.random.default_rng(5)
+    for _ in range(3000):
+        limit = rng.uniform(0.1, 5.0)
+        p = C.switch_params(rule="authority", sink_limit_m=limit)
+        v, a = rng.normal(0, 3), rng.normal(0, 6)
+        ref = v < 0 and (a <= 0 or v * v / (2 * a) > limit)
+        if a > 0 and abs(v * v / (2 * a) - limit) < 1e-9:
+            continue
+        assert C.switch_lift_lost(p, v, a) == ref
+    p = C.switch_params(rule="authority", sink_limit_m=1.0)
+    assert C.switch_lift_lost(p, -2.0, 1.9) and not C.switch_lift_lost(p, -2.0, 2.1)  # 4 / (2 a) vs 1 m
+    assert not C.switch_lift_lost(p, 0.5, -5.0)  # climbing: never lost
+    for bad in (math.nan, math.inf, -math.inf):
+        assert not C.switch_lift_lost(p, bad, -1.0)
+        assert not C.switch_lift_lost(p, -1.0, bad)
+
+
+def test_lift_rule_integrates_its_window(C):
+    """The lift condition counts net time: noise that clears it every other tick neither resets
+    nor advances it, a majority of lost ticks does; it flips about the disturbance's axis, or
+    the setpoint's flip axis when no tilt disturbance is estimated; the paper rule ignores it."""
+    dt = 0.002
+    p = C.switch_params(rule="authority", lift_window_s=0.1, lockout=0.0)
+    sw = C.new_switch()
+    assert all(C.switch_update(sw, p, (0, 0, 0), 100.0, dt=dt, lift_lost=k % 2 == 0)[0] == 0 for k in range(500))
+    # two lost ticks in three: +1 tick net per 3 ticks, 50 ticks net = 0.1 s after ~150 ticks
+    causes = [
+        C.switch_update(sw, p, (0, 0, 0), 100.0, dt=dt, flip_axis=(0.0, 1.0), lift_lost=k % 3 != 2) for k in range(200)
+    ]
+    first = next(i for i, (c, _) in enumerate(causes) if c == 2)
+    assert 140 <= first <= 152
+    assert np.allclose(causes[first][1], [1.0, 0.0])  # about +y: the segment starts along (a_y, -a_x)
+    q = C.switch_params(rule="paper", lockout=0.0)
+    sw = C.new_switch()
+    assert all(C.switch_update(sw, q, (1.0, 0, 0), 100.0, dt=dt, lift_lost=True)[0] == 0 for _ in range(500))
+
+
+CAPTURED_HEAVY = {
+    "impact.height_m": "1.0",
+    "impact.mass_kg": "2.0",
+    "impact.azimuth_deg": "0.0",
+    "impact.offset_m": "0.1",
+    "impact.capture": "true",
+}
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_lift_flip_sheds_a_load_too_heavy_to_carry(seed):
+    """A captured 2 kg sphere (vehicle 2.3 kg, 56 N of thrust) leaves a level vehicle that cannot
+    hold the torque and its weight: without the lift condition it sinks to the ground (crash, the
+    sweep's case), with it the disturbance flip reverses the thrust, the sphere lifts off and the
+    vehicle recovers, reversed (physical release model: F_n <= 0)."""
+    from sim.controller import Controller
+    from sim.run import run
+
+    off = Controller()
+    off.params.switching.authority_lift_window_s = 1e9
+    r_off = run("impact", "proposed", seed=seed, overrides=CAPTURED_HEAVY, controller_instance=off)
+    assert r_off.metrics["crashed"] and not r_off.metrics["flips"]
+    r_on = run("impact", "proposed", seed=seed, overrides=CAPTURED_HEAVY)
+    assert not r_on.metrics["crashed"]
+    flips = r_on.metrics["flips"]
+    assert len(flips) == 1 and flips[0]["cause"] == "disturbance"
+    assert 1.0 < flips[0]["t_s"] < 1.5  # within half a second of the hit at ~0.99 s
+    assert r_on.metrics["final_mode"] == "reversed"
+
+
+def test_lift_rule_leaves_the_papers_hit_alone():
+    """The 1 kg sphere from 1 m (the paper's hit, captured or not) is carried: no lift flip."""
+    from sim.run import run
+
+    for capture in ("true", "false"):
+        r = run("impact", "proposed", seed=1, overrides={"impact.capture": capture})
+        assert not r.metrics["crashed"] and not r.metrics["flips"], capture

@@ -5,6 +5,12 @@
 /* a force-ESO update over a longer gap than this restarts it (keeping f_xi) */
 #define BDQ_POS_GAP_MAX_S (BDQ_R(4.0) * (bdq_real)BDQ_POS_EVERY_N_TICKS * BDQ_TICK_DT_S)
 #define BDQ_FLIP_AXIS_MAX BDQ_R(1e6)
+/* the allocator's collective counts as short of the request beyond this fraction of the range */
+#define BDQ_LIFT_SHORT_FRACTION BDQ_R(0.01)
+/* the lift condition counts only while the tilt torque takes at most this share of the collective */
+#define BDQ_LIFT_TORQUE_SHARE_MAX BDQ_R(0.4)
+/* time constant of the vertical-acceleration filter of the lift condition */
+#define BDQ_LIFT_ACCEL_TAU_S BDQ_R(0.05)
 
 void bdq_params_default(bdq_params *p)
 {
@@ -18,6 +24,8 @@ void bdq_params_default(bdq_params *p)
     p->switching.authority_fraction = BDQ_SWITCH_AUTHORITY_FRACTION;
     p->switching.authority_tilt_limit_rad = BDQ_SWITCH_AUTHORITY_TILT_LIMIT_RAD;
     p->switching.authority_window_s = BDQ_SWITCH_AUTHORITY_WINDOW_S;
+    p->switching.authority_sink_limit_m = BDQ_SWITCH_AUTHORITY_SINK_LIMIT_M;
+    p->switching.authority_lift_window_s = BDQ_SWITCH_AUTHORITY_LIFT_WINDOW_S;
     p->eso_bandwidth_rad_s = BDQ_ESO_BANDWIDTH_RAD_S;
     p->force_eso_bandwidth_rad_s = BDQ_ESO_FORCE_BANDWIDTH_RAD_S;
     p->position_external = 0;
@@ -110,6 +118,9 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->s_last[0] = c->s_last[1] = BDQ_R(0.0);
     c->s_last[2] = BDQ_R(1.0);
     c->collective_req_N = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
+    c->vz_lp_m_s = BDQ_R(0.0);
+    c->az_m_s2 = BDQ_R(0.0);
+    c->vz_seen = 0;
     c->tick = 0u;
     c->eso_started = 0;
     c->ground = BDQ_GROUND_FLYING;
@@ -675,7 +686,20 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         c->pos_ok_m[0] = in->pos_m[0]; c->pos_ok_m[1] = in->pos_m[1]; c->pos_ok_m[2] = in->pos_m[2];
         c->since_pose_ok_s = BDQ_R(0.0);
         c->pose_seen = 1;
-    } else if (c->since_pose_ok_s < BDQ_R(1e3)) {
+        /* vertical acceleration, a filtered derivative of the velocity (the lift condition) */
+        if (c->vz_seen) {
+            const bdq_real k = dt / (BDQ_LIFT_ACCEL_TAU_S + dt);
+            c->vz_lp_m_s += k * (in->vel_m_s[2] - c->vz_lp_m_s);
+            c->az_m_s2 = (in->vel_m_s[2] - c->vz_lp_m_s) / BDQ_LIFT_ACCEL_TAU_S;
+        } else {
+            c->vz_lp_m_s = in->vel_m_s[2];
+            c->az_m_s2 = BDQ_R(0.0);
+            c->vz_seen = 1;
+        }
+    } else {
+        c->vz_seen = 0;   /* restarts from the next accepted pose: no derivative across a gap */
+    }
+    if (!pose_ok && c->since_pose_ok_s < BDQ_R(1e3)) {
         c->since_pose_ok_s += dt;
     }
     /* measured speeds beyond what the motor can turn are not speeds: the lag model is used */
@@ -854,7 +878,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     }
     {
         const bdq_real zero3[3] = { BDQ_R(0.0), BDQ_R(0.0), BDQ_R(0.0) };
-        int lost = 0;
+        int lost = 0, lift_lost = 0;
         if (c->params.eso_enabled && c->params.switching.rule == BDQ_SWITCH_RULE_AUTHORITY) {
             /* the authority rule: the estimated disturbance against the torque the rotors give
              * at the collective asked last tick; the tilt error's rate from the last s and
@@ -877,10 +901,29 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
 #endif
                 lost = bdq_switch_authority(&c->params.switching, tau_hat, tau_av, Jxy, c->tilt_error_rad, rate);
             }
+            if (pose_ok && c->vz_seen && c->ground == BDQ_GROUND_FLYING && !(c->contact_s > BDQ_R(0.0))) {
+                /* the lift: saturated (the allocator gave less collective than asked, or the
+                 * largest there is), what is left is what the vehicle does now: the measured
+                 * vertical acceleration; else what the largest collective would leave, with the
+                 * external force estimate (a carried load weighs on it) */
+                const int rev = c->sw.mode == BDQ_MODE_REVERSED;
+                const bdq_real t_max = rev ? BDQ_POS_FORCE_MIN_Z_N : BDQ_POS_FORCE_MAX_Z_N;
+                const bdq_real margin = BDQ_LIFT_SHORT_FRACTION * bdq_fabs(t_max);
+                const bdq_real req = rev ? -c->collective_req_N : c->collective_req_N;
+                const bdq_real got = rev ? -c->u_applied[3] : c->u_applied[3];
+                const int saturated = req - got > margin || req > bdq_fabs(t_max) - margin;
+                const bdq_real a_up = saturated ? c->az_m_s2
+                                                : (t_max * R[8] + c->f_xi_N[2]) / BDQ_MASS_KG - BDQ_GRAVITY_M_S2;
+                /* a collective cut mostly by the tilt torque is the attitude's problem (the
+                 * tilt condition's), not a lack of lift: it ends when the tilt is caught */
+                if (!saturated || got >= (BDQ_R(1.0) - BDQ_LIFT_TORQUE_SHARE_MAX) * req) {
+                    lift_lost = bdq_switch_lift_lost(&c->params.switching, in->vel_m_s[2], a_up);
+                }
+            }
         }
         flip = bdq_switch_update(&c->sw, &c->params.switching,
                                       c->params.eso_enabled ? accel : zero3, max_speed,
-                                      c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion, lost);
+                                      c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion, lost, lift_lost);
     }
     if (flip != BDQ_FLIP_NONE) {
         bdq_att_mpc_reset_warm_start(&c->att);

@@ -195,9 +195,11 @@ static void fz_switch(fz_reader *r)
     p.authority_fraction = fz_value(r);
     p.authority_tilt_limit_rad = fz_value(r);
     p.authority_window_s = fz_value(r);
+    p.authority_sink_limit_m = fz_value(r);
+    p.authority_lift_window_s = fz_value(r);
     for (k = 0; k < 8; ++k) {
         bdq_real tau_hat[2], inertia[2];
-        int lost;
+        int lost, lift;
         acc[0] = fz_value(r);
         acc[1] = fz_value(r);
         acc[2] = (bdq_real)0.0;
@@ -211,7 +213,12 @@ static void fz_switch(fz_reader *r)
         if (lost != 0 && lost != 1) {
             fz_fail("authority condition not 0/1", 0);
         }
-        (void)bdq_switch_update(&sw, &p, acc, fz_value(r), fz_u8(r) % 5 - 2, axis, fz_value(r), torsion, lost);
+        lift = bdq_switch_lift_lost(&p, fz_value(r), fz_value(r));
+        if (lift != 0 && lift != 1) {
+            fz_fail("lift condition not 0/1", 0);
+        }
+        (void)bdq_switch_update(&sw, &p, acc, fz_value(r), fz_u8(r) % 5 - 2, axis, fz_value(r), torsion, lost,
+                                lift);
         if (sw.mode != BDQ_MODE_NORMAL && sw.mode != BDQ_MODE_REVERSED) {
             fz_fail("switch mode out of range", 0);
         }
