@@ -52,6 +52,8 @@ typedef enum {
 /* the motor lag the controller models (ESO input without measured speeds, the MPC's lag state):
  * attitude_mpc.lag_model_factor x rotor.time_constant_s */
 #define BDQ_MOTOR_TIME_CONSTANT_S BDQ_R(0.06)
+/* the nominal motor lag (rotor.time_constant_s): the lift condition's best guess of the collective acting */
+#define BDQ_ROTOR_TIME_CONSTANT_S BDQ_R(0.03)
 #define BDQ_REVERSIBLE_DEFAULT 1
 #define BDQ_TICK_DT_S BDQ_R(0.002)
 #define BDQ_DT_MIN_S BDQ_R(0.0005)

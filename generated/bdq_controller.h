@@ -155,6 +155,7 @@ typedef struct {
     bdq_real u_applied[4];         /* last allocated wrench */
     bdq_real tau_act_N_m[3];       /* torque acting now: measured, or u_applied through the motor lag */
     bdq_real thrust_act_N;         /* collective acting now, likewise */
+    bdq_real thrust_nom_N;         /* ... measured, or through the nominal motor lag (the lift condition) */
     bdq_real f_xi_N[3];            /* external force estimate used by the position MPC (world) */
     bdq_real since_pos_s;          /* time since the last position tick */
     int force_eso_started;
@@ -166,6 +167,7 @@ typedef struct {
     int flip_balance;              /* a commanded flip's lateral impulse is being balanced */
     bdq_real flip_v0_m_s[3];       /* the velocity at that flip's command (world) */
     bdq_real vz_lp_m_s, az_m_s2;   /* low-passed vertical velocity, filtered vertical acceleration */
+    bdq_real thrust_z_lp_N;        /* low-passed vertical collective acting */
     int vz_seen;
     uint32_t tick;
     int eso_started;

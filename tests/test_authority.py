@@ -264,3 +264,30 @@ def test_lift_rule_leaves_the_papers_hit_alone():
     for capture in ("true", "false"):
         r = run("impact", "proposed", seed=1, overrides={"impact.capture": capture})
         assert not r.metrics["crashed"] and not r.metrics["flips"], capture
+
+
+def test_lift_rule_counts_a_collective_still_spinning_up():
+    """A mismatched plant (mismatch sweep draw 99: 50 ms motors, 44 ms ESC zero hold, c_t+ -4 %,
+    20 ms mocap latency, wind) takes the paper's 1 m hit: after the tilt fight the motors spin up
+    for 0.1-0.2 s while the vehicle still accelerates down. Taking that acceleration as what the
+    rotors can do flipped it into the ground; counted with the collective still to come (measured
+    external force), the vehicle recovers upright as the controller without the lift condition
+    does."""
+    from sim.run import run
+
+    overrides = {
+        "plant.mass_kg": "2.064380428106734",
+        "plant.thrust_coeff_pos_N_s2": "4.409074189954462e-06",
+        "plant.thrust_coeff_neg_N_s2": "4.762760414445624e-06",
+        "plant.time_constant_s": "0.05039967255159715",
+        "plant.esc_zero_hold_s": "0.04352798427052249",
+        "plant.esc_deadband_rad_s": "0.8060076216892642",
+        "sensors.mocap_latency_s": "0.020083460778526335",
+        "sensors.gyro_noise_density_rad_s_sqrt_hz": "0.00388324031243845",
+        "wind.speed_m_s": "1.911410244118477",
+        "wind.direction_deg": "123.17853655515808",
+        "wind.gust_amplitude_m_s": "0.6567209713294224",
+    }
+    r = run("impact", "proposed", seed=1, overrides=overrides)
+    assert not r.metrics["crashed"] and not r.metrics["flips"]
+    assert r.metrics["altitude_loss_m"] < 2.0

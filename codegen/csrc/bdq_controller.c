@@ -157,6 +157,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
         c->f_xi_N[i] = BDQ_R(0.0);
     }
     c->thrust_act_N = BDQ_R(0.0);
+    c->thrust_nom_N = BDQ_R(0.0);
     c->since_pos_s = BDQ_R(0.0);
     c->force_eso_started = 0;
     c->unusable_s = BDQ_R(0.0);
@@ -167,6 +168,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->flip_balance = 0;
     c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
     c->vz_lp_m_s = BDQ_R(0.0);
+    c->thrust_z_lp_N = BDQ_R(0.0);
     c->az_m_s2 = BDQ_R(0.0);
     c->vz_seen = 0;
     c->tick = 0u;
@@ -450,6 +452,10 @@ static uint32_t bdq_check_actuation(bdq_controller *c)
         c->thrust_act_N = c->u_applied[3];
         f |= BDQ_FAULT_MOTOR_LAG;
     }
+    if (!(bdq_fabs(c->thrust_nom_N) <= BDQ_THRUST_ABSURD_N)) {
+        c->thrust_nom_N = c->u_applied[3];
+        f |= BDQ_FAULT_MOTOR_LAG;
+    }
     return f;
 }
 
@@ -458,7 +464,8 @@ static uint32_t bdq_check_state(bdq_controller *c)
 {
     uint32_t f = 0u;
     if ((c->sw.mode != BDQ_MODE_NORMAL && c->sw.mode != BDQ_MODE_REVERSED) || !bdq_isfinite(c->sw.since_flip_s) ||
-        c->sw.last_request < -1 || c->sw.last_request > 1) {
+        c->sw.last_request < -1 || c->sw.last_request > 1 || !bdq_isfinite(c->sw.lost_s) ||
+        !bdq_isfinite(c->sw.lift_lost_s)) {
         const int mode = c->sw.mode == BDQ_MODE_REVERSED ? BDQ_MODE_REVERSED : BDQ_MODE_NORMAL;
         const int flips = c->sw.flip_count;
         bdq_switch_init(&c->sw);
@@ -469,6 +476,12 @@ static uint32_t bdq_check_state(bdq_controller *c)
     if ((c->flip_balance != 0 && c->flip_balance != 1) || !bdq_all_within(c->flip_v0_m_s, 3, BDQ_VELOCITY_MAX_M_S)) {
         c->flip_balance = 0;   /* the flip's collective as it is */
         c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
+        f |= BDQ_FAULT_STATE;
+    }
+    if ((c->vz_seen != 0 && c->vz_seen != 1) || !(bdq_fabs(c->vz_lp_m_s) <= BDQ_VELOCITY_MAX_M_S) ||
+        !(bdq_fabs(c->thrust_z_lp_N) <= BDQ_THRUST_ABSURD_N) || !bdq_isfinite(c->az_m_s2)) {
+        c->vz_seen = 0;   /* the lift condition's filters start over from the next pose */
+        c->vz_lp_m_s = c->thrust_z_lp_N = c->az_m_s2 = BDQ_R(0.0);
         f |= BDQ_FAULT_STATE;
     }
     if (!bdq_all_within(c->u_tran_N, 3, BDQ_FORCE_ABSURD_N) || !bdq_all_within(c->f_xi_N, 3, BDQ_FORCE_ABSURD_N) ||
@@ -739,13 +752,19 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         c->pos_ok_m[0] = in->pos_m[0]; c->pos_ok_m[1] = in->pos_m[1]; c->pos_ok_m[2] = in->pos_m[2];
         c->since_pose_ok_s = BDQ_R(0.0);
         c->pose_seen = 1;
-        /* vertical acceleration, a filtered derivative of the velocity (the lift condition) */
+        /* the lift condition's measured external vertical force: the vertical acceleration (a
+         * filtered derivative of the velocity) against the vertical collective acting (last
+         * tick's, measured or through the nominal motor lag, low-passed alike, so the two share
+         * their delay) */
+        const bdq_real thrust_z = c->thrust_nom_N * (BDQ_R(1.0) - BDQ_R(2.0) * (q[1] * q[1] + q[2] * q[2]));
         if (c->vz_seen) {
             const bdq_real k = dt / (BDQ_LIFT_ACCEL_TAU_S + dt);
             c->vz_lp_m_s += k * (in->vel_m_s[2] - c->vz_lp_m_s);
+            c->thrust_z_lp_N += k * (thrust_z - c->thrust_z_lp_N);
             c->az_m_s2 = (in->vel_m_s[2] - c->vz_lp_m_s) / BDQ_LIFT_ACCEL_TAU_S;
         } else {
             c->vz_lp_m_s = in->vel_m_s[2];
+            c->thrust_z_lp_N = thrust_z;
             c->az_m_s2 = BDQ_R(0.0);
             c->vz_seen = 1;
         }
@@ -806,6 +825,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         bdq_alloc_wrench(in->motor_speed_rad_s, u_meas);
         c->tau_act_N_m[0] = u_meas[0]; c->tau_act_N_m[1] = u_meas[1]; c->tau_act_N_m[2] = u_meas[2];
         c->thrust_act_N = u_meas[3];
+        c->thrust_nom_N = u_meas[3];
     } else {
         /* backward-Euler step of the first-order lag: stable for any dt */
         const bdq_real k = dt / (BDQ_MOTOR_TIME_CONSTANT_S + dt);
@@ -813,6 +833,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             c->tau_act_N_m[i] += k * (c->u_applied[i] - c->tau_act_N_m[i]);
         }
         c->thrust_act_N += k * (c->u_applied[3] - c->thrust_act_N);
+        c->thrust_nom_N += dt / (BDQ_ROTOR_TIME_CONSTANT_S + dt) * (c->u_applied[3] - c->thrust_nom_N);
     }
     for (i = 0; i < 3; ++i) {
         torque_in[i] = c->tau_act_N_m[i];
@@ -955,18 +976,20 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                 lost = bdq_switch_authority(&c->params.switching, tau_hat, tau_av, Jxy, c->tilt_error_rad, rate);
             }
             if (pose_ok && c->vz_seen && c->ground == BDQ_GROUND_FLYING && !(c->contact_s > BDQ_R(0.0))) {
-                /* the lift: saturated (the allocator gave less collective than asked, or the
-                 * largest there is), what is left is what the vehicle does now: the measured
-                 * vertical acceleration; else what the largest collective would leave, with the
-                 * external force estimate (a carried load weighs on it) */
+                /* the lift: the vertical acceleration the collective the rotors give would leave
+                 * (saturated: what the allocator gave, short of the request or the largest there
+                 * is; else the largest), with the measured external force: the filtered
+                 * acceleration against the filtered collective acting (a carried load weighs on
+                 * it; a collective still spinning up is counted as given) */
                 const int rev = c->sw.mode == BDQ_MODE_REVERSED;
                 const bdq_real t_max = rev ? BDQ_POS_FORCE_MIN_Z_N : BDQ_POS_FORCE_MAX_Z_N;
                 const bdq_real margin = BDQ_LIFT_SHORT_FRACTION * bdq_fabs(t_max);
                 const bdq_real req = rev ? -c->collective_req_N : c->collective_req_N;
                 const bdq_real got = rev ? -c->u_applied[3] : c->u_applied[3];
                 const int saturated = req - got > margin || req > bdq_fabs(t_max) - margin;
-                const bdq_real a_up = saturated ? c->az_m_s2
-                                                : (t_max * R[8] + c->f_xi_N[2]) / BDQ_MASS_KG - BDQ_GRAVITY_M_S2;
+                const bdq_real f_ext_z = BDQ_MASS_KG * (c->az_m_s2 + BDQ_GRAVITY_M_S2) - c->thrust_z_lp_N;
+                const bdq_real a_up = ((saturated ? c->u_applied[3] : t_max) * R[8] + f_ext_z) / BDQ_MASS_KG -
+                                      BDQ_GRAVITY_M_S2;
                 /* a collective cut mostly by the tilt torque is the attitude's problem (the
                  * tilt condition's), not a lack of lift: it ends when the tilt is caught */
                 if (!saturated || got >= (BDQ_R(1.0) - BDQ_LIFT_TORQUE_SHARE_MAX) * req) {

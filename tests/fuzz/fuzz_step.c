@@ -90,20 +90,24 @@ static void fz_set_param(bdq_controller *c, int k, bdq_real v)
 
 static void fz_poison(bdq_controller *c, int k, bdq_real v)
 {
-    switch (k % 14) {
-    case 0: c->eso.tau_hat_N_m[k / 14 % 3] = v; break;
-    case 1: c->eso.omega_hat_rad_s[k / 14 % 3] = v; break;
-    case 2: c->force_eso.f_hat_N[k / 14 % 3] = v; break;
-    case 3: c->force_eso.v_hat_m_s[k / 14 % 3] = v; break;
-    case 4: c->tau_act_N_m[k / 14 % 3] = v; break;
+    switch (k % 18) {
+    case 0: c->eso.tau_hat_N_m[k / 18 % 3] = v; break;
+    case 1: c->eso.omega_hat_rad_s[k / 18 % 3] = v; break;
+    case 2: c->force_eso.f_hat_N[k / 18 % 3] = v; break;
+    case 3: c->force_eso.v_hat_m_s[k / 18 % 3] = v; break;
+    case 4: c->tau_act_N_m[k / 18 % 3] = v; break;
     case 5: c->thrust_act_N = v; break;
-    case 6: c->u_tran_N[k / 14 % 3] = v; break;
+    case 6: c->u_tran_N[k / 18 % 3] = v; break;
     case 7: c->sw.since_flip_s = v; break;
     case 8: c->since_pos_s = v; break;
-    case 9: c->motor_cmd_rad_s[k / 14 % 4] = v; break;
-    case 10: c->u_applied[k / 14 % 4] = v; break;
-    case 11: c->f_xi_N[k / 14 % 3] = v; break;
-    case 12: c->sw.mode = k / 14 % 5 - 2; break;
+    case 9: c->motor_cmd_rad_s[k / 18 % 4] = v; break;
+    case 10: c->u_applied[k / 18 % 4] = v; break;
+    case 11: c->f_xi_N[k / 18 % 3] = v; break;
+    case 12: c->sw.mode = k / 18 % 5 - 2; break;
+    case 13: c->thrust_nom_N = v; break;
+    case 14: c->sw.lift_lost_s = v; break;
+    case 15: c->az_m_s2 = v; break;
+    case 16: c->thrust_z_lp_N = v; break;
     default: c->tilt_error_rad = v; break;
     }
 }
