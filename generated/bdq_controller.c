@@ -10,7 +10,7 @@
 /* the allocator's collective counts as short of the request beyond this fraction of the range */
 #define BDQ_LIFT_SHORT_FRACTION BDQ_R(0.01)
 /* the lift condition counts only while the tilt torque takes at most this share of the collective */
-#define BDQ_LIFT_TORQUE_SHARE_MAX BDQ_R(0.4)
+#define BDQ_LIFT_TORQUE_SHARE_MAX BDQ_R(0.45)
 /* time constant of the vertical-acceleration filter of the lift condition */
 #define BDQ_LIFT_ACCEL_TAU_S BDQ_R(0.05)
 
