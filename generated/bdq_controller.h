@@ -166,7 +166,8 @@ typedef struct {
     bdq_real collective_req_N;     /* last collective asked of the allocator */
     int flip_balance;              /* a commanded flip's lateral impulse is being balanced */
     bdq_real flip_v0_m_s[3];       /* the velocity at that flip's command (world) */
-    bdq_real vz_lp_m_s, az_m_s2;   /* low-passed vertical velocity, filtered vertical acceleration */
+    bdq_real vz_lp_m_s;            /* low-passed vertical velocity (v - v_lp over its time constant: the
+                                    * filtered vertical acceleration) */
     bdq_real thrust_z_lp_N;        /* low-passed vertical collective acting */
     int vz_seen;
     uint32_t tick;

@@ -63,7 +63,7 @@ int bdq_switch_authority(const bdq_switch_params *p, const bdq_real tau_hat_xy_N
 
 /* The lift condition of one tick (closed form, no state): vz_up the vertical velocity (world,
  * up), a_up the vertical acceleration the rotors leave at the collective they can give now with
- * the tilt torque held (caller: (T_av b3_z + f_xi_z) / m - g, with the external force estimate).
+ * the tilt torque held (caller: (T_av b3_z + f_ext_z) / m - g, with the measured external force).
  * Lost when sinking (vz_up < 0) and either a_up <= 0 or the stopping distance vz_up^2 / (2 a_up)
  * passes sink_limit_m. Returns 1 if so. */
 int bdq_switch_lift_lost(const bdq_switch_params *p, bdq_real vz_up_m_s, bdq_real a_up_m_s2);

@@ -418,7 +418,7 @@ POISON = {
     "command": (lambda c: c.c.motor_cmd_rad_s.__setitem__(1, math.nan), "state"),
     "thrust_nominal_lag": (lambda c: setattr(c.c, "thrust_nom_N", math.inf), "motor_lag"),
     "lift_timer": (lambda c: setattr(c.c.sw, "lift_lost_s", math.nan), "state"),
-    "lift_filter": (lambda c: setattr(c.c, "az_m_s2", math.nan), "state"),
+    "lift_filter": (lambda c: setattr(c.c, "vz_lp_m_s", math.nan), "state"),
     "lift_filter_thrust": (lambda c: setattr(c.c, "thrust_z_lp_N", 1e300), "state"),
     "lift_filter_flag": (lambda c: setattr(c.c, "vz_seen", 5), "state"),
 }

@@ -169,7 +169,6 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
     c->vz_lp_m_s = BDQ_R(0.0);
     c->thrust_z_lp_N = BDQ_R(0.0);
-    c->az_m_s2 = BDQ_R(0.0);
     c->vz_seen = 0;
     c->tick = 0u;
     c->eso_started = 0;
@@ -479,9 +478,9 @@ static uint32_t bdq_check_state(bdq_controller *c)
         f |= BDQ_FAULT_STATE;
     }
     if ((c->vz_seen != 0 && c->vz_seen != 1) || !(bdq_fabs(c->vz_lp_m_s) <= BDQ_VELOCITY_MAX_M_S) ||
-        !(bdq_fabs(c->thrust_z_lp_N) <= BDQ_THRUST_ABSURD_N) || !bdq_isfinite(c->az_m_s2)) {
+        !(bdq_fabs(c->thrust_z_lp_N) <= BDQ_THRUST_ABSURD_N)) {
         c->vz_seen = 0;   /* the lift condition's filters start over from the next pose */
-        c->vz_lp_m_s = c->thrust_z_lp_N = c->az_m_s2 = BDQ_R(0.0);
+        c->vz_lp_m_s = c->thrust_z_lp_N = BDQ_R(0.0);
         f |= BDQ_FAULT_STATE;
     }
     if (!bdq_all_within(c->u_tran_N, 3, BDQ_FORCE_ABSURD_N) || !bdq_all_within(c->f_xi_N, 3, BDQ_FORCE_ABSURD_N) ||
@@ -761,11 +760,9 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             const bdq_real k = dt / (BDQ_LIFT_ACCEL_TAU_S + dt);
             c->vz_lp_m_s += k * (in->vel_m_s[2] - c->vz_lp_m_s);
             c->thrust_z_lp_N += k * (thrust_z - c->thrust_z_lp_N);
-            c->az_m_s2 = (in->vel_m_s[2] - c->vz_lp_m_s) / BDQ_LIFT_ACCEL_TAU_S;
         } else {
             c->vz_lp_m_s = in->vel_m_s[2];
             c->thrust_z_lp_N = thrust_z;
-            c->az_m_s2 = BDQ_R(0.0);
             c->vz_seen = 1;
         }
     } else {
@@ -987,7 +984,8 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                 const bdq_real req = rev ? -c->collective_req_N : c->collective_req_N;
                 const bdq_real got = rev ? -c->u_applied[3] : c->u_applied[3];
                 const int saturated = req - got > margin || req > bdq_fabs(t_max) - margin;
-                const bdq_real f_ext_z = BDQ_MASS_KG * (c->az_m_s2 + BDQ_GRAVITY_M_S2) - c->thrust_z_lp_N;
+                const bdq_real az = (in->vel_m_s[2] - c->vz_lp_m_s) / BDQ_LIFT_ACCEL_TAU_S;
+                const bdq_real f_ext_z = BDQ_MASS_KG * (az + BDQ_GRAVITY_M_S2) - c->thrust_z_lp_N;
                 const bdq_real a_up = ((saturated ? c->u_applied[3] : t_max) * R[8] + f_ext_z) / BDQ_MASS_KG -
                                       BDQ_GRAVITY_M_S2;
                 /* a collective cut mostly by the tilt torque is the attitude's problem (the

@@ -140,7 +140,7 @@ static void fz_check_state(const bdq_controller *c, int tick)
         !fz_finite(c->att.z, BDQ_ATT_NZ) || !fz_finite(c->pos.z, BDQ_POS_NZ) || !isfinite(c->sw.since_flip_s) ||
         !isfinite(c->since_pos_s) || !isfinite(c->tilt_error_rad) || !fz_finite(c->q_ok_wxyz, 4) ||
         !fz_finite(c->q_raw_wxyz, 4) || !fz_finite(c->q_att_wxyz, 4) || !isfinite(c->since_att_ok_s) ||
-        !isfinite(c->thrust_nom_N) || !isfinite(c->sw.lift_lost_s) || !isfinite(c->az_m_s2) ||
+        !isfinite(c->thrust_nom_N) || !isfinite(c->sw.lift_lost_s) ||
         !isfinite(c->thrust_z_lp_N) || !isfinite(c->vz_lp_m_s)) {
         fz_fail("non-finite controller state after clean ticks", tick);
     }

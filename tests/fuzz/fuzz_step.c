@@ -106,7 +106,7 @@ static void fz_poison(bdq_controller *c, int k, bdq_real v)
     case 12: c->sw.mode = k / 18 % 5 - 2; break;
     case 13: c->thrust_nom_N = v; break;
     case 14: c->sw.lift_lost_s = v; break;
-    case 15: c->az_m_s2 = v; break;
+    case 15: c->vz_lp_m_s = v; break;
     case 16: c->thrust_z_lp_N = v; break;
     default: c->tilt_error_rad = v; break;
     }
