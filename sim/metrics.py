@@ -34,6 +34,7 @@ from .flightlog import FlightLog
 from .frames import body_z_axis
 
 RISE_FRACTION = 0.9  # rise time: to 90 % of the 180 deg change
+CRASH_ALTITUDE_LOSS_M = 5.0  # an altitude loss beyond this after the onset is a crash
 
 __all__ = [
     "compute_metrics",
@@ -113,7 +114,7 @@ def compute_metrics(
     hover_window_s: float = 2.0,
     ground_z_m: float | None = None,
     crash_rate_rad_s: float = 40.0,
-    crash_altitude_loss_m: float = 5.0,
+    crash_altitude_loss_m: float = CRASH_ALTITUDE_LOSS_M,
 ) -> dict:
     """Metrics of one run as a JSON-serialisable dict (None where not applicable).
 

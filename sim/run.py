@@ -28,6 +28,7 @@ from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
 from sim.estimator import Estimator
 from sim.flightlog import NCOL, FlightLog, FlightLogRecorder
+from sim.metrics import CRASH_ALTITUDE_LOSS_M
 from sim.plant import Plant, PlantState
 from sim.sensors import Sensors
 
@@ -480,8 +481,14 @@ def _fly(
     log = rec.finish()
     from sim.metrics import compute_metrics
 
-    # the plant judges touchdowns itself; below-ground is the fallback crash rule of a hovering start
-    m = compute_metrics(log, ground_z_m=None if (sc.start_landed or sc.flight) else params.plant.ground_z_m + 0.02)
+    # the plant judges touchdowns itself; below-ground is the fallback crash rule of a hovering start.
+    # A flight's landing is no altitude loss: its crash-by-loss rule is applied below, to the loss
+    # up to the land command (a landing from 5 m would otherwise count as a 5 m loss).
+    m = compute_metrics(
+        log,
+        ground_z_m=None if (sc.start_landed or sc.flight) else params.plant.ground_z_m + 0.02,
+        crash_altitude_loss_m=math.inf if mission is not None else CRASH_ALTITUDE_LOSS_M,
+    )
     m["crashed"] = bool(m.get("crashed") or plant.crashed)
     if plant.crashed:
         m["crash_reason"] = plant.crash_reason
@@ -520,6 +527,8 @@ def _fly(
         )
         if impact is not None:  # the landing is no altitude loss: measured up to the land command
             m["altitude_loss_m"] = m["flight"]["hit_altitude_loss_m"]
+            if m["altitude_loss_m"] is not None and m["altitude_loss_m"] > CRASH_ALTITUDE_LOSS_M:
+                m["crashed"], m["recovered"], m["recovery_time_s"] = True, False, None
     return RunResult(
         log,
         m,

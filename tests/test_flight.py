@@ -112,6 +112,18 @@ def test_paper_takeoff_hit_land_module_in_the_loop():
     assert w[-1] == pytest.approx(idle, rel=1e-3)
 
 
+def test_landing_from_above_the_crash_loss_is_no_crash():
+    """A flight's landing is no altitude loss: from a 6 m hover (more than the 5 m that counts as
+    a crash after a hit) the hit's loss is measured up to the land command, not to the ground."""
+    res = run.run("takeoff-hit", "proposed", overrides={"sim.altitude_m": "6.0"})
+    m = res.metrics
+    assert m["flight"]["altitude_sp_m"] == 6.0
+    assert not m["crashed"], m.get("crash_reason")
+    assert m["recovered"]
+    assert 0.05 < m["altitude_loss_m"] < 3.0
+    assert m["altitude_loss_m"] == m["flight"]["hit_altitude_loss_m"]
+
+
 @pytest.fixture(scope="module")
 def sih(tmp_path_factory):
     """The SIH config's controller (the config-keyed cffi build `bdq sim --config` flies) and
