@@ -91,8 +91,8 @@ bench-sim: build
 # Built-in plant vs MuJoCo (no contact; 1 m and 2 m impacts): out/bench/plant_compare.{md,json,png}
 bench-plants: build
 	$(PY) -m bench.plant_compare
-# The two shipped sweeps on an embedded Dask LocalCluster (one worker per core):
-# out/sweeps/{envelope,mismatch}/report.md. Resumable: rerun to finish an interrupted one.
+# The shipped sweeps on an embedded Dask LocalCluster (one worker per core):
+# out/sweeps/{envelope,mismatch,hit-1m-friction}/report.md. Resumable: rerun to finish an interrupted one.
 # Their quick tier (108 + 90 runs, ~10 min on 2 cores): out/sweeps/{envelope,mismatch}-quick/.
 sweeps-quick: build
 	$(BDQ) sweep sweeps/envelope-quick.toml --out out/sweeps/envelope-quick
@@ -101,6 +101,7 @@ sweeps-quick: build
 sweeps: build
 	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
 	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
+	$(BDQ) sweep sweeps/hit-1m-friction.toml --out out/sweeps/hit-1m-friction
 
 # The impact grid where MuJoCo and the built-in contact model could differ, on both plants
 # (120 + 240 runs on 1 worker each): out/sweeps/envelope-mujoco{,-builtin}/report.md.

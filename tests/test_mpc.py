@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from codegen.config import GRAVITY_M_S2
+
 N_SETS = 200
 TOL_DOUBLE = 1e-7
 # float: the QP is solved in single precision; u0 agrees with the double reference to this
@@ -191,3 +193,57 @@ def test_position_mpc_glue_rotation_and_not(C, cfg):
         )
         assert flag == 1
         assert np.max(np.abs(C.arr(u, 3) - R0 @ zr[:3])) <= 1e-7 * (1 + np.max(np.abs(zr)))
+
+
+def _riccati_first_gain(q_pos, q_vel, r_accel, p_pos, p_vel, N, dt):
+    """The unconstrained first-move gain of the position OCP on one axis (a double integrator in
+    the acceleration the force gives), by the backward Riccati recursion: (K_p, K_d), a = -K x."""
+    A = np.array([[1.0, dt], [0.0, 1.0]])
+    B = np.array([[0.5 * dt * dt], [dt]])
+    Q, P, R = np.diag([q_pos, q_vel]), np.diag([p_pos, p_vel]), np.array([[r_accel]])
+    for _ in range(N):
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ (A - B @ K)
+    return K.ravel()
+
+
+def test_position_loop_gains_and_poles(C, cfg):
+    """The generated position MPC, unconstrained (small errors, level, no f_xi), is the linear
+    feedback the Riccati recursion gives on the config's weights (an independent closed form),
+    and its closed loop has the poles configs/paper.toml documents: vertical real at -1.6 and
+    -9.5 rad/s, horizontal -0.83 +- 0.47j rad/s."""
+    lib, ffi = C.lib, C.ffi
+    pm = cfg.position_mpc
+    m = cfg.vehicle.mass_kg
+    dt = pm.dt_s
+
+    def u_tran(p, v):
+        s = ffi.new("bdq_pos_mpc *")
+        lib.bdq_pos_mpc_init(s)
+        u = C.out(3)
+        z3 = C.buf(np.zeros(3), 3)
+        st = lib.bdq_pos_mpc_solve(s, C.buf(p, 3), C.buf(v, 3), C.buf(np.eye(3).ravel(), 9), z3, z3, z3, u)
+        assert st == 0
+        return C.arr(u, 3)
+
+    h = 1e-3
+    base = u_tran(np.zeros(3), np.zeros(3))
+    assert base == pytest.approx([0.0, 0.0, m * GRAVITY_M_S2], abs=1e-9)
+    poles = {}
+    for axis in (0, 2):
+        e = np.eye(3)[axis] * h
+        kp = -(u_tran(e, np.zeros(3))[axis] - base[axis]) / (m * h)
+        kd = -(u_tran(np.zeros(3), e)[axis] - base[axis]) / (m * h)
+        ref = _riccati_first_gain(
+            pm.q_pos[axis], pm.q_vel[axis], pm.r_accel[axis], pm.p_pos[axis], pm.p_vel[axis], pm.horizon, dt
+        )
+        assert [kp, kd] == pytest.approx(ref, rel=1e-6)
+        A = np.array([[1.0, dt], [0.0, 1.0]])
+        B = np.array([[0.5 * dt * dt], [dt]])
+        ev = np.linalg.eigvals(A - B @ np.array([[kp, kd]]))
+        poles[axis] = np.sort_complex(np.log(ev.astype(complex)) / dt)
+    vert, horiz = poles[2], poles[0]
+    assert np.all(np.abs(vert.imag) < 1e-9)
+    assert sorted(vert.real) == pytest.approx([-9.47, -1.56], abs=0.01)
+    assert np.abs(horiz.imag) == pytest.approx([0.47, 0.47], abs=0.01)
+    assert horiz.real == pytest.approx([-0.83, -0.83], abs=0.01)

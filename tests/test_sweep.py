@@ -139,7 +139,9 @@ def test_shipped_specs_are_valid():
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    for name in ("envelope.toml", "mismatch.toml"):
+    shipped = sorted(p.name for p in (root / "sweeps").glob("*.toml"))
+    assert {"envelope.toml", "mismatch.toml", "hit-1m-friction.toml"} <= set(shipped)
+    for name in shipped:
         sp = spec_mod.load(root / "sweeps" / name)
         assert set(sp.controllers) >= {"proposed", "lee", "px4"}
         sets = sp.parameter_sets()
