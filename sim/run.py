@@ -28,7 +28,7 @@ from sim.controllers import registry
 from sim.disturbances import Combined, SphereImpact, Wind
 from sim.estimator import Estimator
 from sim.flightlog import NCOL, FlightLog, FlightLogRecorder
-from sim.metrics import CRASH_ALTITUDE_LOSS_M
+from sim.metrics import CRASH_ALTITUDE_LOSS_M, compute_metrics
 from sim.plant import Plant, PlantState
 from sim.sensors import Sensors
 
@@ -479,7 +479,6 @@ def _fly(
     if streamer is not None:
         streamer.close()
     log = rec.finish()
-    from sim.metrics import compute_metrics
 
     # the plant judges touchdowns itself; below-ground is the fallback crash rule of a hovering start.
     # A flight's landing is no altitude loss: its crash-by-loss rule is applied below, to the loss
