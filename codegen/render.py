@@ -105,17 +105,21 @@ def _rotation(o: ocp_mod.LtvOcp) -> dict | None:
     grad = o.gradient_function()
     factor = None
     if pairs == ((0, 0), (1, 1), (2, 2)):
-        # The QP's free list runs from the last variable to the first: in that order (stages and axes
-        # reversed, R~ = R0 J) H is T~' D T~ with D's blocks diagonal, so its Cholesky factor is
+        # In the QP's free-list order from the last variable to the first (stages and axes reversed,
+        # R~ = R0 J) H is T~' D T~ with D's blocks diagonal, so its Cholesky factor is
         # L_ij = (R~' C_ij R~) L_jj, L_jj = chol(R~' Lam_jj^2 R~), Lam = the per-axis Cholesky factors
-        # of D (constant), C_ij = Lam_ij Lam_jj^-1 (docs/design.md §8).
-        lam = []
-        for c in range(3):
-            Mc = np.array([[Hw[3 * (N - 1 - i) + c, 3 * (N - 1 - j) + c] for j in range(N)] for i in range(N)])
-            lam.append(np.linalg.cholesky(Mc))
-        lam2 = [lam[c][j, j] ** 2 for j in range(N) for c in range(3)]
-        coef = [lam[c][i, j] / lam[c][j, j] for i in range(1, N) for j in range(i) for c in range(3)]
-        factor = {"lam2": _lits(lam2), "coef": _lits(coef)}
+        # of D (constant), C_ij = Lam_ij Lam_jj^-1 (docs/design.md §8). The same holds in the forward
+        # order (R~ = R0): both tables are kept, and each solve starts from the one in which its warm
+        # working set's active bounds sit nearest the end of the factor (cheapest to rotate out).
+        factor = {}
+        for key, order in (("reverse", range(N - 1, -1, -1)), ("forward", range(N))):
+            lam = []
+            for c in range(3):
+                Mc = np.array([[Hw[3 * i + c, 3 * j + c] for j in order] for i in order])
+                lam.append(np.linalg.cholesky(Mc))
+            lam2 = [lam[c][j, j] ** 2 for j in range(N) for c in range(3)]
+            coef = [lam[c][i, j] / lam[c][j, j] for i in range(1, N) for j in range(i) for c in range(3)]
+            factor[key] = {"lam2": _lits(lam2), "coef": _lits(coef)}
     return {
         "factor": factor,
         "P_offset": o.input_rotation_P,

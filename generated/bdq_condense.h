@@ -29,8 +29,9 @@ typedef struct {
 bdq_status bdq_pos_condense(const bdq_real *x0, const bdq_real *theta, const bdq_real *P,
                                 bdq_pos_condense_work *w, bdq_real *H, bdq_real *g);
 /* The Cholesky factor of that H from its structure, O(N^2) instead of O(N^3 nu^3): L[NZ*NZ] row-major
- * lower triangle in the reversed variable order (row r is variable NZ - 1 - r), dinv[NZ] = 1 / its
- * diagonal: what bdq_qp_pos_solve_factored takes. Only the lower triangle is written. */
-void bdq_pos_condense_factor(const bdq_real *P, bdq_real *L, bdq_real *dinv);
+ * lower triangle, dinv[NZ] = 1 / its diagonal, in the variable order that forward says: 0 reversed
+ * (row r is variable NZ - 1 - r), 1 forward (row r is variable r); what
+ * bdq_qp_pos_solve_factored takes (with the same forward). Only the lower triangle is written. */
+void bdq_pos_condense_factor(const bdq_real *P, int forward, bdq_real *L, bdq_real *dinv);
 
 #endif /* BDQ_CONDENSE_H */

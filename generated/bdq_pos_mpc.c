@@ -73,11 +73,14 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
         m->W[i] = m->W[i + BDQ_POS_NU];
     }
     /* the factor of H from its structure (H = T' H_w T), not by a dense Cholesky: it needs R0
-     * orthonormal (a rotation; anything else, never made by the controller, takes the dense one) */
+     * orthonormal (a rotation; anything else, never made by the controller, takes the dense one); in
+     * the variable order where the warm working set's active bounds are cheapest to rotate out (late
+     * stages active after a hit: forward, measured ~90 k instructions less on the M7 replay) */
     if (bdq_pos_is_rotation(R0)) {
-        bdq_pos_condense_factor(P, m->qp.L, m->qp.dinv);
-        st = bdq_qp_pos_solve_factored(m->H, m->g, m->lb, m->ub, m->z, m->W, BDQ_POS_MAX_ITER, &m->qp,
-                                       &m->iterations);
+        const int forward = bdq_qp_pos_factored_order(m->W);
+        bdq_pos_condense_factor(P, forward, m->qp.L, m->qp.dinv);
+        st = bdq_qp_pos_solve_factored(m->H, m->g, m->lb, m->ub, m->z, m->W, BDQ_POS_MAX_ITER, forward,
+                                       &m->qp, &m->iterations);
     } else {
         st = bdq_qp_pos_solve(m->H, m->g, m->lb, m->ub, m->z, m->W, BDQ_POS_MAX_ITER, &m->qp, &m->iterations);
     }

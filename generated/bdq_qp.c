@@ -280,45 +280,80 @@ static void bdq_qp_att_squeeze(bdq_qp_att_work *w, const int *del, int nd)
     w->nf = r;
 }
 
+/* The modelled cost of bringing a factor of the free list free_idx[0..nf) (in_free: its members) to
+ * the free set of W by updates: the active bounds rotated out from the last position up, the factor
+ * squeezed once, the new free variables appended. Costs in Cortex-M7 instructions (float, measured
+ * on the n = 20 factor, -O2): rotating position p out with m rows below it ~ 8 m^2 + 30 m;
+ * squeezing the holes out once ~ 5 per entry moved (the rows from the first hole on); appending rows
+ * to a factor of k rows ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 (the
+ * caller's comparison). *changes: how many variables change sides, *nnew: the new free count. */
+static long bdq_qp_att_update_cost(const int *free_idx, int nf, const signed char *in_free, const signed char *W,
+                               int *changes, long *nnew)
+{
+    long upd = 0, m, k = nf;
+    int i, p, ch = 0, below = 0, first = -1;
+    for (p = nf - 1; p >= 0; --p) {
+        if (W[free_idx[p]] != 0) {
+            m = below;
+            upd += 8L * m * m + 30L * m;
+            --k;
+            ++ch;
+            first = p;
+        } else {
+            ++below;
+        }
+    }
+    if (first >= 0) {
+        upd += 5L * (k * (k + 1) - (long)first * (first + 1)) / 2;
+    }
+    for (i = 0; i < 20; ++i) {
+        if (W[i] == 0 && !in_free[i]) {
+            upd += 13L * k * k / 5 + 15L * k;
+            ++k;
+            ++ch;
+        }
+    }
+    *changes = ch;
+    *nnew = k;
+    return upd;
+}
+
+int bdq_qp_att_factored_order(const signed char *W)
+{
+    int order[20], i, ch;
+    signed char all[20];
+    long nnew, reverse;
+    for (i = 0; W && i < 20 && W[i] == 0; ++i) {
+    }
+    if (!W || i == 20) {
+        return 0;   /* nothing to rotate out: the order of the refactorisation */
+    }
+    for (i = 0; i < 20; ++i) {
+        order[i] = 20 - 1 - i;
+        all[i] = 1;
+    }
+    reverse = bdq_qp_att_update_cost(order, 20, all, W, &ch, &nnew);
+    for (i = 0; i < 20; ++i) {
+        order[i] = i;
+    }
+    return bdq_qp_att_update_cost(order, 20, all, W, &ch, &nnew) < reverse;
+}
+
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
- * or where updating would cost more than refactorising, the free list is rebuilt from the last
- * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
- * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
- * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
- * k changes instead of O(n^3). The active list is
- * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
+ * or where updating would cost more than refactorising (update_cost against k^3), the free list
+ * is rebuilt from the last variable to the first (in an MPC the bounds that switch are mostly those
+ * of the early stages, which then sit at the end of the factor) and factorised; otherwise the bounds
+ * that became active are rotated out of the factor (rank-1 updates; the factor is squeezed once for
+ * all of them) and the variables that became free are appended (four new rows at a time): O(k n^2)
+ * for k changes instead of O(n^3). The active list is rebuilt. 0 ok, -1 not PD (then no factor is
+ * kept). */
 static int bdq_qp_att_sync(const bdq_real *H, bdq_qp_att_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
-         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
-         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
-         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
-        long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0, first = -1;
-        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
-            if (W[w->free_idx[p]] != 0) {
-                m = below;
-                upd += 8L * m * m + 30L * m;
-                --nnew;
-                ++changes;
-                first = p;
-            } else {
-                ++below;
-            }
-        }
-        if (first >= 0) {
-            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
-        }
-        for (i = 0; i < 20; ++i) {
-            if (W[i] == 0 && !w->in_free[i]) {
-                upd += 13L * nnew * nnew / 5 + 15L * nnew;
-                ++nnew;
-                ++changes;
-            }
-        }
+        int changes;
+        long nnew;
+        const long upd = bdq_qp_att_update_cost(w->free_idx, nf, w->in_free, W, &changes, &nnew);
         if (changes == 0 || upd < nnew * nnew * nnew) {
             int del[20], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
@@ -419,8 +454,8 @@ static bdq_qp_status bdq_qp_att_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
- * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+/* The method; factored (1: in the order n - 1, ..., 0; 2: 0, ..., n - 1): w->L and w->dinv hold the
+ * Cholesky factor of H with every variable free in that order, so the first factorisation is skipped. */
 static bdq_qp_status bdq_qp_att_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_att_work *w, int *iterations, int factored)
@@ -478,7 +513,7 @@ static bdq_qp_status bdq_qp_att_solve_from(const bdq_real *H, const bdq_real *g,
     w->nf = -1;   /* no factorisation of this H yet */
     if (factored) {
         for (i = 0; i < 20; ++i) {
-            w->free_idx[i] = 20 - 1 - i;
+            w->free_idx[i] = factored > 1 ? i : 20 - 1 - i;
             w->in_free[i] = 1;
         }
         w->nf = 20;
@@ -658,9 +693,9 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
 
 bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_att_work *w, int *iterations)
+                                     int forward, bdq_qp_att_work *w, int *iterations)
 {
-    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
+    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, forward ? 2 : 1);
 }
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
@@ -918,45 +953,80 @@ static void bdq_qp_pos_squeeze(bdq_qp_pos_work *w, const int *del, int nd)
     w->nf = r;
 }
 
+/* The modelled cost of bringing a factor of the free list free_idx[0..nf) (in_free: its members) to
+ * the free set of W by updates: the active bounds rotated out from the last position up, the factor
+ * squeezed once, the new free variables appended. Costs in Cortex-M7 instructions (float, measured
+ * on the n = 60 factor, -O2): rotating position p out with m rows below it ~ 8 m^2 + 30 m;
+ * squeezing the holes out once ~ 5 per entry moved (the rows from the first hole on); appending rows
+ * to a factor of k rows ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 (the
+ * caller's comparison). *changes: how many variables change sides, *nnew: the new free count. */
+static long bdq_qp_pos_update_cost(const int *free_idx, int nf, const signed char *in_free, const signed char *W,
+                               int *changes, long *nnew)
+{
+    long upd = 0, m, k = nf;
+    int i, p, ch = 0, below = 0, first = -1;
+    for (p = nf - 1; p >= 0; --p) {
+        if (W[free_idx[p]] != 0) {
+            m = below;
+            upd += 8L * m * m + 30L * m;
+            --k;
+            ++ch;
+            first = p;
+        } else {
+            ++below;
+        }
+    }
+    if (first >= 0) {
+        upd += 5L * (k * (k + 1) - (long)first * (first + 1)) / 2;
+    }
+    for (i = 0; i < 60; ++i) {
+        if (W[i] == 0 && !in_free[i]) {
+            upd += 13L * k * k / 5 + 15L * k;
+            ++k;
+            ++ch;
+        }
+    }
+    *changes = ch;
+    *nnew = k;
+    return upd;
+}
+
+int bdq_qp_pos_factored_order(const signed char *W)
+{
+    int order[60], i, ch;
+    signed char all[60];
+    long nnew, reverse;
+    for (i = 0; W && i < 60 && W[i] == 0; ++i) {
+    }
+    if (!W || i == 60) {
+        return 0;   /* nothing to rotate out: the order of the refactorisation */
+    }
+    for (i = 0; i < 60; ++i) {
+        order[i] = 60 - 1 - i;
+        all[i] = 1;
+    }
+    reverse = bdq_qp_pos_update_cost(order, 60, all, W, &ch, &nnew);
+    for (i = 0; i < 60; ++i) {
+        order[i] = i;
+    }
+    return bdq_qp_pos_update_cost(order, 60, all, W, &ch, &nnew) < reverse;
+}
+
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
- * or where updating would cost more than refactorising, the free list is rebuilt from the last
- * variable to the first (in an MPC the bounds that switch are mostly those of the early stages,
- * which then sit at the end of the factor) and factorised; otherwise the bounds that became
- * active are rotated out of the factor (rank-1 updates; the factor is squeezed once for all of
- * them) and the variables that became free are appended (four new rows at a time): O(k n^2) for
- * k changes instead of O(n^3). The active list is
- * rebuilt. 0 ok, -1 not PD (then no factor is kept). */
+ * or where updating would cost more than refactorising (update_cost against k^3), the free list
+ * is rebuilt from the last variable to the first (in an MPC the bounds that switch are mostly those
+ * of the early stages, which then sit at the end of the factor) and factorised; otherwise the bounds
+ * that became active are rotated out of the factor (rank-1 updates; the factor is squeezed once for
+ * all of them) and the variables that became free are appended (four new rows at a time): O(k n^2)
+ * for k changes instead of O(n^3). The active list is rebuilt. 0 ok, -1 not PD (then no factor is
+ * kept). */
 static int bdq_qp_pos_sync(const bdq_real *H, bdq_qp_pos_work *w, const signed char *W)
 {
     int i, p, nf = w->nf, na = 0;
     if (nf >= 0) {
-        /* costs in Cortex-M7 instructions (float, measured on the n = 60 factor, -O2): rotating
-         * position p out with m rows below it ~ 8 m^2 + 30 m; squeezing the holes out once ~ 5 per
-         * entry moved (the rows from the first hole on); appending rows to a factor of k rows, two
-         * at a time, ~ 2.6 k^2 + 15 k per row; factorising k rows from scratch ~ k^3 */
-        long upd = 0, nnew = nf, m;
-        int changes = 0, below = 0, first = -1;
-        for (p = nf - 1; p >= 0; --p) {   /* rotated out from the last position up, as below */
-            if (W[w->free_idx[p]] != 0) {
-                m = below;
-                upd += 8L * m * m + 30L * m;
-                --nnew;
-                ++changes;
-                first = p;
-            } else {
-                ++below;
-            }
-        }
-        if (first >= 0) {
-            upd += 5L * (nnew * (nnew + 1) - (long)first * (first + 1)) / 2;
-        }
-        for (i = 0; i < 60; ++i) {
-            if (W[i] == 0 && !w->in_free[i]) {
-                upd += 13L * nnew * nnew / 5 + 15L * nnew;
-                ++nnew;
-                ++changes;
-            }
-        }
+        int changes;
+        long nnew;
+        const long upd = bdq_qp_pos_update_cost(w->free_idx, nf, w->in_free, W, &changes, &nnew);
         if (changes == 0 || upd < nnew * nnew * nnew) {
             int del[60], nd = 0;
             for (p = nf - 1; p >= 0; --p) {
@@ -1057,8 +1127,8 @@ static bdq_qp_status bdq_qp_pos_checked(const bdq_real *lb, const bdq_real *ub, 
     return BDQ_QP_BAD_INPUT;
 }
 
-/* The method; factored: w->L and w->dinv hold the Cholesky factor of H with every variable free,
- * in the free list's order (n - 1, ..., 0), so the first factorisation is skipped. */
+/* The method; factored (1: in the order n - 1, ..., 0; 2: 0, ..., n - 1): w->L and w->dinv hold the
+ * Cholesky factor of H with every variable free in that order, so the first factorisation is skipped. */
 static bdq_qp_status bdq_qp_pos_solve_from(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_pos_work *w, int *iterations, int factored)
@@ -1116,7 +1186,7 @@ static bdq_qp_status bdq_qp_pos_solve_from(const bdq_real *H, const bdq_real *g,
     w->nf = -1;   /* no factorisation of this H yet */
     if (factored) {
         for (i = 0; i < 60; ++i) {
-            w->free_idx[i] = 60 - 1 - i;
+            w->free_idx[i] = factored > 1 ? i : 60 - 1 - i;
             w->in_free[i] = 1;
         }
         w->nf = 60;
@@ -1296,7 +1366,7 @@ bdq_qp_status bdq_qp_pos_solve(const bdq_real *H, const bdq_real *g, const bdq_r
 
 bdq_qp_status bdq_qp_pos_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     bdq_qp_pos_work *w, int *iterations)
+                                     int forward, bdq_qp_pos_work *w, int *iterations)
 {
-    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 1);
+    return bdq_qp_pos_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, forward ? 2 : 1);
 }

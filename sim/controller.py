@@ -162,16 +162,24 @@ class Components(_C):
         st = fn(self.buf(x0, nx), self.buf(np.asarray(theta).ravel(), (N + 1) * nth), self.buf(P, nP), w, H, g)
         return st, self.arr(H, nz * nz).reshape(nz, nz), self.arr(g, nz)
 
-    def pos_factor(self, P) -> tuple[np.ndarray, np.ndarray]:
-        """bdq_pos_condense_factor: (L lower, reversed variable order; 1 / diag(L))."""
+    def pos_factor(self, P, forward: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """bdq_pos_condense_factor: (L lower, in the reversed variable order or the forward one;
+        1 / diag(L))."""
         nz = self.dims["pos"][3]
         L, dinv = self.out(nz * nz), self.out(nz)
-        self.lib.bdq_pos_condense_factor(self.buf(P, self.dims["pos"][5]), L, dinv)
+        self.lib.bdq_pos_condense_factor(self.buf(P, self.dims["pos"][5]), int(forward), L, dinv)
         return np.tril(self.arr(L, nz * nz).reshape(nz, nz)), self.arr(dinv, nz)
 
-    def qp_solve(self, problem: str, H, g, lb, ub, z0=None, W0=None, max_iter: int = 1000, factor=None):
-        """bdq_qp_<problem>_solve; with factor = (L, dinv) (every variable free, order n - 1, ..., 0):
-        bdq_qp_<problem>_solve_factored."""
+    def factored_order(self, problem: str, W) -> bool:
+        """bdq_qp_<problem>_factored_order: True when the forward factor order is the cheaper start."""
+        fn = getattr(self.lib, f"bdq_qp_{problem}_factored_order")
+        return bool(fn(self.ffi.new("signed char[]", [int(x) for x in W])))
+
+    def qp_solve(
+        self, problem: str, H, g, lb, ub, z0=None, W0=None, max_iter: int = 1000, factor=None, forward: bool = False
+    ):
+        """bdq_qp_<problem>_solve; with factor = (L, dinv) (every variable free, order n - 1, ..., 0, or
+        0, ..., n - 1 with forward): bdq_qp_<problem>_solve_factored."""
         nz = self.dims[problem][3]
         z = self.buf(np.zeros(nz) if z0 is None else z0, nz)
         W = self.ffi.new("signed char[]", [0] * nz if W0 is None else [int(x) for x in W0])
@@ -182,7 +190,11 @@ class Components(_C):
             L, dinv = factor
             self.ffi.memmove(w.L, self.buf(np.asarray(L).ravel(), nz * nz), self.ffi.sizeof(w.L))
             self.ffi.memmove(w.dinv, self.buf(dinv, nz), self.ffi.sizeof(w.dinv))
-            fn = getattr(self.lib, f"bdq_qp_{problem}_solve_factored")
+            solve = getattr(self.lib, f"bdq_qp_{problem}_solve_factored")
+
+            def fn(*a):
+                return solve(*a[:7], int(forward), *a[7:])
+
         st = fn(
             self.buf(np.asarray(H).ravel(), nz * nz),
             self.buf(g, nz),

@@ -129,38 +129,65 @@ def test_attitude_mpc_glue_matches_components(C, cfg):
         assert np.allclose(C.arr(out, 2), z[:2], atol=1e-10)
 
 
-def test_position_factor_from_structure(C, sets):
+@pytest.mark.parametrize("forward", [False, True])
+def test_position_factor_from_structure(C, sets, forward):
     """bdq_pos_condense_factor (L_ij = (R~' C_ij R~) L_jj from H = T' H_w T) is the Cholesky factor of
-    the condensed H in the QP's reversed order: against LAPACK's dense Cholesky of that H."""
+    the condensed H in the QP's reversed order, and in the forward one: against LAPACK's dense Cholesky
+    of that H."""
     for x0, theta, P in sets["pos"][:50]:
         _, H, _ = C.condense("pos", x0, theta, P)
-        L, dinv = C.pos_factor(P)
-        Lr = np.linalg.cholesky(H[::-1, ::-1])
+        L, dinv = C.pos_factor(P, forward=forward)
+        Lr = np.linalg.cholesky(H if forward else H[::-1, ::-1])
         assert np.max(np.abs(L - Lr)) <= 1e-12 * np.max(np.abs(Lr))
         assert np.max(np.abs(dinv * np.diag(L) - 1.0)) <= 1e-14
 
 
 def test_position_qp_from_structured_factor_vs_daqp(C, pos_ocp, sets):
-    """bdq_qp_pos_solve_factored from that factor, cold and from random (mostly wrong) warm sets (rows
-    deleted from and appended to the structured factor): the exact minimiser (DAQP, and the dense solve)."""
+    """bdq_qp_pos_solve_factored from that factor in either order, cold and from random (mostly wrong)
+    warm sets (rows deleted from and appended to the structured factor): the exact minimiser (DAQP, and
+    the dense solve), with the same iteration count in both orders (the iterates do not depend on it)."""
     o = pos_ocp
     lb, ub = np.tile(o.u_lb, o.horizon), np.tile(o.u_ub, o.horizon)
     rng = np.random.default_rng(3)
     worst, with_active = 0.0, 0
     for x0, theta, P in sets["pos"]:
         _, H, g = C.condense("pos", x0, theta, P)
-        fac = C.pos_factor(P)
+        facs = {fw: C.pos_factor(P, forward=fw) for fw in (False, True)}
         zr, _, flag, _ = daqp.solve(H, g, np.zeros((0, o.nz)), ub, lb, primal_tol=1e-12)
         assert flag == 1
         W0 = rng.choice(np.array([-1, 0, 1], dtype=np.int8), size=o.nz, p=[0.2, 0.6, 0.2])
         for w0 in (None, W0):
-            st, z, W, it = C.qp_solve("pos", H, g, lb, ub, W0=w0, factor=fac)
-            assert st == 0 and it <= o.max_iterations
+            its = []
+            for fw, fac in facs.items():
+                st, z, W, it = C.qp_solve("pos", H, g, lb, ub, W0=w0, factor=fac, forward=fw)
+                assert st == 0 and it <= o.max_iterations
+                its.append(it)
+                worst = max(worst, np.max(np.abs(z - zr)))
             st_d, z_d, _, _ = C.qp_solve("pos", H, g, lb, ub, W0=w0)
-            worst = max(worst, np.max(np.abs(z - zr)), np.max(np.abs(z - z_d)))
+            worst = max(worst, np.max(np.abs(z - z_d)))
+            assert its[0] == its[1]
             with_active += int(np.any(W != 0))
     assert worst <= TOL_DOUBLE, worst
     assert with_active >= N_SETS  # half the solves or more end with active bounds
+
+
+def test_position_factor_order_choice(C):
+    """bdq_qp_pos_factored_order: the order that puts the warm set's active bounds at the end of the
+    all-free factor (where rotating them out touches the fewest rows): bounds of the late stages only
+    (a plan saturated at its end, as after a hit) -> forward; of the early stages only (the usual
+    MPC case) -> reversed; none -> reversed (the order of the refactorisation)."""
+    nz, N = C.dims["pos"][3], C.dims["pos"][2]
+    W = np.zeros(nz, dtype=int)
+    assert not C.factored_order("pos", W)
+    for stages, forward in ((range(N - 8, N), True), (range(0, 8), False), ((N - 1,), True), ((0,), False)):
+        W[:] = 0
+        for k in stages:
+            W[3 * k] = 1
+        assert C.factored_order("pos", W) == forward, (list(stages), forward)
+    # the closed-loop case of the M7 fixture (impact 2 m, x-force upper bounds of stages 12-19 active)
+    W[:] = 0
+    W[36:58:3] = 1
+    assert C.factored_order("pos", W)
 
 
 def test_position_mpc_glue_rotation_and_not(C, cfg):
