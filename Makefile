@@ -76,7 +76,7 @@ bench: build bench-deps
 bench-quick: build bench-deps
 	$(BDQ) bench --quick
 
-# The controller's tick and position update on the emulated Cortex-M7 (float), the current generated C
+# The controller's tick and position update on the emulated Cortex-M7 (float and double), the current generated C
 # and the baseline commit's (bench/cli.py TICK_BASELINE_REV) side by side on the same inputs:
 # out/bench/tick.json (a few minutes; `make bench` includes it in RESULTS.md).
 bench-tick: build

@@ -468,9 +468,9 @@ def run_bench(quick: bool = False, out_dir: Path = BENCH_DIR, m7: bool = True) -
 TICK_BASELINE_REV = "71eb1fd"
 
 
-def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV) -> dict:
-    """Instruction counts of the controller's tick and its parts on the emulated M7 (float, -O2,
-    newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
+def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV, precision: str = "float") -> dict:
+    """Instruction counts of the controller's tick and its parts on the emulated M7 (float or double,
+    -O2, newlib), replaying the recorded-input fixture of tests/test_wcet.py (hover, flip, impacts
     from 1 m and 2 m from t = 0 through their costliest ticks); with baseline_rev, the generated/
     of that commit replays the same inputs in the same run ("baseline")."""
     import concurrent.futures
@@ -493,10 +493,10 @@ def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV) -> dict:
         except wcet.WcetError as e:
             base_err = str(e)
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
-        now = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7")
-        before = ex.submit(wcet.run_replay, segs, "float", wcet.COUNTED, "m7", generated=base_gen) if base_gen else None
+        now = ex.submit(wcet.run_replay, segs, precision, wcet.COUNTED, "m7")
+        before = ex.submit(wcet.run_replay, segs, precision, wcet.COUNTED, "m7", generated=base_gen) if base_gen else None
         rep = now.result()
-        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name), "precision": precision}
         if before is not None:
             out["baseline"] = {"rev": baseline_rev, "parts": parts_of(before.result())}
         elif base_err:
@@ -659,13 +659,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from sim import jsonio
 
         t = tick_counts()
+        t["double"] = tick_counts(precision="double")
         TICK_OUT.parent.mkdir(parents=True, exist_ok=True)
         TICK_OUT.write_text(jsonio.dumps(t, indent=2) + "\n")
-        base = (t.get("baseline") or {}).get("parts") or {}
-        for k, v in t["parts"].items():
-            b = base.get(k)
-            was = f" (baseline {t['baseline']['rev']}: {b['median']:.0f} / {b['max']})" if b else ""
-            print(f"{k:8} median {v['median']:.0f} / max {v['max']}{was}")
+        for prec, r in (("float", t), ("double", t["double"])):
+            base = (r.get("baseline") or {}).get("parts") or {}
+            for k, v in r["parts"].items():
+                b = base.get(k)
+                was = f" (baseline {r['baseline']['rev']}: {b['median']:.0f} / {b['max']})" if b else ""
+                print(f"{prec:6} {k:8} median {v['median']:.0f} / max {v['max']}{was}")
         print(TICK_OUT)
         return 0
     if args.report_only:
@@ -684,7 +686,7 @@ def register(sub) -> None:
     p.add_argument(
         "--tick-only",
         action="store_true",
-        help="only the controller's tick on the emulated M7, current and baseline C side by side (out/bench/tick.json)",
+        help="only the controller's tick on the emulated M7, current and baseline C side by side, float and double (out/bench/tick.json)",
     )
     p.add_argument(
         "--report-only",

@@ -237,8 +237,8 @@ def _riccati_first_gain(q_pos, q_vel, r_accel, p_pos, p_vel, N, dt):
 def test_position_loop_gains_and_poles(C, cfg):
     """The generated position MPC, unconstrained (small errors, level, no f_xi), is the linear
     feedback the Riccati recursion gives on the config's weights (an independent closed form),
-    and its closed loop has the poles configs/paper.toml documents: vertical real at -1.6 and
-    -9.5 rad/s, horizontal -0.83 +- 0.47j rad/s."""
+    and its closed loop has the poles configs/paper.toml documents: vertical real at -2.8 and
+    -6.0 rad/s, horizontal -0.83 +- 0.47j rad/s."""
     lib, ffi = C.lib, C.ffi
     pm = cfg.position_mpc
     m = cfg.vehicle.mass_kg
@@ -271,6 +271,6 @@ def test_position_loop_gains_and_poles(C, cfg):
         poles[axis] = np.sort_complex(np.log(ev.astype(complex)) / dt)
     vert, horiz = poles[2], poles[0]
     assert np.all(np.abs(vert.imag) < 1e-9)
-    assert sorted(vert.real) == pytest.approx([-9.47, -1.56], abs=0.01)
+    assert sorted(vert.real) == pytest.approx([-6.03, -2.83], abs=0.01)
     assert np.abs(horiz.imag) == pytest.approx([0.47, 0.47], abs=0.01)
     assert horiz.real == pytest.approx([-0.83, -0.83], abs=0.01)

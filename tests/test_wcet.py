@@ -48,18 +48,19 @@ pytestmark = [
 
 # The attitude tick: docs/design.md §8 allows 150,000 instructions (wcet.TICK_BUDGET); the test
 # holds it to the tick-cost goal, 50,000 at the worst tick of the four recordings (float, -O2,
-# newlib): measured 46,721 (46,453 before the flip collective and the lift condition; 50,255 with
+# newlib): measured 46,838 (46,453 before the flip collective and the lift condition; 50,255 with
 # the merged controller with the motor-lag model before the four-row factorisation, 66,474 before
 # the straight-line attitude condensing), so a change that
-# costs 8 % more fails here. The position tick likewise to 300,000: measured 257,658 (275,376
-# before the structured factor could start in the forward order, where a plan saturated at its late
-# stages is cheap to start from; 319,251 with the merged controller before the single squeeze, the
+# costs 7 % more fails here. The position tick likewise to 300,000: measured 266,073 with the
+# vertical velocity weight 5 (316,078 with it before the structured factor could start in the
+# forward order: a 2 m hit's plan saturated at its late stages; with weight 10 257,658, and 275,376
+# in the reversed order only; 319,251 with the merged controller before the single squeeze, the
 # four-row appends and the factored solve without the H pass; 479,596 with the generic condensing
-# and a dense factorisation; 0.54 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its
+# and a dense factorisation; 0.55 ms at 480 MHz if 1 cycle per instruction; it runs at 50 Hz in its
 # own work item).
-TICK_MEASURED = 46_721
+TICK_MEASURED = 46_838
 TICK_BUDGET = min(wcet.TICK_BUDGET, 50_000)
-POS_MPC_MEASURED = 257_658
+POS_MPC_MEASURED = 266_073
 POS_MPC_BUDGET = 300_000
 
 
