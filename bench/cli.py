@@ -494,9 +494,12 @@ def tick_counts(baseline_rev: str | None = TICK_BASELINE_REV, precision: str = "
             base_err = str(e)
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as ex:
         now = ex.submit(wcet.run_replay, segs, precision, wcet.COUNTED, "m7")
-        before = ex.submit(wcet.run_replay, segs, precision, wcet.COUNTED, "m7", generated=base_gen) if base_gen else None
+        before = None
+        if base_gen:
+            before = ex.submit(wcet.run_replay, segs, precision, wcet.COUNTED, "m7", generated=base_gen)
         rep = now.result()
-        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name), "precision": precision}
+        out = {"parts": parts_of(rep), "ticks": int(len(rep.k)), "source": str(wcet.FIXTURE.name)}
+        out["precision"] = precision
         if before is not None:
             out["baseline"] = {"rev": baseline_rev, "parts": parts_of(before.result())}
         elif base_err:
@@ -686,7 +689,8 @@ def register(sub) -> None:
     p.add_argument(
         "--tick-only",
         action="store_true",
-        help="only the controller's tick on the emulated M7, current and baseline C side by side, float and double (out/bench/tick.json)",
+        help="only the controller's tick on the emulated M7, current and baseline C side by side, float and double"
+        " (out/bench/tick.json)",
     )
     p.add_argument(
         "--report-only",
