@@ -92,7 +92,7 @@ bench-sim: build
 bench-plants: build
 	$(PY) -m bench.plant_compare
 # The shipped sweeps on an embedded Dask LocalCluster (one worker per core):
-# out/sweeps/{envelope,mismatch,hit-1m-friction}/report.md. Resumable: rerun to finish an interrupted one.
+# out/sweeps/{envelope,mismatch,hit-1m-friction,flip-regime,flip-regime-heavy}/report.md. Resumable: rerun to finish an interrupted one.
 # Their quick tier (108 + 90 runs, ~10 min on 2 cores): out/sweeps/{envelope,mismatch}-quick/.
 sweeps-quick: build
 	$(BDQ) sweep sweeps/envelope-quick.toml --out out/sweeps/envelope-quick
@@ -102,12 +102,16 @@ sweeps: build
 	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
 	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
 	$(BDQ) sweep sweeps/hit-1m-friction.toml --out out/sweeps/hit-1m-friction
+	$(BDQ) sweep sweeps/flip-regime.toml --out out/sweeps/flip-regime
+	$(BDQ) sweep sweeps/flip-regime-heavy.toml --out out/sweeps/flip-regime-heavy
 
 # The impact grid where MuJoCo and the built-in contact model could differ, on both plants
-# (120 + 240 runs on 1 worker each): out/sweeps/envelope-mujoco{,-builtin}/report.md.
+# (120 + 240 runs on 1 worker each), and the flip regime on MuJoCo (24 runs):
+# out/sweeps/{envelope-mujoco,envelope-mujoco-builtin,flip-regime-mujoco}/report.md.
 sweeps-mujoco: build
 	$(BDQ) sweep sweeps/envelope-mujoco.toml --out out/sweeps/envelope-mujoco --workers 1
 	$(BDQ) sweep sweeps/envelope-mujoco-builtin.toml --out out/sweeps/envelope-mujoco-builtin --workers 1
+	$(BDQ) sweep sweeps/flip-regime-mujoco.toml --out out/sweeps/flip-regime-mujoco --workers 1
 
 firmware: $(STAMP)
 	$(PY) -m firmware_shim.build firmware

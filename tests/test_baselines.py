@@ -388,6 +388,9 @@ def test_make_controller(cfg):
         assert isinstance(c, Controller)
         assert (c.params.eso_enabled, c.params.switching.enabled, c.params.reversible) == (eso, flip, rev), name
     assert registry.make("one-way", cfg, base="lee").reversible is False
+    assert registry.make("lee-one-way", cfg).reversible is False  # the same, by name (sweep specs)
+    assert registry.make("px4-one-way", cfg).reversible is False
+    assert cfg.rotor.reversible  # so the names above can fail
     assert isinstance(registry.make("one-way", cfg, base="px4"), px4.Px4CascadeController)
     assert registry.make("px4", cfg, one_way=True).reversible is False
     assert registry.make("no-eso", cfg, one_way=True).params.reversible == 0

@@ -110,6 +110,21 @@ def _register_builtins() -> None:
         title="one-way thrust",
         description="the generated C (or base=lee/px4) with one-way thrust",
     )
+    for base, title in (("lee", "Lee SE(3)"), ("px4", "PX4 cascade")):  # by name, for sweep specs
+        register(
+            f"{base}-one-way",
+            _one_way_of(base),
+            demo="none",
+            title=f"{title}, one-way thrust",
+            description=f"one-way with base={base}: a conventional quadrotor's motors (never reversed)",
+        )
+
+
+def _one_way_of(base: str) -> Callable[..., Any]:
+    def factory(cfg, **options):
+        return make("one-way", cfg, base=base, **options)
+
+    return factory
 
 
 def _load_plugins() -> None:
