@@ -75,7 +75,7 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
     /* the factor of H from its structure (H = T' H_w T), not by a dense Cholesky: it needs R0
      * orthonormal (a rotation; anything else, never made by the controller, takes the dense one); in
      * the variable order where the warm working set's active bounds are cheapest to rotate out (late
-     * stages active after a hit: forward, measured ~90 k instructions less on the M7 replay) */
+     * stages active after a hit: forward, ~80 k instructions less on that M7 replay tick) */
     if (bdq_pos_is_rotation(R0)) {
         const int forward = bdq_qp_pos_factored_order(m->W);
         bdq_pos_condense_factor(P, forward, m->qp.L, m->qp.dinv);
