@@ -202,7 +202,10 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "inertia": _lits(cfg.vehicle.inertia),
         "inertia_inv": _lits(np.linalg.inv(cfg.vehicle.inertia)),
         "problems": problems,
-        "qps": [{"name": p.name, "n": p.nz, "title": p.title} for p in problems],
+        "qps": [  # factored: a structured factor exists (solve_factored and factored_order are emitted)
+            {"name": p.name, "n": p.nz, "title": p.title, "factored": bool(p.rotation and p.rotation["factor"])}
+            for p in problems
+        ],
         "pdas_max": PDAS_MAX_ITERATIONS,
         "capacity": cfg.lkt.capacity,
         "n": table.n,

@@ -318,26 +318,6 @@ static long bdq_qp_att_update_cost(const int *free_idx, int nf, const signed cha
     return upd;
 }
 
-int bdq_qp_att_factored_order(const signed char *W)
-{
-    int order[20], i, ch;
-    signed char all[20];
-    long nnew, reverse;
-    for (i = 0; W && i < 20 && W[i] == 0; ++i) {
-    }
-    if (!W || i == 20) {
-        return 0;   /* nothing to rotate out: the order of the refactorisation */
-    }
-    for (i = 0; i < 20; ++i) {
-        order[i] = 20 - 1 - i;
-        all[i] = 1;
-    }
-    reverse = bdq_qp_att_update_cost(order, 20, all, W, &ch, &nnew);
-    for (i = 0; i < 20; ++i) {
-        order[i] = i;
-    }
-    return bdq_qp_att_update_cost(order, 20, all, W, &ch, &nnew) < reverse;
-}
 
 /* Bring the factor to the free set of W (W[i] == 0). With no factor of this H yet (nf < 0),
  * or where updating would cost more than refactorising (update_cost against k^3), the free list
@@ -691,12 +671,6 @@ bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_r
     return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, 0);
 }
 
-bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
-                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     int forward, bdq_qp_att_work *w, int *iterations)
-{
-    return bdq_qp_att_solve_from(H, g, lb, ub, z, W, max_iter, w, iterations, forward ? 2 : 1);
-}
 
 /* ======================= n = 60 (position MPC (eqs. 9-11)) ======================= */
 

@@ -41,19 +41,6 @@ typedef struct {
 bdq_qp_status bdq_qp_att_solve(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
                                      const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
                                      bdq_qp_att_work *w, int *iterations);
-/* The same with w->L, w->dinv already holding the Cholesky factor of H with every variable free, in
- * the order n - 1, ..., 0 (forward 0: row r of L is variable n - 1 - r) or 0, ..., n - 1 (forward 1:
- * row r is variable r), stride n, dinv = 1 / its diagonal, e.g. from a structure that makes it cheap
- * (bdq_pos_condense_factor): the first factorisation is skipped, and so is the check that H is finite
- * (the caller's structure guarantees it; g, lb, ub are checked). */
-bdq_qp_status bdq_qp_att_solve_factored(const bdq_real *H, const bdq_real *g, const bdq_real *lb,
-                                     const bdq_real *ub, bdq_real *z, signed char *W, int max_iter,
-                                     int forward, bdq_qp_att_work *w, int *iterations);
-/* Which order of that factor makes the first iteration cheaper from the working set W: 1 forward,
- * 0 reversed. The bounds active in W are rotated out of the all-free factor, at a cost that grows with
- * the rows below each (the solver's own cost model); the reversed order puts the early stages of an
- * MPC at the end, the forward one the late stages. Either order gives the same iterates. */
-int bdq_qp_att_factored_order(const signed char *W);
 
 /* n = 60 (position MPC (eqs. 9-11)) */
 typedef struct {
