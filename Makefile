@@ -92,7 +92,7 @@ bench-sim: build
 bench-plants: build
 	$(PY) -m bench.plant_compare
 # The shipped sweeps on an embedded Dask LocalCluster (one worker per core):
-# out/sweeps/{envelope,mismatch,hit-1m-friction,flip-regime,flip-regime-heavy}/report.md. Resumable: rerun to finish an interrupted one.
+# out/sweeps/{envelope,mismatch,hit-1m,hit-1m-friction,flip-regime,flip-regime-heavy}/report.md. Resumable: rerun to finish an interrupted one.
 # Their quick tier (108 + 90 runs, ~10 min on 2 cores): out/sweeps/{envelope,mismatch}-quick/.
 sweeps-quick: build
 	$(BDQ) sweep sweeps/envelope-quick.toml --out out/sweeps/envelope-quick
@@ -101,6 +101,7 @@ sweeps-quick: build
 sweeps: build
 	$(BDQ) sweep sweeps/envelope.toml --out out/sweeps/envelope
 	$(BDQ) sweep sweeps/mismatch.toml --out out/sweeps/mismatch
+	$(BDQ) sweep sweeps/hit-1m.toml --out out/sweeps/hit-1m
 	$(BDQ) sweep sweeps/hit-1m-friction.toml --out out/sweeps/hit-1m-friction
 	$(BDQ) sweep sweeps/flip-regime.toml --out out/sweeps/flip-regime
 	$(BDQ) sweep sweeps/flip-regime-heavy.toml --out out/sweeps/flip-regime-heavy

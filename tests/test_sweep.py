@@ -140,7 +140,7 @@ def test_shipped_specs_are_valid():
 
     root = Path(__file__).resolve().parent.parent
     shipped = sorted(p.name for p in (root / "sweeps").glob("*.toml"))
-    assert {"envelope.toml", "mismatch.toml", "hit-1m-friction.toml"} <= set(shipped)
+    assert {"envelope.toml", "mismatch.toml", "hit-1m.toml", "hit-1m-friction.toml"} <= set(shipped)
     for name in shipped:
         sp = spec_mod.load(root / "sweeps" / name)
         assert set(sp.controllers) >= {"proposed", "lee", "px4"}

@@ -45,7 +45,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         f"bdq sweep: {summary['runs_total']} runs ({summary['runs_new']} new, {summary['runs_failed']} failed) "
         f"on {summary['workers']} workers in {summary['elapsed_s']:.1f} s -> {out}/"
     )
-    print(report.outcome_table_md(report.rows_of(out, runs), spec))
+    rows = report.rows_of(out, runs)
+    print(report.outcome_table_md(rows, spec))
+    print()
+    print(report.medians_table_md(rows, spec))
     print(f"  report {paths[0]}")
     return 0
 

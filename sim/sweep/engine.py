@@ -55,6 +55,7 @@ BASE_COLUMNS = (
     ("final_position_error_m", "float64"),
     ("final_mode", "string"),
     ("crash_reason", "string"),
+    ("impact_release", "string"),
     ("error", "string"),
     ("wall_time_s", "float64"),
     ("cpu_time_s", "float64"),

@@ -94,6 +94,18 @@ def classify(m: dict) -> str:
     return "recovered"
 
 
+def impact_release(m: dict) -> str | None:
+    """How a dropped or thrown sphere left the frame: None without one, "not captured" (it
+    bounced off), "stays on" (captured to the end), else the release reason of metrics.json
+    ("slide", "lift-off", "tilt")."""
+    imp = m.get("impact")
+    if not isinstance(imp, dict):
+        return None
+    if imp.get("release_reason"):
+        return str(imp["release_reason"])
+    return "stays on" if imp.get("captured") else "not captured"
+
+
 def row(m: dict) -> dict:
     """The result columns of one run (None where a metric does not apply)."""
     outcome = classify(m)
@@ -111,5 +123,6 @@ def row(m: dict) -> dict:
         "final_position_error_m": m.get("final_position_error_m"),
         "final_mode": m.get("final_mode"),
         "crash_reason": m.get("crash_reason") or None,
+        "impact_release": impact_release(m),
         "plant": m.get("plant"),
     }

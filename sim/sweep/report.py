@@ -1,6 +1,7 @@
 """DIR/report.md and its figures from the rows of one sweep (results.parquet).
 
-    report.md                       set-up, the controller x outcome table, figures, worst cases
+    report.md                       set-up, the controller x outcome table, the medians with their
+                                    95 % intervals (sim/sweep/stats.py), figures, worst cases
     fig_outcomes.png                outcome shares per controller (stacked bars)
     fig_heatmap_<k1>__<k2>.png      per pair of [grid] keys: survival and recovery rate per cell,
                                     one column per controller (other keys and seeds pooled)
@@ -22,7 +23,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from . import engine
+from . import engine, stats
 from .outcome import HOLD_S, OUTCOMES, POSITION_TOL_M, RATE_TOL_RAD_S, RECOVERING, SURVIVING, TILT_TOL_DEG
 from .spec import Run, SweepSpec, set_text
 
@@ -82,7 +83,8 @@ def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
     head = (
         "| controller | runs | "
         + " | ".join(OUTCOMES)
-        + " | survival | recovery time median / p90 [s] | altitude loss median / p90 [m] | wall / CPU per run [s] |"
+        + " | survival | recovery time median / p90 of the recovered [s] | altitude loss median / p90 [m] |"
+        + " wall / CPU per run [s] |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for c in spec.controllers:
@@ -107,6 +109,47 @@ def outcome_table_md(rows: list[dict], spec: SweepSpec) -> str:
             f"{_fmt(q(rec, 50))} / {_fmt(q(rec, 90))} | {_fmt(q(loss, 50))} / {_fmt(q(loss, 90))} | "
             f"{_fmt(float(np.mean(wall)) if wall else None)} / {_fmt(float(np.mean(cpu)) if cpu else None)} |"
         )
+    return "\n".join(lines)
+
+
+def _interval_text(m: float, lo: float, hi: float) -> str:
+    def f(x: float) -> str:
+        return "not reached" if math.isinf(x) else ("-" if math.isnan(x) else f"{x:.3g}")
+
+    return f"{f(m)} [{f(lo)}, {f(hi)}]"
+
+
+def medians_table_md(rows: list[dict], spec: SweepSpec) -> str:
+    """Per controller over all its runs that did not raise: the median time to recovery (a run not
+    recovered by its end counts as later than any; "not reached" when fewer than half recovered)
+    and the median altitude loss, each with its 95 % bootstrap interval (sim/sweep/stats.py)."""
+    head = (
+        "| controller | runs | recovered | time to recovery, median [95 % interval] over all runs [s] |"
+        " altitude loss, median [95 % interval] [m] |"
+    )
+    lines = [head, "|---|---|---|---|---|"]
+    for c in spec.controllers:
+        rs = [r for r in rows if r["controller"] == c and r["outcome"] != "error"]
+        times = stats.times_all_runs([r["recovery_time_s"] if r["outcome"] in RECOVERING else None for r in rs])
+        loss = np.array([r["altitude_loss_m"] for r in rs if r["altitude_loss_m"] is not None], dtype=float)
+        n_rec = int(np.isfinite(times).sum())
+        lines.append(
+            f"| {c} | {len(rs)} | {n_rec} | {_interval_text(*stats.median_ci(times))} | "
+            f"{_interval_text(*stats.median_ci(loss))} |"
+        )
+    return "\n".join(lines)
+
+
+def release_table_md(rows: list[dict], spec: SweepSpec) -> str | None:
+    """Per controller: how often the sphere stayed on, slid off, lifted off, ... (None if no run
+    had a sphere)."""
+    kinds = sorted({r.get("impact_release") for r in rows if r.get("impact_release")})
+    if not kinds:
+        return None
+    lines = ["| controller | " + " | ".join(kinds) + " |", "|---|" + "---|" * len(kinds)]
+    for c in spec.controllers:
+        rs = [r for r in rows if r["controller"] == c and r["outcome"] != "error"]
+        lines.append(f"| {c} | " + " | ".join(str(sum(r.get("impact_release") == k for r in rs)) for k in kinds) + " |")
     return "\n".join(lines)
 
 
@@ -247,6 +290,11 @@ def fig_by_key(rows, spec, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _median_all_text(rec, n: int) -> str:
+    m = stats.median(stats.times_all_runs(list(rec) + [None] * (n - len(rec))))
+    return "not reached" if math.isinf(m) else f"{m:.2f} s"
+
+
 def fig_distributions(rows, spec, path: Path) -> Path:
     """Cumulative distributions: share of a controller's runs recovered within t (its plateau is
     the recovery rate), and share of its runs that lost at most x of altitude."""
@@ -271,7 +319,7 @@ def fig_distributions(rows, spec, path: Path) -> Path:
                 100 * y,
                 where="post",
                 lw=1.6,
-                label=f"{c}: {100 * len(rec) / n:.0f} % recovered, median {np.median(rec):.2f} s",
+                label=f"{c}: {100 * len(rec) / n:.0f} % recovered, median of all runs {_median_all_text(rec, n)}",
             )
         else:
             ax1.plot([], [], label=f"{c}: none recovered")
@@ -362,6 +410,18 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
         "",
         outcome_table_md(rows, spec),
         "",
+        "Medians over all runs, with the 95 % percentile-bootstrap interval over the runs "
+        f"({stats.N_RESAMPLES} resamples, fixed generator): where two controllers' intervals overlap, "
+        "the seeds do not resolve which median is lower. A run that did not recover counts as "
+        "recovering later than any that did.",
+        "",
+        medians_table_md(rows, spec),
+        "",
+    ]
+    release = release_table_md(rows, spec)
+    if release:
+        L += ["How the sphere left the frame (runs per controller; `metrics.json` `impact`):", "", release, ""]
+    L += [
         "![outcomes](fig_outcomes.png)",
         "",
         "Outcome definitions (sim/sweep/outcome.py): **crashed** as `metrics.json` (non-finite state, "
