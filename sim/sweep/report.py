@@ -121,7 +121,7 @@ def _interval_text(m: float, lo: float, hi: float) -> str:
 
 def medians_table_md(rows: list[dict], spec: SweepSpec) -> str:
     """Per controller over all its runs that did not raise: the median time to recovery (a run not
-    recovered by its end counts as later than any; "not reached" when fewer than half recovered)
+    recovered by its end counts as later than any; "not reached" unless more than half recovered)
     and the median altitude loss, each with its 95 % bootstrap interval (sim/sweep/stats.py)."""
     head = (
         "| controller | runs | recovered | time to recovery, median [95 % interval] over all runs [s] |"
