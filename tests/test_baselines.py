@@ -406,3 +406,20 @@ def test_output_is_a_step_output(cfg):
     )
     assert isinstance(out, StepOutput)
     assert out.tilt_error_rad == pytest.approx(0.0) and np.allclose(out.s, [0, 0, 1])
+
+
+def test_lee_attitude_gains_scale_with_the_inertia():
+    """The published torque gains fly unchanged on the paper vehicle and scale per axis by the
+    inertia on another, so the attitude loop's dynamics (k / J) are the same on both."""
+    from pathlib import Path
+
+    from codegen import config as cfgmod
+
+    root = Path(__file__).resolve().parent.parent
+    paper = lee.make(cfgmod.load(root / "configs" / "paper.toml"))
+    other = lee.make(cfgmod.load(root / "configs" / "hframe.toml"))
+    g = lee.LeeGains()
+    assert list(paper.k_R) == [g.k_R] * 3 and list(paper.k_Omega) == [g.k_Omega] * 3
+    J = np.diag(other.J)
+    np.testing.assert_allclose(other.k_R / J, paper.k_R / np.diag(paper.J), rtol=1e-12)
+    np.testing.assert_allclose(other.k_Omega / J, paper.k_Omega / np.diag(paper.J), rtol=1e-12)

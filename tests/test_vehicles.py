@@ -14,7 +14,7 @@ from codegen import config
 from sim.run import run
 
 ROOT = Path(__file__).resolve().parent.parent
-CONFIGS = {name: ROOT / "configs" / f"{name}.toml" for name in ("paper", "fpv_3d", "heavy")}
+CONFIGS = {name: ROOT / "configs" / f"{name}.toml" for name in ("paper", "fpv_3d", "heavy", "hframe")}
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
@@ -51,7 +51,9 @@ def test_flip_leaves_little_sideways_velocity(name):
         assert abs(float(log["vy"][i])) < 0.3, (name, tc, float(log["vy"][i]))
 
 
-@pytest.mark.parametrize("name,seeds", [("paper", (1, 2, 3)), ("fpv_3d", (1, 2)), ("heavy", (1, 2))])
+@pytest.mark.parametrize(
+    "name,seeds", [("paper", (1, 2, 3)), ("fpv_3d", (1, 2)), ("heavy", (1, 2)), ("hframe", (1, 2))]
+)
 def test_one_metre_hit_recovers(name, seeds):
     for seed in seeds:
         m = run("impact", "proposed", config_path=CONFIGS[name], seed=seed).metrics

@@ -35,12 +35,19 @@ from sim.frames import cross, norm, vee
 # ------------------------------------------------------------------------------ Lee 2010
 @dataclass(frozen=True)
 class LeeGains:
-    """Lee, Leok, McClamroch 2010, Sec. V: k_x = 16 m, k_v = 5.6 m, k_R = 8.81, k_Omega = 2.54."""
+    """Lee, Leok, McClamroch 2010, Sec. V: k_x = 16 m, k_v = 5.6 m, k_R = 8.81, k_Omega = 2.54.
+
+    The position gains are per kilogram in the paper already. The attitude gains are torques,
+    published for an inertia of about 0.08 kg m^2 (the paper vehicle's 0.083): they fly
+    unchanged on the paper vehicle and are scaled per axis by J_ii / reference_inertia_ii on
+    another, so that the attitude loop has the same dynamics there (unscaled, a 0.003 kg m^2
+    quad gets 28x the damping and chatters)."""
 
     k_x_per_kg: float = 16.0  # k_x = 16 m  [N/m]
     k_v_per_kg: float = 5.6  # k_v = 5.6 m [N s/m]
-    k_R: float = 8.81  # [N m / rad]
-    k_Omega: float = 2.54  # [N m s / rad]
+    k_R: float = 8.81  # [N m / rad] at reference_inertia_kg_m2
+    k_Omega: float = 2.54  # [N m s / rad] at reference_inertia_kg_m2
+    reference_inertia_kg_m2: tuple[float, float, float] = (0.083, 0.083, 0.1)  # configs/paper.toml
 
 
 def lee_attitude_error(R, R_d) -> np.ndarray:
@@ -88,6 +95,9 @@ class LeeController(BaselineController):
         self.k_x = gains.k_x_per_kg * m
         self.k_v = gains.k_v_per_kg * m
         self.J = np.array(vehicle.inertia, float)
+        scale = np.diag(self.J) / np.array(gains.reference_inertia_kg_m2, float)
+        self.k_R = gains.k_R * scale  # per body axis
+        self.k_Omega = gains.k_Omega * scale
         self.feedforward = feedforward
         self.position_every_n_ticks = (
             vehicle.position_every_n_ticks if position_every_n_ticks is None else int(position_every_n_ticks)
@@ -120,10 +130,7 @@ class LeeController(BaselineController):
         Wd_b = RtRd @ self.Omega_d  # Omega_d in the body frame
         e_W = omega - Wd_b
         M = (
-            -self.gains.k_R * e_R
-            - self.gains.k_Omega * e_W
-            + cross(omega, self.J @ omega)
-            - self.J @ cross(omega, Wd_b)
+            -self.k_R * e_R - self.k_Omega * e_W + cross(omega, self.J @ omega) - self.J @ cross(omega, Wd_b)
         )  # Omega_d' = 0
         f = float(self.F_des @ R[:, 2])
         if not self.reversible:
