@@ -14,7 +14,7 @@ from scipy.optimize import linprog
 from codegen import config
 
 ROOT = Path(__file__).resolve().parent.parent
-VEHICLES = ("paper", "fpv_3d", "heavy")
+VEHICLES = ("paper", "fpv_3d", "heavy", "hframe")
 
 
 def _rotor_lp(cfg, c_obj, T=None, fix_other=None):
