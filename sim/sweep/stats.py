@@ -32,11 +32,7 @@ def times_all_runs(times: list[float | None]) -> np.ndarray:
 def median(values: np.ndarray) -> float:
     """The median (+inf if it falls among the +inf entries); nan for no values."""
     v = np.asarray(values, dtype=float)
-    if v.size == 0:
-        return math.nan
-    with np.errstate(invalid="ignore"):  # inf - inf in the midpoint of two inf entries
-        m = float(np.median(v))
-    return math.inf if math.isnan(m) and np.isinf(v).any() else m
+    return float(np.median(v)) if v.size else math.nan
 
 
 def median_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
@@ -50,7 +46,7 @@ def median_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float, fl
     with np.errstate(invalid="ignore", divide="ignore"):
         r = stats.bootstrap(
             (v,),
-            _median_axis,
+            np.median,
             n_resamples=N_RESAMPLES,
             confidence_level=level,
             method="percentile",
@@ -59,9 +55,3 @@ def median_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float, fl
         )
     lo, hi = float(r.confidence_interval.low), float(r.confidence_interval.high)
     return m, (math.inf if math.isnan(lo) else lo), (math.inf if math.isnan(hi) else hi)
-
-
-def _median_axis(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    m = np.median(x, axis=axis)
-    # the midpoint of inf and inf is inf (numpy gives nan for inf - inf on the way)
-    return np.where(np.isnan(m) & np.isinf(x).any(axis=axis), np.inf, m)
