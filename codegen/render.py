@@ -34,6 +34,11 @@ PDAS_MAX_ITERATIONS = 12
 # operations (the attitude MPC at N = 10: ~4,200, ~21 KB of Cortex-M7 text in float); longer
 # horizons keep the templated loop over the sparse kernels (its code does not grow with N^2).
 UNROLLED_CONDENSE_MAX_OPS = 8000
+# A flip's direction (the torsion it sets: the disturbance's, or the commanded axis) holds against
+# the geodesic one while the body is within this angle of where a flip starts (the antipode of its
+# target): a body that is a few degrees past level the other way when the flip fires still turns
+# with the disturbance (docs/design.md §10, "Switching").
+FLIP_DIRECTION_HOLD_DEG = 30.0
 
 
 def environment() -> jinja2.Environment:
@@ -213,6 +218,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "r_rad_s2": cfg.lkt.r_rad_s2,
         "h0_s": cfg.lkt.h0_s,
         "torsion_min": math.sin(math.radians(2.0)),
+        "flip_hold_cos": math.cos(math.radians(FLIP_DIRECTION_HOLD_DEG)),
         "settle_angle": repr(lkt_mod.SETTLE_ANGLE_RAD),
         "settle_rate": repr(lkt_mod.SETTLE_RATE_RAD_S),
         "tilt": tilt,

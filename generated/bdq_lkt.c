@@ -1146,7 +1146,12 @@ int bdq_lkt_segment(const bdq_lkt *t, const bdq_real s[3], bdq_real torsion[2], 
     const bdq_real sxy = bdq_sqrt(s[0] * s[0] + s[1] * s[1]);
     const bdq_real tilt = bdq_atan2(sxy, s[2]);
     int i0, k;
-    if (sxy > BDQ_LKT_TORSION_MIN || (s[2] > BDQ_R(0.0) && sxy > BDQ_R(0.0))) {
+    /* a torsion against the one held is taken only away from the antipode: a flip's direction
+     * (the disturbance's, or the command's) holds while the body is still near where it started,
+     * even when it started tilted the other way (the segment then begins on the flip's side) */
+    const int against = s[0] * torsion[0] + s[1] * torsion[1] < BDQ_R(0.0);
+    if ((sxy > BDQ_LKT_TORSION_MIN || (s[2] > BDQ_R(0.0) && sxy > BDQ_R(0.0))) &&
+        !(against && s[2] < -BDQ_LKT_FLIP_HOLD_COS)) {
         torsion[0] = s[0] / sxy;
         torsion[1] = s[1] / sxy;
     }

@@ -20,6 +20,9 @@
 /* Below this |s_xy| (and for s_z < 0: near the antipode) the plane of s and e_z is not
  * well defined: the previous torsion (or the one set by a flip) is kept. */
 #define BDQ_LKT_TORSION_MIN BDQ_R(0.03489949670250097)
+/* Within this angle's cosine of the antipode (s_z < -it), a torsion against the held one is not
+ * taken: the direction a flip was given holds until the body is this far along (docs/design.md §10, "Switching") */
+#define BDQ_LKT_FLIP_HOLD_COS BDQ_R(0.8660254037844387)
 
 typedef struct {
     int n;                                  /* entries used (<= capacity) */

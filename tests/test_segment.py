@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from codegen.lkt import SETTLE_ANGLE_RAD
+from codegen.render import FLIP_DIRECTION_HOLD_DEG
 
 
 def _random_axes(rng, n):
@@ -23,8 +25,18 @@ def test_segment_geometry(C):
     axes = np.vstack([_random_axes(rng, 400), [[0, 0, -1]], [[1e-4, 0, -1]], [[0, 1, 0]], [[0, 0, 1]]])
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     ez = np.array([0.0, 0.0, 1.0])
+    held = np.array([0.0, 1.0])
+    hold_cos = math.cos(math.radians(FLIP_DIRECTION_HOLD_DEG))
     for s in axes:
-        i0, ref, refw, tors = C.lkt_segment(s, [0.0, 1.0], n_full, 1)
+        i0, ref, refw, tors = C.lkt_segment(s, held, n_full, 1)
+        if s[2] < -hold_cos and s[:2] @ held < 0:
+            # near the antipode, against the held torsion: the held one stays, and the segment
+            # starts at s's tilt on its side (the mirror of s through the z axis in that plane)
+            assert np.allclose(tors, held)
+            tilt = math.atan2(np.linalg.norm(s[:2]), s[2])
+            start = np.array([math.sin(tilt) * held[0], math.sin(tilt) * held[1], math.cos(tilt)])
+            assert math.acos(np.clip(ref[0] @ start, -1, 1)) <= max_step / 2 + 1e-12
+            continue
         # starts within one LKT step of s (angle)
         assert math.acos(np.clip(ref[0] @ s, -1, 1)) <= max_step / 2 + 1e-12
         # ends at e_z
@@ -64,6 +76,43 @@ def test_torsion_kept_near_antipode(C):
     assert np.allclose(tors, tors_in)
     direction = ref[-1, :2] / np.linalg.norm(ref[-1, :2])
     assert np.allclose(direction, tors_in, atol=1e-12)
+
+
+def _tilted_target(tilt_deg, direction):
+    """s for a body whose target axis is tilt_deg away, in the body direction `direction`."""
+    t = math.radians(tilt_deg)
+    return np.array([math.sin(t) * direction[0], math.sin(t) * direction[1], math.cos(t)])
+
+
+@pytest.mark.parametrize("past_deg", [0.5, 3.0, 10.0, FLIP_DIRECTION_HOLD_DEG - 1.0])
+def test_flip_direction_holds_against_the_geodesic_near_the_antipode(C, past_deg):
+    """A flip fired while the body is past level the other way (its target 180 - past_deg away,
+    on the side opposite to the flip's torsion) still turns the flip's way: the torsion a flip
+    set (bdq_switch_update: the disturbance's, or the commanded axis) is kept, and the segment
+    starts at the same tilt on that side, a detour of 2 * past_deg."""
+    held = np.array([1.0, 0.0])
+    s = _tilted_target(180.0 - past_deg, -held)
+    _, ref, _, tors = C.lkt_segment(s, held, 30, 1)
+    assert np.allclose(tors, held)
+    assert ref[0, 0] > 0.0 and ref[-1, 0] > 0.0  # on the flip's side all along
+    detour = math.degrees(math.acos(np.clip(ref[0] @ s, -1, 1)))
+    assert abs(detour - 2 * past_deg) < 1.0
+
+
+@pytest.mark.parametrize(
+    "tilt_deg, side, expect",
+    [
+        (180.0 - FLIP_DIRECTION_HOLD_DEG - 1.0, -1.0, -1.0),  # far enough along the other way: the geodesic
+        (177.0, 1.0, 1.0),  # on the held side: the same either way
+        (20.0, -1.0, -1.0),  # an ordinary tilt: always the geodesic
+    ],
+)
+def test_torsion_follows_the_geodesic_away_from_the_hold(C, tilt_deg, side, expect):
+    held = np.array([1.0, 0.0])
+    s = _tilted_target(tilt_deg, side * held)
+    _, ref, _, tors = C.lkt_segment(s, held, 30, 1)
+    assert np.allclose(tors, expect * held)
+    assert math.acos(np.clip(ref[0] @ s, -1, 1)) < math.radians(1.0)
 
 
 def test_stride_skips_entries(C):
