@@ -175,6 +175,7 @@ typedef struct {
     int ground;                    /* BDQ_GROUND_* */
     bdq_real ground_s;             /* time in LANDED (spool-up) / TAKEOFF (ramp) */
     bdq_real contact_s;            /* time the ground-contact condition has held */
+    bdq_real touch_s;              /* time "still and asked to descend" has held (a touchdown?) */
     bdq_real takeoff_z_m;          /* altitude where the takeoff started */
     int detector_airborne;         /* the land detector said airborne since the last landing */
     /* plausibility and fallbacks (the last accepted and the last raw sample, for the step and

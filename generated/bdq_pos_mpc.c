@@ -52,10 +52,14 @@ bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq
     bdq_qp_status st;
     int k, i;
 
+    /* the reference moves with the setpoint's velocity over the horizon (p_ref + v_ref t_k):
+     * with u_ff the hover force it is a trajectory of the model, so a vehicle on it is asked for
+     * u_ff and nothing else (a held p_ref would pull it back against v_ref at every stage) */
     for (k = 0; k <= BDQ_POS_N; ++k) {
         bdq_real *th = &m->theta[k * BDQ_POS_NTHETA];
+        const bdq_real t_k = (bdq_real)k * BDQ_POS_DT_S;
         for (i = 0; i < 3; ++i) {
-            th[i] = p_ref_m[i];
+            th[i] = p_ref_m[i] + v_ref_m_s[i] * t_k;
             th[3 + i] = v_ref_m_s[i];
         }
     }

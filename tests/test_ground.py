@@ -114,6 +114,28 @@ def test_no_force_observer_windup_in_ground_contact():
     assert max(abs(x) for x in f) < 0.05 * WEIGHT
 
 
+def test_force_observer_held_from_a_touchdown_for_at_most_the_land_detection_time():
+    """Tracking a descending setpoint (the reference moves with it over the horizon) the vehicle
+    reaches the ground with the setpoint, at its speed, and stops there with the collective still
+    up: the ESO would read the ground's reaction (the stop) as an upward force before the contact
+    condition (setpoint below, thrust down) holds. Still while its setpoint descends faster than
+    "still" allows, it is held from the first tick; and no longer than land_detect_s, so a vehicle
+    that is still in the air (something holds it) learns that force after all."""
+    v_sp = -2.0 * G.land_speed_max_m_s
+
+    def fly(ticks, c):
+        return [c.step(**still(z=1.0), pos_sp_m=(0, 0, 1.0), vel_sp_m_s=(0, 0, v_sp)).f_xi_N[2] for _ in range(ticks)]
+
+    c = Controller()
+    for _ in range(round(1.0 / DT)):  # hover, moving down at the setpoint's speed: the ESO learns nothing
+        c.step(dt_s=DT, q_wxyz=LEVEL, omega_rad_s=(0, 0, 0), pos_m=(0, 0, 1.0), vel_m_s=(0, 0, v_sp),
+               pos_sp_m=(0, 0, 1.0), vel_sp_m_s=(0, 0, v_sp))  # fmt: skip
+    held = fly(round(G.land_detect_s / DT) - 5, c)  # stopped (v = 0) at the setpoint, still asked down
+    assert max(abs(x - held[0]) for x in held) < 1e-12
+    later = fly(round(1.0 / DT), c)  # past land_detect_s: updated again, towards the upward push
+    assert later[-1] > held[0] + 0.5  # (so in the held window it would have moved too)
+
+
 def test_in_contact_the_collective_never_pushes_into_the_ground():
     c = Controller()
     idle_T = Components().wrench([IDLE] * 4)[3]

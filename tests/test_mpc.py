@@ -222,6 +222,52 @@ def test_position_mpc_glue_rotation_and_not(C, cfg):
         assert np.max(np.abs(C.arr(u, 3) - R0 @ zr[:3])) <= 1e-7 * (1 + np.max(np.abs(zr)))
 
 
+def test_position_reference_moves_with_the_setpoint_velocity(C, cfg):
+    """The setpoint's velocity moves the reference over the horizon (p_ref + v_ref t_k): a vehicle
+    exactly on the setpoint, at its velocity, is on a trajectory of the model with the hover force,
+    so the MPC asks for the hover force and nothing else (closed form: zero error at every stage).
+    A reference held at p_ref over the horizon would brake it (the check below: what the held
+    reference's condensed QP answers, by DAQP, differs). Also against DAQP on the condensed QP with
+    the moving reference, at a point off it."""
+    lib, ffi = C.lib, C.ffi
+    m_kg = cfg.vehicle.mass_kg
+    N, nz = C.dims["pos"][2], C.dims["pos"][3]
+    dt = cfg.position_mpc.dt_s
+    lo, hi = (np.array(b, float) for b in cfg.position_force_bounds_N())
+    z3 = np.zeros(3)
+
+    def solve(p, v, p_ref, v_ref):
+        s = ffi.new("bdq_pos_mpc *")
+        lib.bdq_pos_mpc_init(s)
+        u = C.out(3)
+        st = lib.bdq_pos_mpc_solve(
+            s, C.buf(p, 3), C.buf(v, 3), C.buf(np.eye(3).ravel(), 9), C.buf(p_ref, 3), C.buf(v_ref, 3), C.buf(z3, 3), u
+        )
+        assert st == 0
+        return C.arr(u, 3)
+
+    def daqp_first(p, v, theta):
+        _, H, g = C.condense("pos", np.r_[p, v], theta, np.r_[np.eye(3).ravel(), z3])
+        zr, _, flag, _ = daqp.solve(
+            H, g, np.zeros((0, nz)), np.tile(hi, nz // 3), np.tile(lo, nz // 3), primal_tol=1e-12
+        )
+        assert flag == 1
+        return zr[:3]
+
+    hover = np.array([0.0, 0.0, m_kg * GRAVITY_M_S2])
+    for v_ref in ([1.0, 0.0, 0.0], [0.0, -2.0, 0.5], [0.7, 0.7, -1.0]):
+        v_ref = np.array(v_ref)
+        p_ref = np.array([0.3, -0.2, 5.0])
+        assert solve(p_ref, v_ref, p_ref, v_ref) == pytest.approx(hover, abs=1e-6)
+        t = np.arange(N + 1)[:, None] * dt
+        moving = np.hstack([p_ref + v_ref * t, np.tile(v_ref, (N + 1, 1))])
+        held = np.hstack([np.tile(p_ref, (N + 1, 1)), np.tile(v_ref, (N + 1, 1))])
+        assert np.max(np.abs(daqp_first(p_ref, v_ref, held) - hover)) > 0.1  # what the held one asked
+        p_off, v_off = p_ref + [0.2, -0.1, 0.3], v_ref * 0.5
+        got = solve(p_off, v_off, p_ref, v_ref)
+        assert np.max(np.abs(got - daqp_first(p_off, v_off, moving))) <= 1e-7 * (1 + np.max(np.abs(got)))
+
+
 def _riccati_first_gain(q_pos, q_vel, r_accel, p_pos, p_vel, N, dt):
     """The unconstrained first-move gain of the position OCP on one axis (a double integrator in
     the acceleration the force gives), by the backward Riccati recursion: (K_p, K_d), a = -K x."""

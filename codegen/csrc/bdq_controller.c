@@ -175,6 +175,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->ground = BDQ_GROUND_FLYING;
     c->ground_s = BDQ_R(0.0);
     c->contact_s = BDQ_R(0.0);
+    c->touch_s = BDQ_R(0.0);
     c->takeoff_z_m = BDQ_R(0.0);
     c->detector_airborne = 0;
     for (i = 0; i < 3; ++i) {
@@ -588,6 +589,7 @@ static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, cons
              * a gap longer than BDQ_POS_GAP_MAX_S (a stalled position task) restarts it too */
             if (!c->force_eso_started || flipping || c->tilt_error_rad > BDQ_ESO_FORCE_MAX_TILT_RAD ||
                 c->ground != BDQ_GROUND_FLYING || c->contact_s > BDQ_R(0.0) ||
+                (c->touch_s > BDQ_R(0.0) && c->touch_s <= BDQ_GROUND_LAND_DETECT_S) ||
                 !(c->since_pos_s > BDQ_R(0.0) && c->since_pos_s <= BDQ_POS_GAP_MAX_S)) {
                 const bdq_real f_keep[3] = { c->force_eso.f_hat_N[0], c->force_eso.f_hat_N[1], c->force_eso.f_hat_N[2] };
                 bdq_eso_force_init(&c->force_eso, in->vel_m_s);
@@ -866,6 +868,14 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         const int contact = still && c->sp.pos_m[2] < in->pos_m[2] - BDQ_R(0.5) * BDQ_GROUND_TAKEOFF_CLIMB_M &&
                             c->thrust_act_N * R[8] < BDQ_GROUND_LAND_THRUST_FRACTION * weight;
         c->contact_s = contact ? c->contact_s + dt : BDQ_R(0.0);
+        /* tracking a descending setpoint the vehicle touches down with it, at its speed: before
+         * the setpoint is below and the collective has come down (the contact condition), the
+         * ground's stop would wind the force ESO up. It is held from the first still tick whose
+         * setpoint descends faster than "still" allows, for at most the land detection time (in
+         * the air that is a force the ESO must learn: held no longer) */
+        c->touch_s = still && c->sp.vel_m_s[2] < -BDQ_GROUND_LAND_SPEED_MAX_M_S
+                         ? (bdq_isfinite(c->touch_s) ? c->touch_s : BDQ_R(0.0)) + dt
+                         : BDQ_R(0.0);
         if (c->ground == BDQ_GROUND_FLYING) {
             /* a land detector lags a takeoff (PX4: until the thrust rises and the vehicle moves):
              * its "landed" counts at the start (a fresh controller) or once it has said
