@@ -67,7 +67,9 @@
  * BDQ_GROUND_TAKEOFF_CLIMB_M below the vehicle (a commanded descent that does not happen, as
  * PX4's land detector requires) and the rotors' vertical force below
  * BDQ_GROUND_LAND_THRUST_FRACTION of the weight (in the air the vehicle could not stay still on
- * that). While in contact the observers do not integrate. */
+ * that). While in contact the observers do not integrate; the force ESO is also held from the
+ * first still tick whose setpoint descends faster than BDQ_GROUND_LAND_SPEED_MAX_M_S, for at most
+ * BDQ_GROUND_LAND_DETECT_S (a touchdown while tracking a descent, before the contact test holds). */
 #define BDQ_GROUND_FLYING  0
 #define BDQ_GROUND_LANDED  1
 #define BDQ_GROUND_TAKEOFF 2
@@ -116,7 +118,7 @@ typedef struct {
 
 typedef struct {
     bdq_real pos_m[3];
-    bdq_real vel_m_s[3];
+    bdq_real vel_m_s[3];           /* the position reference moves with it over the MPC's horizon */
     bdq_real yaw_rad;
     int mode_request;              /* -1 none, 0 normal, 1 reversed (edge-triggered) */
     bdq_real flip_axis[2];         /* body xy axis for a commanded flip, e.g. {1, 0}: roll */
@@ -175,7 +177,7 @@ typedef struct {
     int ground;                    /* BDQ_GROUND_* */
     bdq_real ground_s;             /* time in LANDED (spool-up) / TAKEOFF (ramp) */
     bdq_real contact_s;            /* time the ground-contact condition has held */
-    bdq_real touch_s;              /* time "still and asked to descend" has held (a touchdown?) */
+    bdq_real touch_s;              /* time "still while the setpoint descends" has held (a touchdown?) */
     bdq_real takeoff_z_m;          /* altitude where the takeoff started */
     int detector_airborne;         /* the land detector said airborne since the last landing */
     /* plausibility and fallbacks (the last accepted and the last raw sample, for the step and
