@@ -506,6 +506,29 @@ static uint32_t bdq_check_state(bdq_controller *c)
         c->att_seen = 0;
         f |= BDQ_FAULT_STATE;
     }
+    /* the ground state: an unknown state is flying (a landed vehicle is detected again, a flying
+     * one is never cut to idle); a broken timer of a takeoff ends it (the ramp's end: the
+     * controller's collective), of a landing spools up again from rest */
+    if (c->ground != BDQ_GROUND_FLYING && c->ground != BDQ_GROUND_LANDED && c->ground != BDQ_GROUND_TAKEOFF) {
+        c->ground = BDQ_GROUND_FLYING;
+        c->ground_s = BDQ_R(0.0);
+        f |= BDQ_FAULT_STATE;
+    }
+    if (!(bdq_isfinite(c->ground_s) && c->ground_s >= BDQ_R(0.0)) || !bdq_isfinite(c->takeoff_z_m)) {
+        if (c->ground == BDQ_GROUND_TAKEOFF) {
+            c->ground = BDQ_GROUND_FLYING;
+        }
+        c->ground_s = BDQ_R(0.0);
+        c->takeoff_z_m = BDQ_R(0.0);
+        f |= BDQ_FAULT_STATE;
+    }
+    if (!(bdq_isfinite(c->contact_s) && c->contact_s >= BDQ_R(0.0)) ||
+        !(bdq_isfinite(c->touch_s) && c->touch_s >= BDQ_R(0.0)) ||
+        (c->detector_airborne != 0 && c->detector_airborne != 1)) {
+        c->contact_s = c->touch_s = BDQ_R(0.0);
+        c->detector_airborne = 0;   /* its "landed" counts again once it has said airborne */
+        f |= BDQ_FAULT_STATE;
+    }
     return f;
 }
 
@@ -874,7 +897,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
          * setpoint descends faster than "still" allows, for at most the land detection time (in
          * the air that is a force the ESO must learn: held no longer) */
         c->touch_s = still && c->sp.vel_m_s[2] < -BDQ_GROUND_LAND_SPEED_MAX_M_S
-                         ? (bdq_isfinite(c->touch_s) ? c->touch_s : BDQ_R(0.0)) + dt
+                         ? c->touch_s + dt
                          : BDQ_R(0.0);
         if (c->ground == BDQ_GROUND_FLYING) {
             /* a land detector lags a takeoff (PX4: until the thrust rises and the vehicle moves):

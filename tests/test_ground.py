@@ -11,6 +11,7 @@ import pytest
 
 from codegen import config as config_mod
 from sim.controller import (
+    FAULT_BITS,
     GROUND_FLYING,
     GROUND_LANDED,
     GROUND_TAKEOFF,
@@ -70,6 +71,38 @@ def test_takeoff_ramps_the_collective_from_idle():
     assert T[0] == pytest.approx(idle_T, rel=0.05)
     assert np.all(np.diff(T[: n_ramp - 1]) > -1e-6)
     assert T[n_ramp - 2] > WEIGHT  # by the end of the ramp it lifts the vehicle
+
+
+@pytest.mark.parametrize("field", ["ground_s", "takeoff_z_m"])
+def test_a_broken_takeoff_timer_ends_the_takeoff_instead_of_holding_it(field):
+    """A NaN takeoff timer (or takeoff altitude) used to hold TAKEOFF for as long as the vehicle
+    did not climb, every tick DEGRADED with a collective the ramp could not compute. It is
+    reported once and the takeoff ends: the controller's own collective, finite."""
+    c = Controller()
+    for _ in range(round(G.spoolup_s / DT) + 1):
+        c.step(**still(), pos_sp_m=(0, 0, 0), landed=LANDED_YES)
+    assert c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES).ground == GROUND_TAKEOFF
+    setattr(c.c, field, math.nan)
+    outs = [c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES) for _ in range(50)]
+    assert outs[0].fault & FAULT_BITS["state"] and outs[0].ground == GROUND_FLYING
+    assert all(o.fault == 0 and o.status == 0 and o.ground == GROUND_FLYING for o in outs[1:])
+    for o in outs:
+        assert np.all(np.isfinite(o.motor_cmd_rad_s)) and o.u_request[3] >= WEIGHT * (1.0 - 1e-9)
+    assert outs[-1].u_request[3] > 1.05 * WEIGHT  # the climb the setpoint asks
+
+
+def test_a_broken_landed_timer_spools_up_again_from_rest():
+    c = Controller()
+    for _ in range(round(G.spoolup_s / DT) + 20):
+        c.step(**still(), pos_sp_m=(0, 0, 0), landed=LANDED_YES)
+    c.c.ground_s = -math.inf
+    outs = [c.step(**still(), pos_sp_m=(0, 0, 0), landed=LANDED_YES) for _ in range(round(G.spoolup_s / DT) + 5)]
+    assert outs[0].fault & FAULT_BITS["state"] and all(o.ground == GROUND_LANDED for o in outs)
+    w = np.array([o.motor_cmd_rad_s for o in outs])
+    assert np.all(np.isfinite(w)) and np.all(w >= 0.0) and w[0, 0] < 0.1 * IDLE  # from rest
+    np.testing.assert_allclose(w[-1], IDLE, rtol=1e-9)  # and back at idle after spoolup_s
+    # and it takes off again
+    assert c.step(**still(), pos_sp_m=(0, 0, 2.0), landed=LANDED_YES).ground == GROUND_TAKEOFF
 
 
 def test_takeoff_called_off_when_the_setpoint_comes_back_down():

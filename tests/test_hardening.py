@@ -421,6 +421,12 @@ POISON = {
     "lift_filter": (lambda c: setattr(c.c, "vz_lp_m_s", math.nan), "state"),
     "lift_filter_thrust": (lambda c: setattr(c.c, "thrust_z_lp_N", 1e300), "state"),
     "lift_filter_flag": (lambda c: setattr(c.c, "vz_seen", 5), "state"),
+    "ground_state": (lambda c: setattr(c.c, "ground", 7), "state"),
+    "ground_timer": (lambda c: setattr(c.c, "ground_s", math.nan), "state"),
+    "ground_contact_timer": (lambda c: setattr(c.c, "contact_s", math.nan), "state"),
+    "ground_touch_timer": (lambda c: setattr(c.c, "touch_s", -math.inf), "state"),
+    "ground_takeoff_altitude": (lambda c: setattr(c.c, "takeoff_z_m", math.nan), "state"),
+    "ground_detector_flag": (lambda c: setattr(c.c, "detector_airborne", 3), "state"),
 }
 
 
