@@ -85,6 +85,9 @@ class ControlSpec:
     gyro_timeout_s: float = num("s", 0.0, 10.0, lo_open=True)
     pose_timeout_s: float = num("s", 0.0, 10.0, lo_open=True)
     thrust_tilt_compensation_max_deg: float = num("deg", 0.0, 89.0, doc="0: T = u.b3 exactly (eq. 12)")
+    thrust_axis_max_tilt_deg: float = num(
+        "deg", 1.0, 89.0, default=45.0, doc="b3_d of eq. (12) within this of the vertical: the force's lateral part cut first"
+    )
     # --- plausibility limits of the inputs (optional)
     gyro_range_rad_s: float = num(
         "rad/s", 1.0, 1000.0, default=34.9, doc="gyro full scale (2000 deg/s): beyond is not a measurement"

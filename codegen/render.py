@@ -247,6 +247,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "f_max": [float(f) for f in cfg.position_force_bounds_N()[1]],
         "size_hint_kb": size_hint,
         "thrust_comp_cos2": math.cos(math.radians(cfg.control.thrust_tilt_compensation_max_deg)) ** 2,
+        "thrust_axis_tan_max": math.tan(math.radians(cfg.control.thrust_axis_max_tilt_deg)),
         "bound_frame_max_tilt_rad": math.radians(cfg.position_mpc.bound_frame_max_tilt_deg),
         "plaus": _plausibility(cfg),
         "px4": px4_params(cfg),

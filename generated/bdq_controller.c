@@ -586,6 +586,34 @@ static void bdq_command(bdq_controller *c, const bdq_real u_req[4], bdq_output *
     }
 }
 
+/* eq. (12)'s b3_d = u / |u|, with two changes for the position force u (world):
+ * - its lateral part at most BDQ_THRUST_AXIS_TAN_MAX |u_z| (control.thrust_axis_max_tilt_deg:
+ *   the vertical first, as PX4's tilt limit): a force with little vertical part is not a lean
+ *   towards the horizontal;
+ * - on a reversible vehicle, in the upper half-space: a downward force is the reversed collective
+ *   along an upright axis (T = u . b3 carries the sign), not a half turn of the body in the same
+ *   mode (the mode's R_d turns the axis over as always). The cone makes the axis pass through the
+ *   vertical, not the horizontal, when u_z changes sign.
+ * Measured (docs/design.md §10, "The thrust axis of a downward force"): after lift flips the
+ * braking of the climb that follows turned the body up to 129 deg in the same mode. */
+static void bdq_thrust_axis(const bdq_real u[3], int reversible, bdq_real b3d[3])
+{
+    const bdq_real sg = reversible && u[2] < BDQ_R(0.0) ? -BDQ_R(1.0) : BDQ_R(1.0);
+    const bdq_real h = bdq_sqrt(u[0] * u[0] + u[1] * u[1]);
+    const bdq_real hmax = BDQ_THRUST_AXIS_TAN_MAX * bdq_fabs(u[2]);
+    const bdq_real k = (reversible || u[2] > BDQ_R(0.0)) && h > hmax ? hmax / h : BDQ_R(1.0);
+    bdq_real n;
+    b3d[0] = sg * k * u[0];
+    b3d[1] = sg * k * u[1];
+    b3d[2] = sg * u[2];
+    n = bdq_sqrt(bdq_dot3(b3d, b3d));
+    if (n > BDQ_R(1e-9)) {
+        b3d[0] /= n; b3d[1] /= n; b3d[2] /= n;
+    } else {
+        b3d[0] = BDQ_R(0.0); b3d[1] = BDQ_R(0.0); b3d[2] = BDQ_R(1.0);
+    }
+}
+
 /* The position tick: eqs. (9)-(12) with the force ESO for f_xi. The bounds (10) are taken in
  * the measured frame R0 = R, except while the tilt error is large (a flip) or on a flip tick:
  * the body frame is then transient and would drag b3_d along with it; R_d is where it goes. */
@@ -639,7 +667,9 @@ static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, cons
         }
         if (flipping || c->tilt_error_rad > BDQ_POS_BOUND_FRAME_MAX_TILT_RAD) {
             /* R_d of this mode from the force held since the last solve */
-            bdq_yaw_desired_rotation(c->u_tran_N, c->sp.yaw_rad, c->sw.mode == BDQ_MODE_REVERSED, R0);
+            bdq_real b3d[3];
+            bdq_thrust_axis(c->u_tran_N, c->params.reversible, b3d);
+            bdq_yaw_desired_rotation(b3d, c->sp.yaw_rad, c->sw.mode == BDQ_MODE_REVERSED, R0);
         } else {
             for (i = 0; i < 9; ++i) {
                 R0[i] = R[i];
@@ -1067,7 +1097,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
         /* in ground contact the force may point down (the setpoint is below): stay level */
         b3d[0] = BDQ_R(0.0); b3d[1] = BDQ_R(0.0); b3d[2] = BDQ_R(1.0);
     } else if (un > BDQ_R(1e-6)) {
-        b3d[0] = c->u_tran_N[0] / un; b3d[1] = c->u_tran_N[1] / un; b3d[2] = c->u_tran_N[2] / un;
+        bdq_thrust_axis(c->u_tran_N, c->params.reversible, b3d);
     } else {
         b3d[0] = BDQ_R(0.0); b3d[1] = BDQ_R(0.0); b3d[2] = BDQ_R(1.0);
     }
