@@ -18,6 +18,12 @@ Definitions (all angles from the logged attitude, world ENU z-up):
   rise = first time after the command at which the elevation has covered 90 % of the
   180 deg (None if never); overshoot = max excursion beyond the target as % of 180 deg (>= 0);
   altitude drop = pz at the command - min pz in the window.
+- excursion (excursion_deg): the largest tilt error after the attitude has come back within
+  EXCURSION_SETTLE_DEG of its mode's vertical, per segment: from the disturbance onset, and from
+  each flip (EXCURSION_FLIP_SKIP_S after its start, in the flip's new mode) to the next. Counted
+  from the segment's first return into that band (from its start if it never left it): a turn
+  the controller made within a mode, not the hit's tilt nor a flip's own travel. None without an
+  onset or a flip.
 - hover quality, over the last hover_window_s of the log (None if a commanded flip or the
   disturbance onset falls inside it, or the log is shorter): per motor the standard deviation
   of its speed, the largest of the four (also as a fraction of the log's w_max), and the tilt
@@ -35,6 +41,8 @@ from .frames import body_z_axis
 
 RISE_FRACTION = 0.9  # rise time: to 90 % of the 180 deg change
 CRASH_ALTITUDE_LOSS_M = 5.0  # an altitude loss beyond this after the onset is a crash
+EXCURSION_SETTLE_DEG = 20.0  # excursion: counted once the tilt error has come within this
+EXCURSION_FLIP_SKIP_S = 0.05  # ... after a flip, from this long after its start (its mode has switched)
 
 __all__ = [
     "compute_metrics",
@@ -42,6 +50,7 @@ __all__ = [
     "tilt_error_rad",
     "flip_plane_elevation_rad",
     "count_sign_changes",
+    "excursion_deg",
     "flip_windows",
 ]
 
@@ -179,6 +188,7 @@ def compute_metrics(
         "recovered": recovered,
         "recovery_time_s": recovery_time,
         "max_tilt_error_deg": float(np.degrees(np.nanmax(tilt_err[win]))),
+        "excursion_deg": excursion_deg(log, tilt_err),
         "altitude_loss_m": altitude_loss,
         "eso_peak_rad_s2": float(np.nanmax(eso_xy[win])),
         "final_mode": "reversed" if int(log.mode[-1]) == 1 else "normal",
@@ -193,6 +203,29 @@ def compute_metrics(
         "duration_s": float(t[-1] - t[0]),
         **hover,
     }
+
+
+def excursion_deg(log: FlightLog, tilt_err: np.ndarray) -> float | None:
+    """The module doc's excursion (degrees)."""
+    t = log.t
+    starts = sorted(
+        ([(float(log.disturbance_onset_s), 0.0)] if log.disturbance_onset_s is not None else [])
+        + [(f.t_s, EXCURSION_FLIP_SKIP_S) for f in log.flips]
+    )
+    if not starts or len(t) == 0:
+        return None
+    settle = math.radians(EXCURSION_SETTLE_DEG)
+    worst = 0.0
+    for k, (s0, skip) in enumerate(starts):
+        i_end = int(np.searchsorted(t, starts[k + 1][0])) if k + 1 < len(starts) else len(t)
+        i0 = int(np.searchsorted(t, s0 + skip))
+        seg = tilt_err[i0:i_end]
+        above = np.nonzero(seg >= settle)[0]
+        # from the segment's start if it never left the band, else from its first return into it
+        within = np.nonzero(seg[above[0] :] < settle)[0] + above[0] if len(above) else np.arange(min(1, len(seg)))
+        if len(within):
+            worst = max(worst, float(np.nanmax(seg[within[0] :])))
+    return math.degrees(worst)
 
 
 def _hover_metrics(log: FlightLog, tilt_err: np.ndarray, window_s: float) -> dict:

@@ -228,6 +228,32 @@ def test_compliant_flip_recovers_inverted():
     assert m["flip_rise_90_s"] == []
 
 
+def test_excursion_counts_turns_within_a_mode_not_the_hit_nor_the_flip():
+    """The hit's 20 deg and a flip's 180 deg of travel are not excursions; a 100 deg turn in the
+    new mode after the flip has come within 20 deg of its vertical is."""
+    t = grid(4.0)
+    th, _ = _disturbed(t)  # the hit: 20 deg peak, back to level by 2 s
+    flip = ramp(t, 2.2, 2.8, 0.0, math.pi)  # a flip into reversed flight
+    turn = ramp(t, 3.0, 3.2, 0.0, math.radians(100.0)) - ramp(t, 3.4, 3.6, 0.0, math.radians(100.0))
+    mode = (t >= 2.2).astype(int)
+    flips = [FlipEvent(2.2, "disturbance")]
+    clean = compute_metrics(make_log(t, phi=th + flip, mode=mode, onset=1.0, flips=flips))
+    assert clean["excursion_deg"] < 20.0  # the hit's 20 deg peak is the hit's, not an excursion
+    m = compute_metrics(make_log(t, phi=th + flip + turn, mode=mode, onset=1.0, flips=flips))
+    assert m["excursion_deg"] == pytest.approx(100.0, abs=1e-6)
+    # no flip: a turn in the same mode after the hit counts; a hit that stays within 20 deg
+    # counts from the onset (its own peak, then)
+    t2 = grid(3.0)
+    th2, _ = _disturbed(t2, peak_deg=30.0)
+    late = ramp(t2, 2.3, 2.5, 0.0, math.radians(70.0))
+    assert compute_metrics(make_log(t2, phi=th2 + late, onset=1.0))["excursion_deg"] == pytest.approx(70.0, abs=1e-6)
+    assert compute_metrics(make_log(t2, phi=th2, onset=1.0))["excursion_deg"] < 20.0  # not the hit's 30
+    th3, _ = _disturbed(t2, peak_deg=12.0)
+    assert compute_metrics(make_log(t2, phi=th3, onset=1.0))["excursion_deg"] == pytest.approx(12.0, abs=1e-6)
+    # nothing to measure from: no onset, no flip
+    assert compute_metrics(make_log(grid(1.0)))["excursion_deg"] is None
+
+
 def test_no_disturbance_means_no_recovery_fields():
     m = compute_metrics(make_log(grid(1.0)))
     assert m["recovered"] is None and m["recovery_time_s"] is None

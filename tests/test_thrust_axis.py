@@ -8,7 +8,8 @@ vehicle that force is the reversed collective along an upright axis (T = u . b3 
 sign), and the axis keeps within `control.thrust_axis_max_tilt_deg` of the vertical by cutting
 the lateral part first, so that it passes through the vertical, not the horizontal, when u_z
 changes sign. Measured on the envelope's 1.5-2 kg cells (docs/design.md §10, "The thrust axis of
-a downward force"): same-mode excursions beyond 90 deg in 12 of 192 runs before, none after."""
+a downward force"): same-mode excursions (`excursion_deg`) beyond 90 deg in 13 of 240 runs
+before, none beyond 60 after."""
 
 from __future__ import annotations
 
@@ -20,7 +21,6 @@ import pytest
 from codegen import config
 from sim import run as sim_run
 from sim.controller import Controller
-from sim.metrics import tilt_error_rad
 
 CFG = config.load()
 DT = CFG.control.dt_s
@@ -115,8 +115,5 @@ def test_the_body_stays_on_its_side_after_a_lift_flip_near_the_ground():
             "impact.capture": "true",
         },
     )
-    log = r.log
-    assert not r.metrics["crashed"] and len(log.flips) == 1
-    te = np.degrees(tilt_error_rad(log))
-    after = np.where((log.t > log.flips[0].t_s + 0.05) & (te < 20.0))[0]
-    assert len(after) and te[after[0] :].max() < 60.0
+    assert not r.metrics["crashed"] and len(r.log.flips) == 1
+    assert r.metrics["excursion_deg"] < 60.0  # sim/metrics.py: the tilt error once back within 20 deg

@@ -51,6 +51,7 @@ BASE_COLUMNS = (
     ("flips", "int64"),
     ("flips_disturbance", "int64"),
     ("max_tilt_deg", "float64"),
+    ("excursion_deg", "float64"),
     ("touchdown_speed_m_s", "float64"),
     ("final_position_error_m", "float64"),
     ("final_mode", "string"),

@@ -119,6 +119,7 @@ def row(m: dict) -> dict:
         "flips": len(flips),
         "flips_disturbance": sum(1 for f in flips if f.get("cause") == "disturbance"),
         "max_tilt_deg": m.get("max_tilt_error_deg"),
+        "excursion_deg": m.get("excursion_deg"),
         "touchdown_speed_m_s": td,
         "final_position_error_m": m.get("final_position_error_m"),
         "final_mode": m.get("final_mode"),
