@@ -81,6 +81,19 @@ def test_impact_release_column_and_table(tmp_path):
     assert report.release_table_md([{"controller": "a", "outcome": "recovered"}], spec) is None
 
 
+def test_excursion_table_counts_the_bands_per_controller(tmp_path):
+    spec = SweepSpec(source=tmp_path / "s.toml", scenario="impact", controllers=("a", "b"), seeds=(1,))
+    rows = [{"controller": "a", "outcome": "recovered", "excursion_deg": x} for x in (10.0, 50.0, 129.2, None)]
+    rows += [{"controller": "b", "outcome": "crashed", "excursion_deg": None}]
+    assert report.excursion_table_md(rows, spec).splitlines() == [
+        "| controller | runs | beyond 45° | beyond 90° | largest [°] |",
+        "|---|---:|---:|---:|---:|",
+        "| a | 3 | 2 | 1 | 129.2 |",
+        "| b | 0 | 0 | 0 | – |",
+    ]
+    assert report.excursion_table_md([{"controller": "a", "outcome": "recovered"}], spec) is None
+
+
 def test_interval_does_not_depend_on_the_order_of_the_runs():
     x = np.random.default_rng(5).exponential(1.0, 60)
     assert stats.median_ci(x) == stats.median_ci(x[::-1]) == stats.median_ci(np.random.default_rng(6).permutation(x))

@@ -153,6 +153,23 @@ def release_table_md(rows: list[dict], spec: SweepSpec) -> str | None:
     return "\n".join(lines)
 
 
+EXCURSION_BANDS_DEG = (45.0, 90.0)
+
+
+def excursion_table_md(rows: list[dict], spec: SweepSpec) -> str | None:
+    """Per controller: how many runs turned within a mode beyond each of EXCURSION_BANDS_DEG after
+    the hit or a flip (`excursion_deg`), and the largest turn (None if no run measured one)."""
+    if not any(r.get("excursion_deg") is not None for r in rows):
+        return None
+    head = " | ".join(f"beyond {b:g}°" for b in EXCURSION_BANDS_DEG)
+    lines = [f"| controller | runs | {head} | largest [°] |", "|---|" + "---:|" * (len(EXCURSION_BANDS_DEG) + 2)]
+    for c in spec.controllers:
+        xs = [r["excursion_deg"] for r in rows if r["controller"] == c and r.get("excursion_deg") is not None]
+        counts = " | ".join(str(sum(x > b for x in xs)) for b in EXCURSION_BANDS_DEG)
+        lines.append(f"| {c} | {len(xs)} | {counts} | {_fmt(max(xs), '.1f') if xs else '–'} |")
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------- figures
 def _rates(rs: list[dict]) -> tuple[float, float, int]:
     n = len(rs)
@@ -421,6 +438,15 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     release = release_table_md(rows, spec)
     if release:
         L += ["How the sphere left the frame (runs per controller; `metrics.json` `impact`):", "", release, ""]
+    excursions = excursion_table_md(rows, spec)
+    if excursions:
+        L += [
+            "Turns within a mode (`excursion_deg`: the tilt error from the mode's vertical once back "
+            "within 20° of it after the hit or a flip; sim/metrics.py):",
+            "",
+            excursions,
+            "",
+        ]
     L += [
         "![outcomes](fig_outcomes.png)",
         "",
