@@ -220,11 +220,18 @@ def excursion_deg(log: FlightLog, tilt_err: np.ndarray) -> float | None:
         i_end = int(np.searchsorted(t, starts[k + 1][0])) if k + 1 < len(starts) else len(t)
         i0 = int(np.searchsorted(t, s0 + skip))
         seg = tilt_err[i0:i_end]
-        above = np.nonzero(seg >= settle)[0]
+        if len(seg) == 0:
+            continue
         # from the segment's start if it never left the band, else from its first return into it
-        within = np.nonzero(seg[above[0] :] < settle)[0] + above[0] if len(above) else np.arange(min(1, len(seg)))
-        if len(within):
-            worst = max(worst, float(np.nanmax(seg[within[0] :])))
+        above = np.flatnonzero(seg >= settle)
+        if len(above):
+            back = np.flatnonzero(seg[above[0] :] < settle)
+            if len(back) == 0:
+                continue
+            i_from = above[0] + back[0]
+        else:
+            i_from = 0
+        worst = max(worst, float(np.nanmax(seg[i_from:])))
     return math.degrees(worst)
 
 

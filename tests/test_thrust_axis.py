@@ -21,6 +21,7 @@ import pytest
 from codegen import config
 from sim import run as sim_run
 from sim.controller import Controller
+from sim.frames import quat_to_rotmat
 
 CFG = config.load()
 DT = CFG.control.dt_s
@@ -38,20 +39,9 @@ def _braking(ctl: Controller, q_wxyz, pos_m=(0.0, 0.6, 4.7), vz_m_s: float = 6.0
         out = ctl.step(
             dt_s=DT, q_wxyz=q_wxyz, omega_rad_s=(0, 0, 0), pos_m=pos_m, vel_m_s=(0.0, 0.0, vz_m_s), pos_sp_m=SP
         )
-    R = _rot(q_wxyz)
+    R = quat_to_rotmat(q_wxyz)
     b3d = R @ np.asarray(out.s)  # out.s = R' (R_d e_z): the desired body z axis, world
     return out, b3d / np.linalg.norm(b3d)
-
-
-def _rot(q):
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _controller(mode: int, reversible: int = 1) -> Controller:

@@ -23,6 +23,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..metrics import EXCURSION_SETTLE_DEG
 from . import engine, stats
 from .outcome import HOLD_S, OUTCOMES, POSITION_TOL_M, RATE_TOL_RAD_S, RECOVERING, SURVIVING, TILT_TOL_DEG
 from .spec import Run, SweepSpec, set_text
@@ -442,7 +443,7 @@ def write_report(out_dir: Path, spec: SweepSpec, runs: list[Run], summary: dict)
     if excursions:
         L += [
             "Turns within a mode (`excursion_deg`: the tilt error from the mode's vertical once back "
-            "within 20° of it after the hit or a flip; sim/metrics.py):",
+            f"within {EXCURSION_SETTLE_DEG:g}° of it after the hit or a flip; sim/metrics.py):",
             "",
             excursions,
             "",
