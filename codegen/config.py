@@ -86,7 +86,11 @@ class ControlSpec:
     pose_timeout_s: float = num("s", 0.0, 10.0, lo_open=True)
     thrust_tilt_compensation_max_deg: float = num("deg", 0.0, 89.0, doc="0: T = u.b3 exactly (eq. 12)")
     thrust_axis_max_tilt_deg: float = num(
-        "deg", 1.0, 89.0, default=45.0, doc="b3_d of eq. (12) within this of the vertical: the force's lateral part cut first"
+        "deg",
+        1.0,
+        89.0,
+        default=45.0,
+        doc="b3_d of eq. (12) within this of the vertical: the force's lateral part cut first",
     )
     # --- plausibility limits of the inputs (optional)
     gyro_range_rad_s: float = num(
@@ -209,7 +213,10 @@ class SwitchingSpec:
     )
     authority_window_s: float = num("s", 0.0, 1.0, doc="... held this long")
     lockout_s: float = num("s", 0.0, 100.0, doc="no second disturbance flip within this time")
-    enabled: bool = flag(doc="disturbance flips at all")
+    enabled: bool = flag(
+        doc="disturbance flips at all (only where reversed flight is possible: "
+        "`rotor.reversible` and a reversed collective that lifts the vehicle)"
+    )
     authority_sink_limit_m: float = num(
         "m",
         0.0,
@@ -359,6 +366,10 @@ class ControllerConfig:
         f = self.position_mpc.collective_fraction
         return -4.0 * f * self.max_thrust_neg_N(), 4.0 * f * self.max_thrust_pos_N()
 
+    def flies_reversed(self) -> bool:
+        """Whether reversed flight is possible: the reversed collective (10) lifts the vehicle."""
+        return -self.collective_range_N()[0] > self.vehicle.mass_kg * GRAVITY_M_S2
+
     def position_force_bounds_N(self) -> tuple[tuple, tuple]:
         """Body-frame force bounds (10): m a_xy and the collective range."""
         m = self.vehicle.mass_kg
@@ -482,6 +493,17 @@ def _cross_checks(c: ControllerConfig) -> None:
         raise ConfigError("rotor.max_speed_rad_s: four rotors at max speed cannot lift vehicle.mass_kg")
     if c.collective_range_N()[1] <= c.vehicle.mass_kg * GRAVITY_M_S2:
         raise ConfigError("position_mpc.collective_fraction: the collective it allows cannot lift vehicle.mass_kg")
+    if c.switching.enabled and not c.flies_reversed():
+        if not c.rotor.reversible:
+            raise ConfigError(
+                "switching.enabled: a one-way vehicle (rotor.reversible = false) cannot fly reversed, "
+                "a disturbance flip would drop it: set switching.enabled = false"
+            )
+        raise ConfigError(
+            "rotor.thrust_coeff_neg_N_s2: the reversed collective "
+            f"({-c.collective_range_N()[0]:.3g} N) cannot lift vehicle.mass_kg, a disturbance flip would "
+            "drop the vehicle: raise it, or set switching.enabled = false"
+        )
     if lkt.r_rad_s2 > c.tilt_accel_authority_rad_s2():
         raise ConfigError(
             f"lkt.r_rad_s2: {lkt.r_rad_s2} rad/s^2 is beyond the vehicle's tilt authority "

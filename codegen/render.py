@@ -239,6 +239,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "collective_keep_N": cfg.attitude_mpc.collective_keep_fraction * cfg.vehicle.mass_kg * GRAVITY_M_S2,
         "f_max_z": float(cfg.collective_range_N()[1]),
         "f_min_z": float(cfg.collective_range_N()[0]),
+        "flies_reversed": cfg.flies_reversed(),
         "eso_threshold_rad_s2": cfg.eso_threshold_rad_s2(),
         "authority_tilt_limit_rad": math.radians(cfg.switching.authority_tilt_limit_deg),
         "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),

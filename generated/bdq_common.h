@@ -55,6 +55,9 @@ typedef enum {
 /* the nominal motor lag (rotor.time_constant_s): the lift condition's best guess of the collective acting */
 #define BDQ_ROTOR_TIME_CONSTANT_S BDQ_R(0.03)
 #define BDQ_REVERSIBLE_DEFAULT 1
+/* 1 if the reversed collective (eq. 10's z bound in reversed mode) lifts the vehicle: reversed
+ * flight is possible at all (flips and reversed-mode requests are refused where it is not) */
+#define BDQ_FLIES_REVERSED 1
 #define BDQ_TICK_DT_S BDQ_R(0.002)
 #define BDQ_DT_MIN_S BDQ_R(0.0005)
 #define BDQ_DT_MAX_S BDQ_R(0.02)

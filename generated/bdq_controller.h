@@ -46,6 +46,9 @@
  * tick) for BDQ_ATT_RESET_S, or when the bound's growth with T admits it (at the latest after
  * sqrt(2 pi / BDQ_ANG_ACCEL_MAX_RAD_S2)). */
 #define BDQ_BAD_ATTITUDE_JUMP (1u << 6)
+/* a request for reversed mode that the vehicle cannot fly (params.reversible off, or a reversed
+ * collective that cannot lift it: BDQ_FLIES_REVERSED 0): refused, set while the request stands */
+#define BDQ_BAD_MODE_REQUEST  (1u << 7)
 
 /* bdq_input.landed: what the flight stack's land detector says (PX4: vehicle_land_detected).
  * UNKNOWN (0, a zeroed input) = no land detector: the controller's own detection decides. */

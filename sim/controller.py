@@ -340,6 +340,7 @@ BAD_INPUT_BITS = {
     "setpoint": 16,
     "motor_speed": 32,
     "attitude_jump": 64,
+    "mode_request": 128,
 }
 FAULT_BITS = {
     "eso": 1,

@@ -65,7 +65,9 @@ def test_bad_field_is_named(section, key, value, expect):
 
 
 def test_one_way_rotors_have_no_negative_body_z_bound():
-    c = config.from_dict(_with("rotor", "reversible", False))
+    doc = _with("rotor", "reversible", False)
+    doc["switching"]["enabled"] = False  # a one-way vehicle cannot fly a disturbance flip
+    c = config.from_dict(doc)
     lo, hi = c.position_force_bounds_N()
     assert lo[2] == 0.0 and hi[2] == pytest.approx(4 * c.max_thrust_pos_N())
 

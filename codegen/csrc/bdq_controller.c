@@ -1058,9 +1058,28 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
                 }
             }
         }
-        flip = bdq_switch_update(&c->sw, &c->params.switching,
-                                      c->params.eso_enabled ? accel : zero3, max_speed,
-                                      c->sp.mode_request, c->sp.flip_axis, dt, c->att.torsion, lost, lift_lost);
+        {
+            /* reversed flight needs rotors that reverse (params.reversible, a run-time parameter)
+             * and a reversed collective that lifts the vehicle (BDQ_FLIES_REVERSED, codegen): where
+             * it has neither, a request for reversed mode is refused (consumed, and reported while it
+             * stands), no disturbance flip fires, and a vehicle left reversed (reversible switched
+             * off in the air) is flipped back upright, the only mode it can fly */
+            const int can_reverse = c->params.reversible && BDQ_FLIES_REVERSED;
+            bdq_switch_params swp = c->params.switching;
+            int request = c->sp.mode_request;
+            if (!can_reverse) {
+                swp.enabled = 0;
+                if (c->sw.mode == BDQ_MODE_REVERSED) {
+                    c->sw.last_request = -1;
+                    request = BDQ_MODE_NORMAL;
+                } else if (request == BDQ_MODE_REVERSED) {
+                    c->sw.last_request = BDQ_MODE_REVERSED;
+                    out->bad_input |= BDQ_BAD_MODE_REQUEST;
+                }
+            }
+            flip = bdq_switch_update(&c->sw, &swp, c->params.eso_enabled ? accel : zero3, max_speed, request,
+                                     c->sp.flip_axis, dt, c->att.torsion, lost, lift_lost);
+        }
     }
     if (flip != BDQ_FLIP_NONE) {
         bdq_att_mpc_reset_warm_start(&c->att);

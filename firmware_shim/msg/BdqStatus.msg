@@ -30,6 +30,8 @@ uint32 BAD_ATTITUDE = 4
 uint32 BAD_POSITION = 8
 uint32 BAD_SETPOINT = 16
 uint32 BAD_MOTOR_SPEED = 32
+uint32 BAD_ATTITUDE_JUMP = 64   # an attitude the gyro cannot explain: the propagated one flown
+uint32 BAD_MODE_REQUEST = 128   # reversed mode requested on a vehicle that cannot fly it: refused
 uint32 bad_input
 
 # module-level flags

@@ -168,7 +168,7 @@ def write_report(
         "*no ESO* = proposed with the ESO compensation off (the estimate is still computed and shown); "
         "*no flip* = proposed with the disturbance-triggered flip disabled (commanded flips still work, "
         "so its flip rows equal the proposed one's); *one-way thrust* = proposed with reversible = false "
-        "(motors ≥ 0: it cannot hold inverted flight)"
+        "(motors ≥ 0: it cannot fly reversed, so it refuses flip commands and makes no disturbance flip)"
         + (
             "; *PX4 module (SITL)* = the same controller inside the PX4 module shim (float32 uORB messages, hrt clock)"
             if "px4-module" in controllers

@@ -15,6 +15,8 @@ static_assert(bdq_status_s::BAD_ATTITUDE == BDQ_BAD_ATTITUDE, "bdq_status BAD_* 
 static_assert(bdq_status_s::BAD_POSITION == BDQ_BAD_POSITION, "bdq_status BAD_* bits must match");
 static_assert(bdq_status_s::BAD_SETPOINT == BDQ_BAD_SETPOINT, "bdq_status BAD_* bits must match");
 static_assert(bdq_status_s::BAD_MOTOR_SPEED == BDQ_BAD_MOTOR_SPEED, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::BAD_ATTITUDE_JUMP == BDQ_BAD_ATTITUDE_JUMP, "bdq_status BAD_* bits must match");
+static_assert(bdq_status_s::BAD_MODE_REQUEST == BDQ_BAD_MODE_REQUEST, "bdq_status BAD_* bits must match");
 static_assert(bdq_status_s::MODE_REVERSED == BDQ_MODE_REVERSED, "bdq_status MODE_* must match bdq_switch.h");
 static_assert(bdq_status_s::FLIP_DISTURBANCE == BDQ_FLIP_DISTURBANCE, "bdq_status FLIP_* must match bdq_switch.h");
 static_assert(bdq_status_s::STEP_FAILSAFE == BDQ_FAILSAFE, "bdq_status STEP_* must match bdq_status");
