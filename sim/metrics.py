@@ -16,7 +16,9 @@ Definitions (all angles from the logged attitude, world ENU z-up):
   Target = -pi/2 if the mode at the end of the window is reversed, else +pi/2 (if the mode
   did not change, the vertical opposite to the attitude at the command); start = -target.
   rise = first time after the command at which the elevation has covered 90 % of the
-  180 deg (None if never); overshoot = max excursion beyond the target as % of 180 deg (>= 0);
+  180 deg (None if never; rise and overshoot are None too when the body was more than 45 deg
+  from the start vertical at the command: an earlier flip never happened);
+  overshoot = max excursion beyond the target as % of 180 deg (>= 0);
   altitude drop = pz at the command - min pz in the window.
 - excursion (excursion_deg): the largest tilt error after the attitude has come back within
   EXCURSION_SETTLE_DEG of its mode's vertical, per segment: from the disturbance onset, and from
@@ -39,6 +41,7 @@ import numpy as np
 from .flightlog import FlightLog
 from .frames import body_z_axis
 
+FLIP_START_TOLERANCE_RAD = math.pi / 4  # a commanded flip starts within this of the other vertical
 RISE_FRACTION = 0.9  # rise time: to 90 % of the 180 deg change
 CRASH_ALTITUDE_LOSS_M = 5.0  # an altitude loss beyond this after the onset is a crash
 EXCURSION_SETTLE_DEG = 20.0  # excursion: counted once the tilt error has come within this
@@ -310,6 +313,13 @@ def _flip_metrics(log: FlightLog, flip_window_s: float):
         elev = flip_plane_elevation_rad(log, i0, i1, start_up=start > 0)
         sgn = 1.0 if target > start else -1.0  # direction of travel
         progress = sgn * (elev - start)  # 0 at start, pi at target
+        if abs(progress[0]) > FLIP_START_TOLERANCE_RAD:
+            # the body was not at the other vertical when the command came (an earlier flip never
+            # happened): no flip from start to target to time, whatever the attitude does
+            rise.append(None)
+            overshoot.append(None)
+            drop.append(float(np.interp(tc, t, pz)) - float(np.min(pz[i0:i1])))
+            continue
         level = RISE_FRACTION * math.pi
         reached = np.flatnonzero(progress >= level)
         if len(reached):

@@ -116,6 +116,7 @@ def make_controller(name: str, cfg):
 
 # A run's length limit: the log is preallocated (FlightLogRecorder) before the first tick.
 MAX_DURATION_S = 600.0
+MIN_DURATION_TICKS = 2  # a log of fewer rows has no flight to measure
 
 
 class SetupError(ValueError):
@@ -260,6 +261,11 @@ def _setup(
     duration = sc.duration_s if duration_s is None else duration_s
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"--duration: {duration_s!r} must be a positive number of seconds")
+    if duration < MIN_DURATION_TICKS / cfg.control.attitude_rate_hz:
+        raise ValueError(
+            f"--duration: {duration_s!r} s is shorter than {MIN_DURATION_TICKS} controller ticks "
+            f"({MIN_DURATION_TICKS / cfg.control.attitude_rate_hz:g} s at {cfg.control.attitude_rate_hz:g} Hz)"
+        )
     if duration > MAX_DURATION_S:
         raise ValueError(
             f"--duration: {duration_s!r} s is above {MAX_DURATION_S:g} s (the flight log is "
@@ -268,6 +274,12 @@ def _setup(
             f"{MAX_DURATION_S * cfg.control.attitude_rate_hz * 8 * NCOL / 1e6:.0f} MB)"
         )
 
+    box_z = cfg.control.flight_box_m[2]
+    if not abs(params.altitude_m) <= box_z:
+        raise ValueError(
+            f"sim.altitude_m: {params.altitude_m:g} m is outside control.flight_box_m (z within "
+            f"+-{box_z:g} m): the controller rejects every setpoint there"
+        )
     if params.start_landed is not None:
         sc = replace(sc, start_landed=params.start_landed)
     rng = np.random.default_rng(params.seed)
@@ -612,9 +624,9 @@ def summary(m: dict) -> str:
     ]
     if m.get("flip_rise_90_s"):
         lines.append(
-            f"  flip rise 90 % {[round(x, 3) for x in m['flip_rise_90_s']]} s   overshoot "
-            f"{[round(x, 2) for x in m['flip_overshoot_pct']]} %   altitude drop "
-            f"{[round(x, 3) for x in m['altitude_drop_per_flip_m']]} m"
+            f"  flip rise 90 % {[f(x, '.3f') for x in m['flip_rise_90_s']]} s   overshoot "
+            f"{[f(x, '.2f') for x in m['flip_overshoot_pct']]} %   altitude drop "
+            f"{[f(x, '.3f') for x in m['altitude_drop_per_flip_m']]} m"
         )
     st = m.get("controller_step_us") or {}
     lines.append(

@@ -268,8 +268,12 @@ def write_ulog(
             out += _info_str(f"bdq_{key}", val)
         elif isinstance(val, bool):
             out += _info("uint8_t", f"bdq_{key}", struct.pack("<B", int(val)))
-        elif isinstance(val, int):
+        elif isinstance(val, int) and -(2**31) <= val < 2**31:
             out += _info("int32_t", f"bdq_{key}", struct.pack("<i", val))
+        elif isinstance(val, int) and -(2**63) <= val < 2**63:  # a seed beyond int32
+            out += _info("int64_t", f"bdq_{key}", struct.pack("<q", val))
+        elif isinstance(val, int):
+            out += _info_str(f"bdq_{key}", str(val))
         elif isinstance(val, float) and math.isfinite(val):
             out += _info("float", f"bdq_{key}", struct.pack("<f", val))
     for tp in topics:

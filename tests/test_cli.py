@@ -196,6 +196,12 @@ def _codegen_case(tmp_path, name):
             )
         )
         return ["--config", cfg], "control.gyro_range_rad_s"
+    if name == "one-way rotors with disturbance flips":
+        cfg.write_text(text.replace("reversible = true", "reversible = false", 1))
+        return ["--config", cfg], "switching.enabled"
+    if name == "reverse thrust that cannot lift":
+        cfg.write_text(text.replace("thrust_coeff_neg_N_s2 = 4.6e-6", "thrust_coeff_neg_N_s2 = 1.0e-9", 1))
+        return ["--config", cfg], "rotor.thrust_coeff_neg_N_s2"
     if name == "missing config":
         return ["--config", tmp_path / "nope.toml"], "not found"
     if name == "--out is a file":
@@ -214,6 +220,8 @@ CODEGEN_CASES = [
     "force ESO bandwidth 50",
     "LKT step 0.5",
     "gyro range below the flip rate",
+    "one-way rotors with disturbance flips",
+    "reverse thrust that cannot lift",
     "missing config",
     "--out is a file",
 ]
@@ -236,6 +244,7 @@ def test_codegen_failure_is_exit_2_naming_the_field_writing_nothing(tmp_path, ca
         (["--duration", "1e9"], "--duration"),
         (["--duration", "nan"], "--duration"),
         (["--duration", "-1"], "--duration"),
+        (["--duration", "0.001"], "--duration"),  # shorter than two 2 ms ticks
         (["--mavlink", "garbage"], "--mavlink"),
         (["--mavlink", "udp:127.0.0.1:99999"], "--mavlink"),
         (["--mavlink", "udp::14550"], "--mavlink"),
@@ -255,6 +264,32 @@ def test_sim_bad_argument_is_exit_2_before_flying(tmp_path, args, key):
     assert key in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not (tmp_path / "o").exists()
     assert "hover / proposed" not in p.stdout  # it did not fly
+
+
+def test_sim_start_outside_the_flight_box_is_exit_2(tmp_path):
+    """The controller rejects every setpoint outside control.flight_box_m: a scenario held there
+    would sink on the hover force and look like a calm hover."""
+    cfg = tmp_path / "box.toml"
+    cfg.write_text(_paper_text().replace("# flight_box_m = [1000.0, 1000.0, 1000.0]", "flight_box_m = [1, 1, 1]", 1))
+    p = bdq("sim", "hover", "--config", cfg, "--out", tmp_path / "o", timeout=60)
+    assert p.returncode == 2 and "sim.altitude_m" in p.stderr and "control.flight_box_m" in p.stderr, p.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_sim_seed_beyond_int32_is_logged(tmp_path):
+    import pyulog
+
+    p = bdq("sim", "hover", "--seed", str(2**40 + 3), "--duration", "0.05", "--out", tmp_path / "o", timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert pyulog.ULog(str(tmp_path / "o" / "log.ulg")).msg_info_dict["bdq_seed"] == 2**40 + 3
+
+
+def test_summary_of_a_flip_that_never_rose():
+    from sim.run import summary
+
+    m = dict(scenario="flip", controller="proposed", seed=1, crashed=False, flips=[], flip_rise_90_s=[None, 0.48])
+    m.update(flip_overshoot_pct=[None, 0.2], altitude_drop_per_flip_m=[0.01, 0.27])
+    assert "flip rise 90 % ['-', '0.480'] s   overshoot ['-', '0.20'] %" in summary(m)
 
 
 def test_mavlink_and_out_checks_accept_the_documented_forms(tmp_path):

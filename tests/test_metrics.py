@@ -133,6 +133,21 @@ def test_flip_never_reaching_90_percent():
     assert m["flip_overshoot_pct"] == [0.0]
 
 
+def test_a_flip_back_from_a_flip_that_never_happened_is_not_timed():
+    """The mode went reversed and back while the body stayed upright (a controller that cannot
+    flip): the second command's target is upright, where the body already is. Timed from the
+    assumed start it would rise in 0 s; neither command is a flip, so both rise and overshoot are
+    None; the altitude drop is still each window's."""
+    t = grid(4.0)
+    pz = 2.0 - 0.1 * (t >= 2.5)
+    mode = ((t >= 1.0) & (t < 2.0)).astype(int)
+    log = make_log(t, pz=pz, mode=mode, flips=[FlipEvent(1.0, "command"), FlipEvent(2.0, "command")])
+    m = compute_metrics(log)
+    assert m["flip_rise_90_s"] == [None, None]
+    assert m["flip_overshoot_pct"][1] is None
+    assert m["altitude_drop_per_flip_m"] == [pytest.approx(0.0), pytest.approx(0.1)]
+
+
 def test_altitude_drop_per_flip_uses_its_own_window():
     t = grid(6.0)
     bump1 = np.maximum(0.0, 1 - np.abs(t - 1.5) / 0.3)  # peak 1 at 1.5 s

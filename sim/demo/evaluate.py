@@ -59,7 +59,8 @@ def evaluate(exp: str, r: dict) -> dict:
         if exp == "flip":
             if ok_rise and max(ok_rise) > 0.51:
                 miss.append("rise ≤ 0.51 s")
-            if os_ and max(v for v in os_ if v is not None) >= 2.0:
+            timed = [v for v in os_ if v is not None]
+            if timed and max(timed) >= 2.0:
                 miss.append("overshoot < 2 %")
             text = (
                 f"rise {_fmt_list([None if v is None else 1e3 * v for v in rise], '.1f')} ms; "
