@@ -29,6 +29,11 @@ DEFAULT_CONFIG = CONFIG_DIR / "paper.toml"
 # 200 KB of attitude-QP state and ~125x the cost of the paper's N = 10 (the M7 budget is one
 # 2 ms tick); 200 would be 2.8 MB.
 HORIZON_MAX = 50
+# The attitude MPC's horizon covers at least this fraction of the motor lag it models. Measured on
+# the paper vehicle (60 ms modelled): horizon 1 (6 ms) hovers at 16.5 deg RMS tilt error and never
+# completes a flip; 5 (30 ms) flips with 7.6 % overshoot; 10 (60 ms) 0.2 %. heavy.toml and
+# hframe.toml fly 60 ms against 100 and 80 ms modelled and meet their criteria.
+HORIZON_LAG_FRACTION_MIN = 0.5
 HORIZON_WHY = (
     "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
     "N = 200 would need 2.8 MB"
@@ -464,6 +469,13 @@ def _cross_checks(c: ControllerConfig) -> None:
     ratio = att.dt_s / lkt.step_s
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ConfigError(f"attitude_mpc.dt_s: {att.dt_s} must be a whole multiple (>= 1) of lkt.step_s = {lkt.step_s}")
+    t_m = att.model_time_constant_s(c.rotor.time_constant_s)
+    if att.horizon * att.dt_s < HORIZON_LAG_FRACTION_MIN * t_m * (1.0 - 1e-12):
+        raise ConfigError(
+            f"attitude_mpc.horizon: {att.horizon} stages of {att.dt_s} s cover {att.horizon * att.dt_s:g} s, "
+            f"under {HORIZON_LAG_FRACTION_MIN:g} x the modelled motor lag ({t_m:g} s = attitude_mpc.lag_model_factor "
+            "x rotor.time_constant_s): the MPC would not see its torque arrive"
+        )
     pos_period = ctl.position_every_n_ticks * ctl.dt_s
     if abs(pos.dt_s - pos_period) > 1e-12 * max(1.0, pos_period):
         raise ConfigError(

@@ -178,6 +178,9 @@ def _codegen_case(tmp_path, name):
     if name == "attitude horizon 200":
         cfg.write_text(text.replace("horizon = 10", "horizon = 200", 1))
         return ["--config", cfg], "attitude_mpc.horizon"
+    if name == "attitude horizon 1":
+        cfg.write_text(text.replace("horizon = 10", "horizon = 1", 1))
+        return ["--config", cfg], "attitude_mpc.horizon: 1 stages"
     if name == "ESO bandwidth 600":
         cfg.write_text(text.replace("bandwidth_rad_s = 30.0", "bandwidth_rad_s = 600.0", 1))
         return ["--config", cfg], "eso.bandwidth_rad_s"
@@ -216,6 +219,7 @@ CODEGEN_CASES = [
     "non-UTF-8 file",
     "directory as config",
     "attitude horizon 200",
+    "attitude horizon 1",
     "ESO bandwidth 600",
     "force ESO bandwidth 50",
     "LKT step 0.5",
