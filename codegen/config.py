@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,10 @@ HORIZON_MAX = 50
 # completes a flip; 5 (30 ms) flips with 7.6 % overshoot; 10 (60 ms) 0.2 %. heavy.toml and
 # hframe.toml fly 60 ms against 100 and 80 ms modelled and meet their criteria.
 HORIZON_LAG_FRACTION_MIN = 0.5
+# switching.lockout_s at least the time the flip reference takes to this fraction of its turn
+# (0.54 s on the shipped configs, whose lockout is 1 s): a disturbance flip inside a flip undoes it
+# (lockout 0 flipped at 0.32 and 0.34 s after a commanded flip and ended reversed)
+FLIP_LOCKOUT_TURN_FRACTION = 0.98
 HORIZON_WHY = (
     "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
     "N = 200 would need 2.8 MB"
@@ -108,7 +113,11 @@ class ControlSpec:
         "", 0.0, 1.0, default=0.2, doc="a measured |w| above (1 + margin) w_max is not a speed"
     )
     velocity_max_m_s: float = num(
-        "m/s", 1.0, 1000.0, default=50.0, doc="measured or commanded speeds beyond are not real"
+        "m/s",
+        10.0,
+        1000.0,
+        default=50.0,
+        doc="measured or commanded speeds beyond are not real (a 2 kg sphere from 4 m gives 4.6 m/s)",
     )
     pose_jump_max_m: float = num("m", 0.01, 1000.0, default=2.0, doc="position step beyond velocity_max_m_s dt")
     flight_box_m: tuple = vec(
@@ -217,7 +226,12 @@ class SwitchingSpec:
         "deg", 0.0, 180.0, lo_open=True, doc="... flip when the tilt is predicted to pass this (or cannot be stopped)"
     )
     authority_window_s: float = num("s", 0.0, 1.0, doc="... held this long")
-    lockout_s: float = num("s", 0.0, 100.0, doc="no second disturbance flip within this time")
+    lockout_s: float = num(
+        "s",
+        0.0,
+        100.0,
+        doc="no second disturbance flip within this time (at least the flip reference's time to 98 % of its turn)",
+    )
     enabled: bool = flag(
         doc="disturbance flips at all (only where reversed flight is possible: "
         "`rotor.reversible` and a reversed collective that lifts the vehicle)"
@@ -370,6 +384,17 @@ class ControllerConfig:
         """Body-z force bounds of eq. (10): collective_fraction of the four rotors' range."""
         f = self.position_mpc.collective_fraction
         return -4.0 * f * self.max_thrust_neg_N(), 4.0 * f * self.max_thrust_pos_N()
+
+    def flip_lockout_min_s(self) -> float:
+        """The least switching.lockout_s: the time the LKT reference of a pi flip takes to cover
+        FLIP_LOCKOUT_TURN_FRACTION of its turn (the flip is still under way before it)."""
+        from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
+
+        t = lkt_generate(self.lkt.r_rad_s2, self.lkt.h0_s, self.lkt.step_s, self.lkt.capacity)
+        if t is None:
+            return 0.0  # the capacity check names the problem
+        k = int(np.argmax(t.tilt_rad <= (1.0 - FLIP_LOCKOUT_TURN_FRACTION) * math.pi))
+        return k * self.lkt.step_s
 
     def flies_reversed(self) -> bool:
         """Whether reversed flight is possible: the reversed collective (10) lifts the vehicle."""
@@ -560,6 +585,13 @@ def _cross_checks(c: ControllerConfig) -> None:
         raise ConfigError(
             f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
             f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}"
+        )
+    # a disturbance flip fired while a flip is still turning undoes it (lockout 0: flips 20 ms apart)
+    if c.switching.enabled and c.switching.lockout_s < c.flip_lockout_min_s():
+        raise ConfigError(
+            f"switching.lockout_s: {c.switching.lockout_s:g} s is shorter than the flip reference's "
+            f"{c.flip_lockout_min_s():.3g} s to {100 * FLIP_LOCKOUT_TURN_FRACTION:g} % of its turn "
+            "(a disturbance flip inside a flip undoes it)"
         )
 
 

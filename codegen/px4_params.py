@@ -20,7 +20,8 @@ from codegen.config import ConfigError, ControllerConfig
 class Px4Param:
     name: str
     field: str  # the config field (section.field) or accessor the default comes from; "" = fixed
-    min: float | None = None  # float parameters: the run-time range BdqControl.cpp clamps to
+    min: float | str | None = None  # float parameters: the run-time range BdqControl.cpp clamps to (a str:
+    #                                 the ControllerConfig method "name()" that derives it from the vehicle)
     max: float | None = None
     fixed: float | int | None = None  # the default when it is not the config's
 
@@ -33,7 +34,7 @@ PARAMS = (
     Px4Param("BDQ_FLIP_EN", "switching.enabled"),
     Px4Param("BDQ_FLIP_ACC", "eso_threshold_rad_s2()", 1.0, 1000.0),
     Px4Param("BDQ_FLIP_WFRAC", "switching.motor_speed_fraction", 0.1, 1.0),
-    Px4Param("BDQ_FLIP_LOCK", "switching.lockout_s", 0.0, 10.0),
+    Px4Param("BDQ_FLIP_LOCK", "switching.lockout_s", "flip_lockout_min_s()", 10.0),
     Px4Param("BDQ_REVERSIBLE", "rotor.reversible"),
     Px4Param("BDQ_YAW_KP", "yaw.kp_1_s2", 0.0, 100.0),
     Px4Param("BDQ_YAW_KD", "yaw.kd_1_s", 0.0, 50.0),
@@ -63,14 +64,15 @@ def px4_params(cfg: ControllerConfig) -> dict[str, dict[str, str]]:
     for p in PARAMS:
         v = _value(cfg, p.field) if p.field else p.fixed
         assert v is not None, p.name  # a fixed parameter declares its default
-        if p.min is not None and p.max is not None and not p.min <= float(v) <= p.max:
+        lo = _value(cfg, p.min) if isinstance(p.min, str) else p.min
+        if lo is not None and p.max is not None and not lo <= float(v) <= p.max:
             raise ConfigError(
-                f"{p.field or p.name}: {float(v):g} is outside [{p.min:g}, {p.max:g}], the range of the "
+                f"{p.field or p.name}: {float(v):g} is outside [{lo:g}, {p.max:g}], the range of the "
                 f"PX4 parameter {p.name} (codegen/px4_params.py)"
             )
         d = {"default": _yaml_number(v)}
-        if p.min is not None:
-            d["min"], d["max"] = _yaml_number(p.min), _yaml_number(p.max)
+        if lo is not None:
+            d["min"], d["max"] = _yaml_number(lo), _yaml_number(p.max)
         out[p.name] = d
     return out
 

@@ -21,7 +21,14 @@ import numpy as np
 
 from codegen import lkt as lkt_mod
 from codegen import ocp as ocp_mod
-from codegen.config import GRAVITY_M_S2, LKT_STEP_MAX_S, LKT_STEP_MIN_S, OBSERVER_GAIN_STEP_MAX, ControllerConfig
+from codegen.config import (
+    FLIP_LOCKOUT_TURN_FRACTION,
+    GRAVITY_M_S2,
+    LKT_STEP_MAX_S,
+    LKT_STEP_MIN_S,
+    OBSERVER_GAIN_STEP_MAX,
+    ControllerConfig,
+)
 from codegen.px4_params import px4_params
 from codegen.sxc import c_literal, emit_function, prototype
 
@@ -240,6 +247,8 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "f_max_z": float(cfg.collective_range_N()[1]),
         "f_min_z": float(cfg.collective_range_N()[0]),
         "flies_reversed": cfg.flies_reversed(),
+        "lockout_min_s": cfg.flip_lockout_min_s(),
+        "lockout_turn_pct": f"{100 * FLIP_LOCKOUT_TURN_FRACTION:g}",
         "eso_threshold_rad_s2": cfg.eso_threshold_rad_s2(),
         "authority_tilt_limit_rad": math.radians(cfg.switching.authority_tilt_limit_deg),
         "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),

@@ -91,6 +91,9 @@ typedef enum {
 #define BDQ_SWITCH_AUTHORITY_LIFT_WINDOW_S BDQ_R(0.2)
 #define BDQ_SWITCH_MOTOR_FRACTION BDQ_R(0.9)
 #define BDQ_SWITCH_LOCKOUT_S BDQ_R(1.0)
+/* the least lockout (params.switching.lockout_s is clamped to it): the default flip reference's
+ * time to 98 % of its turn; a disturbance flip inside a flip undoes it */
+#define BDQ_SWITCH_LOCKOUT_MIN_S BDQ_R(0.538)
 #define BDQ_SWITCH_ENABLED_DEFAULT 1
 #define BDQ_YAW_KP_1_S2 BDQ_R(16.0)
 #define BDQ_YAW_KD_1_S BDQ_R(8.0)

@@ -86,11 +86,12 @@ parameters:
             description:
                 short: Flip lockout time
                 long: |
-                    Minimum time between two disturbance flips (prevents chattering).
+                    Minimum time between two disturbance flips (prevents chattering), at least
+                    the flip reference's time to 98 % of its turn (a flip inside a flip undoes it).
                     Maps to bdq_params.switching.lockout_s.
             type: float
             unit: s
-            min: 0.0
+            min: 0.538
             max: 10.0
             decimal: 2
             increment: 0.1

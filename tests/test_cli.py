@@ -205,6 +205,9 @@ def _codegen_case(tmp_path, name):
     if name == "reverse thrust that cannot lift":
         cfg.write_text(text.replace("thrust_coeff_neg_N_s2 = 4.6e-6", "thrust_coeff_neg_N_s2 = 1.0e-9", 1))
         return ["--config", cfg], "rotor.thrust_coeff_neg_N_s2"
+    if name == "lockout shorter than a flip":
+        cfg.write_text(text.replace("lockout_s = 1.0", "lockout_s = 0.0", 1))
+        return ["--config", cfg], "switching.lockout_s"
     if name == "missing config":
         return ["--config", tmp_path / "nope.toml"], "not found"
     if name == "--out is a file":
@@ -226,6 +229,7 @@ CODEGEN_CASES = [
     "gyro range below the flip rate",
     "one-way rotors with disturbance flips",
     "reverse thrust that cannot lift",
+    "lockout shorter than a flip",
     "missing config",
     "--out is a file",
 ]

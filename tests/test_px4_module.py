@@ -1048,10 +1048,19 @@ FAULT_PARAMS = 128
 def test_param_ranges_in_the_module_are_module_yaml_s():
     """BdqControl.cpp clamps each float parameter to module.yaml's min/max (PX4 does not)."""
     src = (hb.MODULE_DIR / "BdqControl.cpp").read_text()
+    common = (REPO / "generated" / "bdq_common.h").read_text()
+
+    def bound(tok: str) -> float:  # a float literal, or a bdq_common.h macro through its _F constant
+        if tok.endswith("_F"):
+            return float(re.search(rf"#define {tok[:-2]} BDQ_R\(([-0-9.e]+)\)", common).group(1))
+        return float(tok.rstrip("f"))
+
     found = dict(
-        (m.group(3), (float(m.group(1)), float(m.group(2))))
+        (m.group(3), (bound(m.group(1)), bound(m.group(2))))
         for m in re.finditer(
-            r"param_in_range\([^,]+,\s*([-0-9.e]+)f,\s*([-0-9.e]+)f,.*?PARAM_RANGE (BDQ_[A-Z_]+)", src, re.S
+            r"param_in_range\([^,]+,\s*([-0-9.e]+f|BDQ_[A-Z_]+_F),\s*([-0-9.e]+f),.*?PARAM_RANGE (BDQ_[A-Z_]+)",
+            src,
+            re.S,
         )
     )
     floats = {p.name: p for p in hb.module_params() if p.is_float}

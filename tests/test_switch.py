@@ -77,3 +77,30 @@ def test_commanded_flip_is_edge_triggered(C):
     assert C.switch_update(sw, p, (90, 0, 0), 1700, mode_request=1)[0] == 2 and sw.mode == 0
     assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=1)[0] == 0 and sw.mode == 0
     assert C.switch_update(sw, p, (0, 0, 0), 1000, mode_request=0)[0] == 0  # request == mode
+
+
+def test_a_lockout_shorter_than_a_flip_is_clamped_and_no_flip_undoes_a_flip():
+    """switching.lockout_s (PX4's BDQ_FLIP_LOCK) at 0: the commanded flip's own transient fired
+    disturbance flips 0.318 and 0.338 s into it, and the vehicle ended reversed. The lockout is
+    clamped to the flip reference's time to 98 % of its turn (FAULT_PARAMS) and the flips are the
+    two commanded ones; codegen refuses such a config."""
+    from codegen import config
+    from sim import run as R
+    from sim.controller import FAULT_BITS, Controller
+
+    cfg = config.load()
+    c = Controller("double")
+    c.params.switching.lockout_s = 0.0
+    r = R.run("flip", "proposed", seed=1, controller_instance=c)
+    assert [(f.t_s, f.cause) for f in r.log.flips] == [(1.0, "command"), (3.0, "command")]
+    assert r.metrics["final_mode"] == "normal"
+    assert c.params.switching.lockout_s == pytest.approx(cfg.flip_lockout_min_s())
+    assert 0.5 < cfg.flip_lockout_min_s() < cfg.switching.lockout_s  # the shipped 1 s is above it
+    c2 = Controller("double")
+    c2.params.switching.lockout_s = 0.3
+    hover = dict(dt_s=0.002, q_wxyz=(1.0, 0.0, 0.0, 0.0), omega_rad_s=(0.0, 0.0, 0.0), pos_m=(0.0, 0.0, 5.0))
+    assert c2.step(**hover, vel_m_s=(0.0, 0.0, 0.0), pos_sp_m=(0.0, 0.0, 5.0)).fault & FAULT_BITS["params"]
+    doc = config.load_document()
+    doc["switching"]["lockout_s"] = 0.5
+    with pytest.raises(config.ConfigError, match=r"^switching\.lockout_s: 0\.5 s is shorter"):
+        config.from_dict(doc)

@@ -248,7 +248,8 @@ static uint32_t bdq_params_sanitize(bdq_params *p)
                                                   BDQ_SWITCH_ESO_THRESHOLD_RAD_S2, &f);
     p->switching.motor_speed_fraction = bdq_param(p->switching.motor_speed_fraction, BDQ_R(1e-3), BDQ_R(1.0),
                                                   BDQ_SWITCH_MOTOR_FRACTION, &f);
-    p->switching.lockout_s = bdq_param(p->switching.lockout_s, BDQ_R(0.0), BDQ_R(100.0), BDQ_SWITCH_LOCKOUT_S, &f);
+    p->switching.lockout_s = bdq_param(p->switching.lockout_s, BDQ_SWITCH_LOCKOUT_MIN_S, BDQ_R(100.0),
+                                       BDQ_SWITCH_LOCKOUT_S, &f);
     p->yaw_kp_1_s2 = bdq_param(p->yaw_kp_1_s2, BDQ_R(0.0), BDQ_R(1e6), BDQ_YAW_KP_1_S2, &f);
     p->yaw_kd_1_s = bdq_param(p->yaw_kd_1_s, BDQ_R(0.0), BDQ_R(1e6), BDQ_YAW_KD_1_S, &f);
     return f;

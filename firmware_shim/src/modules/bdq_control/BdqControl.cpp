@@ -9,6 +9,9 @@
 
 using namespace bdq_frames;
 
+// module.yaml's BDQ_FLIP_LOCK min: a disturbance flip inside a flip undoes it (bdq_common.h)
+static constexpr float BDQ_SWITCH_LOCKOUT_MIN_S_F = static_cast<float>(BDQ_SWITCH_LOCKOUT_MIN_S);
+
 static_assert(bdq_status_s::BAD_DT == BDQ_BAD_DT, "bdq_status BAD_* bits must match bdq_controller.h");
 static_assert(bdq_status_s::BAD_GYRO == BDQ_BAD_GYRO, "bdq_status BAD_* bits must match bdq_controller.h");
 static_assert(bdq_status_s::BAD_ATTITUDE == BDQ_BAD_ATTITUDE, "bdq_status BAD_* bits must match");
@@ -135,7 +138,7 @@ void BdqControl::parameters_updated()
 			BDQ_SWITCH_ESO_THRESHOLD_RAD_S2, r);
 	_params.switching.motor_speed_fraction = param_in_range(_param_bdq_flip_wfrac.get(), 0.1f, 1.0f, // PARAM_RANGE BDQ_FLIP_WFRAC
 			BDQ_SWITCH_MOTOR_FRACTION, r);
-	_params.switching.lockout_s = param_in_range(_param_bdq_flip_lock.get(), 0.0f, 10.0f, // PARAM_RANGE BDQ_FLIP_LOCK
+	_params.switching.lockout_s = param_in_range(_param_bdq_flip_lock.get(), BDQ_SWITCH_LOCKOUT_MIN_S_F, 10.0f, // PARAM_RANGE BDQ_FLIP_LOCK
 				      BDQ_SWITCH_LOCKOUT_S, r);
 	_params.reversible = _param_bdq_reversible.get() ? 1 : 0;
 	_params.yaw_kp_1_s2 = param_in_range(_param_bdq_yaw_kp.get(), 0.0f, 100.0f, BDQ_YAW_KP_1_S2, r); // PARAM_RANGE BDQ_YAW_KP
