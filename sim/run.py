@@ -293,6 +293,15 @@ def _setup(
     parts = []
     impact = None
     ip = (basketball_params(params.impact) if sc.basketball else params.impact) if sc.impact else None
+    if ip is not None:
+        reach = params.plant.disc_radius_m + ip.radius_m
+        r_hit = math.hypot(*ip.hit_point_body_m(params.plant)[:2])
+        if r_hit > reach:
+            raise ValueError(
+                f"impact.offset_m: the hit point is {r_hit:g} m from the centre, beyond the frame "
+                f"(plant.disc_radius_m {params.plant.disc_radius_m:g} m + impact.radius_m {ip.radius_m:g} m): "
+                "the sphere would miss the vehicle"
+            )
     if plant_kind == "mujoco":
         from sim.plant_mujoco import MujocoPlant
 

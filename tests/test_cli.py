@@ -284,6 +284,17 @@ def test_sim_start_outside_the_flight_box_is_exit_2(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_sim_impact_that_misses_the_frame_is_exit_2(tmp_path):
+    """0.25 m out on the paper vehicle's 0.21 m arms (+ the 0.05 m sphere: it grazes, accepted),
+    0.3 m: no contact at all, which used to fly a hover and call it an impact."""
+    ok = bdq("sim", "impact", "--set", "impact.offset_m=0.25", "--duration", "1.2", "--out", tmp_path / "a")
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads((tmp_path / "a" / "metrics.json").read_text())["impact"]["contacts"] >= 1
+    p = bdq("sim", "impact", "--set", "impact.offset_m=0.3", "--out", tmp_path / "o", timeout=60)
+    assert p.returncode == 2 and "impact.offset_m" in p.stderr and "miss" in p.stderr, p.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_sim_seed_beyond_int32_is_logged(tmp_path):
     import pyulog
 
