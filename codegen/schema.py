@@ -266,9 +266,12 @@ def _default_text(f: dataclasses.Field, required: str) -> str:
     return f"{d:g}" if isinstance(d, float) else str(d)
 
 
-def markdown_table(sections: list[tuple[str, type]], required: dict[str, str] | None = None) -> str:
+def markdown_table(
+    sections: list[tuple[str, type]], required: dict[str, str] | None = None, notes: dict[str, str] | None = None
+) -> str:
     """| field | unit | range | default | meaning | for (section, dataclass) pairs; a field
-    without a default reads "required", or `required[section]`."""
+    without a default reads "required", or `required[section]`; notes["section.field"] is
+    appended to its meaning."""
     rows = ["| field | unit | range | default | meaning |", "|---|---|---|---|---|"]
     for section, cls in sections:
         for f, s in declared(cls):
@@ -277,7 +280,8 @@ def markdown_table(sections: list[tuple[str, type]], required: dict[str, str] | 
                 rng = f"{'×'.join(map(str, s.shape))} " + ("finite" if rng == "finite" else f"in {rng}")
             elif s.kind == "choices":
                 rng = f"{s.shape[0]} × {rng}"
-            doc = s.doc.replace("|", "\\|")
+            note = (notes or {}).get(f"{section}.{f.name}")
+            doc = (s.doc + (f" ({note})" if note else "")).replace("|", "\\|")
             default = _default_text(f, (required or {}).get(section, "required"))
             rows.append(f"| `{section}.{f.name}` | {s.unit or '–'} | {rng or '–'} | {default} | {doc} |")
     return "\n".join(rows) + "\n"

@@ -356,8 +356,15 @@ def field_table() -> str:
     the README's markdown table (`python -m sim.sim_config` prints it; tests/test_config.py
     holds README.md to it)."""
     from codegen.config import SPEC_CLASSES
+    from codegen.px4_params import PARAMS
 
-    return markdown_table([*SPEC_CLASSES.items(), *SCHEMA_SECTIONS], {"plant": "[vehicle]/[rotor]"})
+    # the PX4 module's parameters clamp at run time, and codegen refuses a config value outside them
+    notes = {}
+    for p in PARAMS:
+        if p.field and "." in p.field and p.max is not None:
+            lo = "the flip's time to 98 % of its turn" if isinstance(p.min, str) else f"{p.min:g}"
+            notes[p.field] = f"PX4 module: {p.name} in [{lo}, {p.max:g}], also at codegen"
+    return markdown_table([*SPEC_CLASSES.items(), *SCHEMA_SECTIONS], {"plant": "[vehicle]/[rotor]"}, notes)
 
 
 if __name__ == "__main__":
