@@ -282,6 +282,12 @@ def _setup(
         )
     if params.start_landed is not None:
         sc = replace(sc, start_landed=params.start_landed)
+    hover_w = np.abs(PlantState.hover(params.plant).motor_speed_rad_s)
+    if np.min(hover_w) <= params.plant.esc_deadband_rad_s:
+        raise ValueError(
+            f"plant.esc_deadband_rad_s: {params.plant.esc_deadband_rad_s:g} rad/s is above the hover speed "
+            f"{np.min(hover_w):g} rad/s: the ESCs would cut the motors the vehicle hovers on"
+        )
     rng = np.random.default_rng(params.seed)
     start_landed = sc.start_landed or sc.flight  # a flight: landed and disarmed, rotors at rest
     state0 = (

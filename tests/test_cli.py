@@ -253,6 +253,7 @@ def test_codegen_failure_is_exit_2_naming_the_field_writing_nothing(tmp_path, ca
         (["--duration", "nan"], "--duration"),
         (["--duration", "-1"], "--duration"),
         (["--duration", "0.001"], "--duration"),  # shorter than two 2 ms ticks
+        (["--set", "plant.esc_deadband_rad_s=1200"], "plant.esc_deadband_rad_s"),  # above the 1107 rad/s hover
         (["--mavlink", "garbage"], "--mavlink"),
         (["--mavlink", "udp:127.0.0.1:99999"], "--mavlink"),
         (["--mavlink", "udp::14550"], "--mavlink"),
