@@ -182,6 +182,15 @@ def controller_rows() -> list[dict]:
             expect=B["setpoint"],
         )
         add(
+            "a commanded flip on one-way rotors went reversed (px4_sih_quadx: 12.4 m/s into the ground)",
+            "params.reversible = 0, mode_request 1, 20 ticks",
+            p,
+            setup=lambda c: setattr(c.params, "reversible", 0),
+            ticks=lambda k: dict(mode_request=1),
+            n_event=20,
+            expect=B["mode_request"],
+        )
+        add(
             "pose jumps were not checked: position",
             "p_z 1 -> 30 m in one tick",
             p,
