@@ -586,8 +586,9 @@ def _cross_checks(c: ControllerConfig) -> None:
             f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
             f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}"
         )
-    # a disturbance flip fired while a flip is still turning undoes it (lockout 0: flips 20 ms apart)
-    if c.switching.enabled and c.switching.lockout_s < c.flip_lockout_min_s():
+    # a disturbance flip fired while a flip is still turning undoes it (lockout 0: flips 20 ms apart);
+    # checked with switching off too: params.switching.enabled is a run-time parameter (BDQ_FLIP_EN)
+    if c.switching.lockout_s < c.flip_lockout_min_s():
         raise ConfigError(
             f"switching.lockout_s: {c.switching.lockout_s:g} s is shorter than the flip reference's "
             f"{c.flip_lockout_min_s():.3g} s to {100 * FLIP_LOCKOUT_TURN_FRACTION:g} % of its turn "

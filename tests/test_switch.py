@@ -104,3 +104,6 @@ def test_a_lockout_shorter_than_a_flip_is_clamped_and_no_flip_undoes_a_flip():
     doc["switching"]["lockout_s"] = 0.5
     with pytest.raises(config.ConfigError, match=r"^switching\.lockout_s: 0\.5 s is shorter"):
         config.from_dict(doc)
+    doc["switching"]["enabled"] = False  # BDQ_FLIP_EN may switch it on in flight: checked all the same
+    with pytest.raises(config.ConfigError, match=r"^switching\.lockout_s"):
+        config.from_dict(doc)
