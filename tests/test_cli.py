@@ -161,53 +161,50 @@ def _paper_text() -> str:
     return (ROOT / "configs" / "paper.toml").read_text()
 
 
+# config text edits that codegen must refuse: name -> (old, new, what stderr names)
+TEXT_EDIT_CASES = {
+    "coincident motors": (
+        "[-0.14849242404917498, 0.14849242404917498, 0.0],",
+        "[0.14849242404917498, -0.14849242404917498, 0.0],",
+        "coincident",
+    ),
+    "attitude horizon 200": ("horizon = 10", "horizon = 200", "attitude_mpc.horizon"),
+    "attitude horizon 1": ("horizon = 10", "horizon = 1", "attitude_mpc.horizon: 1 stages"),
+    "ESO bandwidth 600": ("bandwidth_rad_s = 30.0", "bandwidth_rad_s = 600.0", "eso.bandwidth_rad_s"),
+    "force ESO bandwidth 50": (
+        "force_bandwidth_rad_s = 4.0",
+        "force_bandwidth_rad_s = 50.0",
+        "eso.force_bandwidth_rad_s",
+    ),
+    "LKT step 0.5": ("step_s = 0.002", "step_s = 0.5", "lkt.step_s"),
+    "gyro range below the flip rate": (
+        "thrust_tilt_compensation_max_deg = 60.0",
+        "thrust_tilt_compensation_max_deg = 60.0\ngyro_range_rad_s = 5.0",
+        "control.gyro_range_rad_s",
+    ),
+    "one-way rotors with disturbance flips": ("reversible = true", "reversible = false", "switching.enabled"),
+    "reverse thrust that cannot lift": (
+        "thrust_coeff_neg_N_s2 = 4.6e-6",
+        "thrust_coeff_neg_N_s2 = 1.0e-9",
+        "rotor.thrust_coeff_neg_N_s2",
+    ),
+    "lockout shorter than a flip": ("lockout_s = 1.0", "lockout_s = 0.0", "switching.lockout_s"),
+}
+
+
 def _codegen_case(tmp_path, name):
     cfg = tmp_path / "cfg.toml"
     text = _paper_text()
-    if name == "coincident motors":
-        text = text.replace(
-            "[-0.14849242404917498, 0.14849242404917498, 0.0],", "[0.14849242404917498, -0.14849242404917498, 0.0],", 1
-        )
-        cfg.write_text(text)
-        return ["--config", cfg], "coincident"
+    if name in TEXT_EDIT_CASES:
+        old, new, key = TEXT_EDIT_CASES[name]
+        assert old in text, name
+        cfg.write_text(text.replace(old, new, 1))
+        return ["--config", cfg], key
     if name == "non-UTF-8 file":
         cfg.write_bytes(text.encode() + b"\n# \xff\xfe caf\xe9\n")
         return ["--config", cfg], "not UTF-8"
     if name == "directory as config":
         return ["--config", tmp_path], "is a directory"
-    if name == "attitude horizon 200":
-        cfg.write_text(text.replace("horizon = 10", "horizon = 200", 1))
-        return ["--config", cfg], "attitude_mpc.horizon"
-    if name == "attitude horizon 1":
-        cfg.write_text(text.replace("horizon = 10", "horizon = 1", 1))
-        return ["--config", cfg], "attitude_mpc.horizon: 1 stages"
-    if name == "ESO bandwidth 600":
-        cfg.write_text(text.replace("bandwidth_rad_s = 30.0", "bandwidth_rad_s = 600.0", 1))
-        return ["--config", cfg], "eso.bandwidth_rad_s"
-    if name == "force ESO bandwidth 50":
-        cfg.write_text(text.replace("force_bandwidth_rad_s = 4.0", "force_bandwidth_rad_s = 50.0", 1))
-        return ["--config", cfg], "eso.force_bandwidth_rad_s"
-    if name == "LKT step 0.5":
-        cfg.write_text(text.replace("step_s = 0.002", "step_s = 0.5", 1))
-        return ["--config", cfg], "lkt.step_s"
-    if name == "gyro range below the flip rate":
-        cfg.write_text(
-            text.replace(
-                "thrust_tilt_compensation_max_deg = 60.0",
-                "thrust_tilt_compensation_max_deg = 60.0\ngyro_range_rad_s = 5.0",
-                1,
-            )
-        )
-        return ["--config", cfg], "control.gyro_range_rad_s"
-    if name == "one-way rotors with disturbance flips":
-        cfg.write_text(text.replace("reversible = true", "reversible = false", 1))
-        return ["--config", cfg], "switching.enabled"
-    if name == "reverse thrust that cannot lift":
-        cfg.write_text(text.replace("thrust_coeff_neg_N_s2 = 4.6e-6", "thrust_coeff_neg_N_s2 = 1.0e-9", 1))
-        return ["--config", cfg], "rotor.thrust_coeff_neg_N_s2"
-    if name == "lockout shorter than a flip":
-        cfg.write_text(text.replace("lockout_s = 1.0", "lockout_s = 0.0", 1))
-        return ["--config", cfg], "switching.lockout_s"
     if name == "missing config":
         return ["--config", tmp_path / "nope.toml"], "not found"
     if name == "--out is a file":
