@@ -142,6 +142,17 @@ class EsoSpec:
         "rad/s", 0.0, 200.0, doc="translational ESO for f_ξ of eq. (9); 0: f_ξ = 0 (paper); × position tick ≤ 0.25"
     )
     force_max_tilt_deg: float = num("deg", 0.0, 180.0, doc="the force ESO holds its estimate above this tilt error")
+    compensation_time_constant_s: float = num(
+        "s",
+        0.0,
+        10.0,
+        default=0.0,
+        doc="the attitude MPC compensates tau_hat through a first-order low-pass of this time constant "
+        "(0: tau_hat itself, the paper); the switching rules use tau_hat unfiltered",
+    )
+    compensation_fast_tilt_deg: float = num(
+        "deg", 0.0, 180.0, default=30.0, doc="above this tilt error (a flip, a big hit) the compensation is tau_hat itself"
+    )
 
 
 @dataclass(frozen=True)
@@ -203,6 +214,16 @@ class PositionMpcSpec:
     )
     bound_frame_max_tilt_deg: float = num("deg", 0.0, 180.0, doc="above this tilt error, (10) uses R_d instead of R")
     max_iterations: int = integer(1, 10000)
+    flip_accel_max_body_xy_m_s2: tuple = vec(
+        2,
+        "m/s²",
+        0.0,
+        1000.0,
+        lo_open=True,
+        default=None,
+        none_ok=True,
+        doc="the same within switching.lockout_s of a commanded flip (none: accel_max_body_xy_m_s2)",
+    )
 
 
 @dataclass(frozen=True)
@@ -399,6 +420,11 @@ class ControllerConfig:
     def flies_reversed(self) -> bool:
         """Whether reversed flight is possible: the reversed collective (10) lifts the vehicle."""
         return -self.collective_range_N()[0] > self.vehicle.mass_kg * GRAVITY_M_S2
+
+    def flip_force_xy_max_N(self) -> tuple[float, float]:
+        """m × the lateral bound of (10) within switching.lockout_s of a commanded flip."""
+        a = self.position_mpc.flip_accel_max_body_xy_m_s2 or self.position_mpc.accel_max_body_xy_m_s2
+        return tuple(float(self.vehicle.mass_kg * x) for x in a)
 
     def position_force_bounds_N(self) -> tuple[tuple, tuple]:
         """Body-frame force bounds (10): m a_xy and the collective range."""

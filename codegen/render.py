@@ -242,6 +242,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "time_constant_s": cfg.attitude_mpc.model_time_constant_s(cfg.rotor.time_constant_s),
         "torque_floor": cfg.attitude_mpc.torque_floor_fraction,
         "force_eso_tilt_rad": math.radians(cfg.eso.force_max_tilt_deg),
+        "eso_comp_fast_tilt_rad": math.radians(cfg.eso.compensation_fast_tilt_deg),
         "envelope_tilt_rad": math.radians(cfg.attitude_mpc.envelope_below_tilt_deg),
         "collective_keep_N": cfg.attitude_mpc.collective_keep_fraction * cfg.vehicle.mass_kg * GRAVITY_M_S2,
         "f_max_z": float(cfg.collective_range_N()[1]),
@@ -253,6 +254,7 @@ def context(cfg: ControllerConfig, precision: str) -> dict:
         "authority_tilt_limit_rad": math.radians(cfg.switching.authority_tilt_limit_deg),
         "stride": int(round(cfg.attitude_mpc.dt_s / cfg.lkt.step_s)),
         "max_iterations": None,  # set per template below
+        "f_flip_xy": list(cfg.flip_force_xy_max_N()),
         "f_min": [float(f) for f in cfg.position_force_bounds_N()[0]],
         "f_max": [float(f) for f in cfg.position_force_bounds_N()[1]],
         "size_hint_kb": size_hint,

@@ -158,6 +158,9 @@ typedef struct {
     bdq_setpoint sp;               /* last valid setpoint */
     bdq_real u_tran_N[3];          /* held between position ticks */
     bdq_real u_applied[4];         /* last allocated wrench */
+    bdq_real tau_comp_N_m[3];      /* the disturbance the attitude MPC compensates: tau_hat low-passed
+                                    * (BDQ_ESO_COMP_TIME_CONSTANT_S), tau_hat itself in a flip */
+    int flip_commanded;            /* the last flip was commanded (1) or a disturbance flip (0) */
     bdq_real tau_act_N_m[3];       /* torque acting now: measured, or u_applied through the motor lag */
     bdq_real thrust_act_N;         /* collective acting now, likewise */
     bdq_real thrust_nom_N;         /* ... measured, or through the nominal motor lag (the lift condition) */

@@ -7,8 +7,8 @@
 #define BDQ_POS_ROTATION_TOL BDQ_R(1e-12)
 #endif
 
-static const bdq_real bdq_pos_f_min[BDQ_POS_NU] = { (-BDQ_R(9.2)), (-BDQ_R(9.2)), (-BDQ_R(56.35)) };
-static const bdq_real bdq_pos_f_max[BDQ_POS_NU] = { BDQ_R(9.2), BDQ_R(9.2), BDQ_R(56.35) };
+static const bdq_real bdq_pos_f_min[BDQ_POS_NU] = { (-BDQ_R(18.4)), (-BDQ_R(18.4)), (-BDQ_R(56.35)) };
+static const bdq_real bdq_pos_f_max[BDQ_POS_NU] = { BDQ_R(18.4), BDQ_R(18.4), BDQ_R(56.35) };
 
 /* R0' R0 = I to within BDQ_POS_ROTATION_TOL per entry (NaN fails) */
 static int bdq_pos_is_rotation(const bdq_real R0[9])
@@ -41,6 +41,19 @@ void bdq_pos_mpc_init(bdq_pos_mpc *m)
     }
     m->status = BDQ_QP_OPTIMAL;
     m->iterations = 0;
+}
+
+void bdq_pos_mpc_set_flip_bounds(bdq_pos_mpc *m, int flip)
+{
+    static const bdq_real f_flip[2] = { BDQ_R(9.2), BDQ_R(9.2) };
+    int k, i;
+    for (k = 0; k < BDQ_POS_N; ++k) {
+        for (i = 0; i < 2; ++i) {
+            const int j = k * BDQ_POS_NU + i;
+            m->lb[j] = flip ? -f_flip[i] : bdq_pos_f_min[i];
+            m->ub[j] = flip ? f_flip[i] : bdq_pos_f_max[i];
+        }
+    }
 }
 
 bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq_real v_m_s[3],

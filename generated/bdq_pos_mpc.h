@@ -1,5 +1,5 @@
 /* bdq_pos_mpc.h: linear position MPC, eqs. (9)-(11), with the body-frame bounds (10)
- *     f_min <= R0^T u_tran <= f_max,  f_min = ((-BDQ_R(9.2)), (-BDQ_R(9.2)), (-BDQ_R(56.35))), f_max = (BDQ_R(9.2), BDQ_R(9.2), BDQ_R(56.35)) N
+ *     f_min <= R0^T u_tran <= f_max,  f_min = ((-BDQ_R(18.4)), (-BDQ_R(18.4)), (-BDQ_R(56.35))), f_max = (BDQ_R(18.4), BDQ_R(18.4), BDQ_R(56.35)) N
  * (x, y: the mass times the configured acceleration; z: the configured fraction of the rotors' collective),
  * solved over the body-frame force f_b = R0^T u_tran, which makes (10) a plain box and admits
  * negative body-z force (reversed thrust). Output u_tran = R0 f_b,0 (world, N).
@@ -27,6 +27,9 @@ typedef struct {
 } bdq_pos_mpc;
 
 void bdq_pos_mpc_init(bdq_pos_mpc *m);
+/* The box's body x, y bounds: (10)'s (flip 0) or position_mpc.flip_accel_max_body_xy_m_s2's
+ * (flip 1, within switching.lockout_s of a commanded flip), every stage; z is untouched. */
+void bdq_pos_mpc_set_flip_bounds(bdq_pos_mpc *m, int flip);
 /* p, v: world ENU; R0: body->world row-major; p_ref, v_ref: setpoint held over the horizon;
  * f_xi: external force estimate (world, N; the paper takes 0). Writes u_tran (world, N). */
 bdq_qp_status bdq_pos_mpc_solve(bdq_pos_mpc *m, const bdq_real p_m[3], const bdq_real v_m_s[3],

@@ -427,6 +427,9 @@ POISON = {
     "ground_touch_timer": (lambda c: setattr(c.c, "touch_s", -math.inf), "state"),
     "ground_takeoff_altitude": (lambda c: setattr(c.c, "takeoff_z_m", math.nan), "state"),
     "ground_detector_flag": (lambda c: setattr(c.c, "detector_airborne", 3), "state"),
+    "compensation": (lambda c: c.c.tau_comp_N_m.__setitem__(0, math.nan), "eso"),
+    "compensation_absurd": (lambda c: c.c.tau_comp_N_m.__setitem__(1, -1e30), "eso"),
+    "flip_commanded_flag": (lambda c: setattr(c.c, "flip_commanded", 9), "state"),
 }
 
 

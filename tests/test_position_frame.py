@@ -61,7 +61,7 @@ def test_measured_frame_drags_the_desired_axis_with_the_tilt():
     assert cfg.position_mpc.bound_frame_max_tilt_deg > TILT_DEG
     from_vertical, from_b3 = _held_tilt_desired_axis(Controller(eso=False, flip=False), cfg)
     lead = _dragged_lead_deg(cfg)
-    assert 8.0 < lead < 11.0
+    assert 15.0 < lead < 20.0  # 18.1 deg at the paper vehicle's lateral bound 8 m/s^2, full collective
     assert from_b3 == pytest.approx(lead, abs=0.05)
     assert from_vertical == pytest.approx(TILT_DEG - lead, abs=0.05)
 

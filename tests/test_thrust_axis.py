@@ -77,10 +77,10 @@ def test_a_one_way_vehicle_still_turns_towards_a_downward_force():
 
 
 def test_a_mostly_lateral_force_leans_at_most_the_tilt_limit():
-    """3 m off in y at the setpoint's height, climbing at 1.5 m/s: the loop asks for -6.8 N in y
-    and -0.6 N in z (85 deg from the vertical); the axis leans the tilt limit, on the side whose
+    """8 m off in y at the setpoint's height, climbing at 1.5 m/s: the loop asks for -16.6 N in y
+    and -6.0 N in z (70 deg from the vertical); the axis leans the tilt limit, on the side whose
     reversed collective pushes towards -y."""
-    out, b3d = _braking(_controller(0), UPRIGHT, pos_m=(0.0, 3.0, 5.0), vz_m_s=1.5)
+    out, b3d = _braking(_controller(0), UPRIGHT, pos_m=(0.0, 8.0, 5.0), vz_m_s=1.5)
     u = np.asarray(out.u_tran_N)
     lean_u = math.degrees(math.atan2(np.hypot(u[0], u[1]), abs(u[2])))
     assert lean_u > TILT_MAX_DEG + 10.0  # the case: more lateral than the limit

@@ -59,9 +59,11 @@ def test_one_metre_hit_recovers(name, seeds):
         m = run("impact", "proposed", config_path=CONFIGS[name], seed=seed).metrics
         assert not m["crashed"] and m["recovered"], (name, seed)
         if name == "paper":
-            # Lee SE(3) on the same hits (seeds 1-8, physical release): 0.28-1.73 s, 0.58-0.99 m;
-            # where the captured sphere slides off (seed 2) the recovery takes ~0.5 s
-            assert m["recovery_time_s"] < 0.6 and m["altitude_loss_m"] < 1.1
+            # Lee SE(3) on the same hits (seeds 1-8, physical release): 0.28-1.73 s, 0.58-0.99 m.
+            # Where the captured sphere slides off (seed 2) the compensation of the load that has
+            # gone decays over eso.compensation_time_constant_s: 1.03 s (0.5 s with the estimate
+            # compensated at once, which limit-cycles on plants with slower motors)
+            assert m["recovery_time_s"] < (1.2 if seed == 2 else 0.45) and m["altitude_loss_m"] < 1.1
             assert not m["flips"]
 
 

@@ -81,6 +81,14 @@ static void bdq_hover_force(bdq_real u[3])
     u[2] = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
 }
 
+/* Within switching.lockout_s of a commanded flip: the position box has its flip bounds and the
+ * attitude MPC compensates the ESO's estimate as it is (docs/design.md §10, "The disturbance the
+ * MPC compensates"; a disturbance flip keeps the box and filter of the hit). */
+static int bdq_in_commanded_flip(const bdq_controller *c)
+{
+    return c->flip_commanded && c->sw.since_flip_s < c->params.switching.lockout_s;
+}
+
 /* The collective of a commanded flip's second half (docs/design.md §10, "Flip collective").
  * The first half (b3 on the start's side of horizontal) thrusts sideways along d, the
  * horizontal direction b3 turns to; the second half thrusts back. Their impulses balance only
@@ -154,6 +162,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     }
     for (i = 0; i < 3; ++i) {
         c->tau_act_N_m[i] = BDQ_R(0.0);
+        c->tau_comp_N_m[i] = BDQ_R(0.0);
         c->f_xi_N[i] = BDQ_R(0.0);
     }
     c->thrust_act_N = BDQ_R(0.0);
@@ -167,6 +176,7 @@ bdq_status bdq_controller_init(bdq_controller *c)
     c->collective_req_N = BDQ_MASS_KG * BDQ_GRAVITY_M_S2;
     c->flip_balance = 0;
     c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
+    c->flip_commanded = 0;
     c->vz_lp_m_s = BDQ_R(0.0);
     c->thrust_z_lp_N = BDQ_R(0.0);
     c->vz_seen = 0;
@@ -457,6 +467,15 @@ static uint32_t bdq_check_actuation(bdq_controller *c)
         c->thrust_nom_N = c->u_applied[3];
         f |= BDQ_FAULT_MOTOR_LAG;
     }
+    if (!bdq_all_within(c->tau_comp_N_m, 3, BDQ_TORQUE_ABSURD_N_M)) {
+        /* the compensation filter's state: restarted from the observer's estimate (0 if that is
+         * broken too: the ESO's own check restarts it this tick) */
+        const int eso_ok = bdq_all_within(c->eso.tau_hat_N_m, 3, BDQ_TORQUE_ABSURD_N_M);
+        for (i = 0; i < 3; ++i) {
+            c->tau_comp_N_m[i] = eso_ok ? c->eso.tau_hat_N_m[i] : BDQ_R(0.0);
+        }
+        f |= BDQ_FAULT_ESO;
+    }
     return f;
 }
 
@@ -477,6 +496,10 @@ static uint32_t bdq_check_state(bdq_controller *c)
     if ((c->flip_balance != 0 && c->flip_balance != 1) || !bdq_all_within(c->flip_v0_m_s, 3, BDQ_VELOCITY_MAX_M_S)) {
         c->flip_balance = 0;   /* the flip's collective as it is */
         c->flip_v0_m_s[0] = c->flip_v0_m_s[1] = c->flip_v0_m_s[2] = BDQ_R(0.0);
+        f |= BDQ_FAULT_STATE;
+    }
+    if (c->flip_commanded != 0 && c->flip_commanded != 1) {
+        c->flip_commanded = 0;   /* the hit's bounds and compensation */
         f |= BDQ_FAULT_STATE;
     }
     if ((c->vz_seen != 0 && c->vz_seen != 1) || !(bdq_fabs(c->vz_lp_m_s) <= BDQ_VELOCITY_MAX_M_S) ||
@@ -677,6 +700,7 @@ static bdq_status bdq_position_tick(bdq_controller *c, const bdq_input *in, cons
             }
         }
     }
+    bdq_pos_mpc_set_flip_bounds(&c->pos, bdq_in_commanded_flip(c));
     st = bdq_pos_mpc_solve(&c->pos, in->pos_m, in->vel_m_s, R0, c->sp.pos_m, c->sp.vel_m_s,
                            c->f_xi_N, c->u_tran_N);
     c->since_pos_s = BDQ_R(0.0);
@@ -894,6 +918,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     if (!c->eso_started) {
         bdq_eso_init(&c->eso, omega);
         c->eso_started = 1;
+        c->tau_comp_N_m[0] = c->tau_comp_N_m[1] = c->tau_comp_N_m[2] = BDQ_R(0.0);
     }
     bdq_eso_update(&c->eso, omega, torque_in, dt, c->params.eso_bandwidth_rad_s);
     out->fault |= bdq_check_eso(&c->eso, omega);
@@ -967,6 +992,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
             bdq_eso_init(&c->eso, omega);   /* the torque ESO restarts from the gyro: tau_hat = 0 */
             for (i = 0; i < 3; ++i) {
                 tau_hat[i] = BDQ_R(0.0);
+                c->tau_comp_N_m[i] = BDQ_R(0.0);
                 accel[i] = BDQ_R(0.0);
                 out->eso_accel_rad_s2[i] = BDQ_R(0.0);
             }
@@ -1085,6 +1111,7 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     if (flip != BDQ_FLIP_NONE) {
         bdq_att_mpc_reset_warm_start(&c->att);
         c->flip_balance = flip == BDQ_FLIP_COMMAND && pose_ok;
+        c->flip_commanded = flip == BDQ_FLIP_COMMAND;
         for (i = 0; i < 3; ++i) {
             c->flip_v0_m_s[i] = pose_ok ? in->vel_m_s[i] : BDQ_R(0.0);
         }
@@ -1204,7 +1231,18 @@ bdq_status bdq_controller_step(bdq_controller *c, const bdq_input *in, const bdq
     bdq_att_mpc_reference(&c->att, c->lkt, s);
     BDQ_PROBE_END(BDQ_PROBE_LKT);
     BDQ_PROBE_BEGIN(BDQ_PROBE_ATT_MPC);
-    out->att_qp_status = bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, tau_hat, tau_xy);
+    /* the disturbance the MPC compensates: tau_hat through a first-order low-pass below the
+     * fast tilt (the fast observer's answer to unmodelled actuation, a slower or resting motor, fed
+     * back at once drives an attitude limit cycle: docs/design.md §10), tau_hat itself above it */
+    {
+        const bdq_real k = c->tilt_error_rad > BDQ_ESO_COMP_FAST_TILT_RAD || bdq_in_commanded_flip(c)
+                               ? BDQ_R(1.0)
+                               : dt / (BDQ_ESO_COMP_TIME_CONSTANT_S + dt);
+        for (i = 0; i < 3; ++i) {
+            c->tau_comp_N_m[i] += k * (tau_hat[i] - c->tau_comp_N_m[i]);
+        }
+    }
+    out->att_qp_status = bdq_att_mpc_solve(&c->att, s, omega, c->tau_act_N_m, tau_z, c->tau_comp_N_m, tau_xy);
     BDQ_PROBE_END(BDQ_PROBE_ATT_MPC);
     out->att_qp_iterations = c->att.iterations;
     if (out->att_qp_status == BDQ_QP_BAD_INPUT || out->att_qp_status == BDQ_QP_NOT_CONVEX) {
