@@ -151,7 +151,11 @@ class EsoSpec:
         "(0: tau_hat itself, the paper); the switching rules use tau_hat unfiltered",
     )
     compensation_fast_tilt_deg: float = num(
-        "deg", 0.0, 180.0, default=30.0, doc="above this tilt error (a flip, a big hit) the compensation is tau_hat itself"
+        "deg",
+        0.0,
+        180.0,
+        default=30.0,
+        doc="above this tilt error (a flip, a big hit) the compensation is tau_hat itself",
     )
 
 
