@@ -473,7 +473,7 @@ def test_gyroscopic_overflow_no_longer_poisons_the_eso(precision):
 @pytest.mark.parametrize("precision", PREC)
 def test_position_qp_failure_flies_the_hover_force(precision):
     c = _ctl(precision)
-    c.c.pos.lb[0] = math.nan  # the next position solve gets BAD_INPUT
+    c.c.pos.lb[2] = math.nan  # the next position solve gets BAD_INPUT (a z bound: x, y are set per solve)
     outs = [c.step(**NOMINAL) for _ in range(10)]
     bad = [o for o in outs if o.fault & FAULT["pos_qp"]]
     assert bad and all(o.status == 1 for o in bad)

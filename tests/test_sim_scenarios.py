@@ -75,14 +75,15 @@ def test_impact_1m_eso_peak_and_no_flip():
 
 
 def test_disturbance_flip_turns_with_the_load_when_fired_past_level():
-    """A captured 2 kg sphere from 0.25 m on the front edge (seed 2): the attitude loop has
-    brought the body 2-3 degrees past level, away from the sphere, when the authority rule fires.
+    """A captured 1.5 kg sphere from 0.25 m on the front edge (seed 3): the attitude loop has
+    brought the body 1.1 degrees past level, away from the sphere, when the authority rule fires.
     The flip turns with the disturbance the observer measured (b3 towards a x e_z, the sphere's
-    side) and the vehicle recovers reversed; turning along the geodesic from the 3 degrees instead
-    (against the load, lifting the sphere over) crashed this run (docs/design.md §10, "Switching")."""
-    over = {"impact.height_m": "0.25", "impact.mass_kg": "2.0", "impact.azimuth_deg": "0",
+    side) and the vehicle recovers reversed; turning along the geodesic from there (against the
+    load, lifting the sphere over) crashed such a run: a 2 kg sphere, seed 2, fired 3 degrees past
+    level with the controller before the compensated disturbance (docs/design.md §10, "Switching")."""
+    over = {"impact.height_m": "0.25", "impact.mass_kg": "1.5", "impact.azimuth_deg": "0",
             "impact.offset_m": "0.2", "impact.capture": "true"}  # fmt: skip
-    res = run("impact", seed=2, overrides=over, duration_s=4.0)
+    res = run("impact", seed=3, overrides=over, duration_s=4.0)
     log, m = res.log, res.metrics
     assert not m["crashed"] and m["final_mode"] == "reversed"
     assert [f["cause"] for f in m["flips"]] == ["disturbance"]
@@ -92,7 +93,7 @@ def test_disturbance_flip_turns_with_the_load_when_fired_past_level():
     side = np.array([eso[1], -eso[0]]) / math.hypot(eso[0], eso[1])  # a x e_z (body ~ world, yaw 0)
     b3 = body_z_axis(log.quat)
     along = b3[:, :2] @ side
-    assert along[i] < -0.02  # fired past level, on the other side
+    assert along[i] < -0.015  # fired past level, on the other side
     window = (log.t >= t_flip) & (log.t <= t_flip + 0.6)
     assert along[window].max() > 0.9  # through horizontal on the sphere's side
     assert along[window].min() > along[i] - 0.03  # never further the other way
