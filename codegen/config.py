@@ -218,6 +218,16 @@ class PositionMpcSpec:
     )
     bound_frame_max_tilt_deg: float = num("deg", 0.0, 180.0, doc="above this tilt error, (10) uses R_d instead of R")
     max_iterations: int = integer(1, 10000)
+    accel_xy_excess_fraction: float | None = num(
+        "",
+        0.0,
+        1.0,
+        lo_open=True,
+        default=None,
+        none_ok=True,
+        doc="the x, y bound at most this fraction of the acceleration the rotors give beyond the weight "
+        "(4 T_max / m - g): a weaker vehicle leans less (none: the bound as it is)",
+    )
     flip_accel_max_body_xy_m_s2: tuple = vec(
         2,
         "m/s²",
@@ -425,15 +435,24 @@ class ControllerConfig:
         """Whether reversed flight is possible: the reversed collective (10) lifts the vehicle."""
         return -self.collective_range_N()[0] > self.vehicle.mass_kg * GRAVITY_M_S2
 
+    def lateral_accel_max_m_s2(self, a_xy) -> tuple[float, float]:
+        """A lateral bound of (10), at most position_mpc.accel_xy_excess_fraction of the
+        acceleration the rotors give beyond the weight."""
+        f = self.position_mpc.accel_xy_excess_fraction
+        if f is None:
+            return tuple(float(x) for x in a_xy)
+        excess = 4.0 * self.max_thrust_pos_N() / self.vehicle.mass_kg - GRAVITY_M_S2
+        return tuple(float(min(x, f * excess)) for x in a_xy)
+
     def flip_force_xy_max_N(self) -> tuple[float, float]:
         """m × the lateral bound of (10) within switching.lockout_s of a commanded flip."""
         a = self.position_mpc.flip_accel_max_body_xy_m_s2 or self.position_mpc.accel_max_body_xy_m_s2
-        return tuple(float(self.vehicle.mass_kg * x) for x in a)
+        return tuple(float(self.vehicle.mass_kg * x) for x in self.lateral_accel_max_m_s2(a))
 
     def position_force_bounds_N(self) -> tuple[tuple, tuple]:
         """Body-frame force bounds (10): m a_xy and the collective range."""
         m = self.vehicle.mass_kg
-        ax, ay = self.position_mpc.accel_max_body_xy_m_s2
+        ax, ay = self.lateral_accel_max_m_s2(self.position_mpc.accel_max_body_xy_m_s2)
         lo_z, hi_z = self.collective_range_N()
         return (-m * ax, -m * ay, lo_z), (m * ax, m * ay, hi_z)
 

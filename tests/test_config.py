@@ -201,3 +201,22 @@ def test_bad_set_names_the_field(key, text, match):
     params = sim_config.load_sim_params(config.load(), config.load_document())
     with pytest.raises(ValueError, match=match):
         sim_config.apply_overrides(params, {key: text})
+
+
+def test_the_lateral_bound_is_a_share_of_the_thrust_beyond_the_weight():
+    """position_mpc.accel_xy_excess_fraction: the x, y bound of (10) at most 0.55 of 4 T_max / m - g.
+    The shipped vehicles keep their 8 m/s^2 (paper 0.55 x 14.7 = 8.08); the paper vehicle at
+    thrust-to-weight 2.0 leans at most 5.37 m/s^2 (at 8 its 1 m hit crashed 62 of 100 seeds, at
+    5.3 39, README "A weaker vehicle")."""
+    for name in ("paper", "fpv_3d", "heavy", "hframe"):
+        c = config.load(ROOT / "configs" / f"{name}.toml")
+        assert c.position_force_bounds_N()[1][:2] == pytest.approx((8.0 * c.vehicle.mass_kg,) * 2)
+        assert c.flip_force_xy_max_N() == pytest.approx((4.0 * c.vehicle.mass_kg,) * 2)
+    doc = copy.deepcopy(DOC)
+    doc["rotor"]["thrust_coeff_pos_N_s2"] = doc["rotor"]["thrust_coeff_neg_N_s2"] = 3.68e-6
+    weak = config.from_dict(doc)
+    excess = 4 * 3.68e-6 * 1750.0**2 / 2.3 - 9.81
+    assert weak.position_force_bounds_N()[1][0] == pytest.approx(2.3 * 0.55 * excess)
+    assert 5.3 < 0.55 * excess < 5.4
+    doc["position_mpc"]["accel_xy_excess_fraction"] = None
+    assert config.from_dict({k: v for k, v in doc.items()}).position_force_bounds_N()[1][0] == pytest.approx(2.3 * 8.0)
