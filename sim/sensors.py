@@ -149,7 +149,8 @@ class Sensors:
             self.gyro_bias_rad_s = np.array([bx, by, bz])
         nx, ny, nz = self._normal.normal3(self._gyro_sigma) if self._gyro_sigma > 0.0 else (0.0, 0.0, 0.0)
         wx, wy, wz = omega.tolist() if isinstance(omega, np.ndarray) else np.asarray(omega, float).tolist()
-        return np.array([wx + bx + nx, wy + by + ny, wz + bz + nz])
+        r = self.params.gyro_range_rad_s  # a real IMU saturates at its full scale
+        return np.array([max(-r, min(r, v)) for v in (wx + bx + nx, wy + by + ny, wz + bz + nz)])
 
     def _measure_pose(self, t_s: float, state: PlantState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sp, sa = self.params.mocap_position_noise_m, self.params.mocap_attitude_noise_rad

@@ -124,6 +124,9 @@ class SensorParams:
     gyro_bias_std_rad_s: float = num("rad/s", 0.0, 1e3, default=0.005, doc="initial bias ~ N(0, std) per axis")
     gyro_bias_random_walk_rad_s2_sqrt_hz: float = num("rad/s²/√Hz", 0.0, 1e3, default=0.0, doc="0: constant bias")
     gyro_latency_s: float = num("s", 0.0, 1.0, default=0.0)
+    gyro_range_rad_s: float = num(
+        "rad/s", 0.0, 1e6, lo_open=True, default=34.9, doc="full scale (2000 deg/s): a faster rotation reads +-this"
+    )
     mocap_rate_hz: float = num("Hz", 0.0, 1e5, lo_open=True, default=100.0)
     mocap_position_noise_m: float = num("m", 0.0, 1e3, default=5e-4)
     mocap_attitude_noise_rad: float = num("rad", 0.0, 1e3, default=2e-3, doc="std of a small body-frame rotation")

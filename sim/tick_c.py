@@ -75,6 +75,7 @@ def fly(
     tp.mocap_period_s, tp.mocap_latency_s = sensors._mocap._period, sensors._mocap._latency
     tp.gyro_sigma, tp.bias_step_sigma = sensors._gyro_sigma, sensors._bias_step_sigma
     tp.pos_sigma, tp.att_sigma = sp.mocap_position_noise_m, sp.mocap_attitude_noise_rad
+    tp.gyro_range = sp.gyro_range_rad_s
     tp.est_gain, tp.est_history_s = estimator.gain, estimator._history_s
     tp.pos_sp = [float(x) for x in pos_sp_m]
     tp.max_substep_s = max_substep_s

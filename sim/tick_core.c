@@ -226,7 +226,10 @@ void bdq_tick_run(const bdq_tick_params *tp, const bdq_plant_params *pp, bdq_pla
             double n3[3] = {0.0, 0.0, 0.0};
             if (tp->gyro_sigma > 0.0)
                 for (int i = 0; i < 3; ++i) n3[i] = normal(&noise, tp->gyro_sigma);
-            for (int i = 0; i < 3; ++i) w[i] = snap[11 + i] + bias[i] + n3[i];
+            for (int i = 0; i < 3; ++i) {
+                const double v = snap[11 + i] + bias[i] + n3[i];
+                w[i] = v > tp->gyro_range ? tp->gyro_range : (v < -tp->gyro_range ? -tp->gyro_range : v);
+            }
         }
         if (due(m, t)) {
             double *pq = push(m, t); /* p[3], q[4], v[3] */

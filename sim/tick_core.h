@@ -33,6 +33,7 @@ typedef struct {
     double dt_s;
     double gyro_period_s, gyro_latency_s, mocap_period_s, mocap_latency_s;
     double gyro_sigma, bias_step_sigma, pos_sigma, att_sigma;
+    double gyro_range; /* the gyro's full scale: a reading saturates at +-this */
     double est_gain, est_history_s;
     double pos_sp[3];
     double max_substep_s;

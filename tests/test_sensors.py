@@ -146,3 +146,20 @@ def test_block_drawn_noise_is_one_rng_normal_per_draw():
             ref_p = x.p_m + rng.normal(0.0, p.mocap_position_noise_m, 3)
             rng.normal(0.0, p.mocap_attitude_noise_rad, 3)
             assert r.pose.stamp_s == t and r.pose.p_m.tobytes() == ref_p.tobytes()
+
+
+def test_the_gyro_saturates_at_its_full_scale():
+    """A real IMU reads +-full scale for a faster rotation (2000 deg/s = 34.9 rad/s by default);
+    beyond it the controller takes a reading as not a measurement (FAILSAFE). The FPV quad's 3 m /
+    0.65 kg hit spins it at 38 rad/s: unsaturated, that was a failsafe and a crash where Lee
+    recovered; saturated, it recovers (0.44 m lost)."""
+    import numpy as np
+
+    from sim.sensors import Sensors
+    from sim.sim_config import SensorParams
+
+    p = SensorParams(gyro_noise_density_rad_s_sqrt_hz=0.0, gyro_bias_std_rad_s=0.0)
+    assert p.gyro_range_rad_s == 34.9
+    s = Sensors(p, np.random.default_rng(1))
+    w = s._measure_gyro(np.array([38.0, -50.0, 3.0]))
+    assert w.tolist() == [34.9, -34.9, 3.0]

@@ -33,6 +33,8 @@ CASES = [
         {"sensors.gyro_noise_density_rad_s_sqrt_hz": "0", "sensors.gyro_bias_std_rad_s": "0", "plant.mass_kg": "2.6"},
     ),
     ("flip", "no-eso", {"sensors.mocap_attitude_noise_rad": "0", "sensors.mocap_position_noise_m": "0"}),
+    # a gyro whose full scale the flip's 10 rad/s passes: the readings saturate alike in both loops
+    ("flip", "proposed", {"sensors.gyro_range_rad_s": "6.0"}),
 ]
 
 

@@ -106,3 +106,17 @@ def test_cache_is_reused_and_keyed_by_the_config(tmp_path, monkeypatch):
     assert again.ffi.string(again.lib.bdq_config_sha256).decode() == cfg.hash()
     other = build_ffi.cached_module(config.load(CONFIGS["fpv_3d"]))
     assert Path(other.__file__).parent != so.parent
+
+
+def test_a_spin_beyond_the_gyro_range_is_flown_on_the_saturated_reading():
+    """The FPV quad's hardest envelope hit (0.65 kg from 3 m, 0.1 m out on the front edge,
+    captured) spins it at 38 rad/s, past the 2000 deg/s gyro: the simulated gyro now saturates as
+    an IMU does, and the controller flies the reading at full scale. Before, the reading beyond the
+    range was taken as not a measurement: FAILSAFE, level at 0.8 of the weight, a tumble into the
+    ground, where Lee recovered (1.9-2.1 m lost)."""
+    over = {"impact.height_m": "3.0", "impact.mass_kg": "0.652", "impact.azimuth_deg": "0.0",
+            "impact.offset_m": "0.1045", "impact.capture": "true"}  # fmt: skip
+    res = run("impact", "proposed", config_path=CONFIGS["fpv_3d"], seed=1, overrides=over)
+    assert np.max(np.abs(res.log.omega)) > 34.0  # the body did spin up to the range
+    m = res.metrics
+    assert not m["crashed"] and m["recovered"] and m["altitude_loss_m"] < 1.0, m
