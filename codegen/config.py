@@ -9,6 +9,7 @@ field names as well (SI throughout). Relations between fields: `_cross_checks`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -30,6 +31,10 @@ DEFAULT_CONFIG = CONFIG_DIR / "paper.toml"
 # 200 KB of attitude-QP state and ~125x the cost of the paper's N = 10 (the M7 budget is one
 # 2 ms tick); 200 would be 2.8 MB.
 HORIZON_MAX = 50
+HORIZON_WHY = (
+    "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
+    "N = 200 would need 2.8 MB"
+)
 # The attitude MPC's horizon covers at least this fraction of the motor lag it models. Measured on
 # the paper vehicle (60 ms modelled): horizon 1 (6 ms) hovers at 16.5 deg RMS tilt error and never
 # completes a flip; 5 (30 ms) flips with 7.6 % overshoot; 10 (60 ms) 0.2 %. heavy.toml and
@@ -39,10 +44,6 @@ HORIZON_LAG_FRACTION_MIN = 0.5
 # (0.54 s on the shipped configs, whose lockout is 1 s): a disturbance flip inside a flip undoes it
 # (lockout 0 flipped at 0.32 and 0.34 s after a commanded flip and ended reversed)
 FLIP_LOCKOUT_TURN_FRACTION = 0.98
-HORIZON_WHY = (
-    "the dense QP's state grows as (2N)^2 and its solve as N^3 (N = 50: ~125x the N = 10 solve); "
-    "N = 200 would need 2.8 MB"
-)
 # The LKT step: Algorithm 2 must resolve a flip (~0.5 s) and the attitude MPC's stage; the same
 # range bounds bdq_lkt_generate at run time.
 LKT_STEP_MIN_S = 1e-5
@@ -420,12 +421,15 @@ class ControllerConfig:
         f = self.position_mpc.collective_fraction
         return -4.0 * f * self.max_thrust_neg_N(), 4.0 * f * self.max_thrust_pos_N()
 
+    def lkt_table(self):
+        """Algorithm 2's table of a pi flip for [lkt] (codegen.lkt.Lkt, None if it does not settle
+        within lkt.capacity); made once per (r, h0, step, capacity)."""
+        return _lkt_table(self.lkt.r_rad_s2, self.lkt.h0_s, self.lkt.step_s, self.lkt.capacity)
+
     def flip_lockout_min_s(self) -> float:
         """The least switching.lockout_s: the time the LKT reference of a pi flip takes to cover
         FLIP_LOCKOUT_TURN_FRACTION of its turn (the flip is still under way before it)."""
-        from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
-
-        t = lkt_generate(self.lkt.r_rad_s2, self.lkt.h0_s, self.lkt.step_s, self.lkt.capacity)
+        t = self.lkt_table()
         if t is None:
             return 0.0  # the capacity check names the problem
         k = int(np.argmax(t.tilt_rad <= (1.0 - FLIP_LOCKOUT_TURN_FRACTION) * math.pi))
@@ -618,31 +622,34 @@ def _cross_checks(c: ControllerConfig) -> None:
             f"{OBSERVER_GAIN_STEP_MAX / pos.dt_s:g}] rad/s)"
         )
     # the fastest rate the vehicle flies on purpose (the LKT's peak) must be well inside the gyro range
-    from codegen.lkt import generate as lkt_generate  # local import: lkt depends on nothing here
-
-    table = lkt_generate(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
+    table = c.lkt_table()
     if table is not None and ctl.gyro_range_rad_s < 2.0 * float(np.max(np.abs(table.rate_rad_s))):
         raise ConfigError(
             f"control.gyro_range_rad_s: {ctl.gyro_range_rad_s} must be at least twice the "
             f"flip's peak rate {float(np.max(np.abs(table.rate_rad_s))):.3g} rad/s"
         )
     # the LKT must reach the end of a full flip within its capacity
-    from codegen.lkt import lkt_length  # local import: lkt depends on nothing here
-
-    n = lkt_length(lkt.r_rad_s2, lkt.h0_s, lkt.step_s, lkt.capacity)
-    if n is None:
+    if table is None:
         raise ConfigError(
             f"lkt.capacity: {lkt.capacity} entries do not reach the end of a pi flip "
             f"for r = {lkt.r_rad_s2}, h0 = {lkt.h0_s}, step = {lkt.step_s}"
         )
     # a disturbance flip fired while a flip is still turning undoes it (lockout 0: flips 20 ms apart);
     # checked with switching off too: params.switching.enabled is a run-time parameter (BDQ_FLIP_EN)
-    if c.switching.lockout_s < c.flip_lockout_min_s():
+    lockout_min = c.flip_lockout_min_s()
+    if c.switching.lockout_s < lockout_min:
         raise ConfigError(
             f"switching.lockout_s: {c.switching.lockout_s:g} s is shorter than the flip reference's "
-            f"{c.flip_lockout_min_s():.3g} s to {100 * FLIP_LOCKOUT_TURN_FRACTION:g} % of its turn "
+            f"{lockout_min:.3g} s to {100 * FLIP_LOCKOUT_TURN_FRACTION:g} % of its turn "
             "(a disturbance flip inside a flip undoes it)"
         )
+
+
+@functools.lru_cache(maxsize=16)
+def _lkt_table(r: float, h0: float, step: float, capacity: int):
+    from codegen.lkt import generate  # local import: lkt depends on nothing here
+
+    return generate(r, h0, step, capacity)
 
 
 def from_dict(doc: dict, source: str = "") -> ControllerConfig:

@@ -87,8 +87,3 @@ def generate(r: float, h0: float, step: float, capacity: int) -> Lkt | None:
         if abs(theta - math.pi) < SETTLE_ANGLE_RAD and abs(theta_dot) < SETTLE_RATE_RAD_S:
             return Lkt(np.array(tilt), np.array(rate))
     return None
-
-
-def lkt_length(r: float, h0: float, step: float, capacity: int) -> int | None:
-    t = generate(r, h0, step, capacity)
-    return None if t is None else t.n

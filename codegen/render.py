@@ -180,7 +180,7 @@ def _lits(values) -> list[str]:
 
 def context(cfg: ControllerConfig, precision: str) -> dict:
     att, pos = ocp_mod.attitude_ocp(cfg), ocp_mod.position_ocp(cfg)
-    table = lkt_mod.generate(cfg.lkt.r_rad_s2, cfg.lkt.h0_s, cfg.lkt.step_s, cfg.lkt.capacity)
+    table = cfg.lkt_table()
     assert table is not None  # the config's cross checks guarantee it
     pad = cfg.lkt.capacity - table.n
     tilt = np.concatenate([table.tilt_rad, np.zeros(pad)])
