@@ -358,14 +358,16 @@ def field_table() -> str:
     """Every field of the one schema (the controller's sections, then [sim] and its tables) as
     the README's markdown table (`python -m sim.sim_config` prints it; tests/test_config.py
     holds README.md to it)."""
-    from codegen.config import SPEC_CLASSES
+    from codegen.config import FLIP_LOCKOUT_TURN_FRACTION, SPEC_CLASSES
     from codegen.px4_params import PARAMS
 
     # the PX4 module's parameters clamp at run time, and codegen refuses a config value outside them
     notes = {}
     for p in PARAMS:
         if p.field and "." in p.field and p.max is not None:
-            lo = "the flip's time to 98 % of its turn" if isinstance(p.min, str) else f"{p.min:g}"
+            assert not isinstance(p.min, str) or p.min == "flip_lockout_min_s()", p.min  # the one derived bound
+            turn = f"{100 * FLIP_LOCKOUT_TURN_FRACTION:g} %"
+            lo = f"the flip's time to {turn} of its turn" if isinstance(p.min, str) else f"{p.min:g}"
             notes[p.field] = f"PX4 module: {p.name} in [{lo}, {p.max:g}], also at codegen"
     return markdown_table([*SPEC_CLASSES.items(), *SCHEMA_SECTIONS], {"plant": "[vehicle]/[rotor]"}, notes)
 
