@@ -37,9 +37,12 @@ HORIZON_WHY = (
 )
 # The attitude MPC's horizon covers at least this fraction of the motor lag it models. Measured on
 # the paper vehicle (60 ms modelled): horizon 1 (6 ms) hovers at 16.5 deg RMS tilt error and never
-# completes a flip; 5 (30 ms) flips with 7.6 % overshoot; 10 (60 ms) 0.2 %. heavy.toml and
-# hframe.toml fly 60 ms against 100 and 80 ms modelled and meet their criteria.
-HORIZON_LAG_FRACTION_MIN = 0.5
+# completes a flip; 5 (30 ms) flips with 7.6 % overshoot; 10 (60 ms) 0.2 %; 10 stages of 4 ms
+# (40 ms, 0.67 of the lag) crash 9 of the 10 mismatch plants the shipped 60 ms crashes 2 of. The
+# heavy vehicle with 60 ms against its 100 ms (0.6) met its nominal criteria but crashed the 1 m hit
+# in 8 of 36 motor-lag / ESC-rest / inertia mismatch runs and calmed 1.21 s; with 90 ms (0.9) 1 of
+# 36 and 0.89 s (docs/design.md §10, "The attitude horizon against the modelled lag").
+HORIZON_LAG_FRACTION_MIN = 0.75
 # switching.lockout_s at least the time the flip reference takes to this fraction of its turn
 # (0.54 s on the shipped configs, whose lockout is 1 s): a disturbance flip inside a flip undoes it
 # (lockout 0 flipped at 0.32 and 0.34 s after a commanded flip and ended reversed)

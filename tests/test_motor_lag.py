@@ -49,6 +49,20 @@ def test_model_lag_is_the_factor_times_the_rotor_lag():
     assert float(val) == pytest.approx(t_m)
 
 
+@pytest.mark.parametrize("horizon,ok", [(7, False), (8, True)])
+def test_horizon_must_cover_three_quarters_of_the_modelled_lag(horizon, ok):
+    """7 stages of 6 ms (42 ms) are under 0.75 x the 60 ms the paper vehicle models: refused,
+    naming the field (10 stages of 4 ms, 0.67 of it, crash 9 of the 10 mismatch plants the
+    shipped 60 ms crashes 2 of: codegen.config.HORIZON_LAG_FRACTION_MIN); 8 (48 ms) is accepted."""
+    d = _doc()
+    d["attitude_mpc"]["horizon"] = horizon
+    if ok:
+        assert config.from_dict(d).attitude_mpc.horizon == horizon
+    else:
+        with pytest.raises(config.ConfigError, match=r"attitude_mpc\.horizon: 7 stages .* under 0\.75 x"):
+            config.from_dict(d)
+
+
 @pytest.mark.parametrize("value", [0.5, 6.0, "two"])
 def test_bad_lag_model_factor_is_named(value):
     d = _doc()

@@ -42,7 +42,7 @@ def test_flip_leaves_little_sideways_velocity(name):
     not cancel (0.75 m/s left along the flip plane, which the position loop then stopped with a
     10 deg tilt beyond the target). Momentum: the velocity 0.6 s after each command (the flip
     done, before the position loop has had time to remove it) is what the flip's net impulse
-    left. The heavy vehicle's second half is torque-limited and still leaves 0.5-0.9 m/s on the
+    left. The heavy vehicle's second half is torque-limited and still leaves 0.2-0.5 m/s on the
     other side (an undershoot, README "Other vehicles")."""
     res = run("flip", "proposed", config_path=CONFIGS[name], seed=1)
     log = res.log
@@ -120,3 +120,20 @@ def test_a_spin_beyond_the_gyro_range_is_flown_on_the_saturated_reading():
     assert np.max(np.abs(res.log.omega)) > 34.0  # the body did spin up to the range
     m = res.metrics
     assert not m["crashed"] and m["recovered"] and m["altitude_loss_m"] < 1.0, m
+
+
+def test_heavy_vehicle_recovers_with_motors_twice_as_slow():
+    """The attitude horizon against the modelled lag (codegen.config.HORIZON_LAG_FRACTION_MIN): the
+    heavy vehicle's motors are 50 ms, modelled 100 ms (lag_model_factor 2). With the paper's 60 ms
+    horizon (0.6 of that) its 1 m hit crashed on this plant, motors at 100 ms, inertia x 1.25 and
+    mass x 1.15 (seeds 1 and 3: 4.9 m lost, into the ground); with 9 stages of 10 ms (0.9) it
+    recovers on seeds 1-3 (1.8-2.1 s)."""
+    cfg = config.load(CONFIGS["heavy"])
+    a = cfg.attitude_mpc
+    assert a.horizon * a.dt_s >= config.HORIZON_LAG_FRACTION_MIN * a.model_time_constant_s(cfg.rotor.time_constant_s)
+    J = (np.array(cfg.vehicle.inertia_kg_m2) * 1.25).tolist()
+    over = {"plant.time_constant_s": "0.1", "plant.esc_zero_hold_s": "0.02",
+            "plant.inertia_kg_m2": repr(J), "plant.mass_kg": repr(cfg.vehicle.mass_kg * 1.15)}  # fmt: skip
+    for seed in (1, 3):
+        m = run("impact", "proposed", config_path=CONFIGS["heavy"], seed=seed, overrides=over).metrics
+        assert not m["crashed"] and m["recovered"] and m["altitude_loss_m"] < 2.0, (seed, m["altitude_loss_m"])
