@@ -447,14 +447,15 @@ class ControllerConfig:
         acceleration the rotors give beyond the weight."""
         f = self.position_mpc.accel_xy_excess_fraction
         if f is None:
-            return tuple(float(x) for x in a_xy)
+            return (float(a_xy[0]), float(a_xy[1]))
         excess = 4.0 * self.max_thrust_pos_N() / self.vehicle.mass_kg - GRAVITY_M_S2
-        return tuple(float(min(x, f * excess)) for x in a_xy)
+        return (float(min(a_xy[0], f * excess)), float(min(a_xy[1], f * excess)))
 
     def flip_force_xy_max_N(self) -> tuple[float, float]:
         """m × the lateral bound of (10) within switching.lockout_s of a commanded flip."""
         a = self.position_mpc.flip_accel_max_body_xy_m_s2 or self.position_mpc.accel_max_body_xy_m_s2
-        return tuple(float(self.vehicle.mass_kg * x) for x in self.lateral_accel_max_m_s2(a))
+        ax, ay = self.lateral_accel_max_m_s2(a)
+        return (float(self.vehicle.mass_kg * ax), float(self.vehicle.mass_kg * ay))
 
     def position_force_bounds_N(self) -> tuple[tuple, tuple]:
         """Body-frame force bounds (10): m a_xy and the collective range."""
