@@ -235,17 +235,25 @@ def test_theorem_bound_is_reached_order_of_magnitude():
 
 
 @pytest.mark.parametrize("name", ["fpv_3d", "heavy"])
-def test_other_vehicles_region(name):
-    """fpv_3d's attitude H leaves the theorem's region (rho >= 1/2 is reached: no certificate);
-    heavy's stays well inside."""
+def test_other_vehicles_region(name, monkeypatch):
+    """fpv_3d's attitude H leaves the theorem's region (rho >= 1/2 is reached: no certificate), and
+    so does heavy's since its horizon of 9 stages of 10 ms (rho 0.64 at level hover; with the
+    paper's 10 of 6 ms, the same weights, it stayed well inside). The bound is reached at hover
+    already, where fpv_3d's Perron radius says no weighting closes it; the closed loop's QPs still
+    end OPTIMAL (docs/design.md §10, "The attitude horizon against the modelled lag")."""
     cfg = config.load(f"configs/{name}.toml")
-    m = qc.attitude_model(cfg)
-    rho_hover = qc.jacobi_rho(qc.hover_hessian(m))
+    H = qc.hover_hessian(qc.attitude_model(cfg))
+    assert qc.jacobi_rho(H) > 0.5
     if name == "fpv_3d":
-        assert rho_hover > 0.5 and qc.perron_weights(qc.hover_hessian(m))[0] < 1
+        assert qc.perron_weights(H)[0] < 1
     else:
-        rb = qc.attitude_rho_bound(cfg, n_psi=6, slack=0.05, max_cells=4)
-        assert rb.bound < 0.5 and rho_hover <= rb.bound
+        # the heavy vehicle with the paper's 60 ms horizon (under today's 0.75 x lag floor)
+        monkeypatch.setattr(config, "HORIZON_LAG_FRACTION_MIN", 0.5)
+        doc = config.load_document(f"configs/{name}.toml")
+        doc["attitude_mpc"]["horizon"], doc["attitude_mpc"]["dt_s"] = 10, 0.006
+        short = config.from_dict(doc)
+        rb = qc.attitude_rho_bound(short, n_psi=6, slack=0.05, max_cells=4)
+        assert rb.bound < 0.5 and qc.jacobi_rho(qc.hover_hessian(qc.attitude_model(short))) <= rb.bound
 
 
 def test_largest_ratio_matches_iterations_to_exact():

@@ -137,3 +137,23 @@ def test_heavy_vehicle_recovers_with_motors_twice_as_slow():
     for seed in (1, 3):
         m = run("impact", "proposed", config_path=CONFIGS["heavy"], seed=seed, overrides=over).metrics
         assert not m["crashed"] and m["recovered"] and m["altitude_loss_m"] < 2.0, (seed, m["altitude_loss_m"])
+
+
+def test_heavy_vehicle_attitude_qps_end_optimal(monkeypatch):
+    """Outside the certificate's region (tests/test_qp_certificate.py: its 10 ms stages) the heavy
+    vehicle's attitude QP is not proven to end within phase 1; in closed loop through its 1 m hit
+    every solve still ends OPTIMAL, in a few iterations (at most 3 measured)."""
+    from sim import controller as ctl
+
+    seen = []
+    step = ctl.Controller.step
+
+    def recording(self, *a, **k):
+        o = step(self, *a, **k)
+        seen.append((o.att_qp_status, o.att_qp_iterations))
+        return o
+
+    monkeypatch.setattr(ctl.Controller, "step", recording)
+    m = run("impact", "proposed", config_path=CONFIGS["heavy"], seed=1, tick_loop="python").metrics
+    assert m["recovered"] and len(seen) == 3000
+    assert all(s == 0 for s, _ in seen) and max(i for _, i in seen) <= 4  # 0: BDQ_QP_OPTIMAL
