@@ -269,7 +269,8 @@ class SwitchingSpec:
         "s",
         0.0,
         100.0,
-        doc="no second disturbance flip within this time (at least the flip reference's time to 98 % of its turn)",
+        doc="no second disturbance flip within this time (at least the flip reference's time to "
+        f"{100 * FLIP_LOCKOUT_TURN_FRACTION:g} % of its turn)",
     )
     enabled: bool = flag(
         doc="disturbance flips at all (only where reversed flight is possible: "
